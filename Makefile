@@ -1,0 +1,68 @@
+# libsurfpart: see README.md. `make` builds the library, `make run` renders
+# the default scene, `make test` runs the suite on both backends.
+CC      ?= cc
+CFLAGS_COMMON = -std=c11 -D_GNU_SOURCE -fPIC -fvisibility=hidden -Wall -Wextra -Werror \
+                -Wno-unused-parameter -Icsrc
+CFLAGS  ?= -O2 -g
+LDLIBS  = -ldl -lm -lpthread
+SRC     = $(wildcard csrc/*.c)
+HDR     = $(wildcard csrc/*.h)
+PY      = .venv/bin/python
+BACKENDS ?= egl osmesa
+
+.PHONY: all asan setup run test test-asan test-quick clean golden-update bench repro
+
+all: build/libsurfpart.so
+
+build/libsurfpart.so: $(SRC) $(HDR) Makefile
+	@mkdir -p build
+	$(CC) $(CFLAGS_COMMON) $(CFLAGS) -shared -o $@ $(SRC) $(LDLIBS)
+
+# AddressSanitizer + UndefinedBehaviorSanitizer (+ LeakSanitizer, part of ASan).
+build-asan/libsurfpart.so: $(SRC) $(HDR) Makefile
+	@mkdir -p build-asan
+	$(CC) $(CFLAGS_COMMON) -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined \
+	    -fno-sanitize-recover=undefined -shared -o $@ $(SRC) $(LDLIBS)
+
+asan: build-asan/libsurfpart.so
+
+# Installs what is missing (Debian packages, .venv from requirements.txt);
+# harmless to run twice.
+setup: .venv/.installed
+.venv/.installed: requirements.txt scripts/setup.sh
+	bash scripts/setup.sh
+	@touch $@
+
+run: setup all
+	$(PY) -m harness run scenes/default.toml --out out
+
+# One pytest process per backend: EGL and OSMesa each load their own Mesa
+# dispatch, and a process keeps to one of them.
+test: setup all
+	@set -e; for b in $(BACKENDS); do \
+	    echo "=== pytest, backend $$b"; \
+	    SURFPART_BACKEND=$$b $(PY) -m pytest -q tests $(PYTEST_ARGS); \
+	done
+
+test-quick: setup all
+	SURFPART_BACKEND=egl $(PY) -m pytest -q -x tests $(PYTEST_ARGS)
+
+# The suite against the sanitizer build. Python itself is not instrumented,
+# so the ASan runtime is preloaded; leaks inside Mesa and CPython are
+# suppressed by scripts/lsan.supp, leaks in libsurfpart are not.
+test-asan: setup asan
+	@set -e; for b in $(BACKENDS); do \
+	    echo "=== pytest under ASan+UBSan, backend $$b"; \
+	    SURFPART_BACKEND=$$b SURFPART_LIB=build-asan/libsurfpart.so \
+	    LD_PRELOAD="$$($(CC) -print-file-name=libasan.so) $$($(CC) -print-file-name=libubsan.so)" \
+	    ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:halt_on_error=1 \
+	    LSAN_OPTIONS=suppressions=$(CURDIR)/scripts/lsan.supp:print_suppressions=0 \
+	    UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+	    $(PY) -m pytest -q -p no:cacheprovider tests -m "not slow" $(PYTEST_ARGS); \
+	done
+
+golden-update: setup all
+	$(PY) -m harness golden update
+
+clean:
+	rm -rf build build-asan out

@@ -1,0 +1,411 @@
+/*
+ * atoms.c - SPH fluid atoms after Mueller et al. 2003, thesis section 2.
+ *
+ * One step (thesis Figure 10):
+ *   (0) density      rho_i = sum_j m W_poly6(x_i - x_j, h)            Eq 14, 19
+ *       pressure     p_i   = k (rho_i - rho0)                          Eq 4
+ *   (1) force density
+ *       f_pressure   = -sum_j m (p_i + p_j) / (2 rho_j) grad W_spiky   Eq 16, 20
+ *       f_viscosity  = mu sum_j m (v_j - v_i) / rho_j lapl W_visc      Eq 17, 21
+ *   (2) acceleration a_i = f_i / rho_i (+ external accelerations)       Eq 3
+ *   (3) integration  v += a dt; x += v_old dt (EULER, Eq 22) or
+ *                    x += v_new dt (SEMI_IMPLICIT)
+ * then the speed clamp (max_speed), walls and the bullet.
+ *
+ * Neighbours come from a hashed uniform grid of cell = h (atoms_grid.c):
+ * counting sort by cell every step, 27-cell scan, linear in the atom count
+ * and unbounded in extent.
+ *
+ * Time-step bound (sp_atoms_max_dt, DEVIATIONS N-ATOMS-2): the equation of
+ * state p = k (rho - rho0) has speed of sound c_s = sqrt(dp/drho) = sqrt(k),
+ * so the CFL-like condition dt <= 0.4 h / c_s; and the explicit viscous
+ * limit dt <= 0.125 h^2 / nu with kinematic viscosity nu = mu / rho0.
+ *   max_dt = min(0.4 h / sqrt(k), 0.125 h^2 rho0 / mu)   (a term drops out
+ * when k or mu is 0). The defaults give 0.626 and 0.6125: dt = 0.05 is well
+ * inside.
+ */
+#include "internal.h"
+#include "atoms_grid.h"
+
+#include <float.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define SP_PI 3.14159265358979323846
+
+/* Default mass per atom (N-ATOMS-1): tuned so that 100 atoms at rho0 = 0.05
+ * relax to a mean nearest-neighbour distance near the thesis' 4.8 (3.7.1). */
+#define SP_ATOMS_DEFAULT_MASS 8.3f
+
+struct sp_atoms {
+    sp_atoms_desc d;
+    int n;
+    double time;    /* simulated time, for the bullet's position */
+    float *x, *v;   /* 3n each */
+    float *rho, *p; /* n each */
+    float *f;       /* 3n: SPH force density of the last evaluation */
+    sp__grid grid;
+};
+
+/* ---------------------------------------------------------------- kernels */
+
+/* Eq 19: W_poly6(r) = 315 / (64 pi h^9) (h^2 - r^2)^3, given r^2. */
+static double w_poly6(double r2, double h)
+{
+    double h2 = h * h;
+    if (r2 > h2) return 0.0;
+    double d = h2 - r2;
+    return 315.0 / (64.0 * SP_PI * pow(h, 9)) * d * d * d;
+}
+
+/* Eq 20: W_potential (spiky) = 15 / (pi h^3) (1 - r/h)^3; its gradient is
+ * -45 / (pi h^6) (h - r)^2 r_vec / r. Returned: the scalar s with
+ * grad W = s * r_vec, defined 0 at r = 0 (2.3.1). */
+static double grad_spiky_scale(double r, double h)
+{
+    if (r <= 0.0 || r >= h) return 0.0;
+    double d = h - r;
+    return -45.0 / (SP_PI * pow(h, 6)) * d * d / r;
+}
+
+/* Eq 21: Laplacian of W_viscosity = 45 / (pi h^6) (h - r). */
+static double lapl_visc(double r, double h)
+{
+    if (r >= h) return 0.0;
+    return 45.0 / (SP_PI * pow(h, 6)) * (h - r);
+}
+
+/* ---------------------------------------------------------------- desc */
+
+void sp_atoms_desc_defaults(sp_atoms_desc *d)
+{
+    if (!d) return;
+    if (d->kernel_radius == 0.0f) d->kernel_radius = 7.0f;
+    if (d->rest_density == 0.0f) d->rest_density = 0.05f;
+    if (d->mass == 0.0f) d->mass = SP_ATOMS_DEFAULT_MASS;
+    if (d->stiffness == 0.0f) d->stiffness = 20.0f;
+    if (d->viscosity == 0.0f) d->viscosity = 0.5f;
+    if (d->dt == 0.0f) d->dt = 0.05f;
+    if (d->gravity[0] == 0.0f && d->gravity[1] == 0.0f && d->gravity[2] == 0.0f)
+        d->gravity[1] = -9.8f;
+    if (d->wall_stiffness == 0.0f) d->wall_stiffness = 50.0f;
+    if (d->bullet_radius == 0.0f) d->bullet_radius = 2.0f;
+    if (d->max_speed == 0.0f) d->max_speed = 100.0f;
+}
+
+static float max_dt_resolved(const sp_atoms_desc *d)
+{
+    double h = d->kernel_radius, bound = DBL_MAX;
+    if (d->stiffness > 0.0f) bound = fmin(bound, 0.4 * h / sqrt((double)d->stiffness));
+    if (d->viscosity > 0.0f)
+        bound = fmin(bound, 0.125 * h * h * (double)d->rest_density / (double)d->viscosity);
+    return bound >= (double)FLT_MAX ? FLT_MAX : (float)bound;
+}
+
+float sp_atoms_max_dt(const sp_atoms_desc *desc)
+{
+    if (!desc) return 0.0f;
+    sp_atoms_desc d = *desc;
+    sp_atoms_desc_defaults(&d);
+    return max_dt_resolved(&d);
+}
+
+static sp_result check_positive(const char *name, float v)
+{
+    if (!isfinite(v)) return sp__fail(SP_ERR_INVALID_ARGUMENT, "desc.%s = %g: must be finite", name, v);
+    if (!(v > 0.0f)) return sp__fail(SP_ERR_OUT_OF_RANGE, "desc.%s = %g: must be > 0", name, v);
+    return SP_OK;
+}
+
+static sp_result check_finite3(const char *name, const float *v)
+{
+    if (!sp__all_finite(v, 3))
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "desc.%s = (%g, %g, %g): must be finite", name,
+                        v[0], v[1], v[2]);
+    return SP_OK;
+}
+
+static sp_result validate_desc(const sp_atoms_desc *d)
+{
+    if (d->count < 1 || d->count >= SP_FLOAT_EXACT_INT)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "desc.count = %d: must be in [1, %d)", d->count,
+                        SP_FLOAT_EXACT_INT);
+    unsigned known = SP_ATOMS_SPH | SP_ATOMS_GRAVITY | SP_ATOMS_WALLS | SP_ATOMS_BULLET;
+    if (d->effects & ~known)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "desc.effects = 0x%x: unknown bits 0x%x (known 0x%x)",
+                        d->effects, d->effects & ~known, known);
+    SP_TRY(check_positive("kernel_radius", d->kernel_radius));
+    SP_TRY(check_positive("rest_density", d->rest_density));
+    SP_TRY(check_positive("mass", d->mass));
+    SP_TRY(check_positive("stiffness", d->stiffness));
+    SP_TRY(check_positive("viscosity", d->viscosity));
+    SP_TRY(check_positive("wall_stiffness", d->wall_stiffness));
+    SP_TRY(check_positive("bullet_radius", d->bullet_radius));
+    SP_TRY(check_positive("max_speed", d->max_speed));
+    SP_TRY(check_positive("dt", d->dt));
+    float mdt = max_dt_resolved(d);
+    if (d->dt > mdt)
+        return sp__fail(SP_ERR_OUT_OF_RANGE,
+                        "desc.dt = %g: must be <= max_dt = %g (min(0.4 h / sqrt(k), 0.125 h^2 rho0 / mu))",
+                        d->dt, mdt);
+    if (d->integrator != SP_INTEGRATOR_EULER && d->integrator != SP_INTEGRATOR_SEMI_IMPLICIT)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "desc.integrator = %d: must be 0 (EULER) or 1 (SEMI_IMPLICIT)",
+                        d->integrator);
+    SP_TRY(check_finite3("gravity", d->gravity));
+    SP_TRY(check_finite3("box_min", d->box_min));
+    SP_TRY(check_finite3("box_max", d->box_max));
+    SP_TRY(check_finite3("bullet_position", d->bullet_position));
+    SP_TRY(check_finite3("bullet_velocity", d->bullet_velocity));
+    if (d->effects & SP_ATOMS_WALLS)
+        for (int k = 0; k < 3; ++k)
+            if (!(d->box_min[k] < d->box_max[k]))
+                return sp__fail(SP_ERR_OUT_OF_RANGE,
+                                "desc.box_min[%d] = %g: must be < box_max[%d] = %g with SP_ATOMS_WALLS", k,
+                                d->box_min[k], k, d->box_max[k]);
+    return SP_OK;
+}
+
+static sp_result check_state(const char *what, const float *v, int n)
+{
+    for (int i = 0; i < n; ++i)
+        if (!sp__all_finite(v + 3 * (size_t)i, 3))
+            return sp__fail(SP_ERR_INVALID_ARGUMENT, "%s[%d] = (%g, %g, %g): must be finite (first bad index %d)",
+                            what, i, v[3 * i], v[3 * i + 1], v[3 * i + 2], i);
+    return SP_OK;
+}
+
+/* ---------------------------------------------------------------- lifetime */
+
+void sp_atoms_destroy(sp_atoms *a)
+{
+    if (!a) return;
+    sp__grid_free(&a->grid);
+    free(a->x);
+    free(a->v);
+    free(a->rho);
+    free(a->p);
+    free(a->f);
+    free(a);
+}
+
+sp_result sp_atoms_create(const sp_atoms_desc *desc, const float *positions, const float *velocities,
+                          sp_atoms **out)
+{
+    SP_CHECK_PTR(out);
+    *out = NULL;
+    SP_CHECK_PTR(desc);
+    SP_CHECK_PTR(positions);
+    sp_atoms_desc d = *desc;
+    sp_atoms_desc_defaults(&d);
+    SP_TRY(validate_desc(&d));
+    size_t n = (size_t)d.count;
+    SP_TRY(check_state("positions", positions, d.count));
+    if (velocities) SP_TRY(check_state("velocities", velocities, d.count));
+
+    sp_atoms *a = calloc(1, sizeof *a);
+    if (!a) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_atoms_create: %zu atoms", n);
+    a->d = d;
+    a->n = d.count;
+    a->x = malloc(3 * n * sizeof(float));
+    a->v = calloc(3 * n, sizeof(float));
+    a->rho = calloc(n, sizeof(float));
+    a->p = calloc(n, sizeof(float));
+    a->f = calloc(3 * n, sizeof(float));
+    if (!a->x || !a->v || !a->rho || !a->p || !a->f || sp__grid_init(&a->grid, d.count) != 0) {
+        sp_atoms_destroy(a);
+        return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_atoms_create: %zu atoms", n);
+    }
+    memcpy(a->x, positions, 3 * n * sizeof(float));
+    if (velocities) memcpy(a->v, velocities, 3 * n * sizeof(float));
+    *out = a;
+    return SP_OK;
+}
+
+/* ---------------------------------------------------------------- SPH */
+
+typedef struct {
+    sp_atoms *a;
+    int i;
+    double acc[3];
+} sp__nb_ctx;
+
+/* Eq 14: rho_i = sum over all j (self included) m W_poly6. */
+static void density_visit(void *user, int j, double r2, const double dx[3])
+{
+    (void)j;
+    (void)dx;
+    sp__nb_ctx *c = user;
+    c->acc[0] += w_poly6(r2, c->a->d.kernel_radius);
+}
+
+/* Eq 16 + 17 for the pair (i, j), j != i. dx = x_i - x_j. */
+static void force_visit(void *user, int j, double r2, const double dx[3])
+{
+    sp__nb_ctx *c = user;
+    sp_atoms *a = c->a;
+    int i = c->i;
+    if (j == i) return;
+    double h = a->d.kernel_radius, m = a->d.mass, r = sqrt(r2);
+    double rhoj = a->rho[j];
+    /* Eq 16: -m (p_i + p_j) / (2 rho_j) grad W_spiky(x_i - x_j); grad 0 at r = 0 */
+    double sp = -m * ((double)a->p[i] + (double)a->p[j]) / (2.0 * rhoj) * grad_spiky_scale(r, h);
+    /* Eq 17: mu m (v_j - v_i) / rho_j lapl W_visc(r) */
+    double sv = (double)a->d.viscosity * m / rhoj * lapl_visc(r, h);
+    for (int k = 0; k < 3; ++k)
+        c->acc[k] += sp * dx[k] + sv * ((double)a->v[3 * j + k] - (double)a->v[3 * i + k]);
+}
+
+/* Steps (0) and (1) of Figure 10: densities, pressures, SPH force densities. */
+static void evaluate_sph(sp_atoms *a)
+{
+    double h = a->d.kernel_radius;
+    sp__grid_build(&a->grid, a->x, a->n, (float)h);
+    sp__nb_ctx c = {a, 0, {0, 0, 0}};
+    for (int i = 0; i < a->n; ++i) {
+        c.i = i;
+        c.acc[0] = 0.0;
+        sp__grid_visit(&a->grid, a->x, i, h, density_visit, &c);
+        double rho = a->d.mass * c.acc[0];
+        a->rho[i] = (float)rho;
+        a->p[i] = (float)(a->d.stiffness * (rho - a->d.rest_density)); /* Eq 4 */
+    }
+    for (int i = 0; i < a->n; ++i) {
+        c.i = i;
+        c.acc[0] = c.acc[1] = c.acc[2] = 0.0;
+        sp__grid_visit(&a->grid, a->x, i, h, force_visit, &c);
+        for (int k = 0; k < 3; ++k) a->f[3 * i + k] = (float)c.acc[k];
+    }
+}
+
+/* Densities only (for sp_atoms_get before the first step). */
+static void evaluate_density(sp_atoms *a)
+{
+    double h = a->d.kernel_radius;
+    sp__grid_build(&a->grid, a->x, a->n, (float)h);
+    sp__nb_ctx c = {a, 0, {0, 0, 0}};
+    for (int i = 0; i < a->n; ++i) {
+        c.i = i;
+        c.acc[0] = 0.0;
+        sp__grid_visit(&a->grid, a->x, i, h, density_visit, &c);
+        a->rho[i] = (float)(a->d.mass * c.acc[0]);
+    }
+}
+
+/* ---------------------------------------------------------------- step */
+
+static void clamp_speed(float *v, double vmax)
+{
+    double s2 = (double)v[0] * v[0] + (double)v[1] * v[1] + (double)v[2] * v[2];
+    if (s2 > vmax * vmax) {
+        double k = vmax / sqrt(s2);
+        for (int j = 0; j < 3; ++j) v[j] = (float)(v[j] * k);
+    }
+}
+
+static void step_once(sp_atoms *a)
+{
+    const sp_atoms_desc *d = &a->d;
+    int sph = (d->effects & SP_ATOMS_SPH) != 0;
+    double dt = d->dt;
+    if (sph) evaluate_sph(a);
+    else evaluate_density(a);
+    for (int i = 0; i < a->n; ++i) {
+        float *x = a->x + 3 * i, *v = a->v + 3 * i;
+        double acc[3] = {0, 0, 0};
+        /* Eq 3: a = f / rho (the self term keeps rho >= m W(0) > 0) */
+        if (sph)
+            for (int k = 0; k < 3; ++k) acc[k] = a->f[3 * i + k] / (double)a->rho[i];
+        if (d->effects & SP_ATOMS_GRAVITY)
+            for (int k = 0; k < 3; ++k) acc[k] += d->gravity[k];
+        if (d->effects & SP_ATOMS_WALLS)
+            /* penalty walls (N-ATOMS-3): a spring of wall_stiffness per unit
+             * of penetration, pushing back inside the box */
+            for (int k = 0; k < 3; ++k) {
+                if (x[k] < d->box_min[k]) acc[k] += d->wall_stiffness * (d->box_min[k] - x[k]);
+                if (x[k] > d->box_max[k]) acc[k] -= d->wall_stiffness * (x[k] - d->box_max[k]);
+            }
+        float vold[3] = {v[0], v[1], v[2]};
+        for (int k = 0; k < 3; ++k) v[k] = (float)(v[k] + acc[k] * dt); /* Eq 22, v */
+        clamp_speed(v, d->max_speed);
+        const float *vx = d->integrator == SP_INTEGRATOR_EULER ? vold : v;
+        for (int k = 0; k < 3; ++k) x[k] = (float)(x[k] + vx[k] * dt); /* Eq 22, x */
+        if (d->effects & SP_ATOMS_WALLS)
+            /* damping of the normal component while outside and moving out */
+            for (int k = 0; k < 3; ++k)
+                if ((x[k] < d->box_min[k] && v[k] < 0.0f) || (x[k] > d->box_max[k] && v[k] > 0.0f))
+                    v[k] *= 0.5f;
+    }
+    a->time += dt;
+    if (d->effects & SP_ATOMS_BULLET) {
+        /* The bullet: a sphere at bullet_position + bullet_velocity t. Atoms
+         * inside are projected onto its surface and get at least its normal
+         * velocity (N-ATOMS-4). */
+        double c[3], R = d->bullet_radius;
+        for (int k = 0; k < 3; ++k) c[k] = d->bullet_position[k] + d->bullet_velocity[k] * a->time;
+        for (int i = 0; i < a->n; ++i) {
+            float *x = a->x + 3 * i, *v = a->v + 3 * i;
+            double r[3] = {x[0] - c[0], x[1] - c[1], x[2] - c[2]};
+            double dist = sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+            if (dist >= R) continue;
+            double nrm[3];
+            if (dist > 1e-12 * R) {
+                for (int k = 0; k < 3; ++k) nrm[k] = r[k] / dist;
+            } else { /* at the centre: out along the bullet's motion, else +y */
+                double bv = sqrt(d->bullet_velocity[0] * (double)d->bullet_velocity[0] +
+                                 d->bullet_velocity[1] * (double)d->bullet_velocity[1] +
+                                 d->bullet_velocity[2] * (double)d->bullet_velocity[2]);
+                for (int k = 0; k < 3; ++k) nrm[k] = bv > 0 ? d->bullet_velocity[k] / bv : (k == 1);
+            }
+            double vn = 0, bn = 0;
+            for (int k = 0; k < 3; ++k) {
+                x[k] = (float)(c[k] + R * nrm[k]);
+                vn += v[k] * nrm[k];
+                bn += d->bullet_velocity[k] * nrm[k];
+            }
+            if (vn < bn)
+                for (int k = 0; k < 3; ++k) v[k] = (float)(v[k] + (bn - vn) * nrm[k]);
+            clamp_speed(v, d->max_speed);
+        }
+    }
+}
+
+sp_result sp_atoms_step(sp_atoms *a, int steps)
+{
+    SP_CHECK_PTR(a);
+    if (steps < 0) return sp__fail(SP_ERR_OUT_OF_RANGE, "steps = %d: must be >= 0", steps);
+    for (int s = 0; s < steps; ++s) step_once(a);
+    return SP_OK;
+}
+
+sp_result sp_atoms_get(sp_atoms *a, float *positions, float *velocities, float *densities)
+{
+    SP_CHECK_PTR(a);
+    size_t n = (size_t)a->n;
+    if (positions) memcpy(positions, a->x, 3 * n * sizeof(float));
+    if (velocities) memcpy(velocities, a->v, 3 * n * sizeof(float));
+    if (densities) {
+        evaluate_density(a); /* Eq 14 at the current positions */
+        memcpy(densities, a->rho, n * sizeof(float));
+    }
+    return SP_OK;
+}
+
+sp_result sp_atoms_set(sp_atoms *a, const float *positions, const float *velocities)
+{
+    SP_CHECK_PTR(a);
+    if (positions) SP_TRY(check_state("positions", positions, a->n));
+    if (velocities) SP_TRY(check_state("velocities", velocities, a->n));
+    size_t n = (size_t)a->n;
+    if (positions) memcpy(a->x, positions, 3 * n * sizeof(float));
+    if (velocities) memcpy(a->v, velocities, 3 * n * sizeof(float));
+    return SP_OK;
+}
+
+sp_result sp_atoms_sph_forces(sp_atoms *a, float *forces)
+{
+    SP_CHECK_PTR(a);
+    SP_CHECK_PTR(forces);
+    evaluate_sph(a);
+    memcpy(forces, a->f, 3 * (size_t)a->n * sizeof(float));
+    return SP_OK;
+}

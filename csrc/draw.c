@@ -1,0 +1,123 @@
+/* draw.c - GPGPU by rendering: one draw call into 1..n float targets through
+ * the context's framebuffer object (multiple render targets, as Shader
+ * Model 3.0 allowed), optional additive blending (3.6.4 accumulates the
+ * repulsion forces and densities this way) and an optional depth test
+ * (3.6.4 pass 1 keeps the front-most particle per pixel). */
+#include "gl.h"
+
+static const char *sp__fb_status_name(GLenum s)
+{
+    switch (s) {
+    case GL_FRAMEBUFFER_INCOMPLETE_ATTACHMENT: return "GL_FRAMEBUFFER_INCOMPLETE_ATTACHMENT";
+    case GL_FRAMEBUFFER_INCOMPLETE_MISSING_ATTACHMENT: return "GL_FRAMEBUFFER_INCOMPLETE_MISSING_ATTACHMENT";
+    case GL_FRAMEBUFFER_UNSUPPORTED: return "GL_FRAMEBUFFER_UNSUPPORTED";
+    case GL_FRAMEBUFFER_INCOMPLETE_MULTISAMPLE: return "GL_FRAMEBUFFER_INCOMPLETE_MULTISAMPLE";
+    default: return "incomplete framebuffer";
+    }
+}
+
+static sp_result sp__depth_buffer(sp_context *ctx, int w, int h)
+{
+    sp_gl *gl = &ctx->gl;
+    if (ctx->depth_rb && ctx->depth_w == w && ctx->depth_h == h) return SP_OK;
+    if (!ctx->depth_rb) {
+        gl->GenRenderbuffers(1, &ctx->depth_rb);
+        ctx->counts.buffers++;
+    }
+    gl->BindRenderbuffer(GL_RENDERBUFFER, ctx->depth_rb);
+    gl->RenderbufferStorage(GL_RENDERBUFFER, GL_DEPTH_COMPONENT24, w, h);
+    gl->BindRenderbuffer(GL_RENDERBUFFER, 0);
+    ctx->depth_w = w;
+    ctx->depth_h = h;
+    return sp__gl_check(ctx, "depth buffer");
+}
+
+sp_result sp_draw(sp_context *ctx, sp_program *prog, sp_texture **targets, int n,
+                  const sp_draw_desc *desc)
+{
+    SP_CHECK_PTR(prog);
+    SP_CHECK_PTR(targets);
+    SP_CHECK_PTR(desc);
+    SP_TRY(sp__bind(ctx));
+    if (prog->ctx != ctx) return sp__fail(SP_ERR_INVALID_ARGUMENT, "program %s belongs to another context", prog->name);
+    int maxn = ctx->info.max_draw_buffers < SP_MAX_TARGETS ? ctx->info.max_draw_buffers : SP_MAX_TARGETS;
+    if (n < 1 || n > maxn)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "target_count = %d: must be in [1, %d]", n, maxn);
+    if (desc->primitive != SP_PRIMITIVE_FULLSCREEN && desc->primitive != SP_PRIMITIVE_POINTS)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "primitive = %d: must be 0 (fullscreen) or 1 (points)",
+                        desc->primitive);
+    if (desc->primitive == SP_PRIMITIVE_POINTS && desc->count < 0)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "count = %d: must be >= 0", desc->count);
+    if (desc->blend != SP_BLEND_NONE && desc->blend != SP_BLEND_ADD)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "blend = %d: must be 0 (none) or 1 (add)", desc->blend);
+    if (desc->clear && !sp__all_finite(desc->clear_color, 4))
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "clear_color is not finite");
+    int w = 0, h = 0;
+    for (int i = 0; i < n; ++i) {
+        if (!targets[i]) return sp__fail(SP_ERR_INVALID_ARGUMENT, "targets[%d] is NULL", i);
+        if (targets[i]->ctx != ctx) return sp__fail(SP_ERR_INVALID_ARGUMENT, "targets[%d] belongs to another context", i);
+        if (i == 0) {
+            w = targets[0]->width;
+            h = targets[0]->height;
+        } else if (targets[i]->width != w || targets[i]->height != h) {
+            return sp__fail(SP_ERR_INVALID_ARGUMENT, "targets[%d] is %dx%d, targets[0] is %dx%d: sizes must match",
+                            i, targets[i]->width, targets[i]->height, w, h);
+        }
+        for (int u = 0; u < SP_MAX_TEXTURE_UNITS; ++u)
+            if (prog->units[u] == targets[i])
+                return sp__fail(SP_ERR_INVALID_ARGUMENT,
+                                "targets[%d] is also sampled on unit %d by %s: use a ping-pong pair", i, u,
+                                prog->name);
+    }
+    sp_gl *gl = &ctx->gl;
+    gl->BindFramebuffer(GL_FRAMEBUFFER, ctx->fbo);
+    GLenum bufs[SP_MAX_TARGETS];
+    for (int i = 0; i < SP_MAX_TARGETS; ++i) {
+        gl->FramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0 + (GLenum)i, GL_TEXTURE_2D,
+                                 i < n ? targets[i]->id : 0, 0);
+        bufs[i] = GL_COLOR_ATTACHMENT0 + (GLenum)i;
+    }
+    if (desc->depth_test) SP_TRY(sp__depth_buffer(ctx, w, h));
+    gl->FramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER,
+                                desc->depth_test ? ctx->depth_rb : 0);
+    gl->DrawBuffers(n, bufs);
+    GLenum st = gl->CheckFramebufferStatus(GL_FRAMEBUFFER);
+    if (st != GL_FRAMEBUFFER_COMPLETE) {
+        gl->BindFramebuffer(GL_FRAMEBUFFER, 0);
+        return sp__fail(SP_ERR_FRAMEBUFFER, "%s: %s (0x%04x)", prog->name, sp__fb_status_name(st), st);
+    }
+    gl->Viewport(0, 0, w, h);
+    if (desc->clear)
+        for (int i = 0; i < n; ++i) gl->ClearBufferfv(GL_COLOR, i, desc->clear_color);
+    if (desc->depth_test) {
+        gl->Enable(GL_DEPTH_TEST);
+        gl->DepthFunc(GL_LESS);
+        gl->DepthMask(GL_TRUE);
+        gl->ClearDepth(1.0);
+        gl->Clear(GL_DEPTH_BUFFER_BIT);
+    } else {
+        gl->Disable(GL_DEPTH_TEST);
+    }
+    if (desc->blend == SP_BLEND_ADD) {
+        gl->Enable(GL_BLEND);
+        gl->BlendEquation(GL_FUNC_ADD);
+        gl->BlendFunc(GL_ONE, GL_ONE);
+    } else {
+        gl->Disable(GL_BLEND);
+    }
+    gl->UseProgram(prog->id);
+    for (int u = 0; u < SP_MAX_TEXTURE_UNITS; ++u) {
+        gl->ActiveTexture(GL_TEXTURE0 + (GLenum)u);
+        gl->BindTexture(GL_TEXTURE_2D, prog->units[u] ? prog->units[u]->id : 0);
+    }
+    gl->ActiveTexture(GL_TEXTURE0);
+    gl->BindVertexArray(ctx->vao);
+    if (desc->primitive == SP_PRIMITIVE_FULLSCREEN)
+        gl->DrawArrays(GL_TRIANGLES, 0, 3); /* one triangle covering the target, from gl_VertexID */
+    else if (desc->count > 0)
+        gl->DrawArrays(GL_POINTS, 0, desc->count);
+    gl->Disable(GL_BLEND);
+    gl->Disable(GL_DEPTH_TEST);
+    gl->BindFramebuffer(GL_FRAMEBUFFER, 0);
+    return sp__gl_check(ctx, prog->name);
+}

@@ -1,0 +1,75 @@
+/* gl.h - the GL function table and the internal context struct, shared by
+ * context.c, the backends and the GPU modules. Not installed. */
+#ifndef SURFPART_GL_H
+#define SURFPART_GL_H
+
+#include "internal.h"
+
+#define GL_GLEXT_PROTOTYPES 0
+#include <GL/glcorearb.h>
+
+#include "gl_funcs.h"
+
+typedef struct sp_gl {
+#define SP__GL_MEMBER(ret, name, args) ret(APIENTRYP name) args;
+    SP_GL_FUNCS(SP__GL_MEMBER)
+    SP_GL_FUNCS_OPTIONAL(SP__GL_MEMBER)
+#undef SP__GL_MEMBER
+} sp_gl;
+
+/* One backend per file (context_egl.c, context_osmesa.c) behind this table
+ * (the GLFW pattern). create() fills ctx->backend_data or writes why it
+ * failed into `why`. */
+typedef struct sp__backend {
+    const char *name;
+    int (*create)(sp_context *ctx, int debug, char *why, size_t why_size);
+    int (*make_current)(sp_context *ctx);
+    void *(*get_proc)(sp_context *ctx, const char *name);
+    void (*destroy)(sp_context *ctx);
+} sp__backend;
+
+extern const sp__backend sp__backend_egl;
+extern const sp__backend sp__backend_osmesa;
+
+#define SP_MAX_TEXTURE_UNITS 16
+#define SP_MAX_TARGETS 8
+
+struct sp_context {
+    const sp__backend *backend;
+    int backend_id;
+    void *backend_data;
+    char platform[64];
+    sp_gl gl;
+    int debug;
+    int has_khr_debug;
+    char glsl_dir[512];
+    sp_context_info info;
+    sp_object_counts counts;
+    GLuint vao;            /* the one empty VAO core profile requires */
+    GLuint fbo;            /* reused for every draw */
+    GLuint depth_rb;
+    int depth_w, depth_h;
+    /* KHR_debug: the first error since the last check */
+    int debug_error;
+    char debug_message[1024];
+};
+
+struct sp_texture {
+    sp_context *ctx;
+    GLuint id;
+    int width, height, format;
+};
+
+struct sp_program {
+    sp_context *ctx;
+    GLuint id;
+    char name[256];
+    sp_texture *units[SP_MAX_TEXTURE_UNITS];
+};
+
+/* Makes ctx current if it is not (one context may be current per thread). */
+sp_result sp__bind(sp_context *ctx);
+/* glGetError plus the KHR_debug record; SP_ERR_GL naming `where`. */
+sp_result sp__gl_check(sp_context *ctx, const char *where);
+
+#endif

@@ -1,0 +1,43 @@
+/* internal.h - declarations shared by the library's modules; not installed. */
+#ifndef SURFPART_INTERNAL_H
+#define SURFPART_INTERNAL_H
+
+#include "surfpart.h"
+
+#include <math.h>
+
+#if defined(__GNUC__)
+#define SP_PRINTF(a, b) __attribute__((format(printf, a, b)))
+#else
+#define SP_PRINTF(a, b)
+#endif
+
+/* The one error funnel (errors.c): formats the message into this thread's
+ * buffer and returns `code`, so call sites read
+ *     return sp__fail(SP_ERR_OUT_OF_RANGE, "hash_size = %d: must be in [1, %d]", h, max);
+ * Messages name the parameter and the bound. */
+sp_result sp__fail(sp_result code, const char *fmt, ...) SP_PRINTF(2, 3);
+
+/* Monotonic clock in milliseconds. */
+double sp__now_ms(void);
+
+/* 1 if every one of n floats is finite. */
+int sp__all_finite(const float *v, size_t n);
+
+/* Checks used at the API boundary; each returns SP_OK or a named failure. */
+#define SP_CHECK_PTR(p)                                                        \
+    do {                                                                       \
+        if (!(p)) return sp__fail(SP_ERR_INVALID_ARGUMENT, "%s: must not be NULL", #p); \
+    } while (0)
+
+#define SP_TRY(expr)                                                           \
+    do {                                                                       \
+        sp_result sp__r = (expr);                                              \
+        if (sp__r != SP_OK) return sp__r;                                      \
+    } while (0)
+
+/* Floats represent every integer below 2^24 exactly: the bound for counts
+ * and indices that the shaders address in float arithmetic (3.6.2). */
+#define SP_FLOAT_EXACT_INT 16777216
+
+#endif

@@ -1,0 +1,296 @@
+/* shader.c - shader programs loaded from glsl/ with #include resolved.
+ *
+ * Each stage's source is "#version 330 core", then the caller's defines,
+ * then the file with every `#include "name.glsl"` line replaced by that file
+ * (once per program, like #pragma once; nested includes allowed). `#line`
+ * directives number each file as its own source string, and compile logs
+ * are rewritten from "N:LINE(COL)" to "file.glsl:LINE(COL)", so an error
+ * names the file and line it is in. */
+#include "gl.h"
+
+#include <ctype.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define SP__MAX_FILES 32
+
+typedef struct sp__src {
+    char *buf;
+    size_t len, cap;
+    char files[SP__MAX_FILES][128];
+    int nfiles;
+} sp__src;
+
+static int sp__append(sp__src *s, const char *text, size_t n)
+{
+    if (s->len + n + 1 > s->cap) {
+        size_t cap = s->cap ? s->cap : 4096;
+        while (cap < s->len + n + 1) cap *= 2;
+        char *b = realloc(s->buf, cap);
+        if (!b) return 0;
+        s->buf = b;
+        s->cap = cap;
+    }
+    memcpy(s->buf + s->len, text, n);
+    s->len += n;
+    s->buf[s->len] = '\0';
+    return 1;
+}
+
+static char *sp__read_file(const char *path, size_t *len)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *b = malloc((size_t)(n > 0 ? n : 0) + 1);
+    if (b && n > 0 && fread(b, 1, (size_t)n, f) != (size_t)n) {
+        free(b);
+        b = NULL;
+    }
+    fclose(f);
+    if (b) {
+        b[n > 0 ? n : 0] = '\0';
+        if (len) *len = (size_t)(n > 0 ? n : 0);
+    }
+    return b;
+}
+
+static sp_result sp__expand(sp_context *ctx, sp__src *s, const char *file, const char *from, int depth)
+{
+    if (depth > 8) return sp__fail(SP_ERR_SHADER, "%s: #include nested deeper than 8 (a cycle?)", from);
+    for (int i = 0; i < s->nfiles; ++i)
+        if (!strcmp(s->files[i], file)) return SP_OK; /* included once per program */
+    if (s->nfiles >= SP__MAX_FILES) return sp__fail(SP_ERR_SHADER, "%s: more than %d included files", file, SP__MAX_FILES);
+    int id = s->nfiles++;
+    snprintf(s->files[id], sizeof s->files[id], "%s", file);
+
+    char path[1024];
+    snprintf(path, sizeof path, "%s/%s", ctx->glsl_dir, file);
+    char *text = sp__read_file(path, NULL);
+    if (!text)
+        return sp__fail(SP_ERR_IO, "shader file '%s' not found in glsl_dir '%s'%s%s", file, ctx->glsl_dir,
+                        from ? " (included from " : "", from ? from : "");
+    char line[64];
+    int n = snprintf(line, sizeof line, "#line 1 %d\n", id);
+    if (!sp__append(s, line, (size_t)n)) goto oom;
+    int lineno = 1;
+    for (char *p = text; *p;) {
+        char *end = strchr(p, '\n');
+        size_t len = end ? (size_t)(end - p) : strlen(p);
+        char *q = p;
+        while (q < p + len && isspace((unsigned char)*q)) ++q;
+        if (!strncmp(q, "#include", 8)) {
+            char *a = strchr(q, '"');
+            char *b = a ? strchr(a + 1, '"') : NULL;
+            if (!a || !b || b > p + len) {
+                free(text);
+                return sp__fail(SP_ERR_SHADER, "%s:%d: malformed #include (use #include \"file.glsl\")", file, lineno);
+            }
+            char inc[128];
+            snprintf(inc, sizeof inc, "%.*s", (int)(b - a - 1), a + 1);
+            char here[160];
+            snprintf(here, sizeof here, "%s:%d", file, lineno);
+            sp_result r = sp__expand(ctx, s, inc, here, depth + 1);
+            if (r != SP_OK) {
+                free(text);
+                return r;
+            }
+            n = snprintf(line, sizeof line, "#line %d %d\n", lineno + 1, id);
+            if (!sp__append(s, line, (size_t)n)) goto oom;
+        } else {
+            if (!sp__append(s, p, len) || !sp__append(s, "\n", 1)) goto oom;
+        }
+        ++lineno;
+        p = end ? end + 1 : p + len;
+    }
+    free(text);
+    return SP_OK;
+oom:
+    free(text);
+    return sp__fail(SP_ERR_OUT_OF_MEMORY, "shader source of %s: out of memory", file);
+}
+
+/* Rewrites "N:L(C)" (Mesa) and "N(L)" (NVIDIA) prefixes with file names. */
+static void sp__map_log(const sp__src *s, const char *log, char *out, size_t size)
+{
+    size_t o = 0;
+    for (const char *p = log; *p && o + 1 < size;) {
+        int id, used = 0;
+        if ((p == log || p[-1] == '\n') && sscanf(p, "%d:%n", &id, &used) == 1 && used > 0 &&
+            id >= 0 && id < s->nfiles && isdigit((unsigned char)p[used])) {
+            o += (size_t)snprintf(out + o, size - o, "%s:", s->files[id]);
+            p += used;
+            continue;
+        }
+        if ((p == log || p[-1] == '\n') && sscanf(p, "%d(%n", &id, &used) == 1 && used > 0 &&
+            id >= 0 && id < s->nfiles) {
+            o += (size_t)snprintf(out + o, size - o, "%s(", s->files[id]);
+            p += used;
+            continue;
+        }
+        out[o++] = *p++;
+    }
+    out[o < size ? o : size - 1] = '\0';
+}
+
+static sp_result sp__compile(sp_context *ctx, GLenum stage, const char *file, const char *defines,
+                             GLuint *out)
+{
+    sp__src s = {0};
+    sp_result r = SP_OK;
+    const char *head = "#version 330 core\n";
+    if (!sp__append(&s, head, strlen(head)) ||
+        (defines && !sp__append(&s, defines, strlen(defines))) || !sp__append(&s, "\n", 1)) {
+        free(s.buf);
+        return sp__fail(SP_ERR_OUT_OF_MEMORY, "shader source: out of memory");
+    }
+    r = sp__expand(ctx, &s, file, NULL, 0);
+    if (r != SP_OK) {
+        free(s.buf);
+        return r;
+    }
+    sp_gl *gl = &ctx->gl;
+    GLuint sh = gl->CreateShader(stage);
+    const GLchar *src = s.buf;
+    gl->ShaderSource(sh, 1, &src, NULL);
+    gl->CompileShader(sh);
+    GLint ok = 0;
+    gl->GetShaderiv(sh, GL_COMPILE_STATUS, &ok);
+    if (!ok) {
+        char log[4096] = "", mapped[6144];
+        gl->GetShaderInfoLog(sh, sizeof log, NULL, log);
+        sp__map_log(&s, log, mapped, sizeof mapped);
+        gl->DeleteShader(sh);
+        free(s.buf);
+        return sp__fail(SP_ERR_SHADER, "compiling %s shader %s failed:\n%s",
+                        stage == GL_VERTEX_SHADER ? "vertex" : "fragment", file, mapped);
+    }
+    free(s.buf);
+    *out = sh;
+    return SP_OK;
+}
+
+sp_result sp_program_create(sp_context *ctx, const char *vert_file, const char *frag_file,
+                            const char *defines, sp_program **out)
+{
+    SP_CHECK_PTR(out);
+    *out = NULL;
+    SP_CHECK_PTR(vert_file);
+    SP_CHECK_PTR(frag_file);
+    SP_TRY(sp__bind(ctx));
+    sp_gl *gl = &ctx->gl;
+    GLuint vs = 0, fs = 0;
+    SP_TRY(sp__compile(ctx, GL_VERTEX_SHADER, vert_file, defines, &vs));
+    sp_result r = sp__compile(ctx, GL_FRAGMENT_SHADER, frag_file, defines, &fs);
+    if (r != SP_OK) {
+        gl->DeleteShader(vs);
+        return r;
+    }
+    GLuint p = gl->CreateProgram();
+    gl->AttachShader(p, vs);
+    gl->AttachShader(p, fs);
+    gl->LinkProgram(p);
+    gl->DeleteShader(vs);
+    gl->DeleteShader(fs);
+    GLint ok = 0;
+    gl->GetProgramiv(p, GL_LINK_STATUS, &ok);
+    if (!ok) {
+        char log[4096] = "";
+        gl->GetProgramInfoLog(p, sizeof log, NULL, log);
+        gl->DeleteProgram(p);
+        return sp__fail(SP_ERR_SHADER, "linking %s + %s failed:\n%s", vert_file, frag_file, log);
+    }
+    sp_program *prog = calloc(1, sizeof *prog);
+    if (!prog) {
+        gl->DeleteProgram(p);
+        return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_program_create: out of memory");
+    }
+    prog->ctx = ctx;
+    prog->id = p;
+    snprintf(prog->name, sizeof prog->name, "%s+%s", vert_file, frag_file);
+    ctx->counts.programs++;
+    r = sp__gl_check(ctx, prog->name);
+    if (r != SP_OK) {
+        sp_program_destroy(prog);
+        return r;
+    }
+    *out = prog;
+    return SP_OK;
+}
+
+void sp_program_destroy(sp_program *prog)
+{
+    if (!prog) return;
+    if (sp__bind(prog->ctx) == SP_OK) {
+        prog->ctx->gl.DeleteProgram(prog->id);
+        prog->ctx->counts.programs--;
+    }
+    free(prog);
+}
+
+static sp_result sp__uniform(sp_program *prog, const char *name, GLint *loc)
+{
+    SP_CHECK_PTR(prog);
+    SP_CHECK_PTR(name);
+    SP_TRY(sp__bind(prog->ctx));
+    prog->ctx->gl.UseProgram(prog->id);
+    *loc = prog->ctx->gl.GetUniformLocation(prog->id, name);
+    return SP_OK;
+}
+
+sp_result sp_program_set_float(sp_program *prog, const char *name, int components, const float *v)
+{
+    GLint loc;
+    SP_CHECK_PTR(v);
+    if (components < 1 || components > 4)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "uniform %s: components = %d must be in [1, 4]",
+                        name ? name : "?", components);
+    if (!sp__all_finite(v, (size_t)components))
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "uniform %s: value is not finite", name ? name : "?");
+    SP_TRY(sp__uniform(prog, name, &loc));
+    if (loc < 0) return SP_OK;
+    sp_gl *gl = &prog->ctx->gl;
+    switch (components) {
+    case 1: gl->Uniform1fv(loc, 1, v); break;
+    case 2: gl->Uniform2fv(loc, 1, v); break;
+    case 3: gl->Uniform3fv(loc, 1, v); break;
+    default: gl->Uniform4fv(loc, 1, v); break;
+    }
+    return sp__gl_check(prog->ctx, name);
+}
+
+sp_result sp_program_set_int(sp_program *prog, const char *name, int value)
+{
+    GLint loc;
+    SP_TRY(sp__uniform(prog, name, &loc));
+    if (loc >= 0) prog->ctx->gl.Uniform1i(loc, value);
+    return sp__gl_check(prog->ctx, name);
+}
+
+sp_result sp_program_set_mat4(sp_program *prog, const char *name, const float *m)
+{
+    GLint loc;
+    SP_CHECK_PTR(m);
+    if (!sp__all_finite(m, 16))
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "uniform %s: matrix is not finite", name ? name : "?");
+    SP_TRY(sp__uniform(prog, name, &loc));
+    if (loc >= 0) prog->ctx->gl.UniformMatrix4fv(loc, 1, GL_FALSE, m);
+    return sp__gl_check(prog->ctx, name);
+}
+
+sp_result sp_program_set_texture(sp_program *prog, const char *name, int unit, sp_texture *tex)
+{
+    GLint loc;
+    if (unit < 0 || unit >= SP_MAX_TEXTURE_UNITS)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "texture unit = %d: must be in [0, %d)", unit,
+                        SP_MAX_TEXTURE_UNITS);
+    SP_TRY(sp__uniform(prog, name, &loc));
+    if (tex && tex->ctx != prog->ctx)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "texture for %s belongs to another context", name);
+    prog->units[unit] = tex;
+    if (loc >= 0) prog->ctx->gl.Uniform1i(loc, unit);
+    return sp__gl_check(prog->ctx, name);
+}

@@ -1,0 +1,8 @@
+// fullscreen.vert - one triangle that covers the whole target, made from
+// gl_VertexID (no vertex buffers): the "GPGPU by rendering" quad. Each
+// fragment then is one texel of the target.
+void main()
+{
+    vec2 p = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));
+    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
+}
