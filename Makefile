@@ -4,7 +4,7 @@ CC      ?= cc
 CFLAGS_COMMON = -std=c11 -D_GNU_SOURCE -fPIC -fvisibility=hidden -Wall -Wextra -Werror \
                 -Wno-unused-parameter -Icsrc
 CFLAGS  ?= -O2 -g
-LDLIBS  = -ldl -lm -lpthread
+LDLIBS  = -Wl,--no-undefined -ldl -lm -lpthread
 SRC     = $(wildcard csrc/*.c)
 HDR     = $(wildcard csrc/*.h)
 PY      = .venv/bin/python

@@ -12,17 +12,20 @@
  *                    x += v_new dt (SEMI_IMPLICIT)
  * then the speed clamp (max_speed), walls and the bullet.
  *
- * Neighbours come from a hashed uniform grid of cell = h (atoms_grid.c):
- * counting sort by cell every step, 27-cell scan, linear in the atom count
- * and unbounded in extent.
+ * Neighbours come from a uniform grid of cell = h (atoms_grid.c): counting
+ * sort by cell every step over the atoms' bounding box (hashed when the box
+ * is sparse, so the extent is unbounded), 27-cell scan; linear in the atom
+ * count (10^5 atoms: about 70 ms a step at -O2 on one core).
  *
  * Time-step bound (sp_atoms_max_dt, DEVIATIONS N-ATOMS-2): the equation of
  * state p = k (rho - rho0) has speed of sound c_s = sqrt(dp/drho) = sqrt(k),
  * so the CFL-like condition dt <= 0.4 h / c_s; and the explicit viscous
  * limit dt <= 0.125 h^2 / nu with kinematic viscosity nu = mu / rho0.
- *   max_dt = min(0.4 h / sqrt(k), 0.125 h^2 rho0 / mu)   (a term drops out
- * when k or mu is 0). The defaults give 0.626 and 0.6125: dt = 0.05 is well
- * inside.
+ *   max_dt = min(0.4 h / sqrt(k), 0.125 h^2 rho0 / mu).
+ * The defaults (h 7, k 20, rho0 0.05, mu 0.5) give min(0.626, 0.6125) =
+ * 0.6125: dt = 0.05 is well inside. The bound is necessary, not sufficient:
+ * max_speed still clamps what an unlucky start (overlapping atoms, a huge
+ * density) would produce.
  */
 #include "internal.h"
 #include "atoms_grid.h"
@@ -37,6 +40,49 @@
  * relax to a mean nearest-neighbour distance near the thesis' 4.8 (3.7.1). */
 #define SP_ATOMS_DEFAULT_MASS 8.3f
 
+/* ---------------------------------------------------------------- kernels */
+
+/* Normalisation constants of Eq 19-21 for one h (computed once per object). */
+typedef struct {
+    double h, h2, poly6, spiky_grad, visc_lapl;
+} sp__kernels;
+
+static sp__kernels kernels_for(double h)
+{
+    sp__kernels k;
+    k.h = h;
+    k.h2 = h * h;
+    k.poly6 = 315.0 / (64.0 * SP_PI * pow(h, 9));   /* Eq 19 */
+    k.spiky_grad = -45.0 / (SP_PI * pow(h, 6));     /* d/dr of Eq 20 */
+    k.visc_lapl = 45.0 / (SP_PI * pow(h, 6));       /* Laplacian of Eq 21 */
+    return k;
+}
+
+/* Eq 19: W_poly6(r) = 315 / (64 pi h^9) (h^2 - r^2)^3, given r^2. */
+static inline double w_poly6(const sp__kernels *k, double r2)
+{
+    if (r2 > k->h2) return 0.0;
+    double d = k->h2 - r2;
+    return k->poly6 * d * d * d;
+}
+
+/* Eq 20: W_potential (spiky) = 15 / (pi h^3) (1 - r/h)^3 = 15 / (pi h^6)
+ * (h - r)^3; its gradient is -45 / (pi h^6) (h - r)^2 r_vec / r. Returned:
+ * the scalar s with grad W = s * r_vec, defined 0 at r = 0 (2.3.1). */
+static inline double grad_spiky_scale(const sp__kernels *k, double r)
+{
+    if (r <= 0.0 || r >= k->h) return 0.0;
+    double d = k->h - r;
+    return k->spiky_grad * d * d / r;
+}
+
+/* Eq 21: the Laplacian of W_viscosity is 45 / (pi h^6) (h - r). */
+static inline double lapl_visc(const sp__kernels *k, double r)
+{
+    if (r >= k->h) return 0.0;
+    return k->visc_lapl * (k->h - r);
+}
+
 struct sp_atoms {
     sp_atoms_desc d;
     int n;
@@ -44,36 +90,10 @@ struct sp_atoms {
     float *x, *v;   /* 3n each */
     float *rho, *p; /* n each */
     float *f;       /* 3n: SPH force density of the last evaluation */
+    double *rho_s, *p_s, *v_s; /* n, n, 3n: the same in the grid's sorted order */
+    sp__kernels k;
     sp__grid grid;
 };
-
-/* ---------------------------------------------------------------- kernels */
-
-/* Eq 19: W_poly6(r) = 315 / (64 pi h^9) (h^2 - r^2)^3, given r^2. */
-static double w_poly6(double r2, double h)
-{
-    double h2 = h * h;
-    if (r2 > h2) return 0.0;
-    double d = h2 - r2;
-    return 315.0 / (64.0 * SP_PI * pow(h, 9)) * d * d * d;
-}
-
-/* Eq 20: W_potential (spiky) = 15 / (pi h^3) (1 - r/h)^3; its gradient is
- * -45 / (pi h^6) (h - r)^2 r_vec / r. Returned: the scalar s with
- * grad W = s * r_vec, defined 0 at r = 0 (2.3.1). */
-static double grad_spiky_scale(double r, double h)
-{
-    if (r <= 0.0 || r >= h) return 0.0;
-    double d = h - r;
-    return -45.0 / (SP_PI * pow(h, 6)) * d * d / r;
-}
-
-/* Eq 21: Laplacian of W_viscosity = 45 / (pi h^6) (h - r). */
-static double lapl_visc(double r, double h)
-{
-    if (r >= h) return 0.0;
-    return 45.0 / (SP_PI * pow(h, 6)) * (h - r);
-}
 
 /* ---------------------------------------------------------------- desc */
 
@@ -185,6 +205,9 @@ void sp_atoms_destroy(sp_atoms *a)
     free(a->rho);
     free(a->p);
     free(a->f);
+    free(a->rho_s);
+    free(a->p_s);
+    free(a->v_s);
     free(a);
 }
 
@@ -206,12 +229,17 @@ sp_result sp_atoms_create(const sp_atoms_desc *desc, const float *positions, con
     if (!a) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_atoms_create: %zu atoms", n);
     a->d = d;
     a->n = d.count;
+    a->k = kernels_for(d.kernel_radius);
     a->x = malloc(3 * n * sizeof(float));
     a->v = calloc(3 * n, sizeof(float));
     a->rho = calloc(n, sizeof(float));
     a->p = calloc(n, sizeof(float));
     a->f = calloc(3 * n, sizeof(float));
-    if (!a->x || !a->v || !a->rho || !a->p || !a->f || sp__grid_init(&a->grid, d.count) != 0) {
+    a->rho_s = malloc(n * sizeof(double));
+    a->p_s = malloc(n * sizeof(double));
+    a->v_s = malloc(3 * n * sizeof(double));
+    if (!a->x || !a->v || !a->rho || !a->p || !a->f || !a->rho_s || !a->p_s || !a->v_s ||
+        sp__grid_init(&a->grid, d.count) != 0) {
         sp_atoms_destroy(a);
         return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_atoms_create: %zu atoms", n);
     }
@@ -223,71 +251,65 @@ sp_result sp_atoms_create(const sp_atoms_desc *desc, const float *positions, con
 
 /* ---------------------------------------------------------------- SPH */
 
-typedef struct {
-    sp_atoms *a;
-    int i;
-    double acc[3];
-} sp__nb_ctx;
-
-/* Eq 14: rho_i = sum over all j (self included) m W_poly6. */
-static void density_visit(void *user, int j, double r2, const double dx[3])
-{
-    (void)j;
-    (void)dx;
-    sp__nb_ctx *c = user;
-    c->acc[0] += w_poly6(r2, c->a->d.kernel_radius);
-}
-
-/* Eq 16 + 17 for the pair (i, j), j != i. dx = x_i - x_j. */
-static void force_visit(void *user, int j, double r2, const double dx[3])
-{
-    sp__nb_ctx *c = user;
-    sp_atoms *a = c->a;
-    int i = c->i;
-    if (j == i) return;
-    double h = a->d.kernel_radius, m = a->d.mass, r = sqrt(r2);
-    double rhoj = a->rho[j];
-    /* Eq 16: -m (p_i + p_j) / (2 rho_j) grad W_spiky(x_i - x_j); grad 0 at r = 0 */
-    double sp = -m * ((double)a->p[i] + (double)a->p[j]) / (2.0 * rhoj) * grad_spiky_scale(r, h);
-    /* Eq 17: mu m (v_j - v_i) / rho_j lapl W_visc(r) */
-    double sv = (double)a->d.viscosity * m / rhoj * lapl_visc(r, h);
-    for (int k = 0; k < 3; ++k)
-        c->acc[k] += sp * dx[k] + sv * ((double)a->v[3 * j + k] - (double)a->v[3 * i + k]);
-}
-
-/* Steps (0) and (1) of Figure 10: densities, pressures, SPH force densities. */
-static void evaluate_sph(sp_atoms *a)
-{
-    double h = a->d.kernel_radius;
-    sp__grid_build(&a->grid, a->x, a->n, (float)h);
-    sp__nb_ctx c = {a, 0, {0, 0, 0}};
-    for (int i = 0; i < a->n; ++i) {
-        c.i = i;
-        c.acc[0] = 0.0;
-        sp__grid_visit(&a->grid, a->x, i, h, density_visit, &c);
-        double rho = a->d.mass * c.acc[0];
-        a->rho[i] = (float)rho;
-        a->p[i] = (float)(a->d.stiffness * (rho - a->d.rest_density)); /* Eq 4 */
-    }
-    for (int i = 0; i < a->n; ++i) {
-        c.i = i;
-        c.acc[0] = c.acc[1] = c.acc[2] = 0.0;
-        sp__grid_visit(&a->grid, a->x, i, h, force_visit, &c);
-        for (int k = 0; k < 3; ++k) a->f[3 * i + k] = (float)c.acc[k];
-    }
-}
-
-/* Densities only (for sp_atoms_get before the first step). */
+/* Eq 14 for every atom: rho_i = sum over all j within h, self included, of
+ * m W_poly6(x_i - x_j). Works in the grid's sorted order (slot k); rho_s and
+ * the result rho are by slot and by atom. */
 static void evaluate_density(sp_atoms *a)
 {
-    double h = a->d.kernel_radius;
-    sp__grid_build(&a->grid, a->x, a->n, (float)h);
-    sp__nb_ctx c = {a, 0, {0, 0, 0}};
-    for (int i = 0; i < a->n; ++i) {
-        c.i = i;
-        c.acc[0] = 0.0;
-        sp__grid_visit(&a->grid, a->x, i, h, density_visit, &c);
-        a->rho[i] = (float)(a->d.mass * c.acc[0]);
+    const sp__grid *g = &a->grid;
+    sp__grid_build(&a->grid, a->x, a->d.kernel_radius);
+    int r[54];
+    for (int k = 0; k < a->n; ++k) {
+        const double *xk = g->pos + 3 * (size_t)k;
+        double sum = 0.0;
+        int nr = sp__grid_ranges(g, k, r);
+        for (int q = 0; q < nr; ++q)
+            for (int s = r[2 * q]; s < r[2 * q + 1]; ++s) {
+                const double *xs = g->pos + 3 * (size_t)s;
+                double d0 = xk[0] - xs[0], d1 = xk[1] - xs[1], d2 = xk[2] - xs[2];
+                sum += w_poly6(&a->k, d0 * d0 + d1 * d1 + d2 * d2); /* 0 beyond h */
+            }
+        double rho = a->d.mass * sum;
+        a->rho_s[k] = rho;
+        a->p_s[k] = a->d.stiffness * (rho - a->d.rest_density); /* Eq 4 */
+        a->rho[g->order[k]] = (float)rho;
+        a->p[g->order[k]] = (float)a->p_s[k];
+    }
+}
+
+/* Steps (0) and (1) of Figure 10: densities, pressures and the SPH force
+ * density f_i = f_pressure + f_viscosity of every atom (into a->f). */
+static void evaluate_sph(sp_atoms *a)
+{
+    evaluate_density(a);
+    const sp__grid *g = &a->grid;
+    const double m = a->d.mass, mu = a->d.viscosity;
+    for (int k = 0; k < a->n; ++k) {
+        const float *v = a->v + 3 * (size_t)g->order[k];
+        for (int c = 0; c < 3; ++c) a->v_s[3 * (size_t)k + c] = v[c];
+    }
+    int r[54];
+    for (int k = 0; k < a->n; ++k) {
+        const double *xk = g->pos + 3 * (size_t)k, *vk = a->v_s + 3 * (size_t)k;
+        double pk = a->p_s[k], f[3] = {0, 0, 0};
+        int nr = sp__grid_ranges(g, k, r);
+        for (int q = 0; q < nr; ++q)
+            for (int s = r[2 * q]; s < r[2 * q + 1]; ++s) {
+                if (s == k) continue;
+                const double *xs = g->pos + 3 * (size_t)s, *vs = a->v_s + 3 * (size_t)s;
+                double d[3] = {xk[0] - xs[0], xk[1] - xs[1], xk[2] - xs[2]};
+                double r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                if (r2 >= a->k.h2) continue;
+                double dist = sqrt(r2), rhos = a->rho_s[s];
+                /* Eq 16: -m (p_i + p_j) / (2 rho_j) grad W_spiky(x_i - x_j),
+                 * the gradient 0 at r = 0 (coincident atoms) */
+                double sp = -m * (pk + a->p_s[s]) / (2.0 * rhos) * grad_spiky_scale(&a->k, dist);
+                /* Eq 17: mu m (v_j - v_i) / rho_j lapl W_viscosity(r) */
+                double sv = mu * m / rhos * lapl_visc(&a->k, dist);
+                for (int c = 0; c < 3; ++c) f[c] += sp * d[c] + sv * (vs[c] - vk[c]);
+            }
+        float *out = a->f + 3 * (size_t)g->order[k];
+        for (int c = 0; c < 3; ++c) out[c] = (float)f[c];
     }
 }
 

@@ -10,6 +10,9 @@
 #define SP_PRINTF(a, b) __attribute__((format(printf, a, b)))
 #else
 #define SP_PRINTF(a, b)
+/* The resolved descriptor a hash was created with (hash.c). */
+sp_result sp__hash_desc(sp_hash *hash, sp_hash_desc *out);
+
 #endif
 
 /* The one error funnel (errors.c): formats the message into this thread's
@@ -39,5 +42,8 @@ int sp__all_finite(const float *v, size_t n);
 /* Floats represent every integer below 2^24 exactly: the bound for counts
  * and indices that the shaders address in float arithmetic (3.6.2). */
 #define SP_FLOAT_EXACT_INT 16777216
+
+/* The resolved descriptor a hash was created with (hash.c). */
+sp_result sp__hash_desc(sp_hash *hash, sp_hash_desc *out);
 
 #endif

@@ -314,7 +314,8 @@ SP_API sp_result sp_hash_build(sp_hash *hash, const float *positions, const floa
 SP_API sp_result sp_hash_get_stats(sp_hash *hash, sp_hash_stats *out);
 /* The texel arrays as they are uploaded: table (table_width*table_height*4:
  * offset, count, 0, 0), position pool (xyz, atom index) and velocity pool
- * (xyz, 0), pool_width*pool_height*4 each. Any pointer may be NULL. */
+ * (xyz, cell key Bx p1 + By p2 + Bz p3 of the cell the entry was added for),
+ * pool_width*pool_height*4 each. Any pointer may be NULL. */
 SP_API sp_result sp_hash_get_textures(sp_hash *hash, float *table, float *position_pool,
                                       float *velocity_pool);
 /* The atom indices a particle at `point` reads (its bucket for method A, the
@@ -326,6 +327,147 @@ SP_API sp_result sp_hash_query(sp_hash *hash, const float point[3], int32_t *ind
  * out[i] = H(points[3i..3i+2]) in [0, hash_size). */
 SP_API sp_result sp_hash_indices(const float *points, int count, float cell_size, float offset,
                                  int hash_size, float *out);
+
+
+/* ---------------------------------------------------------------- surface particles (3.3-3.5) */
+
+typedef enum sp_kernel {
+    SP_KERNEL_POLY6 = 0,   /* Eq 19, the default kernel of F (Eq 43) */
+    SP_KERNEL_SPIKY = 1    /* Example 1 / Eq 20 */
+} sp_kernel;
+
+/* Particle status, in the w channel of the position texture. */
+typedef enum sp_particle_status {
+    SP_STATUS_OK = 0,          /* Eq 36 applied */
+    SP_STATUS_LOST = 1,        /* no atom within h: F = 0, particle kept in place */
+    SP_STATUS_DEGENERATE = 2,  /* F^x . F^x below eps: velocity = P, no correction */
+    SP_STATUS_CLIPPED = 3      /* the correction was shortened to max_step */
+} sp_particle_status;
+
+typedef struct sp_surface_desc {
+    int particle_count;      /* [1, 2^24), default 65536 (3.7.2) */
+    float radius;            /* h of Eq 43, default 3.0 (3.7.1, Figure 22) */
+    float scale;             /* c of Eq 43, default 1 / W(0, h): a lone atom peaks at F = 1 */
+    float threshold;         /* T of Eq 24, default 0.05 */
+    float feedback;          /* phi of Eq 33, default 8 per second */
+    float dt;                /* time step, default 0.05 */
+    float max_step;          /* bound on the Eq 36 correction per step, default 0.5 units */
+    float eps_grad;          /* |F^x| below eps_grad * scale / radius is degenerate; default 1e-6 */
+    int kernel;              /* sp_kernel, default POLY6 */
+    int no_environment;      /* 1: P_env off (P = P_repulsion only, Figure 12) */
+    int format;              /* sp_format of the state textures, default RGBA32F */
+    int no_collision_filter; /* 1: read colliding cells' atoms as the thesis did */
+    int timing;              /* 1: glFinish around each pass, times in the stats */
+    int hash_method;         /* sp_hash_method the uploaded hash was built with */
+} sp_surface_desc;
+
+typedef struct sp_surface_stats {
+    int64_t steps;
+    int64_t draw_calls;
+    int64_t passes;
+    int64_t bytes_uploaded;
+    int64_t bytes_read_back;
+    int64_t hash_uploads;
+    int64_t program_builds;
+    double constraint_ms;    /* with desc.timing: glFinish-fenced wall time, summed */
+    double render_ms;
+    double upload_ms;
+    int state_width, state_height;
+} sp_surface_stats;
+
+typedef struct sp_camera {
+    float eye[3];
+    float target[3];
+    float up[3];             /* default (0, 1, 0) */
+    float fov_y_degrees;     /* default 40 */
+    float near_plane;        /* default 0.1 */
+    float far_plane;         /* default 1000 */
+    float sprite_radius;     /* world units, default 0.35 */
+    int mode;                /* 0 shaded discs, 1 residual |F - T| / T diagnostic */
+    float background[3];     /* default (1, 1, 1) */
+    float colour[3];         /* default (0.25, 0.45, 0.85) */
+    float light_dir[3];      /* towards the light, default (0.4, 0.7, 0.6) */
+} sp_camera;
+
+typedef struct sp_surface sp_surface;
+
+SP_API void sp_surface_desc_defaults(sp_surface_desc *desc);
+SP_API sp_result sp_surface_create(sp_context *ctx, const sp_surface_desc *desc, sp_surface **out);
+SP_API void sp_surface_destroy(sp_surface *s);
+SP_API sp_result sp_surface_get_desc(sp_surface *s, sp_surface_desc *out);
+/* Uploads the hash cell table and both attribute pools (3.6.3). Call it
+ * when the atoms changed; textures are reused while their size fits. The
+ * hash's method must equal desc.hash_method. */
+SP_API sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash);
+/* Places every particle at a random point inside a random atom's sphere of
+ * radius h (seeded xorshift, reproducible), P_repulsion = 0. */
+SP_API sp_result sp_surface_seed(sp_surface *s, const float *atom_positions, int atom_count,
+                                 uint32_t seed);
+/* `steps` constraint passes (Eq 36). */
+SP_API sp_result sp_surface_step(sp_surface *s, int steps);
+/* count*4 floats each (position+status, velocity+F, normal+|F^x|,
+ * P_repulsion); any pointer may be NULL. */
+SP_API sp_result sp_surface_read(sp_surface *s, float *positions, float *velocities, float *normals,
+                                 float *repulsion);
+/* Sets positions (count*4, w ignored) and optionally P_repulsion (count*4). */
+SP_API sp_result sp_surface_write(sp_surface *s, const float *positions, const float *repulsion);
+/* Point sprites into `target` (RGBA32F; colour in rgb, 1 in alpha where a
+ * particle is). */
+SP_API sp_result sp_surface_render(sp_surface *s, const sp_camera *camera, sp_texture *target);
+SP_API void sp_camera_defaults(sp_camera *camera);
+SP_API sp_result sp_surface_get_stats(sp_surface *s, sp_surface_stats *out);
+SP_API sp_result sp_surface_reset_stats(sp_surface *s);
+/* The state textures, for the distribution passes and benchmarks (owned by
+ * the surface; valid until the next step): 0 position, 1 velocity,
+ * 2 normal, 3 repulsion. */
+SP_API sp_texture *sp_surface_texture(sp_surface *s, int which);
+
+/* ---------------------------------------------------------------- particle distribution (3.3.2-3.3.3, 3.6.4) */
+
+typedef struct sp_neighbours_desc {
+    int resolution;          /* the position image is resolution^2, [16, GL_MAX_TEXTURE_SIZE], default 512 */
+    float radius;            /* h' of Eq 45-46, default 0.7 (2 x the default sprite radius) */
+    float strength;          /* c of Eq 45-46, default 1 */
+    float damping;           /* per second, of Eq 47's P_repulsion, default 1; >= 0 */
+    int keep_normal;         /* 1: integrate the raw force (Eq 47 as printed); 0: tangential part only */
+    int fixed_projection;    /* 1: one projection direction (3.6.4 as printed); 0: a new one each step */
+    float dispersion_factor; /* Eq 48's threshold in units of c W(0, h'), default 0.5 (Figure 36) */
+    uint32_t seed;           /* for the projection directions and the dispersion draws */
+} sp_neighbours_desc;
+
+typedef struct sp_neighbours_stats {
+    int64_t steps;
+    int64_t dispersion_events;
+    int64_t draw_calls;
+    double search_ms;        /* with the surface's timing flag: passes 1 and 2 */
+    double integrate_ms;
+    double dispersion_ms;
+    int point_size;          /* pass 2 sprite diameter in pixels */
+} sp_neighbours_stats;
+
+typedef struct sp_neighbours sp_neighbours;
+
+SP_API void sp_neighbours_desc_defaults(sp_neighbours_desc *desc);
+SP_API sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *desc,
+                                      sp_neighbours **out);
+SP_API void sp_neighbours_destroy(sp_neighbours *n);
+SP_API sp_result sp_neighbours_get_desc(sp_neighbours *n, sp_neighbours_desc *out);
+/* The sphere that holds every participating particle (the atoms' bounding
+ * sphere grown by the surface radius and a step): the orthographic box of
+ * pass 1 is the cube around it, whatever the direction. */
+SP_API sp_result sp_neighbours_set_bounds(sp_neighbours *n, const float centre[3], float radius);
+/* Pass 1, pass 2 and the Eq 47 integration into the surface's P_repulsion
+ * (xyz) and density sigma (w; -1 where the particle was hidden). */
+SP_API sp_result sp_neighbours_step(sp_neighbours *n);
+/* One global dispersion event (3.3.3, Eq 48, Figure 37), using the
+ * densities of the last sp_neighbours_step. Its program is built on the
+ * first call, so a scene without dispersion never compiles it. */
+SP_API sp_result sp_neighbours_disperse(sp_neighbours *n);
+/* Readbacks for measures and tests (any NULL): the pass-1 image
+ * (resolution^2 * 4: position, index or -1), the pass-2 accumulation
+ * (force, density) and the column-major world-to-clip matrix. */
+SP_API sp_result sp_neighbours_read(sp_neighbours *n, float *image, float *accum, float *matrix16);
+SP_API sp_result sp_neighbours_get_stats(sp_neighbours *n, sp_neighbours_stats *out);
 
 #ifdef __cplusplus
 }

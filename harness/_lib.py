@@ -119,6 +119,52 @@ class HashStats(C.Structure):
     ]
 
 
+class SurfaceDesc(C.Structure):
+    _fields_ = [
+        ("particle_count", C.c_int),
+        ("radius", C.c_float),
+        ("scale", C.c_float),
+        ("threshold", C.c_float),
+        ("feedback", C.c_float),
+        ("dt", C.c_float),
+        ("max_step", C.c_float),
+        ("eps_grad", C.c_float),
+        ("kernel", C.c_int),
+        ("no_environment", C.c_int),
+        ("format", C.c_int),
+        ("no_collision_filter", C.c_int),
+        ("timing", C.c_int),
+        ("hash_method", C.c_int),
+    ]
+
+
+class SurfaceStats(C.Structure):
+    _fields_ = [(n, C.c_int64) for n in ("steps", "draw_calls", "passes", "bytes_uploaded",
+                                         "bytes_read_back", "hash_uploads", "program_builds")] + [
+        ("constraint_ms", C.c_double),
+        ("render_ms", C.c_double),
+        ("upload_ms", C.c_double),
+        ("state_width", C.c_int),
+        ("state_height", C.c_int),
+    ]
+
+
+class Camera(C.Structure):
+    _fields_ = [
+        ("eye", C.c_float * 3),
+        ("target", C.c_float * 3),
+        ("up", C.c_float * 3),
+        ("fov_y_degrees", C.c_float),
+        ("near_plane", C.c_float),
+        ("far_plane", C.c_float),
+        ("sprite_radius", C.c_float),
+        ("mode", C.c_int),
+        ("background", C.c_float * 3),
+        ("colour", C.c_float * 3),
+        ("light_dir", C.c_float * 3),
+    ]
+
+
 def struct_dict(s):
     """A ctypes Structure as a plain dict (arrays as lists, bytes as str)."""
     out = {}
@@ -185,6 +231,21 @@ _SIGNATURES = {
     "sp_hash_get_textures": (_R, [_P, c_float_p, c_float_p, c_float_p]),
     "sp_hash_query": (_R, [_P, c_float_p, c_int32_p, C.c_int, C.POINTER(C.c_int)]),
     "sp_hash_indices": (_R, [c_float_p, C.c_int, C.c_float, C.c_float, C.c_int, c_float_p]),
+    # surface
+    "sp_surface_desc_defaults": (None, [C.POINTER(SurfaceDesc)]),
+    "sp_surface_create": (_R, [_P, C.POINTER(SurfaceDesc), C.POINTER(_P)]),
+    "sp_surface_destroy": (None, [_P]),
+    "sp_surface_get_desc": (_R, [_P, C.POINTER(SurfaceDesc)]),
+    "sp_surface_set_hash": (_R, [_P, _P]),
+    "sp_surface_seed": (_R, [_P, c_float_p, C.c_int, C.c_uint32]),
+    "sp_surface_step": (_R, [_P, C.c_int]),
+    "sp_surface_read": (_R, [_P, c_float_p, c_float_p, c_float_p, c_float_p]),
+    "sp_surface_write": (_R, [_P, c_float_p, c_float_p]),
+    "sp_surface_render": (_R, [_P, C.POINTER(Camera), _P]),
+    "sp_camera_defaults": (None, [C.POINTER(Camera)]),
+    "sp_surface_get_stats": (_R, [_P, C.POINTER(SurfaceStats)]),
+    "sp_surface_reset_stats": (_R, [_P]),
+    "sp_surface_texture": (_P, [_P, C.c_int]),
 }
 
 _lib = None

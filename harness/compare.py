@@ -219,7 +219,8 @@ def _abs_diff_int(a: np.ndarray, e: np.ndarray) -> np.ndarray:
 
 
 def psnr(actual, expected, data_range: float | None = None) -> float:
-    """Peak signal-to-noise ratio in dB via cv2.PSNR; inf for identical input.
+    """Peak signal-to-noise ratio in dB via cv2.PSNR (MSE over all channels,
+    alpha included); inf for identical input.
 
     The peak R is 255 for uint8, the dtype maximum for other integer types,
     and for float buffers `data_range` if given, else max |expected| over
@@ -314,8 +315,8 @@ def compare_fuzzy(actual, expected, max_diff: int, max_pixels: int) -> Result:
     too_big = worst > max_diff
     too_many = n_diff > max_pixels
     passed = not (too_big or too_many)
-    summary = (f"max channel difference {worst} (allowed {max_diff}), "
-               f"{n_diff} of {total} pixels differ (allowed {max_pixels}), "
+    summary = (f"max channel difference {worst} {'>' if too_big else '<='} {max_diff}, "
+               f"{n_diff} of {total} pixels differ {'>' if too_many else '<='} {max_pixels}, "
                f"PSNR {p:.2f} dB")
     if passed:
         return Result(True, worst, n_diff, p, None,
@@ -329,12 +330,7 @@ def compare_fuzzy(actual, expected, max_diff: int, max_pixels: int) -> Result:
         what = "first differing pixel"
     x, y = _first_index(where)
     ch = int(np.argmax(d[y, x]))
-    reasons = []
-    if too_big:
-        reasons.append(f"max channel difference {worst} > {max_diff}")
-    if too_many:
-        reasons.append(f"{n_diff} differing pixels > {max_pixels}")
-    msg = (f"{kind} compare failed ({'; '.join(reasons)}): {summary}; "
+    msg = (f"{kind} compare failed: {summary}; "
            f"{what}: pixel ({x}, {y}) channel {ch}: expected {_px(e[y, x])}, "
            f"observed {_px(a[y, x])}")
     return Result(False, worst, n_diff, p, (x, y), msg, channel=ch, mask=differs)

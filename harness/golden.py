@@ -500,9 +500,16 @@ def update(name: str, image, renderer_info: dict | None, tolerance, command: str
         return change
     if write_png:
         _cmp.write_png(png, img)
-    data = json.dumps(meta, indent=2, ensure_ascii=False) + "\n"
+    data = _dump_meta(meta)
     _cmp.atomic_write_bytes(js, data.encode("utf-8"))
     return change
+
+
+def _dump_meta(meta: dict) -> str:
+    """JSON with one top-level key a line (small values kept on their line)."""
+    body = ",\n".join(f"  {json.dumps(k)}: {json.dumps(v, ensure_ascii=False)}"
+                       for k, v in meta.items())
+    return "{\n" + body + "\n}\n"
 
 
 def _chan(img: np.ndarray) -> int:

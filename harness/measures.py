@@ -212,7 +212,7 @@ def _project_newton(x, atoms, params, iters=60, tol=1e-10, max_move=None):
     active = np.ones(x.shape[0], dtype=bool)
     conv = np.zeros(x.shape[0], dtype=bool)
     failed = np.zeros(x.shape[0], dtype=bool)
-    eps2 = float(params.eps_grad) ** 2
+    eps2 = params.grad_eps ** 2
     for _ in range(iters):
         ia = np.nonzero(active)[0]
         if ia.size == 0:

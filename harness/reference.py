@@ -43,7 +43,7 @@ __all__ = [
     "W_potential", "dW_potential", "grad_W_potential",
     "W_viscosity", "dW_viscosity", "lap_W_viscosity", "grad_W_viscosity",
     "grad_W",
-    "SurfaceParams", "default_c", "default_eps_grad",
+    "SurfaceParams", "default_c", "grad_threshold",
     "STATUS_OK", "STATUS_LOST", "STATUS_DEGENERATE", "STATUS_CLIPPED",
     "field", "constraint_terms", "constraint_step", "residual",
     "repulsion_density", "repulsion_density_pairs", "true_pairs",
@@ -247,20 +247,20 @@ def default_c(h=3.0, kernel="poly6") -> float:
     return 1.0 / get_kernel(kernel).W0(h)
 
 
-def default_eps_grad(c, h, kernel="poly6") -> float:
-    """The degenerate-gradient threshold on |F^x|: 1e-6 * c * W(0, h) / h.
+def grad_threshold(eps_grad, c, h) -> float:
+    """The absolute degenerate-gradient threshold on |F^x|: eps_grad * c / h.
 
-    c W(0, h) is a lone atom's peak F and 1/h the length scale, so c W(0,h)/h is
-    the natural unit of |F^x| (for poly6 the lone-atom maximum of |F^x| is
-    0.57 c W(0,h)/h at r = h/sqrt(5)); the threshold therefore scales correctly
-    with c and with h. With the defaults it is 1e-6 / 3 = 3.33e-7.
-    docs/DEVIATIONS.md N-REF-3."""
-    return 1e-6 * float(c) * get_kernel(kernel).W0(h) / float(h)
+    The same expression as the C side (sp_surface_desc.eps_grad: "|F^x| below
+    eps_grad * scale / radius is degenerate"), so statuses agree with the
+    shader. It scales with c; with the default c = 1/W(0, h) it grows like h^2
+    while |F^x| shrinks like 1/h, which is harmless over the radii in use
+    (0.7 ... 7): the threshold stays below 1e-3 of a lone atom's peak |F^x|.
+    With the defaults: 1e-6 * 17.2339 / 3 = 5.74e-6. docs/DEVIATIONS.md N-REF-3."""
+    return float(eps_grad) * float(c) / float(h)
 
 
 _H_DEFAULT = 3.0
 _C_DEFAULT = default_c(_H_DEFAULT, "poly6")
-_EPS_DEFAULT = default_eps_grad(_C_DEFAULT, _H_DEFAULT, "poly6")
 
 
 @dataclass(frozen=True)
@@ -274,11 +274,14 @@ class SurfaceParams:
     dt        time step in s, 0.05
     kernel    name or id of W in Eq 43, "poly6" (2.3.3: color field uses poly6)
     max_step  bound on |correction| * dt in world units per step, 0.5 (N-REF-4)
-    eps_grad  |F^x| below which the step is degenerate, 1e-6 c W(0,h)/h (N-REF-3)
+    eps_grad  relative degenerate-gradient threshold, 1e-6: the step is degenerate
+              where |F^x| < eps_grad * c / h (``grad_eps``; N-REF-3)
     use_env   include P_env (Eq 37) in P (Eq 41); False gives P = P_repulsion only
 
-    c and eps_grad are plain numbers: changing h with dataclasses.replace keeps
-    them. Use ``SurfaceParams.for_radius(h, ...)`` to rederive both from h.
+    The fields map one to one onto sp_surface_desc (radius, scale, threshold,
+    feedback, dt, max_step, eps_grad, kernel, no_environment = not use_env).
+    c is a plain number: changing h with ``replace`` keeps it; use
+    ``SurfaceParams.for_radius(h, ...)`` to rederive c = 1/W(0, h).
     """
 
     h: float = _H_DEFAULT
@@ -288,16 +291,19 @@ class SurfaceParams:
     dt: float = 0.05
     max_step: float = 0.5
     kernel: object = "poly6"
-    eps_grad: float = _EPS_DEFAULT
+    eps_grad: float = 1e-6
     use_env: bool = True
 
     @classmethod
     def for_radius(cls, h, kernel="poly6", **kw) -> "SurfaceParams":
-        """Params with c = 1/W(0, h) and eps_grad = default_eps_grad(c, h) for this h
-        (each can still be overridden through kw)."""
+        """Params with c = 1/W(0, h) for this h and kernel (c can still be given in kw)."""
         c = kw.pop("c", default_c(h, kernel))
-        eps = kw.pop("eps_grad", default_eps_grad(c, h, kernel))
-        return cls(h=float(h), c=float(c), kernel=kernel, eps_grad=float(eps), **kw)
+        return cls(h=float(h), c=float(c), kernel=kernel, **kw)
+
+    @property
+    def grad_eps(self) -> float:
+        """The absolute threshold on |F^x|: eps_grad * c / h (grad_threshold)."""
+        return grad_threshold(self.eps_grad, self.c, self.h)
 
     def replace(self, **kw) -> "SurfaceParams":
         return dataclasses.replace(self, **kw)
@@ -331,14 +337,14 @@ def _ball_neighbours(tree: cKDTree, m: int, x: np.ndarray, h: float, k0: int = 3
     n = x.shape[0]
     bound = h * (1.0 + 1e-9) + 1e-300
     k = int(min(max(1, k0), m))
-    _, idx = tree.query(x, k=k, distance_upper_bound=bound)
+    _, idx = tree.query(x, k=k, distance_upper_bound=bound, workers=-1)
     idx = np.asarray(idx).reshape(n, k)
     while k < m:
         full = idx[:, -1] < m
         if not np.any(full):
             break
         k2 = int(min(2 * k, m))
-        _, more = tree.query(x[full], k=k2, distance_upper_bound=bound)
+        _, more = tree.query(x[full], k=k2, distance_upper_bound=bound, workers=-1)
         more = np.asarray(more).reshape(-1, k2)
         new = np.full((n, k2), m, dtype=idx.dtype)
         new[:, :k] = idx
@@ -373,16 +379,27 @@ def _gather(x, atoms, h, dense=False):
         return
     tree = cKDTree(atoms)
     padded = np.vstack([atoms, np.full((1, 3), np.inf)])
-    for lo, hi in _chunks(n, 64):
-        idx = _ball_neighbours(tree, m, x[lo:hi], h)
-        a = padded[idx]
-        with np.errstate(invalid="ignore"):
-            d = x[lo:hi, None, :] - a
-            r = np.sqrt(np.sum(d * d, axis=-1))
-        valid = (idx < m) & (r < h)
-        d = np.where(valid[..., None], d, 0.0)
-        r = np.where(valid, r, 0.0)
-        yield lo, hi, idx, valid, d, r
+    for lo0, hi0 in _chunks(n, 256):
+        idx0 = _ball_neighbours(tree, m, x[lo0:hi0], h)
+        cnt = (idx0 < m).sum(axis=1)            # neighbours come first (sorted by distance)
+        s = 0
+        while s < hi0 - lo0:
+            kmax = max(1, int(cnt[s:s + 1024].max()))
+            e = min(hi0 - lo0, s + max(1, (1 << 22) // kmax))
+            kmax = max(1, int(cnt[s:e].max()))
+            while (e - s) * kmax > (1 << 22) and e - s > 1:   # keep (rows, K, 3) bounded
+                e = s + max(1, (e - s) // 2)
+                kmax = max(1, int(cnt[s:e].max()))
+            idx = idx0[s:e, :kmax]
+            a = padded[idx]
+            with np.errstate(invalid="ignore"):
+                d = x[lo0 + s:lo0 + e, None, :] - a
+                r = np.sqrt(np.sum(d * d, axis=-1))
+            valid = (idx < m) & (r < h)
+            d = np.where(valid[..., None], d, 0.0)
+            r = np.where(valid, r, 0.0)
+            yield lo0 + s, lo0 + e, idx, valid, d, r
+            s = e
 
 
 # =========================================================================== Eq 43
@@ -467,7 +484,7 @@ def constraint_step(p, P_rep, atoms_pos, atoms_vel, params: SurfaceParams = Surf
         P = P_env + P_rep                                        Eq 41 (P_env = 0 if
                                                                  not params.use_env)
         lost        (count == 0, F == 0):  v = 0, status 1
-        degenerate  (Fx.Fx < eps_grad^2):  v = P, status 2
+        degenerate  (Fx.Fx < (eps_grad c / h)^2):  v = P, status 2
         otherwise:  lam  = (Fx.P + Fq_qdot + phi (F - T)) / (Fx.Fx)   Eq 36, phi (F - T)
                     corr = lam Fx;  if |corr| dt > max_step:
                                         corr *= max_step / (|corr| dt), status 3
@@ -489,7 +506,7 @@ def constraint_step(p, P_rep, atoms_pos, atoms_vel, params: SurfaceParams = Surf
     dt = float(params.dt)
     gg = np.einsum("nd,nd->n", Fx, Fx)
     lost = t["count"] == 0
-    degen = ~lost & (gg < float(params.eps_grad) ** 2)
+    degen = ~lost & (gg < params.grad_eps ** 2)
     ok = ~lost & ~degen
     lam = np.zeros(p.shape[0])
     num = np.einsum("nd,nd->n", Fx, P) + Fq + float(params.phi) * (F - float(params.T))

@@ -73,3 +73,10 @@ def pytest_sessionfinish(session, exitstatus):
     if _session_ctx is not None:
         _session_ctx.release()
         _session_ctx = None
+
+
+@pytest.fixture(scope="session")
+def rest_atoms():
+    """The thesis' default fluid: 100 atoms relaxed to rest (3.7.1)."""
+    from harness.atoms import default_rest_atoms
+    return default_rest_atoms(seed=0, count=100)

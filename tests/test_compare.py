@@ -90,7 +90,7 @@ def test_one_pixel_by_three():
     r2 = C.compare_fuzzy(act, exp, 2, 1)
     assert not r2 and r2.first_bad == (5, 7) and "3 > 2" in r2.message
     r3 = C.compare_fuzzy(act, exp, 3, 0)
-    assert not r3 and r3.first_bad == (5, 7) and "1 differing pixels > 0" in r3.message
+    assert not r3 and r3.first_bad == (5, 7) and "1 of 1536 pixels differ > 0" in r3.message
 
 
 def test_wpt_convention_counts_any_difference():

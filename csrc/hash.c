@@ -1,0 +1,519 @@
+/*
+ * hash.c - the spatial hash of the fluid atoms (thesis 3.6.2, 3.6.3).
+ *
+ * HASH FUNCTION (Eq 52-53), float arithmetic only, the same operations in
+ * the same order as glsl/hash.glsl (sp_cell, sp_hash):
+ *     t = x + c;  q = t / s;  B = floor(q)                        per axis, Eq 52
+ *     a = Bx*p1;  b = By*p2;  d = Bz*p3;  S = a + b;  S = S + d   Eq 53 sum
+ *     m = S - h*floor(S/h)                                        Eq 53 mod
+ *     if (m >= h) m -= h;  if (m < 0) m += h;                     rounding fix-ups
+ *     m = clamp(m, 0, h - 1)                                      beyond the range
+ * with p1, p2, p3 = 11113, 12979, 13513 (SP_HASH_P1..3). Every step is one
+ * IEEE single operation in its own statement; nothing may be fused into a
+ * multiply-add (gcc's -std=c11 implies -ffp-contract=off; clang honours the
+ * pragma below; the build should also pass -ffp-contract=off).
+ *
+ * EXACT-RANGE CONTRACT. For a cell B (the float floor of Eq 52), H equals
+ * the exact integer (Bx p1 + By p2 + Bz p3) mod h (the mathematical mod, in
+ * [0, h)) whenever
+ *     |Bx| p1 + |By| p2 + |Bz| p3 + h <= 2^24.
+ * Then every product and partial sum is an integer below 2^24 (exact in
+ * float), h*floor(S/h) is an integer of magnitude below 2^24 (exact), so m
+ * is exact up to the one multiple of h by which a rounded S/h can move the
+ * floor, and the fix-ups remove it. With h = 6067 that is |B| <= 446 cells
+ * along the positive diagonal, 1509 along x alone (670 units at cell size
+ * 1.5 from the origin shifted by -c). Outside the range the result is still
+ * an integer in [0, h - 1] (the clamp; NaN from an overflowing product gives
+ * 0) but no longer the exact residue. tests/test_hash.py checks the range
+ * against int64 arithmetic. Eq 52 itself is the float expression: a point
+ * within a float rounding of a cell face may get the neighbouring cell; the
+ * C side divides with IEEE rounding, GLSL 3.30 allows 2.5 ulp for `/`, so
+ * CPU and GPU can differ there (the Eq 53 part is immune: a floor off by one
+ * is caught by the fix-ups).
+ *
+ * METHODS. A: each atom a is added to every cell of the box [a - r, a + r],
+ * i.e. cells B(a - r) .. B(a + r) per axis. A_CULLED: only the cells of
+ * that box whose closest point lies within r (1 + 1e-6) of a (N-HASH-2: the
+ * tolerance covers the float rounding of Eq 52 so that culling never drops
+ * an atom a query point can see). B: each atom once, in B(a); a query reads
+ * the 8 cells containing the corners of [p - r, p + r] (needs s >= 2 r).
+ *
+ * GPU LAYOUT (Figure 18). Table texel b = (offset, count, 0, 0) of bucket b,
+ * buckets in order; two pools with each bucket's elements contiguous:
+ * positions (x, y, z, atom index), velocities (vx, vy, vz, key) where key =
+ * Bx p1 + By p2 + Bz p3 of the grid cell the element was added for (the
+ * float sum of Eq 53 before the mod, N-HASH-3: lets a shader skip atoms of
+ * other cells that collide into the bucket; unused texels are 0). Textures are
+ * texture_width wide, ceil(n / width) high (at least 1). Built by a counting
+ * sort over the buckets: O(n_b + n_a), Theorem 2 (3.6.3).
+ */
+#include "internal.h"
+
+#include <float.h>
+#include <stdlib.h>
+#include <string.h>
+
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#endif
+
+#define SP_HASH_DEFAULT_SIZE 6067
+#define SP_HASH_DEFAULT_CELL 1.5f
+#define SP_HASH_DEFAULT_RADIUS 3.0f
+#define SP_HASH_DEFAULT_WIDTH 4096
+#define SP_HASH_DEFAULT_MAX_TEX 16384
+#define SP_HASH_CULL_TOL 1e-6
+/* Culled insertion scans the unculled box: refuse beyond this many cells. */
+#define SP_HASH_SCAN_LIMIT 268435456.0 /* 2^28 */
+
+/* ---------------------------------------------------------------- Eq 52, 53 */
+
+/* Eq 52 for one axis: floor((x + c) / s), in float. */
+static inline float sp__cell1(float x, float cell, float offset)
+{
+    float t = x + offset;
+    float q = t / cell;
+    return floorf(q);
+}
+
+/* The cell key Bx p1 + By p2 + Bz p3 (Eq 53 before the mod), left to right;
+ * glsl/hash.glsl sp_cell_key. */
+static inline float sp__cell_key(float bx, float by, float bz)
+{
+    float a = bx * SP_HASH_P1;
+    float b = by * SP_HASH_P2;
+    float d = bz * SP_HASH_P3;
+    float s = a + b;
+    s = s + d;
+    return s;
+}
+
+/* Eq 53: (Bx p1 + By p2 + Bz p3) mod h, in float, result in [0, h).
+ * glsl/hash.glsl sp_hash_cell. */
+static inline float sp__hash_cell(float bx, float by, float bz, float h)
+{
+    float s = sp__cell_key(bx, by, bz);
+    float q = s / h;
+    float fq = floorf(q);
+    float hq = h * fq;
+    float m = s - hq;
+    if (m >= h) m = m - h;
+    if (m < 0.0f) m = m + h;
+    float top = h - 1.0f;
+    m = fmaxf(m, 0.0f); /* fmaxf(NaN, 0) = 0 */
+    m = fminf(m, top);
+    return m;
+}
+
+static inline float sp__hash_point(const float p[3], float cell, float offset, float h)
+{
+    float bx = sp__cell1(p[0], cell, offset);
+    float by = sp__cell1(p[1], cell, offset);
+    float bz = sp__cell1(p[2], cell, offset);
+    return sp__hash_cell(bx, by, bz, h);
+}
+
+/* ---------------------------------------------------------------- objects */
+
+struct sp_hash {
+    sp_hash_desc d;
+    int built;
+    sp_hash_stats stats;
+    float *table, *ppool, *vpool;   /* as uploaded */
+    int *bucket_of;                 /* per added element (scratch) */
+    int *atom_of;
+    float *cell_of;                 /* 3 per element */
+    float *sorted_cells;            /* 3 per element, bucket order (scratch) */
+    int *pool_atom;                 /* atom index of each pool element */
+    int *start;                     /* hash_size + 1 */
+};
+
+void sp_hash_desc_defaults(sp_hash_desc *d)
+{
+    if (!d) return;
+    if (d->hash_size == 0) d->hash_size = SP_HASH_DEFAULT_SIZE;
+    if (d->radius == 0.0f) d->radius = SP_HASH_DEFAULT_RADIUS;
+    if (d->cell_size == 0.0f)
+        d->cell_size = d->method == SP_HASH_B ? 2.0f * d->radius : SP_HASH_DEFAULT_CELL;
+    if (d->max_texture_size == 0) d->max_texture_size = SP_HASH_DEFAULT_MAX_TEX;
+    if (d->texture_width == 0)
+        d->texture_width = d->max_texture_size > 0 && d->max_texture_size < SP_HASH_DEFAULT_WIDTH
+                               ? d->max_texture_size
+                               : SP_HASH_DEFAULT_WIDTH;
+}
+
+static sp_result validate_hash_size(int h)
+{
+    if (h < 1 || h >= SP_FLOAT_EXACT_INT)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "hash_size = %d: must be in [1, %d)", h, SP_FLOAT_EXACT_INT);
+    return SP_OK;
+}
+
+static sp_result validate_cell(float s, float c)
+{
+    if (isnan(s) || isinf(s))
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "cell_size = %g: must be finite and > 0", s);
+    if (!(s > 0.0f)) return sp__fail(SP_ERR_OUT_OF_RANGE, "cell_size = %g: must be > 0", s);
+    if (!isfinite(c)) return sp__fail(SP_ERR_INVALID_ARGUMENT, "offset = %g: must be finite", c);
+    return SP_OK;
+}
+
+static sp_result validate_desc(const sp_hash_desc *d)
+{
+    if (d->method != SP_HASH_A && d->method != SP_HASH_A_CULLED && d->method != SP_HASH_B)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "method = %d: must be 0 (A), 1 (A_CULLED) or 2 (B)",
+                        d->method);
+    SP_TRY(validate_hash_size(d->hash_size));
+    SP_TRY(validate_cell(d->cell_size, d->offset));
+    if (!isfinite(d->radius))
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "radius = %g: must be finite and > 0", d->radius);
+    if (!(d->radius > 0.0f)) return sp__fail(SP_ERR_OUT_OF_RANGE, "radius = %g: must be > 0", d->radius);
+    if (d->method == SP_HASH_B && d->cell_size < 2.0f * d->radius)
+        return sp__fail(SP_ERR_OUT_OF_RANGE,
+                        "cell_size = %g: method B needs cell_size >= 2 radius = %g (8 corner queries)",
+                        d->cell_size, 2.0f * d->radius);
+    if (d->max_texture_size < 1)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "max_texture_size = %d: must be >= 1", d->max_texture_size);
+    if (d->texture_width < 1)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "texture_width = %d: must be >= 1", d->texture_width);
+    if (d->texture_width > d->max_texture_size)
+        return sp__fail(SP_ERR_LIMIT, "texture_width = %d: must be <= max_texture_size = %d",
+                        d->texture_width, d->max_texture_size);
+    int th = (int)(((int64_t)d->hash_size + d->texture_width - 1) / d->texture_width);
+    if (th > d->max_texture_size)
+        return sp__fail(SP_ERR_LIMIT,
+                        "hash cell table of %d buckets needs %d x %d texels: height %d exceeds "
+                        "max_texture_size = %d",
+                        d->hash_size, d->texture_width, th, th, d->max_texture_size);
+    return SP_OK;
+}
+
+sp_result sp_hash_create(const sp_hash_desc *desc, sp_hash **out)
+{
+    SP_CHECK_PTR(out);
+    *out = NULL;
+    SP_CHECK_PTR(desc);
+    sp_hash_desc d = *desc;
+    sp_hash_desc_defaults(&d);
+    SP_TRY(validate_desc(&d));
+    sp_hash *hs = calloc(1, sizeof *hs);
+    if (!hs) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_hash_create");
+    hs->d = d;
+    hs->start = malloc(((size_t)d.hash_size + 1) * sizeof(int));
+    int tw = d.texture_width, th = (d.hash_size + tw - 1) / tw;
+    hs->table = calloc((size_t)tw * th * 4, sizeof(float));
+    if (!hs->start || !hs->table) {
+        sp_hash_destroy(hs);
+        return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_hash_create: hash_size = %d", d.hash_size);
+    }
+    hs->stats.table_width = tw;
+    hs->stats.table_height = th;
+    *out = hs;
+    return SP_OK;
+}
+
+void sp_hash_destroy(sp_hash *hs)
+{
+    if (!hs) return;
+    free(hs->table);
+    free(hs->ppool);
+    free(hs->vpool);
+    free(hs->bucket_of);
+    free(hs->atom_of);
+    free(hs->cell_of);
+    free(hs->sorted_cells);
+    free(hs->pool_atom);
+    free(hs->start);
+    free(hs);
+}
+
+/* ---------------------------------------------------------------- build */
+
+/* Per axis, the cell range [lo, hi] of the box [a - r, a + r] (method A)
+ * or the single cell B(a) (method B). */
+static void cell_range(const sp_hash_desc *d, const float *a, float lo[3], float hi[3])
+{
+    for (int k = 0; k < 3; ++k) {
+        if (d->method == SP_HASH_B) {
+            lo[k] = hi[k] = sp__cell1(a[k], d->cell_size, d->offset);
+        } else {
+            float am = a[k] - d->radius, ap = a[k] + d->radius;
+            lo[k] = sp__cell1(am, d->cell_size, d->offset);
+            hi[k] = sp__cell1(ap, d->cell_size, d->offset);
+        }
+    }
+}
+
+/* A_CULLED: does the cell box of (bx, by, bz), [b s - c, (b + 1) s - c] per
+ * axis, reach within r of a? Closest-point distance, in double, with a
+ * relative tolerance for the float rounding of Eq 52 (N-HASH-2). */
+static int cell_touches_sphere(const sp_hash_desc *d, const float *a, const float b[3])
+{
+    double s = d->cell_size, c = d->offset, r = d->radius, d2 = 0.0, amax = 0.0;
+    for (int k = 0; k < 3; ++k) {
+        double lo = b[k] * s - c, hi = (b[k] + 1.0) * s - c, x = a[k], e = 0.0;
+        if (x < lo) e = lo - x;
+        else if (x > hi) e = x - hi;
+        d2 += e * e;
+        if (fabs(x) > amax) amax = fabs(x);
+    }
+    double rr = r + SP_HASH_CULL_TOL * (amax + fabs(c) + r + s);
+    return d2 <= rr * rr;
+}
+
+/* The elements atom i adds (cells of its box, culled for A_CULLED), stored
+ * from element e on when `store`, else only counted. */
+static int64_t add_atom(sp_hash *hs, int i, const float *a, int64_t e, int store)
+{
+    const sp_hash_desc *d = &hs->d;
+    float lo[3], hi[3], b[3];
+    float h = (float)d->hash_size;
+    int64_t added = 0;
+    cell_range(d, a, lo, hi);
+    for (b[2] = lo[2]; b[2] <= hi[2]; b[2] += 1.0f)
+        for (b[1] = lo[1]; b[1] <= hi[1]; b[1] += 1.0f)
+            for (b[0] = lo[0]; b[0] <= hi[0]; b[0] += 1.0f) {
+                if (d->method == SP_HASH_A_CULLED && !cell_touches_sphere(d, a, b)) continue;
+                if (store) {
+                    int64_t k = e + added;
+                    hs->bucket_of[k] = (int)sp__hash_cell(b[0], b[1], b[2], h);
+                    hs->atom_of[k] = i;
+                    memcpy(hs->cell_of + 3 * k, b, sizeof b);
+                }
+                ++added;
+            }
+    return added;
+}
+
+static int cmp_cell(const void *pa, const void *pb)
+{
+    const float *a = pa, *b = pb;
+    for (int k = 2; k >= 0; --k) {
+        if (a[k] < b[k]) return -1;
+        if (a[k] > b[k]) return 1;
+    }
+    return 0;
+}
+
+static sp_result grow(void **p, size_t need, size_t elem, const char *what)
+{
+    void *q = realloc(*p, need > 0 ? need * elem : elem);
+    if (!q) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_hash_build: %s of %zu elements", what, need);
+    *p = q;
+    return SP_OK;
+}
+
+sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *velocities, int count)
+{
+    SP_CHECK_PTR(hs);
+    if (count < 0 || count >= SP_FLOAT_EXACT_INT)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "count = %d: must be in [0, %d) (atom indices are floats)",
+                        count, SP_FLOAT_EXACT_INT);
+    if (count > 0) SP_CHECK_PTR(positions);
+    double t0 = sp__now_ms();
+    const sp_hash_desc *d = &hs->d;
+    hs->built = 0;
+
+    /* validate and count the elements (pass 1) */
+    double total = 0.0, scanned = 0.0;
+    for (int i = 0; i < count; ++i) {
+        const float *a = positions + 3 * (size_t)i;
+        if (!sp__all_finite(a, 3))
+            return sp__fail(SP_ERR_INVALID_ARGUMENT, "positions[%d] = (%g, %g, %g): must be finite", i, a[0],
+                            a[1], a[2]);
+        if (velocities && !sp__all_finite(velocities + 3 * (size_t)i, 3))
+            return sp__fail(SP_ERR_INVALID_ARGUMENT, "velocities[%d]: must be finite", i);
+        float lo[3], hi[3];
+        cell_range(d, a, lo, hi);
+        double cells = 1.0;
+        for (int k = 0; k < 3; ++k) {
+            if (!(fabsf(lo[k]) < (float)SP_FLOAT_EXACT_INT && fabsf(hi[k]) < (float)SP_FLOAT_EXACT_INT))
+                return sp__fail(SP_ERR_OUT_OF_RANGE,
+                                "positions[%d][%d] = %g: its cells must lie within +-2^24 of the origin "
+                                "(|(x +- radius + offset) / cell_size| < %d)",
+                                i, k, a[k], SP_FLOAT_EXACT_INT);
+            cells *= (double)(hi[k] - lo[k] + 1.0f);
+        }
+        scanned += cells;
+    }
+    if (d->method == SP_HASH_A_CULLED) {
+        if (scanned > SP_HASH_SCAN_LIMIT)
+            return sp__fail(SP_ERR_LIMIT, "culled insertion would scan %.0f cells: must be <= %.0f "
+                            "(raise cell_size)", scanned, SP_HASH_SCAN_LIMIT);
+        for (int i = 0; i < count; ++i) total += (double)add_atom(hs, i, positions + 3 * (size_t)i, 0, 0);
+    } else {
+        total = scanned;
+    }
+    int W = d->texture_width;
+    double pool_h = ceil(total / W);
+    if (pool_h < 1) pool_h = 1;
+    if (pool_h > d->max_texture_size)
+        return sp__fail(SP_ERR_LIMIT,
+                        "attribute pool of %.0f added elements needs %d x %.0f texels: height %.0f exceeds "
+                        "max_texture_size = %d",
+                        total, W, pool_h, pool_h, d->max_texture_size);
+    if (total >= SP_FLOAT_EXACT_INT)
+        return sp__fail(SP_ERR_LIMIT, "added elements = %.0f: must be < %d (pool offsets are floats)", total,
+                        SP_FLOAT_EXACT_INT);
+    size_t n_e = (size_t)total, pool_texels = (size_t)W * (size_t)pool_h;
+
+    /* allocate */
+    SP_TRY(grow((void **)&hs->bucket_of, n_e, sizeof(int), "bucket list"));
+    SP_TRY(grow((void **)&hs->atom_of, n_e, sizeof(int), "atom list"));
+    SP_TRY(grow((void **)&hs->cell_of, 3 * n_e, sizeof(float), "cell list"));
+    SP_TRY(grow((void **)&hs->sorted_cells, 3 * n_e, sizeof(float), "cell list"));
+    SP_TRY(grow((void **)&hs->pool_atom, n_e, sizeof(int), "pool index"));
+    SP_TRY(grow((void **)&hs->ppool, 4 * pool_texels, sizeof(float), "position pool"));
+    SP_TRY(grow((void **)&hs->vpool, 4 * pool_texels, sizeof(float), "velocity pool"));
+
+    /* pass 2: the elements */
+    int64_t e = 0;
+    for (int i = 0; i < count; ++i) e += add_atom(hs, i, positions + 3 * (size_t)i, e, 1);
+
+    /* counting sort by bucket (3.6.3): table offsets, then the pools */
+    int nb = d->hash_size;
+    int *start = hs->start;
+    memset(start, 0, ((size_t)nb + 1) * sizeof(int));
+    for (size_t k = 0; k < n_e; ++k) start[hs->bucket_of[k] + 1]++;
+    for (int b = 0; b < nb; ++b) start[b + 1] += start[b];
+    memset(hs->ppool, 0, 4 * pool_texels * sizeof(float));
+    memset(hs->vpool, 0, 4 * pool_texels * sizeof(float));
+    for (size_t k = 0; k < n_e; ++k) {
+        int s = start[hs->bucket_of[k]]++, i = hs->atom_of[k];
+        const float *a = positions + 3 * (size_t)i;
+        float *pp = hs->ppool + 4 * (size_t)s, *vp = hs->vpool + 4 * (size_t)s;
+        pp[0] = a[0];
+        pp[1] = a[1];
+        pp[2] = a[2];
+        pp[3] = (float)i;
+        if (velocities) memcpy(vp, velocities + 3 * (size_t)i, 3 * sizeof(float));
+        const float *b = hs->cell_of + 3 * k;
+        vp[3] = sp__cell_key(b[0], b[1], b[2]); /* N-HASH-3: the cell it was added for */
+        hs->pool_atom[s] = i;
+        memcpy(hs->sorted_cells + 3 * (size_t)s, b, 3 * sizeof(float));
+    }
+    memmove(start + 1, start, (size_t)nb * sizeof(int));
+    start[0] = 0;
+
+    /* the table, and the statistics of Tables 1-4 */
+    int tw = hs->stats.table_width, th = hs->stats.table_height;
+    memset(hs->table, 0, (size_t)tw * th * 4 * sizeof(float));
+    int64_t nonempty = 0, unique = 0;
+    for (int b = 0; b < nb; ++b) {
+        int off = start[b], cnt = start[b + 1] - start[b];
+        hs->table[4 * (size_t)b] = (float)off;
+        hs->table[4 * (size_t)b + 1] = (float)cnt;
+        if (cnt == 0) continue;
+        ++nonempty;
+        /* equal cells always share a bucket: count the distinct cells of each */
+        float *cells = hs->sorted_cells + 3 * (size_t)off;
+        qsort(cells, (size_t)cnt, 3 * sizeof(float), cmp_cell);
+        ++unique;
+        for (int k = 1; k < cnt; ++k) unique += cmp_cell(cells + 3 * (k - 1), cells + 3 * k) != 0;
+    }
+    sp_hash_stats *st = &hs->stats;
+    st->added_elements = (int64_t)n_e;
+    st->unique_grid_cells = unique;
+    st->nonempty_buckets = nonempty;
+    st->collision_pct = unique > 0 ? 100.0 * (1.0 - (double)nonempty / (double)unique) : 0.0;
+    st->avg_elts_nonempty_grid = unique > 0 ? (double)n_e / (double)unique : 0.0;
+    st->avg_elts_nonempty_hash = nonempty > 0 ? (double)n_e / (double)nonempty : 0.0;
+    st->pool_width = W;
+    st->pool_height = (int)pool_h;
+    st->bytes = ((int64_t)tw * th + 2 * (int64_t)W * (int64_t)pool_h) * 4 * (int64_t)sizeof(float);
+    st->atom_count = count;
+    hs->built = 1;
+    st->build_ms = sp__now_ms() - t0;
+    return SP_OK;
+}
+
+sp_result sp_hash_get_stats(sp_hash *hs, sp_hash_stats *out)
+{
+    SP_CHECK_PTR(hs);
+    SP_CHECK_PTR(out);
+    if (!hs->built) return sp__fail(SP_ERR_STATE, "sp_hash_get_stats: call sp_hash_build first");
+    *out = hs->stats;
+    return SP_OK;
+}
+
+sp_result sp_hash_get_textures(sp_hash *hs, float *table, float *position_pool, float *velocity_pool)
+{
+    SP_CHECK_PTR(hs);
+    if (!hs->built) return sp__fail(SP_ERR_STATE, "sp_hash_get_textures: call sp_hash_build first");
+    const sp_hash_stats *st = &hs->stats;
+    size_t tn = (size_t)st->table_width * st->table_height * 4;
+    size_t pn = (size_t)st->pool_width * st->pool_height * 4;
+    if (table) memcpy(table, hs->table, tn * sizeof(float));
+    if (position_pool) memcpy(position_pool, hs->ppool, pn * sizeof(float));
+    if (velocity_pool) memcpy(velocity_pool, hs->vpool, pn * sizeof(float));
+    return SP_OK;
+}
+
+sp_result sp_hash_query(sp_hash *hs, const float point[3], int32_t *indices, int capacity, int *found)
+{
+    SP_CHECK_PTR(hs);
+    SP_CHECK_PTR(point);
+    SP_CHECK_PTR(found);
+    *found = 0;
+    if (capacity < 0) return sp__fail(SP_ERR_OUT_OF_RANGE, "capacity = %d: must be >= 0", capacity);
+    if (capacity > 0) SP_CHECK_PTR(indices);
+    if (!sp__all_finite(point, 3))
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "point = (%g, %g, %g): must be finite", point[0], point[1],
+                        point[2]);
+    if (!hs->built) return sp__fail(SP_ERR_STATE, "sp_hash_query: call sp_hash_build first");
+    const sp_hash_desc *d = &hs->d;
+    float h = (float)d->hash_size;
+    int buckets[8], nq = 0;
+    if (d->method == SP_HASH_B) {
+        /* the 8 cells holding the corners of [p - r, p + r] */
+        for (int cz = 0; cz < 2; ++cz)
+            for (int cy = 0; cy < 2; ++cy)
+                for (int cx = 0; cx < 2; ++cx) {
+                    float q[3] = {cx ? point[0] + d->radius : point[0] - d->radius,
+                                  cy ? point[1] + d->radius : point[1] - d->radius,
+                                  cz ? point[2] + d->radius : point[2] - d->radius};
+                    buckets[nq++] = (int)sp__hash_point(q, d->cell_size, d->offset, h);
+                }
+    } else {
+        buckets[nq++] = (int)sp__hash_point(point, d->cell_size, d->offset, h);
+    }
+    int n = 0;
+    for (int q = 0; q < nq; ++q)
+        for (int s = hs->start[buckets[q]]; s < hs->start[buckets[q] + 1]; ++s) {
+            if (n < capacity) indices[n] = hs->pool_atom[s];
+            ++n;
+        }
+    *found = n;
+    return SP_OK;
+}
+
+sp_result sp_hash_indices(const float *points, int count, float cell_size, float offset, int hash_size,
+                          float *out)
+{
+    if (count < 0 || count >= SP_FLOAT_EXACT_INT)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "count = %d: must be in [0, %d)", count, SP_FLOAT_EXACT_INT);
+    SP_TRY(validate_hash_size(hash_size));
+    SP_TRY(validate_cell(cell_size, offset));
+    if (count == 0) return SP_OK;
+    SP_CHECK_PTR(points);
+    SP_CHECK_PTR(out);
+    for (int i = 0; i < count; ++i)
+        if (!sp__all_finite(points + 3 * (size_t)i, 3))
+            return sp__fail(SP_ERR_INVALID_ARGUMENT, "points[%d] = (%g, %g, %g): must be finite", i,
+                            points[3 * i], points[3 * i + 1], points[3 * i + 2]);
+    float h = (float)hash_size;
+    for (int i = 0; i < count; ++i) out[i] = sp__hash_point(points + 3 * (size_t)i, cell_size, offset, h);
+    return SP_OK;
+}
+
+/* The resolved desc of a hash (for the surface module: the shader needs the
+ * cell size, offset, hash size and radius the table was built with).
+ * Internal; declared where its caller needs it. */
+sp_result sp__hash_desc(sp_hash *hs, sp_hash_desc *out);
+sp_result sp__hash_desc(sp_hash *hs, sp_hash_desc *out)
+{
+    SP_CHECK_PTR(hs);
+    SP_CHECK_PTR(out);
+    *out = hs->d;
+    return SP_OK;
+}

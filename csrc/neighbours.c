@@ -1,0 +1,283 @@
+/* neighbours.c - local repulsion through the two-pass image-space
+ * neighbour search of 3.6.4 (Figure 21), and the repulsion velocity of
+ * Eq 47, on the GPU:
+ *   pass 1: particles as points into an RGBA32F position image, depth test
+ *           keeps the front-most per pixel (glsl/positions.*);
+ *   pass 2: a point sprite per particle covering its disc of radius h';
+ *           each fragment adds Eq 46's force and Eq 45's density for the
+ *           particle stored there, by additive blending (glsl/repulsion.*);
+ *   then:   each particle reads its own sums back through the stored
+ *           projection and integrates P_repulsion (repulsion_integrate.frag).
+ * The projection direction changes every step unless fixed_projection is
+ * set: with one direction, particles hidden in pass 1 never receive a force
+ * (ERRATA; DEVIATIONS N-NEIGH-2). */
+#include "neighbours_internal.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+void sp_neighbours_desc_defaults(sp_neighbours_desc *d)
+{
+    if (!d) return;
+    if (d->resolution == 0) d->resolution = 512;
+    if (d->radius == 0) d->radius = 0.7f;
+    if (d->strength == 0) d->strength = 1.0f;
+    if (d->damping == 0) d->damping = 1.0f;
+    if (d->dispersion_factor == 0) d->dispersion_factor = 0.5f;
+    if (d->seed == 0) d->seed = 1;
+}
+
+static uint32_t sp__nrand(uint32_t *s)
+{
+    uint32_t x = *s;
+    x ^= x << 13;
+    x ^= x >> 17;
+    x ^= x << 5;
+    return *s = x;
+}
+
+sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *desc, sp_neighbours **out)
+{
+    SP_CHECK_PTR(out);
+    *out = NULL;
+    SP_CHECK_PTR(surface);
+    sp_context *ctx = surface->ctx;
+    SP_TRY(sp__bind(ctx));
+    sp_neighbours_desc d = {0};
+    if (desc) d = *desc;
+    sp_neighbours_desc_defaults(&d);
+    int max = ctx->info.max_texture_size;
+    if (d.resolution < 16 || d.resolution > max)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "resolution = %d: must be in [16, %d] (GL_MAX_TEXTURE_SIZE)",
+                        d.resolution, max);
+    if (!isfinite(d.radius) || d.radius <= 0)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "radius = %g: h' must be finite and > 0", (double)d.radius);
+    if (!isfinite(d.strength) || d.strength <= 0)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "strength = %g: must be finite and > 0", (double)d.strength);
+    if (!isfinite(d.damping) || d.damping < 0)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "damping = %g: must be finite and >= 0", (double)d.damping);
+    if (!isfinite(d.dispersion_factor) || d.dispersion_factor <= 0)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "dispersion_factor = %g: must be finite and > 0",
+                        (double)d.dispersion_factor);
+    sp_neighbours *n = calloc(1, sizeof *n);
+    if (!n) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_neighbours_create: out of memory");
+    n->surface = surface;
+    n->desc = d;
+    n->rng = d.seed;
+    char defines[128];
+    snprintf(defines, sizeof defines, "#define SP_TANGENTIAL %d\n", d.keep_normal ? 0 : 1);
+    sp_result r = sp_texture_create(ctx, d.resolution, d.resolution, SP_FORMAT_RGBA32F, &n->image);
+    if (r == SP_OK) r = sp_texture_create(ctx, d.resolution, d.resolution, SP_FORMAT_RGBA32F, &n->accum);
+    if (r == SP_OK)
+        r = sp_texture_create(ctx, surface->width, surface->height, surface->desc.format, &n->repulsion_alt);
+    if (r == SP_OK) r = sp_program_create(ctx, "positions.vert", "positions.frag", defines, &n->positions);
+    if (r == SP_OK) r = sp_program_create(ctx, "repulsion.vert", "repulsion.frag", defines, &n->repulsion);
+    if (r == SP_OK)
+        r = sp_program_create(ctx, "fullscreen.vert", "repulsion_integrate.frag", defines, &n->integrate);
+    if (r != SP_OK) {
+        char msg[2048];
+        snprintf(msg, sizeof msg, "%s", sp_last_error());
+        sp_neighbours_destroy(n);
+        return sp__fail(r, "%s", msg);
+    }
+    surface->stats.program_builds += 3;
+    *out = n;
+    return SP_OK;
+}
+
+void sp_neighbours_destroy(sp_neighbours *n)
+{
+    if (!n) return;
+    sp_texture_destroy(n->image);
+    sp_texture_destroy(n->accum);
+    sp_texture_destroy(n->repulsion_alt);
+    sp_program_destroy(n->positions);
+    sp_program_destroy(n->repulsion);
+    sp_program_destroy(n->integrate);
+    sp_program_destroy(n->dispersion);
+    free(n);
+}
+
+sp_result sp_neighbours_get_desc(sp_neighbours *n, sp_neighbours_desc *out)
+{
+    SP_CHECK_PTR(n);
+    SP_CHECK_PTR(out);
+    *out = n->desc;
+    return SP_OK;
+}
+
+sp_result sp_neighbours_set_bounds(sp_neighbours *n, const float centre[3], float radius)
+{
+    SP_CHECK_PTR(n);
+    SP_CHECK_PTR(centre);
+    if (!sp__all_finite(centre, 3)) return sp__fail(SP_ERR_INVALID_ARGUMENT, "centre: not finite");
+    if (!isfinite(radius) || radius <= 0)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "radius = %g: the bounding sphere needs a finite radius > 0",
+                        (double)radius);
+    memcpy(n->centre, centre, sizeof n->centre);
+    n->bound = radius;
+    n->have_bounds = 1;
+    return SP_OK;
+}
+
+/* An orthographic world-to-clip matrix looking along `dir` at the cube of
+ * half-size `bound` around `centre` (column-major). */
+static void sp__ortho(const float centre[3], float bound, const double dir[3], float m[16])
+{
+    double f[3] = {dir[0], dir[1], dir[2]}, a[3] = {0, 1, 0}, s[3], u[3];
+    double l = sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+    for (int i = 0; i < 3; ++i) f[i] /= l;
+    if (fabs(f[1]) > 0.9) a[0] = 1, a[1] = 0;
+    s[0] = f[1] * a[2] - f[2] * a[1];
+    s[1] = f[2] * a[0] - f[0] * a[2];
+    s[2] = f[0] * a[1] - f[1] * a[0];
+    l = sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
+    for (int i = 0; i < 3; ++i) s[i] /= l;
+    u[0] = s[1] * f[2] - s[2] * f[1];
+    u[1] = s[2] * f[0] - s[0] * f[2];
+    u[2] = s[0] * f[1] - s[1] * f[0];
+    double k = 1.0 / bound;
+    /* rows: x = s.(p - c)/b, y = u.(p - c)/b, z = f.(p - c)/b (depth: nearer is smaller) */
+    double rows[3][3] = {{s[0], s[1], s[2]}, {u[0], u[1], u[2]}, {f[0], f[1], f[2]}};
+    memset(m, 0, 16 * sizeof *m);
+    for (int r = 0; r < 3; ++r) {
+        double t = 0;
+        for (int c = 0; c < 3; ++c) {
+            m[c * 4 + r] = (float)(rows[r][c] * k);
+            t += rows[r][c] * centre[c];
+        }
+        m[12 + r] = (float)(-t * k);
+    }
+    m[15] = 1.0f;
+}
+
+/* The next projection direction: uniform on the sphere from the seeded
+ * generator (so every particle is in front of its pixel-mates in some
+ * steps), or the fixed -z of 3.6.4 as printed. */
+static void sp__next_direction(sp_neighbours *n, double dir[3])
+{
+    if (n->desc.fixed_projection) {
+        dir[0] = 0, dir[1] = 0, dir[2] = -1;
+        return;
+    }
+    double z = 2.0 * ((sp__nrand(&n->rng) >> 8) / 16777216.0) - 1.0;
+    double ph = 2.0 * M_PI * ((sp__nrand(&n->rng) >> 8) / 16777216.0);
+    double r = sqrt(fmax(0.0, 1.0 - z * z));
+    dir[0] = r * cos(ph), dir[1] = r * sin(ph), dir[2] = z;
+}
+
+static void sp__common_uniforms(sp_neighbours *n, sp_program *p)
+{
+    float size[2] = {(float)n->desc.resolution, (float)n->desc.resolution};
+    sp__surface_state_uniforms(n->surface, p);
+    sp_program_set_mat4(p, "u_ortho", n->ortho);
+    sp_program_set_float(p, "u_image_size", 2, size);
+    sp_program_set_float(p, "u_radius", 1, &n->desc.radius);
+    sp_program_set_float(p, "u_strength", 1, &n->desc.strength);
+}
+
+sp_result sp_neighbours_step(sp_neighbours *n)
+{
+    SP_CHECK_PTR(n);
+    if (!n->have_bounds)
+        return sp__fail(SP_ERR_STATE, "sp_neighbours_step: no bounds (call sp_neighbours_set_bounds first)");
+    sp_surface *s = n->surface;
+    sp_context *ctx = s->ctx;
+    SP_TRY(sp__bind(ctx));
+    double t0 = sp__now_ms();
+    double dir[3];
+    sp__next_direction(n, dir);
+    sp__ortho(n->centre, n->bound, dir, n->ortho);
+    n->pixels_per_unit = (float)n->desc.resolution / (2.0f * n->bound);
+    int size = 2 * (int)ceilf(n->desc.radius * n->pixels_per_unit) + 2;
+    if (size > (int)ctx->info.max_point_size)
+        return sp__fail(SP_ERR_LIMIT,
+                        "pass 2 sprite of %d px exceeds the point size limit %g: lower resolution (%d) or h' (%g)",
+                        size, (double)ctx->info.max_point_size, n->desc.resolution, (double)n->desc.radius);
+    n->stats.point_size = size;
+    sp_texture *pos = s->position[s->cur];
+    int count = s->desc.particle_count;
+
+    /* pass 1 */
+    sp__common_uniforms(n, n->positions);
+    sp_program_set_texture(n->positions, "u_position", 0, pos);
+    sp_draw_desc d1 = {0};
+    d1.primitive = SP_PRIMITIVE_POINTS;
+    d1.count = count;
+    d1.clear = 1;
+    d1.clear_color[3] = -1.0f; /* index -1: empty pixel */
+    d1.depth_test = 1;
+    sp_result r = sp__surface_draw(s, n->positions, &n->image, 1, &d1);
+    if (r != SP_OK) return sp__fail(r, "pass 1 (positions): %s", sp_last_error());
+
+    /* pass 2 */
+    sp__common_uniforms(n, n->repulsion);
+    sp_program_set_float(n->repulsion, "u_pixels_per_unit", 1, &n->pixels_per_unit);
+    sp_program_set_texture(n->repulsion, "u_position", 0, pos);
+    sp_program_set_texture(n->repulsion, "u_image", 1, n->image);
+    sp_draw_desc d2 = {0};
+    d2.primitive = SP_PRIMITIVE_POINTS;
+    d2.count = count;
+    d2.clear = 1;
+    d2.blend = SP_BLEND_ADD;
+    r = sp__surface_draw(s, n->repulsion, &n->accum, 1, &d2);
+    if (r != SP_OK) return sp__fail(r, "pass 2 (repulsion): %s", sp_last_error());
+    double t1 = sp__now_ms();
+    if (s->desc.timing) {
+        ctx->gl.Finish();
+        t1 = sp__now_ms();
+        n->stats.search_ms += t1 - t0;
+    }
+
+    /* Eq 47 */
+    sp_program *p = n->integrate;
+    sp__common_uniforms(n, p);
+    sp_program_set_float(p, "u_dt", 1, &s->desc.dt);
+    sp_program_set_float(p, "u_damping", 1, &n->desc.damping);
+    sp_program_set_texture(p, "u_position", 0, pos);
+    sp_program_set_texture(p, "u_normal", 1, s->normal);
+    sp_program_set_texture(p, "u_repulsion", 2, s->repulsion);
+    sp_program_set_texture(p, "u_image", 3, n->image);
+    sp_program_set_texture(p, "u_accum", 4, n->accum);
+    sp_draw_desc d3 = {0};
+    d3.primitive = SP_PRIMITIVE_FULLSCREEN;
+    r = sp__surface_draw(s, p, &n->repulsion_alt, 1, &d3);
+    sp_program_set_texture(p, "u_repulsion", 2, NULL);
+    if (r != SP_OK) return sp__fail(r, "repulsion integration (Eq 47): %s", sp_last_error());
+    sp_texture *tmp = s->repulsion;
+    s->repulsion = n->repulsion_alt;
+    n->repulsion_alt = tmp;
+    s->stats.passes += 3;
+    n->stats.steps++;
+    n->stats.draw_calls += 3;
+    if (s->desc.timing) {
+        ctx->gl.Finish();
+        n->stats.integrate_ms += sp__now_ms() - t1;
+    }
+    return SP_OK;
+}
+
+sp_result sp_neighbours_read(sp_neighbours *n, float *image, float *accum, float *matrix16)
+{
+    SP_CHECK_PTR(n);
+    size_t cnt = (size_t)n->desc.resolution * n->desc.resolution * 4u;
+    if (image) {
+        SP_TRY(sp_texture_read(n->image, image, cnt));
+        n->surface->stats.bytes_read_back += (int64_t)(cnt * sizeof(float));
+    }
+    if (accum) {
+        SP_TRY(sp_texture_read(n->accum, accum, cnt));
+        n->surface->stats.bytes_read_back += (int64_t)(cnt * sizeof(float));
+    }
+    if (matrix16) memcpy(matrix16, n->ortho, sizeof n->ortho);
+    return SP_OK;
+}
+
+sp_result sp_neighbours_get_stats(sp_neighbours *n, sp_neighbours_stats *out)
+{
+    SP_CHECK_PTR(n);
+    SP_CHECK_PTR(out);
+    *out = n->stats;
+    return SP_OK;
+}

@@ -1,0 +1,401 @@
+/* surface.c - surface particles in RGBA32F textures (3.3.1, 3.4.1, 3.5):
+ * creation, seeding, the hash upload (3.6.3) and the constraint pass
+ * (glsl/constraint.frag, Eq 36-38) over ping-pong position textures.
+ *
+ * Per step the CPU sets a handful of uniforms and issues one draw; no
+ * particle data crosses the bus unless sp_surface_read is called. */
+#include "surface_internal.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+void sp_surface_desc_defaults(sp_surface_desc *d)
+{
+    if (!d) return;
+    if (d->particle_count == 0) d->particle_count = 65536;
+    if (d->radius == 0) d->radius = 3.0f;
+    if (d->scale == 0) {
+        /* c = 1 / W(0, h): poly6 W(0) = 315 / (64 pi h^3), spiky 15 / (pi h^3). */
+        double h3 = (double)d->radius * d->radius * d->radius;
+        double w0 = d->kernel == SP_KERNEL_SPIKY ? 15.0 / (M_PI * h3) : 315.0 / (64.0 * M_PI * h3);
+        d->scale = (float)(1.0 / w0);
+    }
+    if (d->threshold == 0) d->threshold = 0.05f;
+    if (d->feedback == 0) d->feedback = 8.0f;
+    if (d->dt == 0) d->dt = 0.05f;
+    if (d->max_step == 0) d->max_step = 0.5f;
+    if (d->eps_grad == 0) d->eps_grad = 1e-6f;
+}
+
+static sp_result sp__check_positive(const char *name, float v, float hi)
+{
+    if (!isfinite(v) || v <= 0.0f || v > hi)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "%s = %g: must be finite and in (0, %g]", name, (double)v,
+                        (double)hi);
+    return SP_OK;
+}
+
+static sp_result sp__validate(const sp_surface_desc *d, int max_tex)
+{
+    long long cap = (long long)max_tex * max_tex;
+    if (cap > SP_FLOAT_EXACT_INT) cap = SP_FLOAT_EXACT_INT - 1;
+    if (d->particle_count < 1 || d->particle_count > cap)
+        return sp__fail(SP_ERR_OUT_OF_RANGE,
+                        "particle_count = %d: must be in [1, %lld] (float-exact indices, GL_MAX_TEXTURE_SIZE^2)",
+                        d->particle_count, cap);
+    SP_TRY(sp__check_positive("radius", d->radius, 1e6f));
+    SP_TRY(sp__check_positive("scale", d->scale, 1e30f));
+    SP_TRY(sp__check_positive("threshold", d->threshold, 1e30f));
+    if (!isfinite(d->feedback) || d->feedback < 0.0f || d->feedback * d->dt >= 2.0f)
+        return sp__fail(SP_ERR_OUT_OF_RANGE,
+                        "feedback = %g: must be >= 0 with feedback * dt < 2 (Euler stability of Eq 33), dt = %g",
+                        (double)d->feedback, (double)d->dt);
+    SP_TRY(sp__check_positive("dt", d->dt, 10.0f));
+    SP_TRY(sp__check_positive("max_step", d->max_step, 1e6f));
+    SP_TRY(sp__check_positive("eps_grad", d->eps_grad, 1.0f));
+    if (d->kernel != SP_KERNEL_POLY6 && d->kernel != SP_KERNEL_SPIKY)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "kernel = %d: must be 0 (poly6) or 1 (spiky)", d->kernel);
+    if (d->format != SP_FORMAT_RGBA32F && d->format != SP_FORMAT_RGBA16F)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "format = %d: must be 0 (RGBA32F) or 1 (RGBA16F)", d->format);
+    if (d->hash_method < SP_HASH_A || d->hash_method > SP_HASH_B)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "hash_method = %d: must be 0 (A), 1 (A culled) or 2 (B)",
+                        d->hash_method);
+    return SP_OK;
+}
+
+sp_result sp__surface_staging(sp_surface *s, size_t floats)
+{
+    if (s->staging_floats >= floats) return SP_OK;
+    float *b = realloc(s->staging, floats * sizeof *b);
+    if (!b) return sp__fail(SP_ERR_OUT_OF_MEMORY, "staging buffer of %zu floats", floats);
+    s->staging = b;
+    s->staging_floats = floats;
+    return SP_OK;
+}
+
+sp_result sp__surface_draw(sp_surface *s, sp_program *p, sp_texture **t, int n, const sp_draw_desc *d)
+{
+    s->stats.draw_calls++;
+    return sp_draw(s->ctx, p, t, n, d);
+}
+
+static sp_result sp__build_programs(sp_surface *s)
+{
+    char defines[256];
+    snprintf(defines, sizeof defines,
+             "#define SP_HASH_METHOD %d\n#define SP_COLLISION_FILTER %d\n#define SP_SURFACE_KERNEL %d\n",
+             s->desc.hash_method, s->desc.no_collision_filter ? 0 : 1, s->desc.kernel);
+    SP_TRY(sp_program_create(s->ctx, "fullscreen.vert", "constraint.frag", defines, &s->constraint));
+    SP_TRY(sp_program_create(s->ctx, "sprite.vert", "sprite.frag", defines, &s->sprite));
+    s->stats.program_builds += 2;
+    return SP_OK;
+}
+
+sp_result sp_surface_create(sp_context *ctx, const sp_surface_desc *desc, sp_surface **out)
+{
+    SP_CHECK_PTR(out);
+    *out = NULL;
+    SP_TRY(sp__bind(ctx));
+    sp_surface_desc d = {0};
+    if (desc) d = *desc;
+    sp_surface_desc_defaults(&d);
+    SP_TRY(sp__validate(&d, ctx->info.max_texture_size));
+    sp_surface *s = calloc(1, sizeof *s);
+    if (!s) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_surface_create: out of memory");
+    s->ctx = ctx;
+    s->desc = d;
+    /* A near-square layout: width ceil(sqrt(n)), so 65536 particles are 256 x 256. */
+    int w = (int)ceil(sqrt((double)d.particle_count));
+    if (w > ctx->info.max_texture_size) w = ctx->info.max_texture_size;
+    s->width = w;
+    s->height = (d.particle_count + w - 1) / w;
+    s->stats.state_width = s->width;
+    s->stats.state_height = s->height;
+    sp_result r = SP_OK;
+    for (int i = 0; i < 2 && r == SP_OK; ++i) r = sp_texture_create(ctx, s->width, s->height, d.format, &s->position[i]);
+    if (r == SP_OK) r = sp_texture_create(ctx, s->width, s->height, d.format, &s->velocity);
+    if (r == SP_OK) r = sp_texture_create(ctx, s->width, s->height, d.format, &s->normal);
+    if (r == SP_OK) r = sp_texture_create(ctx, s->width, s->height, d.format, &s->repulsion);
+    if (r == SP_OK) r = sp__build_programs(s);
+    const float zero[4] = {0, 0, 0, 0};
+    if (r == SP_OK) r = sp_texture_clear(s->position[0], zero);
+    if (r == SP_OK) r = sp_texture_clear(s->position[1], zero);
+    if (r == SP_OK) r = sp_texture_clear(s->velocity, zero);
+    if (r == SP_OK) r = sp_texture_clear(s->normal, zero);
+    if (r == SP_OK) r = sp_texture_clear(s->repulsion, zero);
+    if (r != SP_OK) {
+        char msg[2048];
+        snprintf(msg, sizeof msg, "%s", sp_last_error());
+        sp_surface_destroy(s);
+        return sp__fail(r, "%s", msg);
+    }
+    *out = s;
+    return SP_OK;
+}
+
+void sp_surface_destroy(sp_surface *s)
+{
+    if (!s) return;
+    sp_texture_destroy(s->position[0]);
+    sp_texture_destroy(s->position[1]);
+    sp_texture_destroy(s->velocity);
+    sp_texture_destroy(s->normal);
+    sp_texture_destroy(s->repulsion);
+    sp_texture_destroy(s->table);
+    sp_texture_destroy(s->pool_pos);
+    sp_texture_destroy(s->pool_vel);
+    sp_program_destroy(s->constraint);
+    sp_program_destroy(s->sprite);
+    free(s->staging);
+    free(s);
+}
+
+sp_result sp_surface_get_desc(sp_surface *s, sp_surface_desc *out)
+{
+    SP_CHECK_PTR(s);
+    SP_CHECK_PTR(out);
+    *out = s->desc;
+    return SP_OK;
+}
+
+/* (Re)creates `*tex` at w x h if its size differs, then uploads `data`. */
+static sp_result sp__upload_sized(sp_surface *s, sp_texture **tex, int w, int h, const float *data)
+{
+    if (*tex && ((*tex)->width != w || (*tex)->height != h)) {
+        sp_texture_destroy(*tex);
+        *tex = NULL;
+    }
+    if (!*tex) SP_TRY(sp_texture_create(s->ctx, w, h, SP_FORMAT_RGBA32F, tex));
+    size_t n = (size_t)w * (size_t)h * 4u;
+    SP_TRY(sp_texture_upload(*tex, data, n));
+    s->stats.bytes_uploaded += (int64_t)(n * sizeof(float));
+    return SP_OK;
+}
+
+sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
+{
+    SP_CHECK_PTR(s);
+    SP_CHECK_PTR(hash);
+    SP_TRY(sp__bind(s->ctx));
+    double t0 = sp__now_ms();
+    sp_hash_stats st;
+    SP_TRY(sp_hash_get_stats(hash, &st));
+    sp_hash_desc hd;
+    SP_TRY(sp__hash_desc(hash, &hd));
+    if (hd.method != s->desc.hash_method)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT,
+                        "hash method = %d, but the surface was created for hash_method = %d (its shader is compiled for one)",
+                        hd.method, s->desc.hash_method);
+    size_t tn = (size_t)st.table_width * st.table_height * 4u;
+    size_t pn = (size_t)st.pool_width * st.pool_height * 4u;
+    SP_TRY(sp__surface_staging(s, tn + 2 * pn));
+    float *table = s->staging, *ppos = table + tn, *pvel = ppos + pn;
+    SP_TRY(sp_hash_get_textures(hash, table, ppos, pvel));
+    SP_TRY(sp__upload_sized(s, &s->table, st.table_width, st.table_height, table));
+    SP_TRY(sp__upload_sized(s, &s->pool_pos, st.pool_width, st.pool_height, ppos));
+    SP_TRY(sp__upload_sized(s, &s->pool_vel, st.pool_width, st.pool_height, pvel));
+    s->cell_size = hd.cell_size;
+    s->offset = hd.offset;
+    s->hash_size = (float)hd.hash_size;
+    s->query_radius = hd.radius;
+    s->have_hash = 1;
+    s->stats.hash_uploads++;
+    if (s->desc.timing) s->ctx->gl.Finish();
+    s->stats.upload_ms += sp__now_ms() - t0;
+    return SP_OK;
+}
+
+/* xorshift32 (Marsaglia 2003): tiny, seeded, the same on every machine. */
+static uint32_t sp__xorshift(uint32_t *state)
+{
+    uint32_t x = *state;
+    x ^= x << 13;
+    x ^= x >> 17;
+    x ^= x << 5;
+    return *state = x;
+}
+
+static double sp__uniform01(uint32_t *state) { return (sp__xorshift(state) >> 8) * (1.0 / 16777216.0); }
+
+sp_result sp_surface_seed(sp_surface *s, const float *atoms, int atom_count, uint32_t seed)
+{
+    SP_CHECK_PTR(s);
+    SP_CHECK_PTR(atoms);
+    if (atom_count < 1) return sp__fail(SP_ERR_OUT_OF_RANGE, "atom_count = %d: must be >= 1", atom_count);
+    if (!sp__all_finite(atoms, (size_t)atom_count * 3))
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "atom_positions: not all finite");
+    size_t n = (size_t)s->width * s->height * 4u;
+    SP_TRY(sp__surface_staging(s, n));
+    float *buf = s->staging;
+    memset(buf, 0, n * sizeof *buf);
+    uint32_t st = seed ? seed : 0x9E3779B9u;
+    for (int k = 0; k < 8; ++k) sp__xorshift(&st);
+    double h = s->desc.radius * 0.999; /* strictly inside: F > 0 at every seed */
+    for (int i = 0; i < s->desc.particle_count; ++i) {
+        int a = (int)(sp__uniform01(&st) * atom_count);
+        if (a >= atom_count) a = atom_count - 1;
+        double x, y, z, r2;
+        do { /* uniform in the unit ball by rejection */
+            x = 2.0 * sp__uniform01(&st) - 1.0;
+            y = 2.0 * sp__uniform01(&st) - 1.0;
+            z = 2.0 * sp__uniform01(&st) - 1.0;
+            r2 = x * x + y * y + z * z;
+        } while (r2 > 1.0);
+        buf[4 * i + 0] = (float)(atoms[3 * a + 0] + h * x);
+        buf[4 * i + 1] = (float)(atoms[3 * a + 1] + h * y);
+        buf[4 * i + 2] = (float)(atoms[3 * a + 2] + h * z);
+    }
+    SP_TRY(sp_texture_upload(s->position[s->cur], buf, n));
+    memset(buf, 0, n * sizeof *buf);
+    SP_TRY(sp_texture_upload(s->repulsion, buf, n));
+    s->stats.bytes_uploaded += (int64_t)(2 * n * sizeof(float));
+    return SP_OK;
+}
+
+static void sp__set_hash_uniforms(sp_surface *s, sp_program *p)
+{
+    float v2[2];
+    v2[0] = (float)s->table->width;
+    v2[1] = (float)s->table->height;
+    sp_program_set_float(p, "u_table_size", 2, v2);
+    v2[0] = (float)s->pool_pos->width;
+    v2[1] = (float)s->pool_pos->height;
+    sp_program_set_float(p, "u_pool_size", 2, v2);
+    sp_program_set_float(p, "u_cell", 1, &s->cell_size);
+    sp_program_set_float(p, "u_offset", 1, &s->offset);
+    sp_program_set_float(p, "u_hash_size", 1, &s->hash_size);
+    sp_program_set_float(p, "u_query_radius", 1, &s->query_radius);
+    sp_program_set_texture(p, "u_table", 2, s->table);
+    sp_program_set_texture(p, "u_atom_pos", 3, s->pool_pos);
+    sp_program_set_texture(p, "u_atom_vel", 4, s->pool_vel);
+}
+
+void sp__surface_state_uniforms(sp_surface *s, sp_program *p)
+{
+    float v2[2] = {(float)s->width, (float)s->height};
+    float count = (float)s->desc.particle_count;
+    sp_program_set_float(p, "u_state_size", 2, v2);
+    sp_program_set_float(p, "u_count", 1, &count);
+}
+
+sp_result sp_surface_step(sp_surface *s, int steps)
+{
+    SP_CHECK_PTR(s);
+    if (steps < 0) return sp__fail(SP_ERR_OUT_OF_RANGE, "steps = %d: must be >= 0", steps);
+    if (!s->have_hash) return sp__fail(SP_ERR_STATE, "sp_surface_step: no hash uploaded (call sp_surface_set_hash first)");
+    SP_TRY(sp__bind(s->ctx));
+    double t0 = sp__now_ms();
+    sp_program *p = s->constraint;
+    const sp_surface_desc *d = &s->desc;
+    sp__surface_state_uniforms(s, p);
+    sp__set_hash_uniforms(s, p);
+    float eps2 = d->eps_grad * d->scale / d->radius;
+    eps2 *= eps2;
+    float use_env = d->no_environment ? 0.0f : 1.0f;
+    sp_program_set_float(p, "u_radius", 1, &d->radius);
+    sp_program_set_float(p, "u_scale", 1, &d->scale);
+    sp_program_set_float(p, "u_threshold", 1, &d->threshold);
+    sp_program_set_float(p, "u_feedback", 1, &d->feedback);
+    sp_program_set_float(p, "u_dt", 1, &d->dt);
+    sp_program_set_float(p, "u_max_step", 1, &d->max_step);
+    sp_program_set_float(p, "u_eps_grad2", 1, &eps2);
+    sp_program_set_float(p, "u_use_env", 1, &use_env);
+    sp_program_set_texture(p, "u_repulsion", 1, s->repulsion);
+    sp_draw_desc dd = {0};
+    dd.primitive = SP_PRIMITIVE_FULLSCREEN;
+    for (int i = 0; i < steps; ++i) {
+        sp_program_set_texture(p, "u_position", 0, s->position[s->cur]);
+        sp_texture *targets[3] = {s->position[1 - s->cur], s->velocity, s->normal};
+        /* The repulsion texture is sampled here and written only by the
+         * distribution passes, never in this draw. */
+        sp_result r = sp__surface_draw(s, p, targets, 3, &dd);
+        if (r != SP_OK) return sp__fail(r, "constraint pass: %s", sp_last_error());
+        s->cur = 1 - s->cur;
+        s->stats.steps++;
+        s->stats.passes++;
+    }
+    sp_program_set_texture(p, "u_position", 0, NULL);
+    if (d->timing) {
+        s->ctx->gl.Finish();
+        s->stats.constraint_ms += sp__now_ms() - t0;
+    }
+    return SP_OK;
+}
+
+static sp_result sp__read_first(sp_surface *s, sp_texture *t, float *out)
+{
+    size_t n = (size_t)s->width * s->height * 4u;
+    SP_TRY(sp__surface_staging(s, n));
+    SP_TRY(sp_texture_read(t, s->staging, n));
+    memcpy(out, s->staging, (size_t)s->desc.particle_count * 4u * sizeof(float));
+    s->stats.bytes_read_back += (int64_t)(n * sizeof(float));
+    return SP_OK;
+}
+
+sp_result sp_surface_read(sp_surface *s, float *positions, float *velocities, float *normals,
+                          float *repulsion)
+{
+    SP_CHECK_PTR(s);
+    if (positions) SP_TRY(sp__read_first(s, s->position[s->cur], positions));
+    if (velocities) SP_TRY(sp__read_first(s, s->velocity, velocities));
+    if (normals) SP_TRY(sp__read_first(s, s->normal, normals));
+    if (repulsion) SP_TRY(sp__read_first(s, s->repulsion, repulsion));
+    return SP_OK;
+}
+
+static sp_result sp__write_first(sp_surface *s, sp_texture *t, const float *in, const char *what, int zero_w)
+{
+    size_t used = (size_t)s->desc.particle_count * 4u;
+    size_t n = (size_t)s->width * s->height * 4u;
+    for (size_t i = 0; i < used; ++i)
+        if (!isfinite(in[i]) && !(zero_w && i % 4 == 3))
+            return sp__fail(SP_ERR_INVALID_ARGUMENT, "%s: particle %zu, channel %zu is not finite", what,
+                            i / 4, i % 4);
+    SP_TRY(sp__surface_staging(s, n));
+    memset(s->staging, 0, n * sizeof(float));
+    memcpy(s->staging, in, used * sizeof(float));
+    if (zero_w)
+        for (size_t i = 3; i < used; i += 4) s->staging[i] = 0.0f;
+    SP_TRY(sp_texture_upload(t, s->staging, n));
+    s->stats.bytes_uploaded += (int64_t)(n * sizeof(float));
+    return SP_OK;
+}
+
+sp_result sp_surface_write(sp_surface *s, const float *positions, const float *repulsion)
+{
+    SP_CHECK_PTR(s);
+    if (positions) SP_TRY(sp__write_first(s, s->position[s->cur], positions, "positions", 1));
+    if (repulsion) SP_TRY(sp__write_first(s, s->repulsion, repulsion, "repulsion", 0));
+    return SP_OK;
+}
+
+sp_result sp_surface_get_stats(sp_surface *s, sp_surface_stats *out)
+{
+    SP_CHECK_PTR(s);
+    SP_CHECK_PTR(out);
+    *out = s->stats;
+    return SP_OK;
+}
+
+sp_result sp_surface_reset_stats(sp_surface *s)
+{
+    SP_CHECK_PTR(s);
+    int w = s->stats.state_width, h = s->stats.state_height;
+    memset(&s->stats, 0, sizeof s->stats);
+    s->stats.state_width = w;
+    s->stats.state_height = h;
+    return SP_OK;
+}
+
+sp_texture *sp_surface_texture(sp_surface *s, int which)
+{
+    if (!s) return NULL;
+    switch (which) {
+    case 0: return s->position[s->cur];
+    case 1: return s->velocity;
+    case 2: return s->normal;
+    case 3: return s->repulsion;
+    default: return NULL;
+    }
+}

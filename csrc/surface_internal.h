@@ -1,0 +1,33 @@
+/* surface_internal.h - the surface-particle state shared by surface.c
+ * (seeding, constraint pass) and render.c (point sprites). */
+#ifndef SURFPART_SURFACE_INTERNAL_H
+#define SURFPART_SURFACE_INTERNAL_H
+
+#include "gl.h"
+
+struct sp_surface {
+    sp_context *ctx;
+    sp_surface_desc desc;
+    int width, height;            /* particle texture size */
+    int cur;                      /* index of the current position texture */
+    sp_texture *position[2];      /* ping-pong: xyz, status */
+    sp_texture *velocity;         /* xyz, F */
+    sp_texture *normal;           /* xyz, |F^x| */
+    sp_texture *repulsion;        /* xyz P_repulsion */
+    sp_texture *table, *pool_pos, *pool_vel;
+    int have_hash;
+    float cell_size, offset, hash_size, query_radius;
+    sp_program *constraint;
+    sp_program *sprite;
+    sp_surface_stats stats;
+    float *staging;               /* reused host buffer for uploads */
+    size_t staging_floats;
+};
+
+/* u_state_size and u_count of particle_state.glsl. */
+void sp__surface_state_uniforms(sp_surface *s, sp_program *p);
+sp_result sp__surface_staging(sp_surface *s, size_t floats);
+/* Runs one fullscreen or points draw and counts it in the stats. */
+sp_result sp__surface_draw(sp_surface *s, sp_program *p, sp_texture **t, int n, const sp_draw_desc *d);
+
+#endif

@@ -1,0 +1,70 @@
+// atom_lookup.glsl - reading the spatial hash on the GPU (3.6.2, 3.6.3,
+// Figure 18): a hash cell lookup in the cell table gives (offset, count) of
+// a bucket; atom attribute lookups in the two pools give positions and
+// velocities. Method A (SP_HASH_METHOD 0 or 1) reads the particle's own
+// bucket; method B (2) reads the buckets of the 8 corners of the particle's
+// box [p - r, p + r] (Table 4).
+//
+// SP_COLLISION_FILTER 1 (default): each pool entry carries in velocity.w the
+// key Bx p1 + By p2 + Bz p3 of the grid cell it was inserted for, and only
+// entries of the queried cell are used. Without it (0, the thesis as
+// printed), atoms of other grid cells that collide into the bucket are read
+// too, and an atom inserted for two colliding cells is counted twice
+// (DEVIATIONS N-HASH-FILTER). The caller defines
+//     void sp_visit_atom(vec3 p, vec3 atom_position, vec3 atom_velocity);
+#include "addressing.glsl"
+
+uniform sampler2D u_table;      // (offset, count, 0, 0) per bucket
+uniform sampler2D u_atom_pos;   // (x, y, z, atom index)
+uniform sampler2D u_atom_vel;   // (vx, vy, vz, cell key)
+uniform vec2 u_table_size;
+uniform vec2 u_pool_size;
+uniform float u_cell;           // s of Eq 52
+uniform float u_offset;         // c of Eq 52
+uniform float u_hash_size;      // h of Eq 53
+uniform float u_query_radius;   // r of the query box (method B)
+
+#ifndef SP_HASH_METHOD
+#define SP_HASH_METHOD 0
+#endif
+#ifndef SP_COLLISION_FILTER
+#define SP_COLLISION_FILTER 1
+#endif
+
+void sp_visit_atom(vec3 p, vec3 a, vec3 v);
+
+void sp_visit_cell(vec3 p, vec3 cell)
+{
+    float bucket = sp_hash_cell(cell, u_hash_size);
+    vec4 entry = texture(u_table, sp_texel_uv(bucket, u_table_size.x, 1.0 / u_table_size));
+    float key = sp_cell_key(cell);
+    for (float k = 0.0; k < entry.y; k += 1.0) {
+        vec2 uv = sp_texel_uv(entry.x + k, u_pool_size.x, 1.0 / u_pool_size);
+        vec4 av = texture(u_atom_vel, uv);
+#if SP_COLLISION_FILTER
+        if (av.w != key) continue;
+#endif
+        vec4 ap = texture(u_atom_pos, uv);
+        sp_visit_atom(p, ap.xyz, av.xyz);
+    }
+}
+
+void sp_for_each_atom(vec3 p)
+{
+#if SP_HASH_METHOD == 2
+    vec3 lo = sp_cell(p - vec3(u_query_radius), u_cell, u_offset);
+    vec3 hi = sp_cell(p + vec3(u_query_radius), u_cell, u_offset);
+    // The 8 corner cells; where lo == hi on an axis (cell larger than the
+    // box) the corner repeats, and is visited once.
+    for (int i = 0; i < 8; ++i) {
+        vec3 sel = vec3(float(i & 1), float((i >> 1) & 1), float((i >> 2) & 1));
+        vec3 c = mix(lo, hi, sel);
+        if ((sel.x > 0.5 && lo.x == hi.x) || (sel.y > 0.5 && lo.y == hi.y) ||
+            (sel.z > 0.5 && lo.z == hi.z))
+            continue;
+        sp_visit_cell(p, c);
+    }
+#else
+    sp_visit_cell(p, sp_cell(p, u_cell, u_offset));
+#endif
+}

@@ -1,0 +1,107 @@
+// constraint.frag - one step of the surface particles (3.3.1, 3.4.1, 3.5):
+// the velocity constraint of Eq 36 with the environment velocity of
+// Eq 37-38, then Euler integration of the position (Figure 14, steps 0-2).
+//
+// Per particle p, over the atoms a_j (velocities v_j) that the spatial hash
+// returns (3.6.2-3.6.3) and that lie within the radius h:
+//   g_j    = c grad W(p - a_j, h)                  F^{x-a_j}, the atom's part of F^x
+//   F      = c sum_j W(p - a_j, h)                 Eq 43
+//   F^x    = sum_j g_j
+//   F^q.q' = sum_j (-g_j) . v_j                    Eq 50-51: F^{a_j} = -F^{x-a_j}
+//   P_env  = sum_j |g_j| v_j / sum_j |g_j|         Eq 37-38, with VELOCITIES
+//                                                  (Eq 37 prints positions: DEVIATIONS E-2)
+//   P      = P_env + P_repulsion                   Eq 41
+//   p'     = P - (F^x.P + F^q.q' + phi (F - T)) / (F^x.F^x) F^x
+//                                                  Eq 36 with phi (F - T) (DEVIATIONS E-1)
+// Defined behaviour where Eq 36 breaks down (DEVIATIONS N-SURF-*):
+//   no atom within h (F = 0): the particle is lost; it keeps its position
+//   with zero velocity (status 1);
+//   F^x.F^x < eps (atom centre, midway between equal atoms): no correction,
+//   velocity P (status 2);
+//   a correction longer than max_step per step is shortened to it (status 3).
+#include "kernels.glsl"
+#include "hash.glsl"
+#include "particle_state.glsl"
+#include "atom_lookup.glsl"
+
+uniform sampler2D u_position;   // xyz position, w status
+uniform sampler2D u_repulsion;  // xyz P_repulsion
+
+uniform float u_radius;         // h of Eq 43
+uniform float u_scale;          // c of Eq 43
+uniform float u_threshold;      // T of Eq 24
+uniform float u_feedback;       // phi of Eq 33
+uniform float u_dt;
+uniform float u_max_step;       // bound on the correction per step, world units
+uniform float u_eps_grad2;      // F^x.F^x below this is degenerate
+uniform float u_use_env;        // 1: P_env of Eq 37; 0: P = P_repulsion only (Figure 12)
+
+layout(location = 0) out vec4 o_position;  // xyz, w status (0 ok, 1 lost, 2 degenerate, 3 clipped)
+layout(location = 1) out vec4 o_velocity;  // xyz constrained velocity, w F at the old position
+layout(location = 2) out vec4 o_normal;    // xyz outward unit normal -F^x/|F^x|, w |F^x|
+
+float g_F;
+vec3 g_Fx;
+float g_Fq_qdot;
+vec3 g_wv;
+float g_w;
+float g_inside;
+
+// Called by sp_for_each_atom (atom_lookup.glsl) for each atom the hash returns.
+void sp_visit_atom(vec3 p, vec3 a, vec3 v)
+{
+    vec3 d = p - a;
+    if (dot(d, d) >= u_radius * u_radius) return;
+    vec3 g = u_scale * sp_surface_grad(d, u_radius);
+    g_F += u_scale * sp_surface_w(d, u_radius);
+    g_Fx += g;
+    g_Fq_qdot -= dot(g, v);
+    float w = length(g);   // Eq 38
+    g_wv += w * v;
+    g_w += w;
+    g_inside += 1.0;
+}
+
+void main()
+{
+    float index = sp_fragment_index(gl_FragCoord.xy);
+    if (index >= u_count) {
+        o_position = vec4(0.0);
+        o_velocity = vec4(0.0);
+        o_normal = vec4(0.0);
+        return;
+    }
+    vec2 uv = sp_fragment_uv(gl_FragCoord.xy);
+    vec3 p = texture(u_position, uv).xyz;
+    vec3 p_rep = texture(u_repulsion, uv).xyz;
+
+    g_F = 0.0; g_Fx = vec3(0.0); g_Fq_qdot = 0.0; g_wv = vec3(0.0); g_w = 0.0; g_inside = 0.0;
+    sp_for_each_atom(p);
+
+    if (g_inside == 0.0) {      // F = 0: out of reach of every atom
+        o_position = vec4(p, 1.0);
+        o_velocity = vec4(0.0);
+        o_normal = vec4(0.0);
+        return;
+    }
+    vec3 p_env = g_w > 0.0 ? g_wv / g_w : vec3(0.0);
+    vec3 P = u_use_env * p_env + p_rep;               // Eq 41
+    float g2 = dot(g_Fx, g_Fx);
+    vec3 vel = P;
+    float status = 2.0;
+    if (g2 >= u_eps_grad2) {
+        float lam = (dot(g_Fx, P) + g_Fq_qdot + u_feedback * (g_F - u_threshold)) / g2;  // Eq 36
+        vec3 corr = lam * g_Fx;
+        float step_len = length(corr) * u_dt;
+        status = 0.0;
+        if (step_len > u_max_step) {
+            corr *= u_max_step / step_len;
+            status = 3.0;
+        }
+        vel = P - corr;
+    }
+    float grad_len = sqrt(g2);
+    o_position = vec4(p + vel * u_dt, status);      // Euler (Figure 14 step 2)
+    o_velocity = vec4(vel, g_F);
+    o_normal = g2 >= u_eps_grad2 ? vec4(-g_Fx / grad_len, grad_len) : vec4(0.0, 0.0, 0.0, grad_len);
+}

@@ -1,0 +1,20 @@
+// repulsion.vert - pass 2 (3.6.4, Figure 21 step 2, Figures 19-20): one
+// point sprite per base particle, large enough to contain the projection
+// of its sphere of radius h' (the disc of Figure 19) plus a pixel.
+#include "particle_state.glsl"
+#include "projection.glsl"
+
+uniform sampler2D u_position;
+uniform float u_radius;          // h'
+uniform float u_pixels_per_unit; // of the position image
+
+out vec4 v_base;                 // base particle position, index
+
+void main()
+{
+    float index = float(gl_VertexID);
+    vec4 p = texture(u_position, sp_particle_uv(index));
+    v_base = vec4(p.xyz, index);
+    gl_PointSize = 2.0 * ceil(u_radius * u_pixels_per_unit) + 2.0;
+    gl_Position = p.w == 1.0 ? vec4(2.0, 2.0, 2.0, 1.0) : sp_ortho_clip(p.xyz);
+}

@@ -1,0 +1,54 @@
+// repulsion_integrate.frag - each particle reads its own force and density
+// back through the stored projection (3.6.4, last paragraphs) and
+// integrates the repulsion velocity (Eq 47):
+//   P_rep <- (P_rep + f dt) max(0, 1 - damping dt)      (damping: 3.3.2)
+// with the component along the surface normal removed (SP_TANGENTIAL 1,
+// DEVIATIONS N-REF-6: Eq 36 removes it from the velocity each step, not
+// from the stored P, where it would keep accumulating).
+// A particle hidden behind another in pass 1 (the pixel holds another
+// index) reads nothing: its force is 0 this step and its density is marked
+// unknown (w = -1), so dispersion skips it (DEVIATIONS N-NEIGH-1).
+// The density includes the particle's own term c W(0, h') (Eq 48 needs it).
+#include "kernels.glsl"
+#include "particle_state.glsl"
+#include "projection.glsl"
+
+uniform sampler2D u_position;
+uniform sampler2D u_normal;
+uniform sampler2D u_repulsion;   // previous P_rep (xyz), density (w)
+uniform sampler2D u_image;       // pass 1
+uniform sampler2D u_accum;       // pass 2
+uniform float u_radius;
+uniform float u_strength;
+uniform float u_dt;
+uniform float u_damping;
+#ifndef SP_TANGENTIAL
+#define SP_TANGENTIAL 1
+#endif
+
+out vec4 o_repulsion;
+
+void main()
+{
+    float index = sp_fragment_index(gl_FragCoord.xy);
+    if (index >= u_count) { o_repulsion = vec4(0.0); return; }
+    vec2 uv = sp_fragment_uv(gl_FragCoord.xy);
+    vec4 p = texture(u_position, uv);
+    vec3 prev = texture(u_repulsion, uv).xyz;
+    vec3 f = vec3(0.0);
+    float sigma = -1.0;
+    if (p.w != 1.0) {
+        vec2 iuv = sp_ortho_uv(p.xyz);
+        if (texture(u_image, iuv).w == index) {
+            vec4 acc = texture(u_accum, iuv);
+            f = acc.xyz;
+            sigma = acc.w + u_strength * sp_spiky(vec3(0.0), u_radius);
+        }
+    }
+    vec3 P = (prev + f * u_dt) * max(0.0, 1.0 - u_damping * u_dt);   // Eq 47
+#if SP_TANGENTIAL
+    vec3 n = texture(u_normal, uv).xyz;
+    P -= dot(P, n) * n;
+#endif
+    o_repulsion = vec4(P, sigma);
+}

@@ -1,0 +1,31 @@
+// sprite.vert - one point sprite per surface particle for display. The
+// particle's texel is found from gl_VertexID and read with a vertex texture
+// fetch (float textures in the vertex stage: Shader Model 3.0). Lost
+// particles (status 1) are moved outside the clip volume.
+#include "particle_state.glsl"
+
+uniform sampler2D u_position;
+uniform sampler2D u_normal;
+uniform sampler2D u_velocity;
+uniform mat4 u_view;
+uniform mat4 u_projection;
+uniform float u_viewport_height;
+uniform float u_sprite_radius;   // world units
+uniform vec3 u_eye;
+
+out vec3 v_normal;
+out vec3 v_to_eye;
+out float v_F;
+
+void main()
+{
+    vec2 uv = sp_particle_uv(float(gl_VertexID));
+    vec4 p = texture(u_position, uv);
+    v_normal = texture(u_normal, uv).xyz;
+    v_F = texture(u_velocity, uv).w;
+    v_to_eye = normalize(u_eye - p.xyz);
+    vec4 clip = u_projection * u_view * vec4(p.xyz, 1.0);
+    // Diameter in pixels of a sphere of radius r at clip depth w.
+    gl_PointSize = max(1.0, u_sprite_radius * u_projection[1][1] * u_viewport_height / max(clip.w, 1e-6));
+    gl_Position = p.w == 1.0 ? vec4(2.0, 2.0, 2.0, 1.0) : clip;
+}

@@ -1,0 +1,206 @@
+"""The spatial hash of the fluid atoms (thesis 3.6.2-3.6.3) on harness._lib.
+
+    with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as sh:
+        stats = sh.build(positions)
+        tex = sh.textures()          # table, position_pool, velocity_pool
+        idx = sh.query((0, 0, 0))    # atom indices a particle there reads
+
+`hash_indices` is the library's float Eq 52-53 (the same operations as
+glsl/hash.glsl); `hash_indices_exact` is an independent reference in exact
+integer arithmetic, and `hash_indices_float32` re-does the float pipeline
+in NumPy float32 operation by operation.
+"""
+import ctypes as C
+
+import numpy as np
+
+from . import _lib, errors
+
+METHODS = {"a": 0, "a_culled": 1, "b": 2}
+P1, P2, P3 = 11113, 12979, 13513
+FLOAT_EXACT_INT = 1 << 24
+
+
+def _method(m):
+    if isinstance(m, int):
+        return m
+    try:
+        return METHODS[str(m).lower()]
+    except KeyError:
+        raise ValueError(f"method: {m!r}, expected one of 'A', 'A_culled', 'B'") from None
+
+
+def _points(points):
+    p = np.ascontiguousarray(points, dtype=np.float32)
+    if p.ndim == 1:
+        p = p.reshape(1, 3)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points: shape {p.shape}, expected (N, 3)")
+    return p
+
+
+class SpatialHash:
+    """sp_hash: build the cell table and attribute pools, read them back,
+    query them. Zero / None arguments take the library's defaults (hash size
+    6067, cell 1.5 or 2 radius for B, radius 3, width 4096)."""
+
+    def __init__(self, method="A", hash_size=None, cell_size=None, offset=0.0, radius=3.0,
+                 texture_width=None, max_texture_size=None):
+        self._handle = None
+        if hash_size is not None and int(hash_size) == 0:
+            # 0 in the C desc means "default"; an explicit 0 here is a mistake
+            raise errors.OutOfRangeError(
+                f"SP_ERR_OUT_OF_RANGE: hash_size = 0: must be in [1, {FLOAT_EXACT_INT})",
+                code=2, name="SP_ERR_OUT_OF_RANGE")
+        if cell_size is not None and float(cell_size) == 0.0:
+            raise errors.OutOfRangeError("SP_ERR_OUT_OF_RANGE: cell_size = 0: must be > 0",
+                                         code=2, name="SP_ERR_OUT_OF_RANGE")
+        d = _lib.HashDesc()
+        d.method = _method(method)
+        d.hash_size = int(hash_size or 0)
+        d.cell_size = float(cell_size or 0.0)
+        d.offset = float(offset)
+        d.radius = float(radius or 0.0)
+        d.texture_width = int(texture_width or 0)
+        d.max_texture_size = int(max_texture_size or 0)
+        h = C.c_void_p()
+        _lib.call("sp_hash_create", C.byref(d), C.byref(h))
+        self._handle = h
+        _lib.fn("sp_hash_desc_defaults")(C.byref(d))
+        self.desc = _lib.struct_dict(d)
+        self.stats = None
+
+    def release(self):
+        """Destroys the hash; safe to call twice."""
+        if self._handle is not None:
+            _lib.fn("sp_hash_destroy")(self._handle)
+            self._handle = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+
+    def __del__(self):
+        try:
+            self.release()
+        except Exception:
+            pass
+
+    def _h(self):
+        if self._handle is None:
+            raise ValueError("SpatialHash: already released")
+        return self._handle
+
+    def build(self, positions, velocities=None):
+        """Builds the table and pools for the atoms; returns the stats dict
+        (sp_hash_stats: added_elements, unique_grid_cells, ...)."""
+        x = _points(positions)
+        v = None
+        if velocities is not None:
+            v = _points(velocities)
+            if v.shape != x.shape:
+                raise ValueError(f"velocities: shape {v.shape}, expected {x.shape}")
+        _lib.call("sp_hash_build", self._h(), _lib.fptr(x),
+                  None if v is None else _lib.fptr(v), len(x))
+        st = _lib.HashStats()
+        _lib.call("sp_hash_get_stats", self._h(), C.byref(st))
+        self.stats = _lib.struct_dict(st)
+        return dict(self.stats)
+
+    def textures(self):
+        """{"table", "position_pool", "velocity_pool"}: float32 (H, W, 4)
+        arrays, as uploaded (row 0 first)."""
+        if self.stats is None:
+            raise errors.StateError("SP_ERR_STATE: build() first", code=10, name="SP_ERR_STATE")
+        s = self.stats
+        table = np.zeros((s["table_height"], s["table_width"], 4), np.float32)
+        pp = np.zeros((s["pool_height"], s["pool_width"], 4), np.float32)
+        vp = np.zeros_like(pp)
+        _lib.call("sp_hash_get_textures", self._h(), _lib.fptr(table), _lib.fptr(pp),
+                  _lib.fptr(vp))
+        return {"table": table, "position_pool": pp, "velocity_pool": vp}
+
+    def query(self, point):
+        """The atom indices a surface particle at `point` reads: its bucket
+        (A, A_culled) or the 8 corner buckets (B), duplicates kept."""
+        p = np.ascontiguousarray(point, dtype=np.float32).reshape(3)
+        found = C.c_int()
+        _lib.call("sp_hash_query", self._h(), _lib.fptr(p), None, 0, C.byref(found))
+        out = np.zeros(max(found.value, 1), np.int32)
+        _lib.call("sp_hash_query", self._h(), _lib.fptr(p),
+                  out.ctypes.data_as(_lib.c_int32_p), len(out), C.byref(found))
+        return out[:found.value].copy()
+
+
+def hash_indices(points, cell_size, offset, hash_size):
+    """Eq 52-53 in the library's float arithmetic: float32 (N,)."""
+    p = _points(points)
+    out = np.zeros(len(p), np.float32)
+    _lib.call("sp_hash_indices", _lib.fptr(p), len(p), float(cell_size), float(offset),
+              int(hash_size), _lib.fptr(out))
+    return out
+
+
+def cells_exact(points, cell_size, offset):
+    """Eq 52 B = floor((x + c) / s) in float64 from the float32 inputs
+    (exact to double rounding): int64 (N, 3)."""
+    p = _points(points).astype(np.float64)
+    s = np.float64(np.float32(cell_size))
+    c = np.float64(np.float32(offset))
+    return np.floor((p + c) / s).astype(np.int64)
+
+
+def hash_from_cells_exact(cells, hash_size):
+    """Eq 53 in exact integer arithmetic: (Bx p1 + By p2 + Bz p3) mod h,
+    the mathematical mod in [0, h). int64 (N,)."""
+    b = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
+    s = b[:, 0] * P1 + b[:, 1] * P2 + b[:, 2] * P3
+    return np.mod(s, np.int64(hash_size))
+
+
+def hash_indices_exact(points, cell_size, offset, hash_size):
+    """The exact reference of Eq 52-53: floor in float64, sum and mod in
+    int64. int64 (N,)."""
+    return hash_from_cells_exact(cells_exact(points, cell_size, offset), hash_size)
+
+
+def exact_range_margin(cells, hash_size):
+    """|Bx| p1 + |By| p2 + |Bz| p3 + h for each cell: the float hash equals
+    the exact one where this is <= 2^24 (the contract in csrc/hash.c)."""
+    b = np.abs(np.asarray(cells, dtype=np.int64).reshape(-1, 3))
+    return b[:, 0] * P1 + b[:, 1] * P2 + b[:, 2] * P3 + int(hash_size)
+
+
+def hash_cells_float32(cells, hash_size):
+    """Eq 53 operation by operation in NumPy float32 (IEEE single, no fused
+    multiply-add): what csrc/hash.c and glsl/hash.glsl compute."""
+    f = np.float32
+    b = np.asarray(cells, dtype=np.float32).reshape(-1, 3)
+    h = f(hash_size)
+    with np.errstate(over="ignore", invalid="ignore"):
+        a = b[:, 0] * f(P1)
+        bb = b[:, 1] * f(P2)
+        d = b[:, 2] * f(P3)
+        s = a + bb
+        s = s + d
+        q = s / h
+        fq = np.floor(q)
+        hq = h * fq
+        m = s - hq
+        m = np.where(m >= h, m - h, m)
+        m = np.where(m < f(0), m + h, m)
+        m = np.where(np.isnan(m), f(0), m)
+        m = np.minimum(np.maximum(m, f(0)), h - f(1))
+    return m.astype(np.float32)
+
+
+def hash_indices_float32(points, cell_size, offset, hash_size):
+    """Eq 52-53 operation by operation in NumPy float32."""
+    p = _points(points)
+    with np.errstate(over="ignore", invalid="ignore"):
+        t = p + np.float32(offset)
+        q = t / np.float32(cell_size)
+        b = np.floor(q)
+    return hash_cells_float32(b, hash_size)

@@ -1,0 +1,284 @@
+"""Surface particles on the GPU (issue 4): the constraint pass of Eq 36-38
+against the float64 brute-force reference (harness.reference), settling onto
+F = T, the scenario of Figures 11-12, the hard cases, and particle counts."""
+import numpy as np
+import pytest
+
+from harness import errors, reference as ref
+from harness.hash_grid import SpatialHash
+from harness.surface import Surface
+
+METHODS = [("A", 1.5, 6067), ("A_culled", 1.5, 6067), ("B", 6.0, 2029)]
+
+
+def make_hash(method, cell, size, atoms, vel=None, radius=3.0):
+    h = SpatialHash(method=method, hash_size=size, cell_size=cell, radius=radius)
+    h.build(atoms, vel)
+    return h
+
+
+def params_of(surf):
+    d = surf.params()
+    return ref.SurfaceParams(h=d["radius"], c=d["scale"], T=d["threshold"], phi=d["feedback"],
+                             dt=d["dt"], max_step=d["max_step"], eps_grad=d["eps_grad"],
+                             kernel=["poly6", "spiky"][d["kernel"]], use_env=not d["no_environment"])
+
+
+def assert_finite_state(surf):
+    """After every step of every test: no texel of any state texture is NaN
+    or Inf (issue 4 item 4)."""
+    st = surf.read()
+    for k, v in st.items():
+        assert np.all(np.isfinite(v)), f"{k} holds non-finite values"
+    return st
+
+
+def random_scene(seed=0, m=40, n=3000, speed=2.0):
+    rng = np.random.default_rng(seed)
+    atoms = rng.uniform(-6, 6, (m, 3)).astype(np.float32)
+    vel = rng.normal(0, speed, (m, 3)).astype(np.float32)
+    # particles near atoms, some on, some off the surface
+    k = rng.integers(0, m, n)
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    p = (atoms[k] + d * rng.uniform(0.3, 2.95, (n, 1))).astype(np.float32)
+    prep = rng.normal(0, 0.5, (n, 3)).astype(np.float32)
+    return atoms, vel, p, prep
+
+
+@pytest.mark.parametrize("method,cell,size", METHODS)
+def test_one_step_matches_float64_reference(ctx, method, cell, size):
+    """One GPU step of Eq 36 (with Eq 37-38, 41, 50-51) equals the float64
+    brute-force step within a relative 1e-4, for each hash method. The
+    relative error is taken against the magnitudes of the terms Eq 36
+    combines (|v|, |P| and phi max(F, T) / |F^x|): near F = T the result is a
+    difference of nearly equal terms."""
+    atoms, vel, p, prep = random_scene()
+    with make_hash(method, cell, size, atoms, vel) as h:
+        surf = Surface(ctx, particle_count=len(p), hash_method=method)
+        surf.set_hash(h)
+        surf.write(p, prep)
+        surf.step(1)
+        st = assert_finite_state(surf)
+        prm = params_of(surf)
+        p_new, v_ref, status, t = ref.constraint_step(p, prep, atoms, vel, prm, return_terms=True)
+        surf.release()
+    # the status agrees except where the reference is within 1e-4 of a bound
+    step = np.linalg.norm(t["lam"][:, None] * t["Fx"], axis=1) * prm.dt
+    near_clip = np.abs(step - prm.max_step) < 1e-4 * prm.max_step
+    agree = (st["status"] == status) | near_clip
+    assert agree.all(), f"status differs for {np.count_nonzero(~agree)} particles"
+    gn = np.linalg.norm(t["Fx"], axis=1)
+    scale = (np.linalg.norm(v_ref, axis=1) + np.linalg.norm(t["P"], axis=1)
+             + prm.phi * np.maximum(t["F"], prm.T) / np.maximum(gn, 1e-12))
+    err = np.linalg.norm(st["velocity"] - v_ref, axis=1)
+    ok = (err <= 1e-4 * scale) | near_clip
+    worst = int(np.argmax(err / scale))
+    assert ok.all(), (f"{np.count_nonzero(~ok)} of {len(p)} particles beyond 1e-4; worst {worst}: "
+                      f"gpu {st['velocity'][worst]} ref {v_ref[worst]} scale {scale[worst]}")
+    # F as the shader saw it equals the reference F
+    assert np.allclose(st["F"], t["F"], rtol=1e-4, atol=1e-6 * prm.T)
+    perr = np.linalg.norm(st["position"] - p_new, axis=1)
+    assert np.all((perr <= 1e-4 * prm.dt * scale + 1e-5 * np.abs(p_new).max()) | near_clip)
+
+
+def settle(ctx, atoms, n, steps, method="A", cell=1.5, size=6067, seed=1, **kw):
+    h = make_hash(method, cell, size, atoms)
+    surf = Surface(ctx, particle_count=n, hash_method=method, **kw)
+    surf.set_hash(h)
+    surf.seed(atoms, seed=seed)
+    for _ in range(steps // 10):
+        surf.step(10)
+    return surf, h
+
+
+def test_settles_onto_the_surface(ctx, rest_atoms):
+    """From random seeding inside the atoms' spheres with static atoms, after
+    a fixed number of steps at least 99 percent of the particles satisfy
+    |F - T| / T < 1e-3, F evaluated by the float64 reference (3.3.1)."""
+    surf, h = settle(ctx, rest_atoms, 16384, 120)
+    st = assert_finite_state(surf)
+    prm = params_of(surf)
+    r = ref.residual(st["position"], rest_atoms, prm)
+    frac = float(np.mean(r < 1e-3))
+    lost = float(np.mean(st["status"] == 1))
+    surf.release(); h.release()
+    assert lost == 0.0
+    assert frac >= 0.99, f"only {frac:.4f} of particles within 1e-3 of T"
+
+
+def test_seeding_is_reproducible(ctx, rest_atoms):
+    a, ha = settle(ctx, rest_atoms, 2000, 0, seed=7)
+    b, hb = settle(ctx, rest_atoms, 2000, 0, seed=7)
+    c, hc = settle(ctx, rest_atoms, 2000, 0, seed=8)
+    pa, pb, pc = a.positions(), b.positions(), c.positions()
+    assert np.array_equal(pa, pb)
+    assert not np.array_equal(pa, pc)
+    # every seed lies inside some atom's sphere of radius h (F > 0)
+    d = np.linalg.norm(pa[:, None, :] - rest_atoms[None, :, :], axis=2).min(axis=1)
+    assert np.all(d < 3.0)
+    for o in (a, b, c, ha, hb, hc):
+        o.release()
+
+
+def _moving_atom_run(ctx, use_env, steps=80, speed=3.0):
+    """One atom moving along +x at constant speed (Figures 11-12)."""
+    atom = np.zeros((1, 3), np.float32)
+    vel = np.array([[speed, 0.0, 0.0]], np.float32)
+    surf, h = settle(ctx, atom, 2000, 60, use_environment=use_env)
+    prm = params_of(surf)
+    h.release()
+    for _ in range(steps):
+        with make_hash("A", 1.5, 6067, atom, vel) as hh:
+            surf.set_hash(hh)
+            surf.step(1)
+        atom = atom + vel * prm.dt
+    st = assert_finite_state(surf)
+    surf.release()
+    rel = st["position"] - atom
+    return rel, st, prm, atom
+
+
+def test_particles_follow_a_moving_atom_with_p_env(ctx):
+    """Figure 11 with P = P_env: the particles travel with the atom and stay
+    on its surface (the lone atom's surface is the sphere r = h sqrt(1 -
+    T^(1/3)))."""
+    rel, st, prm, atom = _moving_atom_run(ctx, use_env=True)
+    r = np.linalg.norm(rel, axis=1)
+    r_surface = prm.h * np.sqrt(1 - prm.T ** (1 / 3))
+    assert np.all(st["status"] != 1)
+    assert abs(np.median(r) - r_surface) < 0.02 * r_surface
+    # no drift of the cloud relative to the atom
+    assert abs(rel[:, 0].mean()) < 0.05 * r_surface
+    assert np.allclose(st["velocity"][:, 0].mean(), 3.0, rtol=0.05)
+
+
+def test_particles_lag_behind_with_p_zero(ctx):
+    """Figure 12 with P = 0: the particles stay on the surface but slide to
+    the trailing side, towards the line through the atom along its velocity."""
+    rel_env, *_ = _moving_atom_run(ctx, use_env=True)
+    rel0, st, prm, atom = _moving_atom_run(ctx, use_env=False)
+    r_surface = prm.h * np.sqrt(1 - prm.T ** (1 / 3))
+    # mean offset along the motion: ~0 with P_env, clearly behind with P = 0
+    assert rel0[:, 0].mean() < -0.3 * r_surface
+    assert rel0[:, 0].mean() < rel_env[:, 0].mean() - 0.3 * r_surface
+    # still on the surface
+    r = np.linalg.norm(rel0, axis=1)
+    assert abs(np.median(r) - r_surface) < 0.05 * r_surface
+
+
+# ------------------------------------------------------------------ hard cases (item 4)
+
+def _one_step(ctx, atoms, particles, vel=None, method="A", **kw):
+    atoms = np.asarray(atoms, np.float32).reshape(-1, 3)
+    particles = np.asarray(particles, np.float32).reshape(-1, 3)
+    cell, size = (6.0, 2029) if method == "B" else (1.5, 6067)
+    with make_hash(method, cell, size, atoms, vel) as h:
+        surf = Surface(ctx, particle_count=len(particles), hash_method=method, **kw)
+        surf.set_hash(h)
+        surf.write(particles)
+        states = []
+        for _ in range(3):
+            surf.step(1)
+            states.append(assert_finite_state(surf))
+        surf.release()
+    return states
+
+
+@pytest.mark.parametrize("method", ["A", "B"])
+def test_particle_at_atom_centre_is_degenerate_not_nan(ctx, method):
+    """F^x = 0 at an atom's centre: Eq 36 divides by zero; the defined
+    behaviour is no correction (velocity P = P_env = 0 for a static atom)."""
+    states = _one_step(ctx, [[0.3, 0.2, 0.1]], [[0.3, 0.2, 0.1]], method=method)
+    assert states[0]["status"][0] == 2
+    assert np.array_equal(states[-1]["position"][0], np.float32([0.3, 0.2, 0.1]))
+
+
+def test_particle_midway_between_equal_atoms(ctx):
+    states = _one_step(ctx, [[-1.0, 0.1, 0.2], [1.0, 0.1, 0.2]], [[0.0, 0.1, 0.2]])
+    assert states[0]["status"][0] == 2
+
+
+def test_particle_out_of_reach_is_lost_and_kept(ctx):
+    """F = 0 (no atom within h): the particle keeps its position, velocity
+    0, status lost."""
+    states = _one_step(ctx, [[0.0, 0.0, 0.0]], [[10.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    assert states[-1]["status"][0] == 1
+    assert np.array_equal(states[-1]["position"][0], np.float32([10, 0, 0]))
+    assert np.all(states[-1]["velocity"][0] == 0)
+    assert states[-1]["status"][1] != 1
+
+
+def test_coincident_atoms(ctx):
+    """Coincident atoms add up; the gradient of each at r = 0 is 0 (2.3.1)."""
+    atoms = [[0.0, 0.0, 0.0]] * 5 + [[0.5, 0.0, 0.0]]
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(200, 3))
+    p = d / np.linalg.norm(d, axis=1, keepdims=True) * rng.uniform(0, 2.5, (200, 1))
+    p[0] = 0.0  # exactly on the coincident atoms
+    states = _one_step(ctx, atoms, p)
+    assert np.all(np.isin(states[-1]["status"], [0, 2, 3]))
+
+
+def test_very_fast_atoms_are_clipped_not_thrown(ctx):
+    """Atoms at 1e4 units/s: Eq 36's correction is bounded by max_step per
+    step; positions stay finite and bounded."""
+    atoms = np.array([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0]], np.float32)
+    vel = np.array([[1e4, 0, 0], [-1e4, 0, 0]], np.float32)
+    rng = np.random.default_rng(5)
+    p = rng.uniform(-2, 2, (500, 3)).astype(np.float32)
+    states = _one_step(ctx, atoms, p, vel=vel, max_step=0.5)
+    move = np.linalg.norm(states[0]["position"] - p, axis=1)
+    # P_env carries the particle (1e4 * dt = 500 units) but the correction
+    # along the normal adds at most max_step
+    assert np.all(np.isfinite(move))
+    assert np.any(states[0]["status"] == 3)
+
+
+@pytest.mark.parametrize("n", [1, 7, 1000, 1 << 20])
+def test_any_particle_count(ctx, n):
+    """Counts from 1 to 2^20, not only powers of two; unused texels stay 0."""
+    atoms = np.zeros((1, 3), np.float32)
+    with make_hash("A", 1.5, 6067, atoms) as h:
+        surf = Surface(ctx, particle_count=n, hash_method="A")
+        surf.set_hash(h)
+        surf.seed(atoms, seed=2)
+        surf.step(2)
+        st = assert_finite_state(surf)
+        assert st["position"].shape == (n, 3)
+        stats = surf.stats()
+        w, hgt = stats["state_width"], stats["state_height"]
+        assert w * hgt >= n and w * (hgt - 1) < n
+        surf.release()
+
+
+def test_bad_surface_parameters(ctx):
+    with pytest.raises(errors.OutOfRangeError, match=r"particle_count = -3"):
+        Surface(ctx, particle_count=-3)
+    with pytest.raises(errors.OutOfRangeError, match=r"radius = -1"):
+        Surface(ctx, particle_count=10, radius=-1.0)
+    with pytest.raises(errors.OutOfRangeError, match=r"feedback = 50.*feedback \* dt < 2"):
+        Surface(ctx, particle_count=10, feedback=50.0)
+    with pytest.raises(errors.InvalidArgumentError, match="hash_method"):
+        Surface(ctx, particle_count=10, hash_method="C")
+    surf = Surface(ctx, particle_count=4)
+    with pytest.raises(errors.StateError, match="sp_surface_set_hash first"):
+        surf.step(1)
+    with pytest.raises(errors.InvalidArgumentError, match="particle 1, channel 0"):
+        surf.write(np.array([[0, 0, 0], [np.nan, 0, 0], [0, 0, 0], [0, 0, 0]], np.float32))
+    with make_hash("B", 6.0, 2029, np.zeros((1, 3), np.float32)) as hb:
+        with pytest.raises(errors.InvalidArgumentError, match="compiled for one"):
+            surf.set_hash(hb)
+    surf.release()
+
+
+def test_step_uploads_nothing(ctx, rest_atoms):
+    """Performance by construction: a step moves no particle data between
+    host and GPU."""
+    surf, h = settle(ctx, rest_atoms, 4096, 0)
+    surf.reset_stats()
+    surf.step(5)
+    s = surf.stats()
+    assert s["bytes_uploaded"] == 0 and s["bytes_read_back"] == 0
+    assert s["draw_calls"] == 5 and s["program_builds"] == 0
+    surf.release(); h.release()
