@@ -1,7 +1,7 @@
 # libsurfpart: see README.md. `make` builds the library, `make run` renders
 # the default scene, `make test` runs the suite on both backends.
 CC      ?= cc
-CFLAGS_COMMON = -std=c11 -D_GNU_SOURCE -fPIC -fvisibility=hidden -Wall -Wextra -Werror \
+CFLAGS_COMMON = -std=c11 -D_GNU_SOURCE -fPIC -fvisibility=hidden -ffp-contract=off -Wall -Wextra -Werror \
                 -Wno-unused-parameter -Icsrc
 CFLAGS  ?= -O2 -g
 LDLIBS  = -Wl,--no-undefined -ldl -lm -lpthread

@@ -20,9 +20,10 @@
  * Then every product and partial sum is an integer below 2^24 (exact in
  * float), h*floor(S/h) is an integer of magnitude below 2^24 (exact), so m
  * is exact up to the one multiple of h by which a rounded S/h can move the
- * floor, and the fix-ups remove it. With h = 6067 that is |B| <= 446 cells
- * along the positive diagonal, 1509 along x alone (670 units at cell size
- * 1.5 from the origin shifted by -c). Outside the range the result is still
+ * floor, and the fix-ups remove it. With h = 6067 that is |B| <= 445 cells
+ * per axis along a diagonal, 1509 along x alone (at cell size 1.5: 667 and
+ * 2263 units from the point -c). |S| < 2^24 alone does not suffice (partial
+ * sums and h*floor(S/h) round beyond 2^24). Outside the range the result is still
  * an integer in [0, h - 1] (the clamp; NaN from an overflowing product gives
  * 0) but no longer the exact residue. tests/test_hash.py checks the range
  * against int64 arithmetic. Eq 52 itself is the float expression: a point
@@ -508,8 +509,7 @@ sp_result sp_hash_indices(const float *points, int count, float cell_size, float
 
 /* The resolved desc of a hash (for the surface module: the shader needs the
  * cell size, offset, hash size and radius the table was built with).
- * Internal; declared where its caller needs it. */
-sp_result sp__hash_desc(sp_hash *hs, sp_hash_desc *out);
+ * Declared in internal.h. */
 sp_result sp__hash_desc(sp_hash *hs, sp_hash_desc *out)
 {
     SP_CHECK_PTR(hs);

@@ -28,6 +28,8 @@ void sp_neighbours_desc_defaults(sp_neighbours_desc *d)
     if (d->seed == 0) d->seed = 1;
 }
 
+
+
 static uint32_t sp__nrand(uint32_t *s)
 {
     uint32_t x = *s;
@@ -57,6 +59,9 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
         return sp__fail(SP_ERR_OUT_OF_RANGE, "strength = %g: must be finite and > 0", (double)d.strength);
     if (!isfinite(d.damping) || d.damping < 0)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "damping = %g: must be finite and >= 0", (double)d.damping);
+    if (!isfinite(d.max_speed) || d.max_speed < 0)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "max_speed = %g: must be finite and >= 0 (0: 0.25 h' / dt)",
+                        (double)d.max_speed);
     if (!isfinite(d.dispersion_factor) || d.dispersion_factor <= 0)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "dispersion_factor = %g: must be finite and > 0",
                         (double)d.dispersion_factor);
@@ -65,6 +70,7 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
     n->surface = surface;
     n->desc = d;
     n->rng = d.seed;
+    if (n->desc.max_speed == 0) n->desc.max_speed = 0.25f * d.radius / surface->desc.dt;
     char defines[128];
     snprintf(defines, sizeof defines, "#define SP_TANGENTIAL %d\n", d.keep_normal ? 0 : 1);
     sp_result r = sp_texture_create(ctx, d.resolution, d.resolution, SP_FORMAT_RGBA32F, &n->image);
@@ -235,6 +241,7 @@ sp_result sp_neighbours_step(sp_neighbours *n)
     sp__common_uniforms(n, p);
     sp_program_set_float(p, "u_dt", 1, &s->desc.dt);
     sp_program_set_float(p, "u_damping", 1, &n->desc.damping);
+    sp_program_set_float(p, "u_max_speed", 1, &n->desc.max_speed);
     sp_program_set_texture(p, "u_position", 0, pos);
     sp_program_set_texture(p, "u_normal", 1, s->normal);
     sp_program_set_texture(p, "u_repulsion", 2, s->repulsion);

@@ -26,6 +26,7 @@ void sp_surface_desc_defaults(sp_surface_desc *d)
     if (d->dt == 0) d->dt = 0.05f;
     if (d->max_step == 0) d->max_step = 0.5f;
     if (d->eps_grad == 0) d->eps_grad = 1e-6f;
+    if (d->seed == 0) d->seed = 1;
 }
 
 static sp_result sp__check_positive(const char *name, float v, float hi)
@@ -199,6 +200,7 @@ sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
     s->offset = hd.offset;
     s->hash_size = (float)hd.hash_size;
     s->query_radius = hd.radius;
+    s->pool_count = (float)st.added_elements;
     s->have_hash = 1;
     s->stats.hash_uploads++;
     if (s->desc.timing) s->ctx->gl.Finish();
@@ -302,6 +304,10 @@ sp_result sp_surface_step(sp_surface *s, int steps)
     sp_program_set_float(p, "u_eps_grad2", 1, &eps2);
     sp_program_set_float(p, "u_use_env", 1, &use_env);
     sp_program_set_texture(p, "u_repulsion", 1, s->repulsion);
+    float reseed = d->reseed_lost ? 1.0f : 0.0f, seed = (float)(d->seed % 65536u);
+    sp_program_set_float(p, "u_reseed", 1, &reseed);
+    sp_program_set_float(p, "u_seed", 1, &seed);
+    sp_program_set_float(p, "u_pool_count", 1, &s->pool_count);
     sp_draw_desc dd = {0};
     dd.primitive = SP_PRIMITIVE_FULLSCREEN;
     for (int i = 0; i < steps; ++i) {
@@ -309,6 +315,8 @@ sp_result sp_surface_step(sp_surface *s, int steps)
         sp_texture *targets[3] = {s->position[1 - s->cur], s->velocity, s->normal};
         /* The repulsion texture is sampled here and written only by the
          * distribution passes, never in this draw. */
+        float step_no = (float)(s->stats.steps % 65536);
+        sp_program_set_float(p, "u_step", 1, &step_no);
         sp_result r = sp__surface_draw(s, p, targets, 3, &dd);
         if (r != SP_OK) return sp__fail(r, "constraint pass: %s", sp_last_error());
         s->cur = 1 - s->cur;

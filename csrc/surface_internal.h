@@ -16,7 +16,7 @@ struct sp_surface {
     sp_texture *repulsion;        /* xyz P_repulsion */
     sp_texture *table, *pool_pos, *pool_vel;
     int have_hash;
-    float cell_size, offset, hash_size, query_radius;
+    float cell_size, offset, hash_size, query_radius, pool_count;
     sp_program *constraint;
     sp_program *sprite;
     sp_surface_stats stats;

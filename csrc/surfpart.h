@@ -232,7 +232,7 @@ typedef struct sp_atoms_desc {
     unsigned effects;         /* sp_atom_effect bits; 0: no forces at all */
     float kernel_radius;      /* h of the simulation, default 7 (3.7.1) */
     float rest_density;       /* rho0, default 0.05 (3.7.1) */
-    float mass;               /* per atom, default 8.3 (DEVIATIONS N-ATOMS-1) */
+    float mass;               /* per atom, default 1.75 (DEVIATIONS N-ATOMS-1) */
     float stiffness;          /* k of Eq 4, default 20 */
     float viscosity;          /* mu of Eq 6, default 0.5 */
     float dt;                 /* time step, default 0.05; > max_dt is rejected */
@@ -261,7 +261,9 @@ SP_API sp_result sp_atoms_set(sp_atoms *atoms, const float *positions, const flo
 /* The SPH force density of Eq 16 + 17 (no external forces) on every atom,
  * count*3 floats, for the symmetry test. */
 SP_API sp_result sp_atoms_sph_forces(sp_atoms *atoms, float *forces);
-/* The largest time step accepted for this desc (CFL-like bound). */
+/* The largest time step accepted for this desc (CFL-like bound):
+ * min(0.4 h / sqrt(k), 0.125 h^2 rho0 / mu), speed of sound sqrt(k) of
+ * Eq 4 and the explicit viscous limit; 0.6125 with the defaults. */
 SP_API float sp_atoms_max_dt(const sp_atoms_desc *desc);
 
 /* ---------------------------------------------------------------- spatial hash (3.6.2-3.6.3) */
@@ -359,6 +361,9 @@ typedef struct sp_surface_desc {
     int no_collision_filter; /* 1: read colliding cells' atoms as the thesis did */
     int timing;              /* 1: glFinish around each pass, times in the stats */
     int hash_method;         /* sp_hash_method the uploaded hash was built with */
+    int reseed_lost;         /* 1: a lost particle is placed at a random point inside a random
+                                atom's sphere (status stays 1 for that step) */
+    uint32_t seed;           /* of the GPU re-seeding draws, default 1 */
 } sp_surface_desc;
 
 typedef struct sp_surface_stats {
@@ -432,6 +437,8 @@ typedef struct sp_neighbours_desc {
     int keep_normal;         /* 1: integrate the raw force (Eq 47 as printed); 0: tangential part only */
     int fixed_projection;    /* 1: one projection direction (3.6.4 as printed); 0: a new one each step */
     float dispersion_factor; /* Eq 48's threshold in units of c W(0, h'), default 0.5 (Figure 36) */
+    float max_speed;         /* |P_repulsion| is clamped to this, default 0.25 h' / dt: the
+                                repulsion limit (a particle moves at most h'/4 a step by repulsion) */
     uint32_t seed;           /* for the projection directions and the dispersion draws */
 } sp_neighbours_desc;
 

@@ -35,6 +35,10 @@ uniform float u_dt;
 uniform float u_max_step;       // bound on the correction per step, world units
 uniform float u_eps_grad2;      // F^x.F^x below this is degenerate
 uniform float u_use_env;        // 1: P_env of Eq 37; 0: P = P_repulsion only (Figure 12)
+uniform float u_reseed;         // 1: lost particles are re-seeded inside a random atom's sphere
+uniform float u_seed;
+uniform float u_step;
+uniform float u_pool_count;     // entries in the attribute pools
 
 layout(location = 0) out vec4 o_position;  // xyz, w status (0 ok, 1 lost, 2 degenerate, 3 clipped)
 layout(location = 1) out vec4 o_velocity;  // xyz constrained velocity, w F at the old position
@@ -62,6 +66,11 @@ void sp_visit_atom(vec3 p, vec3 a, vec3 v)
     g_inside += 1.0;
 }
 
+float sp_rand(float a, float b, float c)
+{
+    return fract(sin(dot(vec4(a, b, c, u_seed), vec4(12.9898, 78.233, 37.719, 4.581))) * 43758.5453);
+}
+
 void main()
 {
     float index = sp_fragment_index(gl_FragCoord.xy);
@@ -79,6 +88,15 @@ void main()
     sp_for_each_atom(p);
 
     if (g_inside == 0.0) {      // F = 0: out of reach of every atom
+        if (u_reseed > 0.5 && u_pool_count > 0.0) {
+            // a random pool entry (an atom, weighted by its cells in method A)
+            // and a random point in its sphere; deterministic per renderer
+            float e = min(floor(sp_rand(index, u_step, 0.0) * u_pool_count), u_pool_count - 1.0);
+            vec3 a = texture(u_atom_pos, sp_texel_uv(e, u_pool_size.x, 1.0 / u_pool_size)).xyz;
+            vec3 r = vec3(sp_rand(index, u_step, 1.0), sp_rand(index, u_step, 2.0),
+                          sp_rand(index, u_step, 3.0)) * 2.0 - 1.0;
+            p = a + 0.9 * u_radius * (length(r) > 1.0 ? normalize(r) : r);
+        }
         o_position = vec4(p, 1.0);
         o_velocity = vec4(0.0);
         o_normal = vec4(0.0);

@@ -9,10 +9,24 @@ uniform vec2 u_image_size;     // resolution of the position image
 
 vec4 sp_ortho_clip(vec3 p) { return u_ortho * vec4(p, 1.0); }
 
-// The pixel centre (in [0,1]^2 texture coordinates) that p projects to.
-vec2 sp_ortho_uv(vec3 p)
+// The window position (pixels) that p projects to.
+vec2 sp_ortho_window(vec3 p)
 {
     vec4 c = sp_ortho_clip(p);
-    vec2 px = floor((c.xy * 0.5 + 0.5) * u_image_size);
-    return (px + 0.5) / u_image_size;
+    return (c.xy * 0.5 + 0.5) * u_image_size;
+}
+
+// The pixel that pass 1 stored particle `index` at, as a texture coordinate,
+// or vec2(-1) if another particle hides it. The rasteriser snaps a point to
+// its subpixel grid (1/256 px on llvmpipe and most GPUs), so a particle
+// within that of a pixel edge may land in the pixel across it: the 2 x 2
+// pixels nearest the point are searched for the particle's own index.
+vec2 sp_find_own_pixel(sampler2D image, vec3 p, float index)
+{
+    vec2 base = floor(sp_ortho_window(p) - 0.5);
+    for (int k = 0; k < 4; ++k) {
+        vec2 uv = (base + vec2(float(k & 1), float(k >> 1)) + 0.5) / u_image_size;
+        if (texture(image, uv).w == index) return uv;
+    }
+    return vec2(-1.0);
 }

@@ -8,6 +8,9 @@
 // A particle hidden behind another in pass 1 (the pixel holds another
 // index) reads nothing: its force is 0 this step and its density is marked
 // unknown (w = -1), so dispersion skips it (DEVIATIONS N-NEIGH-1).
+// |P_rep| is clamped to the repulsion limit u_max_speed (default h'/4 per
+// step), so repulsion cannot carry a particle off the surface faster than
+// the constraint's bounded correction brings it back (DEVIATIONS N-NEIGH-3).
 // The density includes the particle's own term c W(0, h') (Eq 48 needs it).
 #include "kernels.glsl"
 #include "particle_state.glsl"
@@ -22,6 +25,7 @@ uniform float u_radius;
 uniform float u_strength;
 uniform float u_dt;
 uniform float u_damping;
+uniform float u_max_speed;       // the repulsion limit: |P_rep| <= u_max_speed
 #ifndef SP_TANGENTIAL
 #define SP_TANGENTIAL 1
 #endif
@@ -38,8 +42,8 @@ void main()
     vec3 f = vec3(0.0);
     float sigma = -1.0;
     if (p.w != 1.0) {
-        vec2 iuv = sp_ortho_uv(p.xyz);
-        if (texture(u_image, iuv).w == index) {
+        vec2 iuv = sp_find_own_pixel(u_image, p.xyz, index);
+        if (iuv.x >= 0.0) {
             vec4 acc = texture(u_accum, iuv);
             f = acc.xyz;
             sigma = acc.w + u_strength * sp_spiky(vec3(0.0), u_radius);
@@ -50,5 +54,7 @@ void main()
     vec3 n = texture(u_normal, uv).xyz;
     P -= dot(P, n) * n;
 #endif
+    float speed = length(P);
+    if (speed > u_max_speed) P *= u_max_speed / speed;   // DEVIATIONS N-NEIGH-3
     o_repulsion = vec4(P, sigma);
 }

@@ -135,6 +135,8 @@ class SurfaceDesc(C.Structure):
         ("no_collision_filter", C.c_int),
         ("timing", C.c_int),
         ("hash_method", C.c_int),
+        ("reseed_lost", C.c_int),
+        ("seed", C.c_uint32),
     ]
 
 
@@ -162,6 +164,32 @@ class Camera(C.Structure):
         ("background", C.c_float * 3),
         ("colour", C.c_float * 3),
         ("light_dir", C.c_float * 3),
+    ]
+
+
+class NeighboursDesc(C.Structure):
+    _fields_ = [
+        ("resolution", C.c_int),
+        ("radius", C.c_float),
+        ("strength", C.c_float),
+        ("damping", C.c_float),
+        ("keep_normal", C.c_int),
+        ("fixed_projection", C.c_int),
+        ("dispersion_factor", C.c_float),
+        ("max_speed", C.c_float),
+        ("seed", C.c_uint32),
+    ]
+
+
+class NeighboursStats(C.Structure):
+    _fields_ = [
+        ("steps", C.c_int64),
+        ("dispersion_events", C.c_int64),
+        ("draw_calls", C.c_int64),
+        ("search_ms", C.c_double),
+        ("integrate_ms", C.c_double),
+        ("dispersion_ms", C.c_double),
+        ("point_size", C.c_int),
     ]
 
 
@@ -246,6 +274,16 @@ _SIGNATURES = {
     "sp_surface_get_stats": (_R, [_P, C.POINTER(SurfaceStats)]),
     "sp_surface_reset_stats": (_R, [_P]),
     "sp_surface_texture": (_P, [_P, C.c_int]),
+    # neighbours and dispersion
+    "sp_neighbours_desc_defaults": (None, [C.POINTER(NeighboursDesc)]),
+    "sp_neighbours_create": (_R, [_P, C.POINTER(NeighboursDesc), C.POINTER(_P)]),
+    "sp_neighbours_destroy": (None, [_P]),
+    "sp_neighbours_get_desc": (_R, [_P, C.POINTER(NeighboursDesc)]),
+    "sp_neighbours_set_bounds": (_R, [_P, c_float_p, C.c_float]),
+    "sp_neighbours_step": (_R, [_P]),
+    "sp_neighbours_disperse": (_R, [_P]),
+    "sp_neighbours_read": (_R, [_P, c_float_p, c_float_p, c_float_p]),
+    "sp_neighbours_get_stats": (_R, [_P, C.POINTER(NeighboursStats)]),
 }
 
 _lib = None

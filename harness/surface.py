@@ -74,12 +74,15 @@ class Surface:
     use_environment: P_env of Eq 37 on (True) or off (P = P_repulsion,
     Figure 12); collision_filter: skip atoms of other grid cells that
     collide into a bucket (DEVIATIONS N-HASH-FILTER); timing: glFinish
-    around each pass (benchmarks only). Other keywords: radius (h), scale
+    around each pass (timings in stats()); reseed_lost: a particle out of
+    reach of every atom is placed inside a random atom's sphere (seeded GPU
+    draws). Other keywords: radius (h), scale
     (c), threshold (T), feedback (phi), dt, max_step, eps_grad.
     """
 
     def __init__(self, ctx, particle_count=65536, hash_method="A", kernel="poly6",
-                 use_environment=True, collision_filter=True, fmt="rgba32f", timing=False, **params):
+                 use_environment=True, collision_filter=True, fmt="rgba32f", timing=False,
+                 reseed_lost=False, seed=1, **params):
         from .errors import InvalidArgumentError
         unknown = set(params) - set(PARAMS)
         if unknown:
@@ -96,6 +99,8 @@ class Surface:
         d.no_collision_filter = int(not collision_filter)
         d.format = {"rgba32f": 0, "rgba16f": 1}[fmt]
         d.timing = int(bool(timing))
+        d.reseed_lost = int(bool(reseed_lost))
+        d.seed = C.c_uint32(int(seed) & 0xFFFFFFFF).value or 1
         for k, v in params.items():
             v = float(v)
             if v == 0.0:

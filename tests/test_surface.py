@@ -209,6 +209,16 @@ def test_particle_out_of_reach_is_lost_and_kept(ctx):
     assert states[-1]["status"][1] != 1
 
 
+def test_lost_particle_is_reseeded_when_asked(ctx):
+    """reseed_lost: the lost particle moves inside a random atom's sphere and
+    then finds the surface."""
+    atoms = np.array([[0.0, 0.0, 0.0], [4.0, 0.0, 0.0]], np.float32)
+    states = _one_step(ctx, atoms, [[20.0, 0.0, 0.0], [1.0, 0.0, 0.0]], reseed_lost=True)
+    d = np.linalg.norm(states[-1]["position"][0] - atoms, axis=1).min()
+    assert d < 3.0
+    assert states[-1]["status"][0] != 1
+
+
 def test_coincident_atoms(ctx):
     """Coincident atoms add up; the gradient of each at r = 0 is 0 (2.3.1)."""
     atoms = [[0.0, 0.0, 0.0]] * 5 + [[0.5, 0.0, 0.0]]

@@ -1,0 +1,75 @@
+"""harness/repro.py: Tables 1-4 of the thesis (3.7.2) beside ours."""
+import csv
+
+import pytest
+
+from harness import repro
+
+TABLES = ("table1", "table2", "table3", "table4")
+
+
+def _read(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    a = tmp_path_factory.mktemp("repro_a")
+    b = tmp_path_factory.mktemp("repro_b")
+    return (a, repro.repro_tables(a, seed=0)), (b, repro.repro_tables(b, seed=0))
+
+
+def test_reference_dir_found():
+    """The thesis' CSVs are found beside the repo (../shared/reference) or
+    through $SURFPART_SHARED."""
+    d = repro.reference_dir()
+    for fname, _ in repro.TABLES.values():
+        assert (d / fname).is_file()
+
+
+def test_files_well_formed(runs):
+    """table1.csv .. table4.csv have one row per thesis row (3.7.2, Tables
+    1-4), the configuration (method, hash size, cell size, radius 3, 100
+    atoms), thesis / ours / difference columns, blank fps of ours; Table 2's
+    added elements equal atoms * (2r/s + 1)^3 as printed; report.md holds the
+    distance at rest beside 4.8 and an explanation line for each flagged
+    difference."""
+    (out, res), _ = runs
+    ref = repro.reference_dir()
+    for name in TABLES:
+        rows = _read(out / f"{name}.csv")
+        fname, method = repro.TABLES[name]
+        _, ref_rows = repro.read_reference(ref / fname)
+        assert len(rows) == len(ref_rows)
+        for r, t in zip(rows, ref_rows):
+            assert r["method"] == method
+            assert int(r["hash_size"]) == int(t["hash_size"])
+            assert float(r["radius"]) == 3.0 and int(r["atoms"]) == 100
+            assert r["avg_fps_ours"] == ""
+            assert float(r["avg_fps_thesis"]) == pytest.approx(t["avg_fps"])
+            for m, _ in repro.METRICS:
+                assert r[f"{m}_ours"] != ""
+            u_t, u_o = float(r["unique_grid_cells_thesis"]), float(r["unique_grid_cells_ours"])
+            assert float(r["unique_grid_cells_diff_pct"]) == pytest.approx(
+                100 * (u_o - u_t) / u_t, abs=1e-3)
+        if name == "table2":
+            for r in rows:
+                assert int(r["added_elements_ours"]) == int(float(r["added_elements_thesis"]))
+    report = (out / "report.md").read_text()
+    assert "4.8" in report and "nearest-neighbour" in report
+    n_flag = sum(1 for rows in res["tables"].values() for r in rows
+                 for c in ("unique_grid_cells", "collision_pct")
+                 if r[f"{c}_thesis"] is not None and
+                 (r[f"{c}_diff_pct"] is None or abs(r[f"{c}_diff_pct"]) > repro.FLAG_PCT))
+    section = report.split("## Differences above 10 percent")[1].split("\n## ")[0]
+    assert sum(1 for l in section.splitlines() if l.startswith("- ")) == n_flag
+    d = res["distances"]
+    assert d["thesis"] == 4.8 and d["nearest_neighbour"] == pytest.approx(4.8, rel=0.05)
+
+
+def test_deterministic(runs):
+    """The same seed gives byte-identical files (no timings are written)."""
+    (a, _), (b, _) = runs
+    for f in [f"{n}.csv" for n in TABLES] + ["report.md"]:
+        assert (a / f).read_bytes() == (b / f).read_bytes()
