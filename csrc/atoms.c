@@ -15,7 +15,8 @@
  * Neighbours come from a uniform grid of cell = h (atoms_grid.c): counting
  * sort by cell every step over the atoms' bounding box (hashed when the box
  * is sparse, so the extent is unbounded), 27-cell scan; linear in the atom
- * count (10^5 atoms: about 70 ms a step at -O2 on one core).
+ * count (10^5 atoms at rest density: about 190 ms a step at -O2 on one core
+ * with the default mass 1.75, about 41 atoms within h; 70 ms at mass 8.3).
  *
  * Time-step bound (sp_atoms_max_dt, DEVIATIONS N-ATOMS-2): the equation of
  * state p = k (rho - rho0) has speed of sound c_s = sqrt(dp/drho) = sqrt(k),

@@ -27,5 +27,9 @@ void main()
     vec4 clip = u_projection * u_view * vec4(p.xyz, 1.0);
     // Diameter in pixels of a sphere of radius r at clip depth w.
     gl_PointSize = max(1.0, u_sprite_radius * u_projection[1][1] * u_viewport_height / max(clip.w, 1e-6));
-    gl_Position = p.w == 1.0 ? vec4(2.0, 2.0, 2.0, 1.0) : clip;
+    // Lost particles are not drawn; nor are discs whose normal faces away
+    // from the eye (the back of a closed surface, hidden by its front: this
+    // halves the fragments). A small tolerance keeps silhouettes closed.
+    bool back = dot(v_normal, v_normal) > 0.0 && dot(v_normal, v_to_eye) < -0.2;
+    gl_Position = (p.w == 1.0 || back) ? vec4(2.0, 2.0, 2.0, 1.0) : clip;
 }

@@ -7,7 +7,11 @@
 `default_rest_atoms(seed, count)` gives the thesis' default scene (3.7.1):
 100 atoms, kernel radius 7, rest density 0.05, no external forces, relaxed
 to rest. `neighbour_distances(x)` gives the two readings of the thesis'
-"average distance between two fluid atoms ... 4.8 units".
+"average distance between two fluid atoms ... 4.8 units": the default mass
+(1.75, DEVIATIONS N-ATOMS-1) matches the mean over pairs closer than h
+(4.95) and the cell counts of Tables 1-4; the mean nearest-neighbour
+distance is then about 1 (4.8 would need mass 8.3 and a blob 3.6 times the
+thesis' cell count).
 """
 import ctypes as C
 import functools
@@ -201,9 +205,15 @@ def _rest_cached(seed, count):
 
 def default_rest_atoms(seed=0, count=100):
     """The thesis' default atoms at rest (3.7.1): `count` atoms from a seeded
-    random cube, relaxed with SPH (defaults: h 7, rho0 0.05, mass 8.3) and velocity
-    damping (x REST_DAMPING per step) until the fastest atom is slower than REST_EPS. float32 (N, 3),
-    deterministic for a seed, cached."""
+    random cube, relaxed with SPH (defaults: h 7, rho0 0.05, mass 1.75, N-ATOMS-1)
+    and velocity damping (x REST_DAMPING per step) until the fastest atom is
+    slower than REST_EPS (about 3000-5000 steps; seed 4: 22500). float32
+    (N, 3), deterministic for a seed, cached.
+
+    With 100 atoms and seed 0 the blob covers 1807 unique grid cells at cell
+    1.5 (thesis Table 1: 1704-1807); its mean distance over pairs closer than
+    h is 4.95 (the thesis' 4.8, 3.7.1), its mean nearest-neighbour distance
+    1.04 (the atoms pair up)."""
     x, _ = _rest_cached(int(seed), int(count))
     return x.copy()
 

@@ -181,12 +181,18 @@ class Int(Spec):
 class Float(Spec):
     """lo/hi with open (exclusive) or closed ends; None: unbounded."""
 
-    def __init__(self, default, lo=None, hi=None, lo_open=False, hi_open=False, doc=""):
+    def __init__(self, default, lo=None, hi=None, lo_open=False, hi_open=False, sanity_hi=False, doc=""):
         super().__init__(default, doc)
         self.lo, self.hi, self.lo_open, self.hi_open = lo, hi, lo_open, hi_open
+        self.sanity_hi = sanity_hi      # hi is only a sanity bound: name the side a value breaks
 
-    def bound(self):
+    def bound(self, v=None):
         lo, hi = self.lo, self.hi
+        if self.sanity_hi and v is not None:
+            if hi is not None and (v >= hi if self.hi_open else v > hi):
+                lo = None
+            else:
+                hi = None
         if lo is not None and hi is not None:
             return f"must be in {'(' if self.lo_open else '['}{_bnum(lo)}, {_bnum(hi)}{')' if self.hi_open else ']'}"
         if lo is not None:
@@ -211,7 +217,7 @@ class Float(Spec):
         if not math.isfinite(v):
             raise ctx.bad(key, v, "must be finite")
         if not self.ok(v):
-            raise ctx.bad(key, v, self.bound())
+            raise ctx.bad(key, v, self.bound(v))
         return v
 
 
@@ -377,11 +383,11 @@ SCHEMA = {
     },
     "surface": {
         "particle_count": Int(65536, 1, MAX_COUNT),
-        "radius": Float(3.0, 0.0, 1e6, lo_open=True, doc="h of Eq 43 (3.7.1, Figure 22)"),
-        "threshold": Float(0.05, 0.0, 1e30, lo_open=True, doc="T"),
+        "radius": Float(3.0, 0.0, 1e6, lo_open=True, sanity_hi=True, doc="h of Eq 43 (3.7.1, Figure 22)"),
+        "threshold": Float(0.05, 0.0, 1e30, lo_open=True, sanity_hi=True, doc="T"),
         "feedback": Float(8.0, 0.0, doc="phi of Eq 36; phi * dt < 2"),
-        "dt": Float(0.05, 0.0, 10.0, lo_open=True),
-        "max_step": Float(0.5, 0.0, 1e6, lo_open=True),
+        "dt": Float(0.05, 0.0, 10.0, lo_open=True, sanity_hi=True),
+        "max_step": Float(0.5, 0.0, 1e6, lo_open=True, sanity_hi=True),
         "kernel": Choice("poly6", ("poly6", "spiky")),
         "format": Choice("rgba32f", ("rgba32f", "rgba16f")),
         "collision_filter": Bool(True),
