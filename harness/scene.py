@@ -56,7 +56,7 @@ JITTER = 0.01                      # lattice jitter, in units of atoms.spacing
 REST_BLOB_SLOW = 5000              # rest_blob relaxes with SPH: slow beyond this many atoms
 
 # Library defaults the checks below mirror (csrc/atoms.c sp_atoms_desc_defaults).
-SPH_DEFAULTS = {"mass": 8.3, "stiffness": 20.0, "viscosity": 0.5, "dt": 0.05}
+SPH_DEFAULTS = {"stiffness": 20.0, "viscosity": 0.5, "dt": 0.05}
 
 
 class SceneError(ValueError):
@@ -369,7 +369,7 @@ SCHEMA = {
         "initial_velocity": Vec3([0.0, 0.0, 0.0], doc="velocity of atoms that come without one"),
         "kernel_radius": Float(7.0, 0.0, 1e4, lo_open=True, doc="SPH h (3.7.1)"),
         "rest_density": Float(0.05, 0.0, 1e6, lo_open=True, doc="rho0 (3.7.1)"),
-        "mass": Float(0.0, 0.0, doc="0: library default (8.3)"),
+        "mass": Float(0.0, 0.0, doc="0: library default (csrc/atoms.c SP_ATOMS_DEFAULT_MASS)"),
         "stiffness": Float(0.0, 0.0, doc="k of Eq 4; 0: library default (20)"),
         "viscosity": Float(0.0, 0.0, doc="mu of Eq 17; 0: library default (0.5)"),
         "dt": Float(0.0, 0.0, doc="SPH step; 0: library default (0.05)"),

@@ -1,0 +1,47 @@
+"""The golden-image producers: each renders one reference image in a given
+context. `python -m harness golden update [NAMES]` regenerates them (an
+explicit step whose reason goes in the commit message); the tests compare
+against them with the tolerance stored beside each golden.
+
+Tolerances: the goldens are made on Mesa llvmpipe; both backends (EGL and
+OSMesa) run the same rasteriser and give identical images, so the
+tolerance covers only what another llvmpipe build or a GPU may change at
+disc edges (anti-aliasing-free point sprites flip whole pixels at their rim)."""
+from pathlib import Path
+
+from .golden import register
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENES = ROOT / "scenes"
+
+
+@register("testpattern", tolerance={"max_diff": 0, "max_pixels": 0},
+          description="issue 2: the whole stack end to end (include, RGBA32F target, readback)")
+def testpattern(ctx):
+    from .runner import render_testpattern
+    return render_testpattern(ctx)
+
+
+def scene_frame(ctx, scene_file, frames=1, **overrides):
+    """The last of `frames` frames of a shipped scene."""
+    from .pipeline import Pipeline
+    from .scene import load_scene
+    ov = {"scene.frames": frames}
+    ov.update(overrides)
+    scene = load_scene(SCENES / scene_file, overrides=ov)
+    with Pipeline(ctx, scene, timing=False) as pipe:
+        pipe.settle()
+        image = None
+        for _ in range(frames):
+            image, _ = pipe.frame(render=True)
+    return image
+
+
+# Discs flip at their rims between rasterisers: allow a few in 1000 pixels.
+SCENE_TOLERANCE = {"max_diff": 255, "max_pixels": 800}
+
+
+@register("default_scene", tolerance=SCENE_TOLERANCE,
+          description="issue 4: the thesis' 100 atoms at rest, 65536 particles settled (make run)")
+def default_scene(ctx):
+    return scene_frame(ctx, "default.toml")

@@ -1,0 +1,29 @@
+"""Rendering against golden images (issues 2 and 4): the images are a
+regression guard, not a proof; correctness is shown by the reference tests.
+On failure the actual image and a diff image are written to
+test-output/golden/ and their paths printed. Update goldens only with
+`python -m harness golden update NAME` (or pytest --update-goldens), and say
+why in the commit message."""
+import numpy as np
+
+from harness import golden, golden_cases
+
+
+def test_testpattern_golden(ctx, request):
+    golden.assert_golden("testpattern", golden_cases.testpattern(ctx), ctx.info(), request)
+
+
+def test_default_scene_golden(ctx, request):
+    img = golden_cases.default_scene(ctx)
+    assert img.shape == (512, 512, 3)
+    # something is drawn, over the plain background
+    assert np.count_nonzero(np.any(img != 255, axis=2)) > 20000
+    golden.assert_golden("default_scene", img, ctx.info(), request)
+
+
+def test_same_scene_same_image(ctx):
+    """Determinism: seeded numbers and a fixed step give the same image
+    twice on the same renderer."""
+    a = golden_cases.default_scene(ctx)
+    b = golden_cases.default_scene(ctx)
+    assert np.array_equal(a, b)
