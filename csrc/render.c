@@ -22,6 +22,7 @@ void sp_camera_defaults(sp_camera *c)
         c->colour[1] = 0.45f;
         c->colour[2] = 0.85f;
     }
+    if (c->density_ref == 0) c->density_ref = 1.0f;
     if (c->light_dir[0] == 0 && c->light_dir[1] == 0 && c->light_dir[2] == 0) {
         c->light_dir[0] = 0.4f;
         c->light_dir[1] = 0.7f;
@@ -92,8 +93,11 @@ static sp_result sp__check_camera(const sp_camera *c)
                         (double)c->near_plane, (double)c->far_plane);
     if (c->sprite_radius <= 0)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "camera.sprite_radius = %g: must be > 0", (double)c->sprite_radius);
-    if (c->mode != 0 && c->mode != 1)
-        return sp__fail(SP_ERR_INVALID_ARGUMENT, "camera.mode = %d: must be 0 (shaded) or 1 (residual)", c->mode);
+    if (c->mode < 0 || c->mode > 2)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "camera.mode = %d: must be 0 (shaded), 1 (residual) or 2 (density)",
+                        c->mode);
+    if (!isfinite(c->density_ref) || c->density_ref <= 0)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "camera.density_ref = %g: must be > 0", (double)c->density_ref);
     return SP_OK;
 }
 
@@ -128,6 +132,8 @@ sp_result sp_surface_render(sp_surface *s, const sp_camera *camera, sp_texture *
     sp_program_set_texture(p, "u_position", 0, s->position[s->cur]);
     sp_program_set_texture(p, "u_normal", 1, s->normal);
     sp_program_set_texture(p, "u_velocity", 2, s->velocity);
+    sp_program_set_texture(p, "u_repulsion", 3, s->repulsion);
+    sp_program_set_float(p, "u_density_ref", 1, &c.density_ref);
     sp_draw_desc dd = {0};
     dd.primitive = SP_PRIMITIVE_POINTS;
     dd.count = s->desc.particle_count;
@@ -138,7 +144,7 @@ sp_result sp_surface_render(sp_surface *s, const sp_camera *camera, sp_texture *
     dd.clear_color[3] = 0.0f;
     dd.depth_test = 1;
     sp_result r = sp__surface_draw(s, p, &target, 1, &dd);
-    for (int u = 0; u < 3; ++u) s->sprite->units[u] = NULL;
+    for (int u = 0; u < 4; ++u) s->sprite->units[u] = NULL;
     if (r != SP_OK) return sp__fail(r, "render pass: %s", sp_last_error());
     s->stats.passes++;
     if (s->desc.timing) {

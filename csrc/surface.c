@@ -27,6 +27,8 @@ void sp_surface_desc_defaults(sp_surface_desc *d)
     if (d->max_step == 0) d->max_step = 0.5f;
     if (d->eps_grad == 0) d->eps_grad = 1e-6f;
     if (d->seed == 0) d->seed = 1;
+    if (d->trap_steps == 0) d->trap_steps = 40;
+    if (d->trap_residual == 0) d->trap_residual = 0.01f;
 }
 
 static sp_result sp__check_positive(const char *name, float v, float hi)
@@ -55,6 +57,9 @@ static sp_result sp__validate(const sp_surface_desc *d, int max_tex)
     SP_TRY(sp__check_positive("dt", d->dt, 10.0f));
     SP_TRY(sp__check_positive("max_step", d->max_step, 1e6f));
     SP_TRY(sp__check_positive("eps_grad", d->eps_grad, 1.0f));
+    if (d->trap_steps < 1 || d->trap_steps > 4096)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "trap_steps = %d: must be in [1, 4096]", d->trap_steps);
+    SP_TRY(sp__check_positive("trap_residual", d->trap_residual, 1e6f));
     if (d->kernel != SP_KERNEL_POLY6 && d->kernel != SP_KERNEL_SPIKY)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "kernel = %d: must be 0 (poly6) or 1 (spiky)", d->kernel);
     if (d->format != SP_FORMAT_RGBA32F && d->format != SP_FORMAT_RGBA16F)
@@ -308,6 +313,9 @@ sp_result sp_surface_step(sp_surface *s, int steps)
     sp_program_set_float(p, "u_reseed", 1, &reseed);
     sp_program_set_float(p, "u_seed", 1, &seed);
     sp_program_set_float(p, "u_pool_count", 1, &s->pool_count);
+    float trap = (float)d->trap_steps;
+    sp_program_set_float(p, "u_trap_steps", 1, &trap);
+    sp_program_set_float(p, "u_trap_residual", 1, &d->trap_residual);
     sp_draw_desc dd = {0};
     dd.primitive = SP_PRIMITIVE_FULLSCREEN;
     for (int i = 0; i < steps; ++i) {

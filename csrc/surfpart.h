@@ -338,7 +338,8 @@ typedef enum sp_kernel {
     SP_KERNEL_SPIKY = 1    /* Example 1 / Eq 20 */
 } sp_kernel;
 
-/* Particle status, in the w channel of the position texture. */
+/* Particle status: the w channel of the position texture is
+ * status + 4 * (consecutive steps off the surface). */
 typedef enum sp_particle_status {
     SP_STATUS_OK = 0,          /* Eq 36 applied */
     SP_STATUS_LOST = 1,        /* no atom within h: F = 0, particle kept in place */
@@ -364,6 +365,9 @@ typedef struct sp_surface_desc {
     int reseed_lost;         /* 1: a lost particle is placed at a random point inside a random
                                 atom's sphere (status stays 1 for that step) */
     uint32_t seed;           /* of the GPU re-seeding draws, default 1 */
+    int trap_steps;          /* with reseed_lost: a particle off the surface (|F - T| / T >
+                                trap_residual) this many steps in a row is re-seeded too; default 40 */
+    float trap_residual;     /* default 0.01 */
 } sp_surface_desc;
 
 typedef struct sp_surface_stats {
@@ -388,10 +392,12 @@ typedef struct sp_camera {
     float near_plane;        /* default 0.1 */
     float far_plane;         /* default 1000 */
     float sprite_radius;     /* world units, default 0.35 */
-    int mode;                /* 0 shaded discs, 1 residual |F - T| / T diagnostic */
+    int mode;                /* 0 shaded discs, 1 residual |F - T| / T diagnostic,
+                                2 particle density sigma (Eq 45; Figure 36), blue 0 .. red density_ref */
     float background[3];     /* default (1, 1, 1) */
     float colour[3];         /* default (0.25, 0.45, 0.85) */
     float light_dir[3];      /* towards the light, default (0.4, 0.7, 0.6) */
+    float density_ref;       /* mode 2: the density shown as red, default 1 */
 } sp_camera;
 
 typedef struct sp_surface sp_surface;

@@ -19,6 +19,12 @@
 //   F^x.F^x < eps (atom centre, midway between equal atoms): no correction,
 //   velocity P (status 2);
 //   a correction longer than max_step per step is shortened to it (status 3).
+// Trapped particles: where F has a local minimum above T (pockets inside a
+// dense fluid) or a local maximum below it, the descent of Eq 33 stops
+// short of F = T. The w channel counts consecutive steps with
+// |F - T| / T > u_trap_residual; with re-seeding on, a particle lost or
+// trapped for u_trap_steps steps is placed inside a random atom's sphere and
+// finds the surface again (DEVIATIONS N-SURF-TRAP).
 #include "kernels.glsl"
 #include "hash.glsl"
 #include "particle_state.glsl"
@@ -39,6 +45,8 @@ uniform float u_reseed;         // 1: lost particles are re-seeded inside a rand
 uniform float u_seed;
 uniform float u_step;
 uniform float u_pool_count;     // entries in the attribute pools
+uniform float u_trap_steps;     // re-seed (with u_reseed) after this many steps off the surface
+uniform float u_trap_residual;  // "off the surface": |F - T| / T above this
 
 layout(location = 0) out vec4 o_position;  // xyz, w status (0 ok, 1 lost, 2 degenerate, 3 clipped)
 layout(location = 1) out vec4 o_velocity;  // xyz constrained velocity, w F at the old position
@@ -81,13 +89,16 @@ void main()
         return;
     }
     vec2 uv = sp_fragment_uv(gl_FragCoord.xy);
-    vec3 p = texture(u_position, uv).xyz;
+    vec4 p4 = texture(u_position, uv);
+    vec3 p = p4.xyz;
+    float stuck = sp_stuck(p4.w);
     vec3 p_rep = texture(u_repulsion, uv).xyz;
 
     g_F = 0.0; g_Fx = vec3(0.0); g_Fq_qdot = 0.0; g_wv = vec3(0.0); g_w = 0.0; g_inside = 0.0;
     sp_for_each_atom(p);
 
-    if (g_inside == 0.0) {      // F = 0: out of reach of every atom
+    bool trapped = g_inside > 0.0 && stuck >= u_trap_steps;
+    if (g_inside == 0.0 || (trapped && u_reseed > 0.5)) {   // F = 0: out of reach of every atom
         if (u_reseed > 0.5 && u_pool_count > 0.0) {
             // a random pool entry (an atom, weighted by its cells in method A)
             // and a random point in its sphere; deterministic per renderer
@@ -96,8 +107,9 @@ void main()
             vec3 r = vec3(sp_rand(index, u_step, 1.0), sp_rand(index, u_step, 2.0),
                           sp_rand(index, u_step, 3.0)) * 2.0 - 1.0;
             p = a + 0.9 * u_radius * (length(r) > 1.0 ? normalize(r) : r);
+            stuck = 0.0;
         }
-        o_position = vec4(p, 1.0);
+        o_position = vec4(p, 1.0 + 4.0 * min(stuck + 1.0, 4096.0));
         o_velocity = vec4(0.0);
         o_normal = vec4(0.0);
         return;
@@ -119,7 +131,8 @@ void main()
         vel = P - corr;
     }
     float grad_len = sqrt(g2);
-    o_position = vec4(p + vel * u_dt, status);      // Euler (Figure 14 step 2)
+    stuck = abs(g_F - u_threshold) > u_trap_residual * u_threshold ? min(stuck + 1.0, 4096.0) : 0.0;
+    o_position = vec4(p + vel * u_dt, status + 4.0 * stuck);      // Euler (Figure 14 step 2)
     o_velocity = vec4(vel, g_F);
     o_normal = g2 >= u_eps_grad2 ? vec4(-g_Fx / grad_len, grad_len) : vec4(0.0, 0.0, 0.0, grad_len);
 }

@@ -39,12 +39,12 @@ void main()
     o_position = p;
     o_repulsion = rep;
     float j = min(floor(sp_rand(index, u_event) * u_count), u_count - 1.0);
-    if (j == index || rep.w < 0.0 || p.w == 1.0) return;
+    if (j == index || rep.w < 0.0 || sp_is_lost(p.w)) return;
     vec2 juv = sp_particle_uv(j);
     vec4 pj = texture(u_position, juv);
     float sj = texture(u_repulsion, juv).w;
     vec3 nj = texture(u_normal, juv).xyz;
-    if (sj < 0.0 || pj.w == 1.0) return;
+    if (sj < 0.0 || sp_is_lost(pj.w)) return;
     if (rep.w - sj <= u_factor * u_strength * sp_spiky(vec3(0.0), u_radius)) return;   // Eq 48
     // a random direction in the tangent plane of j, tilted into the surface
     float phi = 6.28318530718 * sp_rand(index + 0.5, u_event + 0.25);

@@ -13,5 +13,5 @@ void main()
     vec4 p = texture(u_position, sp_particle_uv(index));
     v_particle = vec4(p.xyz, index);
     gl_PointSize = 1.0;
-    gl_Position = p.w == 1.0 ? vec4(2.0, 2.0, 2.0, 1.0) : sp_ortho_clip(p.xyz);
+    gl_Position = sp_is_lost(p.w) ? vec4(2.0, 2.0, 2.0, 1.0) : sp_ortho_clip(p.xyz);
 }

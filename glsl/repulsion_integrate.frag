@@ -41,7 +41,7 @@ void main()
     vec3 prev = texture(u_repulsion, uv).xyz;
     vec3 f = vec3(0.0);
     float sigma = -1.0;
-    if (p.w != 1.0) {
+    if (!sp_is_lost(p.w)) {
         vec2 iuv = sp_find_own_pixel(u_image, p.xyz, index);
         if (iuv.x >= 0.0) {
             vec4 acc = texture(u_accum, iuv);

@@ -5,6 +5,7 @@ uniform vec3 u_light_dir;
 uniform vec3 u_colour;
 uniform float u_mode;
 uniform float u_threshold;
+uniform float u_density_ref;
 
 in vec3 v_normal;
 in vec3 v_to_eye;
@@ -21,6 +22,11 @@ void main()
 {
     vec2 d = gl_PointCoord * 2.0 - 1.0;
     if (dot(d, d) > 1.0) discard;
+    if (u_mode > 1.5) {          // Figure 36: density, grey where unknown (hidden in pass 1)
+        result = v_F < 0.0 ? vec4(0.6, 0.6, 0.6, 1.0)
+                           : vec4(mix(vec3(0.1, 0.2, 0.9), vec3(0.95, 0.1, 0.1), clamp(v_F / u_density_ref, 0.0, 1.0)), 1.0);
+        return;
+    }
     if (u_mode > 0.5) {
         result = vec4(residual_colour(abs(v_F - u_threshold) / u_threshold), 1.0);
         return;

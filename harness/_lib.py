@@ -137,6 +137,8 @@ class SurfaceDesc(C.Structure):
         ("hash_method", C.c_int),
         ("reseed_lost", C.c_int),
         ("seed", C.c_uint32),
+        ("trap_steps", C.c_int),
+        ("trap_residual", C.c_float),
     ]
 
 
@@ -164,6 +166,7 @@ class Camera(C.Structure):
         ("background", C.c_float * 3),
         ("colour", C.c_float * 3),
         ("light_dir", C.c_float * 3),
+        ("density_ref", C.c_float),
     ]
 
 

@@ -8,8 +8,18 @@ percentage, the two averages) are written beside the thesis' values with
 the difference in percent. Frame rates are not measured here: the fps
 columns carry the thesis' value and an empty "ours" ("filled by bench
 tables"). Everything written is deterministic for a seed (no timings).
+
+Every difference above FLAG_PCT in unique grid cells or collision
+percentage gets an explanation line in report.md. The thesis' atoms "move
+around in space" (3.7.1) and its Table 1 counts vary between rows of one
+configuration, so one relaxed blob of ours is compared with the spread over
+SPREAD_SEEDS relaxed blobs, each also in SPREAD_POSES random rigid poses
+(`spread_blobs`), and with Eq 53 on a ball of the thesis' cell count
+(`ball_collision_pct`). The mass readings of 3.7.1's "4.8" (DEVIATIONS
+N-ATOMS-1) are compared in a table.
 """
 import csv
+import functools
 import math
 import os
 from pathlib import Path
@@ -23,6 +33,13 @@ RADIUS = 3.0
 THESIS_MEAN_DISTANCE = 4.8   # 3.7.1
 FLAG_PCT = 10.0              # differences above this get an explanation line
 FPS_NOTE = "filled by bench tables"
+SPREAD_SEEDS = 10            # relaxed blobs (seeds seed .. seed + 9) for the spread
+SPREAD_POSES = 3             # random rigid poses of each, besides the relaxed one
+SPREAD_SHIFT = 6.0           # pose translations uniform in [0, 6)^3: every sub-cell phase
+BALL_TRIALS = 16             # sub-cell centres of the ball model
+FORMER_MASS = 8.3            # the nearest-neighbour reading of 4.8 (the former default)
+MASSES = (1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 4.0, FORMER_MASS)
+NEAR_UNIFORM = 0.25          # "close to a uniform random hash": within 25 % of its value
 
 TABLES = {
     "table1": ("thesis-table1-hash-size.csv", "A"),
@@ -123,20 +140,69 @@ def blob_geometry(x):
     }
 
 
-def min_collision_offset(hash_size, span=12):
+def shortest_collision_offset(hash_size, span=16):
     """Eq 53 is linear: cells d apart share a bucket iff d . (p1, p2, p3) = 0
-    mod h. The smallest such offset in the max norm (None if none within
-    `span` cells), with the offset."""
-    best = None
+    mod h. The shortest such nonzero offset in the Euclidean norm within
+    `span` cells per axis: (length, offset), or None if there is none."""
     r = np.arange(-span, span + 1)
     dx, dy, dz = np.meshgrid(r, r, r, indexing="ij")
     key = (dx * 11113 + dy * 12979 + dz * 13513) % int(hash_size)
-    norm = np.maximum(np.maximum(abs(dx), abs(dy)), abs(dz))
-    hit = (key == 0) & (norm > 0)
-    if hit.any():
-        i = np.argmin(np.where(hit, norm, 10 ** 9))
-        best = (int(norm.flat[i]), (int(dx.flat[i]), int(dy.flat[i]), int(dz.flat[i])))
-    return best
+    n2 = dx * dx + dy * dy + dz * dz
+    hit = (key == 0) & (n2 > 0)
+    if not hit.any():
+        return None
+    i = np.argmin(np.where(hit, n2, 10 ** 9))
+    return (math.sqrt(n2.flat[i]), (int(dx.flat[i]), int(dy.flat[i]), int(dz.flat[i])))
+
+
+def ball_cells(n, centre):
+    """The n integer cells whose centres lie nearest `centre` (a discrete
+    ball of n cells)."""
+    R = (3.0 * n / (4.0 * math.pi)) ** (1.0 / 3.0)
+    r = np.arange(-int(R) - 2, int(R) + 3)
+    g = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+    d2 = ((g + 0.5 - np.asarray(centre)) ** 2).sum(1)
+    return g[np.argsort(d2, kind="stable")[:int(n)]]
+
+
+def ball_collision_pct(n, hash_size, trials=BALL_TRIALS):
+    """Collision percentage of Eq 53 (exact integers) on a ball of n cells,
+    (mean, min, max) over `trials` seeded sub-cell centres."""
+    if n <= 0:
+        return (0.0, 0.0, 0.0)
+    rng = np.random.default_rng(12345)
+    p = np.array([11113, 12979, 13513], dtype=np.int64)
+    out = []
+    for _ in range(trials):
+        k = (ball_cells(n, rng.random(3)).astype(np.int64) @ p) % int(hash_size)
+        out.append(100.0 * (1.0 - len(np.unique(k)) / n))
+    return (float(np.mean(out)), float(min(out)), float(max(out)))
+
+
+def random_rotation(rng):
+    """A uniformly random proper rotation matrix (QR of a Gaussian matrix)."""
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return q
+
+
+def spread_blobs(seed=0):
+    """The blobs the report's spread is taken over: for each of SPREAD_SEEDS
+    seeds the relaxed default_rest_atoms(s) and SPREAD_POSES random rigid
+    poses of it (rotation about its centroid, translation in [0, 6)^3), as
+    the thesis' moving blob would present itself. Deterministic."""
+    rng = np.random.default_rng(20060000 + int(seed))
+    out = []
+    for s in range(int(seed), int(seed) + SPREAD_SEEDS):
+        x = atoms_mod.default_rest_atoms(s).astype(np.float64)
+        c = x.mean(0)
+        out.append(x.astype(np.float32))
+        for _ in range(SPREAD_POSES):
+            R = random_rotation(rng)
+            out.append(((x - c) @ R.T + c + rng.random(3) * SPREAD_SHIFT).astype(np.float32))
+    return out
 
 
 def union_ball_radius(unique, cell):
@@ -152,7 +218,24 @@ def _build(x, method, hash_size, cell):
     return st
 
 
-def _table_rows(name, ref_rows, method, x, seed):
+def _spread(blobs, method, hash_size, cell, unculled=False):
+    """(min, max) of unique cells, collision percentage and (culled only)
+    the added-element reduction over the spread blobs."""
+    u, col, red = [], [], []
+    for b in blobs:
+        st = _build(b, method, hash_size, cell)
+        u.append(st["unique_grid_cells"])
+        col.append(st["collision_pct"])
+        if unculled:
+            a = _build(b, "A", hash_size, cell)["added_elements"]
+            red.append(100.0 * (1.0 - st["added_elements"] / a))
+    out = {"unique": (min(u), max(u)), "collision": (min(col), max(col))}
+    if unculled:
+        out["reduction"] = (min(red), max(red))
+    return out
+
+
+def _table_rows(name, ref_rows, method, x, seed, blobs):
     out = []
     for r in ref_rows:
         cell = r.get("cell_size", 1.5)
@@ -181,6 +264,16 @@ def _table_rows(name, ref_rows, method, x, seed):
             st["unique_grid_cells"], hsize)
         row["expected_collision_pct_uniform_thesis"] = expected_collision_pct(
             r.get("unique_grid_cells", 0), hsize)
+        sp = _spread(blobs, method, hsize, cell, unculled=(name == "table3"))
+        row["unique_grid_cells_spread_min"], row["unique_grid_cells_spread_max"] = sp["unique"]
+        row["collision_pct_spread_min"], row["collision_pct_spread_max"] = sp["collision"]
+        if name == "table3":
+            row["added_reduction_pct_spread_min"], row["added_reduction_pct_spread_max"] = \
+                sp["reduction"]
+        bm, blo, bhi = ball_collision_pct(int(r.get("unique_grid_cells", 0)), hsize)
+        row["collision_pct_ball_thesis_size"] = bm
+        row["collision_pct_ball_thesis_size_min"] = blo
+        row["collision_pct_ball_thesis_size_max"] = bhi
         out.append(row)
     return out
 
@@ -195,19 +288,153 @@ def _write_csv(path, rows):
                         ("" if r[c] is None else r[c]) for c in cols])
 
 
-def _sensitivity(seed):
-    """Lighter atoms relax to a tighter, clumpier blob: how the cell counts
-    and the two distance readings move with the mass (3.7.1 vs Tables 1-4)."""
+@functools.lru_cache(maxsize=len(MASSES) + 4)
+def _relaxed(seed, mass):
+    """default_rest_atoms(seed) relaxed with `mass` (the default mass: the
+    cached default blob itself)."""
+    if mass == atoms_mod.resolved_desc(100)["mass"]:
+        return atoms_mod.default_rest_atoms(seed), atoms_mod.rest_steps(seed)
+    x, steps = atoms_mod._relax(seed, 100, mass=mass)
+    x.setflags(write=False)
+    return x, steps
+
+
+def mass_readings(seed=0, masses=MASSES):
+    """How the two distance readings, the cell counts and the elements per
+    grid cell move with the atom mass (same relaxation, same seed)."""
     out = []
-    for mass in (1.0, 1.5, 2.0, 4.0):
-        x, _ = atoms_mod._relax(seed, 100, mass=mass)
+    for mass in masses:
+        x, steps = _relaxed(int(seed), float(mass))
         nn, within = atoms_mod.neighbour_distances(x)
         g = blob_geometry(x)
         a = _build(x, "A", 6067, 1.5)
+        c = _build(x, "A_culled", 6067, 1.5)
         b = _build(x, "B", 2029, 6.0)
-        out.append({"mass": mass, "nn": nn, "within_h": within, "all_pairs": g["mean_all_pairs"],
-                    "unique_a15": a["unique_grid_cells"], "unique_b6": b["unique_grid_cells"]})
+        out.append({"mass": float(mass), "steps": steps, "nn": nn, "within_h": within,
+                    "all_pairs": g["mean_all_pairs"], "unique_a15": a["unique_grid_cells"],
+                    "unique_culled15": c["unique_grid_cells"],
+                    "elts_grid_a15": a["avg_elts_nonempty_grid"],
+                    "unique_b6": b["unique_grid_cells"]})
     return out
+
+
+def _in(v, lo, hi, slack=1e-9):
+    return lo - slack <= v <= hi + slack
+
+
+def _range(lo, hi, nd=2):
+    return f"{_fmt(lo, nd)}-{_fmt(hi, nd)}" if lo != hi else _fmt(lo, nd)
+
+
+def _explain_unique(name, r, tables, n_blobs, desc, seed):
+    t, o = r["unique_grid_cells_thesis"], r["unique_grid_cells_ours"]
+    lo, hi = r["unique_grid_cells_spread_min"], r["unique_grid_cells_spread_max"]
+    cell = r["cell_size"]
+    why = (f"our atoms are one relaxed blob (seed {seed}, mass {desc['mass']:g}) where the thesis' "
+           f"moved around during its runs (3.7.1); {int(o)} cells of {cell:g}^3 fill a ball of "
+           f"radius {union_ball_radius(o, cell):.1f}, the thesis' {int(t)} one of "
+           f"{union_ball_radius(t, cell):.1f}. Over our {n_blobs} blobs ({SPREAD_SEEDS} seeds x "
+           f"{SPREAD_POSES + 1} poses) the count is {int(lo)}-{int(hi)}.")
+    if name == "table3":
+        un = next((u for u in tables["table2"] if u["cell_size"] == cell), None)
+        if un is not None:
+            uo, ut = un["unique_grid_cells_ours"], un["unique_grid_cells_thesis"]
+            why += (f" Unculled (Table 2, cell {cell:g}) ours {int(uo)} against {int(ut)} "
+                    f"({_diff_pct(uo, ut):+.1f} %), and culling keeps {100 * o / uo:.1f} % of "
+                    f"our cells against {100 * t / ut:.1f} % of the thesis': the cells it drops "
+                    "are box corners on the blob's outer shell, so the thesis' blob had more "
+                    "shell per cell than our relaxed, round one. The culling itself agrees "
+                    "(the added-element reduction matches within a point at cells 0.75-3).")
+    if _in(t, lo, hi):
+        why += (" The thesis' value lies within our spread: the difference is which blob and "
+                "pose was measured.")
+    elif t < lo:
+        why += (f" The thesis' value lies below our whole spread: our blobs at mass "
+                f"{desc['mass']:g} are systematically larger than the thesis' at this cell size.")
+    else:
+        why += " The thesis' value lies above our whole spread: the thesis' blob was larger."
+    return why
+
+
+def _explain_collision(r, n_blobs):
+    t, o = r["collision_pct_thesis"], r["collision_pct_ours"]
+    ut, uo, h = r["unique_grid_cells_thesis"], r["unique_grid_cells_ours"], r["hash_size"]
+    lo, hi = r["collision_pct_spread_min"], r["collision_pct_spread_max"]
+    bm = r["collision_pct_ball_thesis_size"]
+    blo, bhi = r["collision_pct_ball_thesis_size_min"], r["collision_pct_ball_thesis_size_max"]
+    et = r["expected_collision_pct_uniform_thesis"]
+    eo = r["expected_collision_pct_uniform_ours"]
+    sc = shortest_collision_offset(h)
+    diam = 2.0 * union_ball_radius(ut, 1.0)  # in cells
+    why = (f"our atoms cover {int(uo)} unique cells against the thesis' {int(ut)} "
+           f"({_diff_pct(uo, ut):+.1f} %). Eq 53 is linear, so cells d apart share a bucket "
+           "only if d . (p1, p2, p3) = 0 mod h: ")
+    if sc is None:
+        why += f"for h = {h} no such d lies within 16 cells per axis"
+    else:
+        why += (f"for h = {h} the shortest such d is {sc[1]}, {sc[0]:.1f} cells long, against "
+                f"{diam:.1f} cells across a ball of the thesis' {int(ut)} cells")
+    why += (". The collision percentage is then set by how many such offsets fit inside the "
+            "blob (its size, shape and pose), not by the load unique / h alone (a uniformly "
+            f"random hash would give {eo:.1f} % for ours, {et:.1f} % for the thesis' count). "
+            f"Over our {n_blobs} blobs ({SPREAD_SEEDS} seeds x {SPREAD_POSES + 1} poses) Eq 53 "
+            f"gives {_range(lo, hi)} %; on a ball of the thesis' {int(ut)} cells "
+            f"{bm:.2f} % ({_range(blo, bhi)} over {BALL_TRIALS} sub-cell centres).")
+    if _in(t, lo, hi):
+        why += (" The thesis' value lies within our spread: the difference is which blob and "
+                "pose was measured (the thesis' atoms moved, 3.7.1; ours are one relaxed blob "
+                "at one pose), not a systematic difference of our atom configuration.")
+    elif _in(t, blo, bhi):
+        why += (" The thesis' value lies within what a ball of its size gives but outside our "
+                "spread: our relaxed blobs are less round than a ball (or larger), and that "
+                "shape is the difference.")
+    else:
+        why += " The thesis' value lies outside both"
+        if hi == 0.0 and bhi == 0.0 and t > 0:
+            why += (": Eq 53 as printed gives no collision at all for any of our blobs or a "
+                    "ball of the thesis' size")
+        why += (", so no difference in our atom configuration (size, shape or pose of a "
+                "relaxed 100-atom blob) accounts for it; we cannot reproduce it from Eq 53 as "
+                "printed")
+        if et > 0 and abs(t - et) <= NEAR_UNIFORM * et:
+            why += (f". It is close to what a uniformly random hash predicts ({et:.1f} %), as "
+                    "if the thesis' hash did not behave like the linear Eq 53 on its blob")
+        why += "."
+    return why
+
+
+def _explain_other(name, r, c):
+    """One line for a >10 % difference in a column other than unique cells
+    and collision percentage."""
+    if c == "nonempty_buckets":
+        return "nonempty = unique x (1 - collision / 100): follows from those two columns."
+    if c in ("avg_elts_nonempty_grid", "avg_elts_nonempty_hash"):
+        return ("added elements / unique cells (resp. nonempty buckets): follows from those "
+                "columns.")
+    if c in ("added_reduction_pct", "added_elements") and name == "table3":
+        lo, hi = r["added_reduction_pct_spread_min"], r["added_reduction_pct_spread_max"]
+        cell = r["cell_size"]
+        return (f"culling drops the box cells whose closest point is farther than r from the "
+                f"atom, which depends on where the atoms sit relative to the cell faces: over our "
+                f"blobs the reduction is {_range(lo, hi)} % at cell {cell:g} (ours, seed "
+                f"{r['seed']}: {r['added_reduction_pct_ours']:.2f} %); atoms spread uniformly "
+                f"would give {_uniform_reduction(cell):.1f} %. With few cells per blob (cell "
+                "6: the blob spans 2-3 cells) the pairs our atoms form make the phase lumpy.")
+    return "follows from the atom configuration (see the columns above)."
+
+
+@functools.lru_cache(maxsize=8)
+def _uniform_reduction(cell, n=4000):
+    """Added-element reduction of culling for n atoms spread uniformly."""
+    rng = np.random.default_rng(7)
+    x = (rng.random((n, 3)) * 1000.0 - 500.0).astype(np.float32)
+    a = _build(x, "A", 99817, cell)["added_elements"]
+    b = _build(x, "A_culled", 99817, cell)["added_elements"]
+    return 100.0 * (1.0 - b / a)
+
+
+def _flagged(d, t):
+    return t is not None and (d is None or abs(d) > FLAG_PCT)
 
 
 def repro_tables(out_dir, seed=0):
@@ -220,14 +447,21 @@ def repro_tables(out_dir, seed=0):
     nn, within = atoms_mod.neighbour_distances(x)
     geom = blob_geometry(x)
     desc = atoms_mod.resolved_desc(len(x), {"sph"})
+    blobs = spread_blobs(seed)
+    seed_d = [atoms_mod.neighbour_distances(atoms_mod.default_rest_atoms(s))
+              for s in range(seed, seed + SPREAD_SEEDS)]
 
     tables, files = {}, {}
     for name, (fname, method) in TABLES.items():
         _, ref_rows = read_reference(ref / fname)
-        rows = _table_rows(name, ref_rows, method, x, seed)
+        rows = _table_rows(name, ref_rows, method, x, seed, blobs)
         tables[name] = rows
         files[name] = out_dir / f"{name}.csv"
         _write_csv(files[name], rows)
+    readings = mass_readings(seed)
+    by_mass = {s["mass"]: s for s in readings}
+    t1 = [r["unique_grid_cells_thesis"] for r in tables["table1"]]
+    t2_15 = next(r for r in tables["table2"] if r["cell_size"] == 1.5)
 
     # ---------------------------------------------------------------- report
     L = []
@@ -238,23 +472,63 @@ def repro_tables(out_dir, seed=0):
              f"mass = {desc['mass']:g}, k = {desc['stiffness']:g}, mu = {desc['viscosity']:g}; "
              f"{atoms_mod.rest_steps(seed)} steps). Visualisation radius {RADIUS}. "
              "Frame-rate columns: thesis value beside an empty cell, "
-             f"{FPS_NOTE}.")
+             f"{FPS_NOTE}. The thesis gives no atom mass; ours is chosen so that the blob covers "
+             "the unique grid cells of Tables 1-4 (DEVIATIONS N-ATOMS-1).")
     L.append("")
     L.append("## Mean distance between atoms at rest (3.7.1)")
     L.append("")
-    L.append("| reading | ours | thesis |")
-    L.append("| --- | --- | --- |")
-    L.append(f"| mean nearest-neighbour distance | {nn:.3f} | {THESIS_MEAN_DISTANCE} |")
-    L.append(f"| mean over all pairs closer than h = 7 | {within:.3f} | {THESIS_MEAN_DISTANCE} |")
-    L.append(f"| mean over all pairs | {geom['mean_all_pairs']:.3f} | - |")
+    L.append(f"| reading | ours (seed {seed}) | seeds {seed}-{seed + SPREAD_SEEDS - 1} | thesis |")
+    L.append("| --- | --- | --- | --- |")
+    nns, wis = [d[0] for d in seed_d], [d[1] for d in seed_d]
+    L.append(f"| mean nearest-neighbour distance | {nn:.3f} | {min(nns):.2f}-{max(nns):.2f} | "
+             f"{THESIS_MEAN_DISTANCE} |")
+    L.append(f"| mean over all pairs closer than h = 7 (the reading adopted) | {within:.3f} | "
+             f"{min(wis):.2f}-{max(wis):.2f} | {THESIS_MEAN_DISTANCE} |")
+    L.append(f"| mean over all pairs | {geom['mean_all_pairs']:.3f} | - | - |")
     L.append("")
     L.append(f"Our blob: extent {', '.join(f'{e:.1f}' for e in geom['extent'])}; radius of "
              f"gyration {geom['radius_of_gyration']:.2f} (ball of equal moment: radius "
              f"{geom['ball_radius']:.2f}); farthest atom {geom['max_from_centre']:.2f} from the "
              "centre.")
     L.append("")
+    L.append("The thesis' \"average distance between two fluid atoms 4.8\" has two readings, "
+             "and the mass (which the thesis does not give) decides which one holds:")
+    L.append("")
+    L.append("| mass | reading of 4.8 | nearest neighbour | pairs < 7 | unique cells (A, cell 1.5, h 6067) | "
+             "elements per nonempty grid cell (A, 1.5) |")
+    L.append("| --- | --- | --- | --- | --- | --- |")
+    m0 = desc["mass"]
+    for m, label in ((FORMER_MASS, "nearest neighbour (former default)"),
+                     (m0, "pairs < 7 (default)")):
+        s_ = by_mass.get(float(m))
+        if s_ is None:
+            continue
+        L.append(f"| {m:g} | {label} | {s_['nn']:.2f} | {s_['within_h']:.2f} | "
+                 f"{s_['unique_a15']} | {s_['elts_grid_a15']:.2f} |")
+    L.append(f"| thesis | - | 4.8 (either) | 4.8 (either) | {int(min(t1))}-{int(max(t1))} "
+             f"(Table 1) | {t2_15['avg_elts_nonempty_grid_thesis']:.2f} (Table 2) |")
+    L.append("")
+    m83 = by_mass.get(FORMER_MASS)
+    if m83 is not None:
+        L.append(f"Mass {FORMER_MASS:g} meets 4.8 as the nearest-neighbour mean but covers "
+                 f"{m83['unique_a15'] / t2_15['unique_grid_cells_thesis']:.1f} times the thesis' "
+                 f"cells with {m83['elts_grid_a15']:.1f} elements per grid cell; mass {m0:g} "
+                 "meets the tables, and 4.8 as the mean over pairs closer than the kernel radius, "
+                 f"while its nearest neighbours sit about {nn:.1f} apart (the atoms pair up: the "
+                 "tensile instability of the negative pressure p = k (rho - rho0) < 0 that holds "
+                 "the blob together). The tables are the quantitative anchor, so the default is "
+                 f"{m0:g}.")
+        L.append("")
+    wr = [s_["within_h"] for s_ in readings]
+    mid = [s_["within_h"] for s_ in readings if 1.25 <= s_["mass"] <= 2.5]
+    L.append("The ERRATA says the mean over pairs within the kernel radius is \"about 5.6 whatever "
+             f"the mass\". Our relaxation contradicts it: {min(mid):.2f}-{max(mid):.2f} for masses "
+             f"1.25-2.5 and {min(wr):.2f}-{max(wr):.2f} over masses "
+             f"{min(MASSES):g}-{max(MASSES):g} (table below); it grows with the mass. For "
+             "reference, atoms spread uniformly (no clumping) would give 3 h / 4 = 5.25.")
+    L.append("")
 
-    flagged = []
+    flagged, other = [], []
     for name, rows in tables.items():
         fname, method = TABLES[name]
         L.append(f"## {name} ({fname}, method {method})")
@@ -271,96 +545,79 @@ def repro_tables(out_dir, seed=0):
             for c in cols:
                 t, o, d = r[f"{c}_thesis"], r[f"{c}_ours"], r[f"{c}_diff_pct"]
                 cells.append(f"{_fmt(t)} / {_fmt(o)} ({_fmt(d, 1) if d is not None else 'n/a'})")
+                if _flagged(d, t):
+                    (flagged if c in ("unique_grid_cells", "collision_pct") else other).append(
+                        (name, r, c))
             L.append(f"| {r['hash_size']} | {r['cell_size']:g} | " + " | ".join(cells) +
                      f" | {_fmt(r['avg_fps_thesis'])} / ({FPS_NOTE}) |")
-            for c in ("unique_grid_cells", "collision_pct"):
-                d = r[f"{c}_diff_pct"]
-                t, o = r[f"{c}_thesis"], r[f"{c}_ours"]
-                if t is None:
-                    continue
-                if d is None or abs(d) > FLAG_PCT:
-                    flagged.append((name, r, c))
         L.append("")
 
+    n_blobs = len(blobs)
     L.append("## Differences above 10 percent in unique grid cells or collision percentage")
     L.append("")
     if not flagged:
         L.append("None.")
-    u15 = next(r for r in tables["table2"] if r["cell_size"] == 1.5)
-    R_thesis = union_ball_radius(u15["unique_grid_cells_thesis"], 1.5)
-    R_ours = union_ball_radius(u15["unique_grid_cells_ours"], 1.5)
     for name, r, c in flagged:
         t, o = r[f"{c}_thesis"], r[f"{c}_ours"]
         d = r[f"{c}_diff_pct"]
         dd = f"{d:+.1f} %" if d is not None else f"{o - t:+.2f} points (thesis 0)"
         where = f"{name}, method {r['method']}, hash {r['hash_size']}, cell {r['cell_size']:g}"
         if c == "unique_grid_cells":
-            Rt = union_ball_radius(t, r["cell_size"])
-            Ro = union_ball_radius(o, r["cell_size"])
-            margin = r["cell_size"] / 2 + (0 if r["method"] == "B" else RADIUS)
-            why = (f"the cells cover our blob, which is larger than theirs: {int(o)} cells of "
-                   f"{r['cell_size']:g}^3 fill a ball of radius {Ro:.1f}, the thesis' {int(t)} "
-                   f"one of {Rt:.1f}. Our atoms sit {nn:.2f} apart (nearest neighbour, tuned to "
-                   f"the thesis' 4.8), so 100 of them span {geom['extent'][0]:.0f} units; the "
-                   f"thesis' counts imply a blob of radius about {max(Rt - margin, 0):.1f}"
-                   f" (ours {geom['ball_radius']:.1f}).")
+            why = _explain_unique(name, r, tables, n_blobs, desc, seed)
         else:
-            et = r["expected_collision_pct_uniform_thesis"]
-            eo = r["expected_collision_pct_uniform_ours"]
-            why = (f"collisions follow the load unique cells / hash size: ours "
-                   f"{int(r['unique_grid_cells_ours'])} / {r['hash_size']} = "
-                   f"{r['unique_grid_cells_ours'] / r['hash_size']:.2f} against the thesis' "
-                   f"{int(r['unique_grid_cells_thesis'])} / {r['hash_size']} = "
-                   f"{r['unique_grid_cells_thesis'] / r['hash_size']:.2f}; a uniform random "
-                   f"hash predicts {eo:.1f} % for ours (measured {o:.2f}) and {et:.1f} % for "
-                   f"theirs (printed {t:.2f}). ")
-            mc = min_collision_offset(r["hash_size"])
-            lin = ("Eq 53 is linear, so two cells share a bucket only if their offset d has "
-                   "d . (p1, p2, p3) = 0 mod h: ")
-            if mc is None:
-                lin += f"for h = {r['hash_size']} no offset within 12 cells does."
-            else:
-                lin += (f"for h = {r['hash_size']} the nearest such offset is {mc[1]}, "
-                        f"{mc[0]} cells apart.")
-            if o < t and mc is not None:
-                lin += (f" A blob of {int(r['unique_grid_cells_thesis'])} cells spans fewer than "
-                        f"{mc[0]} cells, so Eq 53 as printed gives it no collision at all: we "
-                        "cannot reproduce the thesis' value from Eq 53.")
-            else:
-                lin += (" More unique cells spread over a larger region (our larger blob) "
-                        "reach more of the colliding offsets.")
-            why += lin
+            why = _explain_collision(r, n_blobs)
         L.append(f"- {where}: {c} thesis {_fmt(t)}, ours {_fmt(o)} ({dd}): {why}")
+    L.append("")
+    L.append("## Other columns above 10 percent")
+    L.append("")
+    if not other:
+        L.append("None.")
+    for name, r, c in other:
+        t, o, d = r[f"{c}_thesis"], r[f"{c}_ours"], r[f"{c}_diff_pct"]
+        dd = f"{d:+.1f} %" if d is not None else "thesis 0"
+        where = f"{name}, method {r['method']}, hash {r['hash_size']}, cell {r['cell_size']:g}"
+        L.append(f"- {where}: {c} thesis {_fmt(t)}, ours {_fmt(o)} ({dd}): "
+                 f"{_explain_other(name, r, c)}")
     L.append("")
     L.append("## What the thesis' counts say about its blob")
     L.append("")
-    L.append(f"At cell 1.5 the thesis reports {int(u15['unique_grid_cells_thesis'])} unique cells "
-             f"(about 1700-1800 throughout Table 1): the union of the atoms' boxes is a volume "
-             f"of a ball of radius {R_thesis:.1f}, against {R_ours:.1f} for ours. Table 4 (method "
-             f"B, cell 6) puts the thesis' 100 atoms in {int(tables['table4'][0]['unique_grid_cells_thesis'])} "
-             f"cells of 6^3, ours in {int(tables['table4'][0]['unique_grid_cells_ours'])}. "
-             "With rest density 0.05 the spacing is set by the mass (the free parameter); "
-             "the same relaxation with lighter atoms gives:")
+    R_thesis = union_ball_radius(t2_15["unique_grid_cells_thesis"], 1.5)
+    R_ours = union_ball_radius(t2_15["unique_grid_cells_ours"], 1.5)
+    L.append(f"At cell 1.5 the thesis reports {int(t2_15['unique_grid_cells_thesis'])} unique "
+             f"cells ({int(min(t1))}-{int(max(t1))} over the rows of Table 1, which share one "
+             "configuration: the thesis' blob was not one fixed set of positions): the union of "
+             f"the atoms' boxes is the volume of a ball of radius {R_thesis:.1f}, against "
+             f"{R_ours:.1f} for ours. Table 4 (method B, cell 6) puts the thesis' 100 atoms in "
+             f"{int(tables['table4'][0]['unique_grid_cells_thesis'])} cells of 6^3, ours in "
+             f"{int(tables['table4'][0]['unique_grid_cells_ours'])}. With rest density 0.05 the "
+             "spacing is set by the mass; the same relaxation (same seed) with other masses "
+             "gives:")
     L.append("")
-    L.append("| mass | nearest neighbour | all pairs < 7 | all pairs | unique cells (A, 1.5, 6067) | unique cells (B, 6, 2029) |")
-    L.append("| --- | --- | --- | --- | --- | --- |")
-    for s in _sensitivity(seed):
-        L.append(f"| {s['mass']:g} | {s['nn']:.2f} | {s['within_h']:.2f} | {s['all_pairs']:.2f} | "
-                 f"{s['unique_a15']} | {s['unique_b6']} |")
-    L.append(f"| {desc['mass']:g} (default) | {nn:.2f} | {within:.2f} | {geom['mean_all_pairs']:.2f} | "
-             f"{u15['unique_grid_cells_ours']} | {tables['table4'][0]['unique_grid_cells_ours']} |")
+    L.append("| mass | relaxation steps | nearest neighbour | pairs < 7 | all pairs | "
+             "unique cells (A, 1.5, 6067) | unique cells (A culled, 1.5, 6067) | "
+             "unique cells (B, 6, 2029) |")
+    L.append("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for s_ in readings:
+        tag = " (default)" if s_["mass"] == float(m0) else ""
+        L.append(f"| {s_['mass']:g}{tag} | {s_['steps']} | {s_['nn']:.2f} | {s_['within_h']:.2f} | "
+                 f"{s_['all_pairs']:.2f} | {s_['unique_a15']} | {s_['unique_culled15']} | "
+                 f"{s_['unique_b6']} |")
+    t3_15 = next(r for r in tables["table3"] if r["cell_size"] == 1.5)
+    L.append(f"| thesis | - | 4.8 (either) | 4.8 (either) | - | "
+             f"{int(t2_15['unique_grid_cells_thesis'])} | "
+             f"{int(t3_15['unique_grid_cells_thesis'])} | "
+             f"{int(tables['table4'][0]['unique_grid_cells_thesis'])} |")
     L.append("")
-    L.append("")
-    L.append("Lighter atoms (mass about 1.5-2) reproduce the thesis' cell counts, and their mean "
-             "distance over pairs closer than 7 is then near 4.8: 3.7.1's 4.8 may be that "
-             "reading of a tighter blob. But such atoms clump (nearest neighbours about 1 unit "
-             "apart: the tensile instability of the negative pressure p = k (rho - rho0) < 0 "
-             "that holds the blob together), so the default follows the nearest-neighbour "
-             "reading the ERRATA gives (DEVIATIONS N-ATOMS-1).")
+    L.append(f"Masses about 1.5-2 reproduce the thesis' cell counts in all three methods; {m0:g} "
+             f"is the default (seed {seed} gives {int(t2_15['unique_grid_cells_ours'])} cells at "
+             f"1.5, the top of the thesis' Table 1 range; over seeds {seed}-"
+             f"{seed + SPREAD_SEEDS - 1} and poses our blobs give "
+             f"{int(t2_15['unique_grid_cells_spread_min'])}-"
+             f"{int(t2_15['unique_grid_cells_spread_max'])}).")
     L.append("")
     report = out_dir / "report.md"
     report.write_text("\n".join(L))
     return {"tables": tables, "files": {k: str(v) for k, v in files.items()},
             "report": str(report), "distances": {"nearest_neighbour": nn, "within_h": within,
                                                  "thesis": THESIS_MEAN_DISTANCE},
-            "geometry": geom}
+            "geometry": geom, "mass_readings": readings}

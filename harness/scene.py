@@ -401,7 +401,9 @@ SCHEMA = {
         "width": Int(512, 1, 16384),
         "height": Int(512, 1, 16384),
         "sprite_radius": Float(0.35, **_POS),
-        "mode": Choice("shaded", ("shaded", "residual")),
+        "mode": Choice("shaded", ("shaded", "residual", "density"),
+                       doc="density: the repulsion density sigma (Eq 45, Figure 36); needs effects.repulsion"),
+        "density_ref": Float(1.0, **_POS, doc="mode density: the sigma drawn red"),
         "background": Vec3([1.0, 1.0, 1.0], comp=Float(0.0, 0.0, 1.0)),
         "auto_frame": Bool(True, doc="point the camera at the atoms' bounding sphere"),
     },
@@ -932,7 +934,8 @@ def camera_kwargs(scene):
     """The [camera] keys that harness.surface.Camera takes."""
     c = scene.camera
     return {k: (tuple(c[k]) if isinstance(c[k], list) else c[k])
-            for k in ("eye", "target", "up", "fov_y_degrees", "sprite_radius", "mode", "background")}
+            for k in ("eye", "target", "up", "fov_y_degrees", "sprite_radius", "mode", "background",
+                      "density_ref")}
 
 
 # ---------------------------------------------------------------- cross checks
@@ -974,6 +977,9 @@ def _cross_checks(ctx, res, given, effects, effects_given, warnings):
         raise ctx.error("effects.monopole", f"effects.monopole needs hash.method = \"B\" (the Adaptive "
                                             f"Monopole Approximation, 3.8.4, works on cells of "
                                             f"2 * radius); hash.method = \"{h['method']}\"")
+    if cam["mode"] == "density" and "repulsion" not in effects:
+        raise ctx.error("camera.mode", "camera.mode = \"density\" draws the particle densities of the "
+                                       "repulsion pass (Eq 45): it needs effects.repulsion")
     if "walls" in effects:
         w = effects["walls"]
         for i in range(3):

@@ -23,7 +23,7 @@ HASH_METHODS = {"A": 0, "A_culled": 1, "B": 2}
 KERNELS = {"poly6": 0, "spiky": 1}
 STATUS = {0: "ok", 1: "lost", 2: "degenerate", 3: "clipped"}
 # SurfaceDesc fields settable by keyword, with the thesis' names beside them.
-PARAMS = ("radius", "scale", "threshold", "feedback", "dt", "max_step", "eps_grad")
+PARAMS = ("radius", "scale", "threshold", "feedback", "dt", "max_step", "eps_grad", "trap_residual")
 
 
 def surface_defaults(**overrides):
@@ -45,10 +45,11 @@ class Camera:
     near_plane: float = 0.1
     far_plane: float = 1000.0
     sprite_radius: float = 0.35
-    mode: str = "shaded"            # or "residual"
+    mode: str = "shaded"            # "residual" (|F - T| / T) or "density" (sigma, Figure 36)
     background: tuple = (1.0, 1.0, 1.0)
     colour: tuple = (0.25, 0.45, 0.85)
     light_dir: tuple = (0.4, 0.7, 0.6)
+    density_ref: float = 1.0
 
     def to_c(self):
         c = _lib.Camera()
@@ -58,10 +59,11 @@ class Camera:
         c.near_plane = self.near_plane
         c.far_plane = self.far_plane
         c.sprite_radius = self.sprite_radius
-        modes = {"shaded": 0, "residual": 1}
+        c.density_ref = self.density_ref
+        modes = {"shaded": 0, "residual": 1, "density": 2}
         if self.mode not in modes:
             from .errors import InvalidArgumentError
-            raise InvalidArgumentError(f"camera.mode = {self.mode!r}: must be 'shaded' or 'residual'")
+            raise InvalidArgumentError(f"camera.mode = {self.mode!r}: must be 'shaded', 'residual' or 'density'")
         c.mode = modes[self.mode]
         return c
 
@@ -76,13 +78,14 @@ class Surface:
     collide into a bucket (DEVIATIONS N-HASH-FILTER); timing: glFinish
     around each pass (timings in stats()); reseed_lost: a particle out of
     reach of every atom is placed inside a random atom's sphere (seeded GPU
-    draws). Other keywords: radius (h), scale
+    draws), and so is one off the surface for trap_steps steps in a row
+    (trapped in a pocket where F stays above T). Other keywords: radius (h), scale
     (c), threshold (T), feedback (phi), dt, max_step, eps_grad.
     """
 
     def __init__(self, ctx, particle_count=65536, hash_method="A", kernel="poly6",
                  use_environment=True, collision_filter=True, fmt="rgba32f", timing=False,
-                 reseed_lost=False, seed=1, **params):
+                 reseed_lost=False, seed=1, trap_steps=None, **params):
         from .errors import InvalidArgumentError
         unknown = set(params) - set(PARAMS)
         if unknown:
@@ -100,6 +103,7 @@ class Surface:
         d.format = {"rgba32f": 0, "rgba16f": 1}[fmt]
         d.timing = int(bool(timing))
         d.reseed_lost = int(bool(reseed_lost))
+        d.trap_steps = int(trap_steps or 0)
         d.seed = C.c_uint32(int(seed) & 0xFFFFFFFF).value or 1
         for k, v in params.items():
             v = float(v)
@@ -147,7 +151,9 @@ class Surface:
         out = {}
         if "position" in bufs:
             out["position"] = bufs["position"][:, :3].copy()
-            out["status"] = bufs["position"][:, 3].astype(np.int32)
+            w = bufs["position"][:, 3].astype(np.int64)
+            out["status"] = (w % 4).astype(np.int32)
+            out["stuck"] = (w // 4).astype(np.int32)
         if "velocity" in bufs:
             out["velocity"] = bufs["velocity"][:, :3].copy()
             out["F"] = bufs["velocity"][:, 3].copy()

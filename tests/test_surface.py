@@ -95,8 +95,11 @@ def settle(ctx, atoms, n, steps, method="A", cell=1.5, size=6067, seed=1, **kw):
 def test_settles_onto_the_surface(ctx, rest_atoms):
     """From random seeding inside the atoms' spheres with static atoms, after
     a fixed number of steps at least 99 percent of the particles satisfy
-    |F - T| / T < 1e-3, F evaluated by the float64 reference (3.3.1)."""
-    surf, h = settle(ctx, rest_atoms, 16384, 120)
+    |F - T| / T < 1e-3, F evaluated by the float64 reference (3.3.1). The
+    scene asks for re-seeding: particles trapped in pockets inside the blob
+    where F stays above T (about 2.5 percent of the seeds here) are placed
+    again (DEVIATIONS N-SURF-TRAP)."""
+    surf, h = settle(ctx, rest_atoms, 16384, 120, reseed_lost=True)
     st = assert_finite_state(surf)
     prm = params_of(surf)
     r = ref.residual(st["position"], rest_atoms, prm)
@@ -105,6 +108,21 @@ def test_settles_onto_the_surface(ctx, rest_atoms):
     surf.release(); h.release()
     assert lost == 0.0
     assert frac >= 0.99, f"only {frac:.4f} of particles within 1e-3 of T"
+
+
+def test_trapped_particles_are_counted_without_reseeding(ctx, rest_atoms):
+    """Without re-seeding (the thesis as printed) the descent of Eq 33 stops
+    in local extrema of F off the surface; the stuck counter in the position
+    texture's w marks exactly those particles."""
+    surf, h = settle(ctx, rest_atoms, 16384, 120)
+    st = assert_finite_state(surf)
+    r = ref.residual(st["position"], rest_atoms, params_of(surf))
+    surf.release(); h.release()
+    trapped = st["stuck"] >= 40
+    print(f"trapped without re-seeding: {trapped.mean():.4f}")
+    assert trapped.any()
+    assert np.all(r[trapped] > 1e-3)
+    assert np.mean(r[~trapped] < 1e-3) > 0.999
 
 
 def test_seeding_is_reproducible(ctx, rest_atoms):
