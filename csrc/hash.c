@@ -28,9 +28,12 @@
  * 0) but no longer the exact residue. tests/test_hash.py checks the range
  * against int64 arithmetic. Eq 52 itself is the float expression: a point
  * within a float rounding of a cell face may get the neighbouring cell; the
- * C side divides with IEEE rounding, GLSL 3.30 allows 2.5 ulp for `/`, so
- * CPU and GPU can differ there (the Eq 53 part is immune: a floor off by one
- * is caught by the fix-ups).
+ * C side divides with IEEE rounding, GLSL 3.30 allows 2.5 ulp for `/` (and
+ * flushing denormals), so CPU and GPU can differ there (the Eq 53 part is
+ * immune: a floor off by one is caught by the fix-ups). tests/test_hash_gpu.py
+ * holds glsl/hash.glsl to this file bit for bit inside the range off faces
+ * and measures the rest (DEVIATIONS N-HASH-GPU; llvmpipe: `/` exact, no
+ * fusing, only denormal x + c just below the face 0 parts).
  *
  * METHODS. A: each atom a is added to every cell of the box [a - r, a + r],
  * i.e. cells B(a - r) .. B(a + r) per axis. A_CULLED: only the cells of

@@ -207,7 +207,7 @@ def default_rest_atoms(seed=0, count=100):
     """The thesis' default atoms at rest (3.7.1): `count` atoms from a seeded
     random cube, relaxed with SPH (defaults: h 7, rho0 0.05, mass 1.75, N-ATOMS-1)
     and velocity damping (x REST_DAMPING per step) until the fastest atom is
-    slower than REST_EPS (about 3000-5000 steps; seed 4: 22500). float32
+    slower than REST_EPS (3000-10500 steps over seeds 0-9; seed 4: 22500). float32
     (N, 3), deterministic for a seed, cached.
 
     With 100 atoms and seed 0 the blob covers 1807 unique grid cells at cell

@@ -113,6 +113,7 @@ class Pipeline:
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
         self.step_count = 0
+        self.settle_record = None
 
         self._upload_atoms(force=True)
         self.surface.seed(self.atom_positions, seed=self.seed)
@@ -204,8 +205,15 @@ class Pipeline:
         return passes
 
     def settle(self, steps=None):
+        """Surface steps before frame 0 (the seeds find the surface); their
+        cost is kept apart from the frames' in summary()["settle"]."""
         steps = self.scene.settle_steps if steps is None else int(steps)
+        t0 = _now()
         self.step_particles(steps)
+        cur = self._gpu_counters()
+        self.settle_record = {"steps": steps, "wall_ms": _now() - t0,
+                              **{k: cur[k] - self._last_stats[k] for k in cur}}
+        self._last_stats = cur
 
     def camera(self):
         c = dict(self.scene.camera)
@@ -281,6 +289,7 @@ class Pipeline:
                           "dispersion_program": bool(self.neighbours is not None
                                                      and self.neighbours.stats()["dispersion_events"])}
         tot["hash"] = dict(self.hash_stats)
+        tot["settle"] = self.settle_record
         return tot
 
     def state(self):

@@ -335,24 +335,27 @@ def _explain_unique(name, r, tables, n_blobs, desc, seed):
            f"radius {union_ball_radius(o, cell):.1f}, the thesis' {int(t)} one of "
            f"{union_ball_radius(t, cell):.1f}. Over our {n_blobs} blobs ({SPREAD_SEEDS} seeds x "
            f"{SPREAD_POSES + 1} poses) the count is {int(lo)}-{int(hi)}.")
-    if name == "table3":
-        un = next((u for u in tables["table2"] if u["cell_size"] == cell), None)
-        if un is not None:
-            uo, ut = un["unique_grid_cells_ours"], un["unique_grid_cells_thesis"]
-            why += (f" Unculled (Table 2, cell {cell:g}) ours {int(uo)} against {int(ut)} "
-                    f"({_diff_pct(uo, ut):+.1f} %), and culling keeps {100 * o / uo:.1f} % of "
-                    f"our cells against {100 * t / ut:.1f} % of the thesis': the cells it drops "
-                    "are box corners on the blob's outer shell, so the thesis' blob had more "
-                    "shell per cell than our relaxed, round one. The culling itself agrees "
-                    "(the added-element reduction matches within a point at cells 0.75-3).")
     if _in(t, lo, hi):
-        why += (" The thesis' value lies within our spread: the difference is which blob and "
-                "pose was measured.")
+        return why + (" The thesis' value lies within our spread: the difference is which blob "
+                      "and pose was measured, not a systematic one.")
+    why += (" The thesis' value lies " + ("below" if t < lo else "above") + " our whole spread.")
+    un = next((u for u in tables["table2"] if u["cell_size"] == cell), None)
+    if name == "table3" and un is not None:
+        uo, ut = un["unique_grid_cells_ours"], un["unique_grid_cells_thesis"]
+        dev = max(abs(q["added_reduction_pct_ours"] - q["added_reduction_pct_thesis"])
+                  for q in tables["table3"] if 0.75 <= q["cell_size"] <= 3.0)
+        why += (f" Part of it is size: unculled (Table 2, cell {cell:g}) ours {int(uo)} against "
+                f"{int(ut)} ({_diff_pct(uo, ut):+.1f} %). The rest is shape: culling keeps "
+                f"{100 * o / uo:.1f} % of our cells against {100 * t / ut:.1f} % of the thesis'. "
+                "The cells it drops are box corners on the blob's outer shell, so the thesis' "
+                "blob had more shell per cell than our relaxed, round ones (a moving or less "
+                "compact blob). The culling itself agrees with the thesis': the added-element "
+                f"reduction, which does not depend on the blob's shape, matches within "
+                f"{dev:.1f} points at cells 0.75-3.")
     elif t < lo:
-        why += (f" The thesis' value lies below our whole spread: our blobs at mass "
-                f"{desc['mass']:g} are systematically larger than the thesis' at this cell size.")
+        why += f" Our blobs at mass {desc['mass']:g} are larger than the thesis' at this cell size."
     else:
-        why += " The thesis' value lies above our whole spread: the thesis' blob was larger."
+        why += f" Our blobs at mass {desc['mass']:g} are smaller than the thesis' at this cell size."
     return why
 
 
@@ -393,10 +396,10 @@ def _explain_collision(r, n_blobs):
         if hi == 0.0 and bhi == 0.0 and t > 0:
             why += (": Eq 53 as printed gives no collision at all for any of our blobs or a "
                     "ball of the thesis' size")
-        why += (", so no difference in our atom configuration (size, shape or pose of a "
-                "relaxed 100-atom blob) accounts for it; we cannot reproduce it from Eq 53 as "
-                "printed")
-        if et > 0 and abs(t - et) <= NEAR_UNIFORM * et:
+        why += (", so no difference in our atom configuration accounts for it (neither the "
+                f"size nor the shape or pose of our {n_blobs} relaxed 100-atom blobs); we "
+                "cannot reproduce it from Eq 53 as printed")
+        if et > 0 and abs(t - et) <= NEAR_UNIFORM * et and abs(bm - et) > 2 * NEAR_UNIFORM * et:
             why += (f". It is close to what a uniformly random hash predicts ({et:.1f} %), as "
                     "if the thesis' hash did not behave like the linear Eq 53 on its blob")
         why += "."
@@ -414,12 +417,17 @@ def _explain_other(name, r, c):
     if c in ("added_reduction_pct", "added_elements") and name == "table3":
         lo, hi = r["added_reduction_pct_spread_min"], r["added_reduction_pct_spread_max"]
         cell = r["cell_size"]
+        t = r["added_reduction_pct_thesis"]
+        verdict = ("lies within that spread: the difference is where the measured blob sat "
+                   "relative to the cell faces" if _in(t, lo, hi) else
+                   "lies outside that spread: not explained by our atom configuration")
         return (f"culling drops the box cells whose closest point is farther than r from the "
                 f"atom, which depends on where the atoms sit relative to the cell faces: over our "
                 f"blobs the reduction is {_range(lo, hi)} % at cell {cell:g} (ours, seed "
-                f"{r['seed']}: {r['added_reduction_pct_ours']:.2f} %); atoms spread uniformly "
-                f"would give {_uniform_reduction(cell):.1f} %. With few cells per blob (cell "
-                "6: the blob spans 2-3 cells) the pairs our atoms form make the phase lumpy.")
+                f"{r['seed']}: {r['added_reduction_pct_ours']:.2f} %; atoms spread uniformly: "
+                f"{_uniform_reduction(cell):.1f} %). With cells of {cell:g} the blob spans only "
+                f"a few cells per axis and its atoms, which pair up, sample few positions within "
+                f"a cell, so the value varies from blob to blob. The thesis' {_fmt(t)} % {verdict}.")
     return "follows from the atom configuration (see the columns above)."
 
 
@@ -511,8 +519,9 @@ def repro_tables(out_dir, seed=0):
     m83 = by_mass.get(FORMER_MASS)
     if m83 is not None:
         L.append(f"Mass {FORMER_MASS:g} meets 4.8 as the nearest-neighbour mean but covers "
-                 f"{m83['unique_a15'] / t2_15['unique_grid_cells_thesis']:.1f} times the thesis' "
-                 f"cells with {m83['elts_grid_a15']:.1f} elements per grid cell; mass {m0:g} "
+                 f"{m83['unique_a15'] / max(t1):.1f}-{m83['unique_a15'] / min(t1):.1f} times "
+                 f"the thesis' cells (Table 1) with {m83['elts_grid_a15']:.1f} elements per grid "
+                 f"cell; mass {m0:g} "
                  "meets the tables, and 4.8 as the mean over pairs closer than the kernel radius, "
                  f"while its nearest neighbours sit about {nn:.1f} apart (the atoms pair up: the "
                  "tensile instability of the negative pressure p = k (rho - rho0) < 0 that holds "
@@ -525,7 +534,8 @@ def repro_tables(out_dir, seed=0):
              f"the mass\". Our relaxation contradicts it: {min(mid):.2f}-{max(mid):.2f} for masses "
              f"1.25-2.5 and {min(wr):.2f}-{max(wr):.2f} over masses "
              f"{min(MASSES):g}-{max(MASSES):g} (table below); it grows with the mass. For "
-             "reference, atoms spread uniformly (no clumping) would give 3 h / 4 = 5.25.")
+             "reference, a uniform gas (pair distances distributed as r^2 up to h) gives "
+             "3 h / 4 = 5.25; pairing pulls our value below it.")
     L.append("")
 
     flagged, other = [], []
@@ -608,9 +618,11 @@ def repro_tables(out_dir, seed=0):
              f"{int(t3_15['unique_grid_cells_thesis'])} | "
              f"{int(tables['table4'][0]['unique_grid_cells_thesis'])} |")
     L.append("")
+    u0 = t2_15["unique_grid_cells_ours"]
+    pos = ("within" if min(t1) <= u0 <= max(t1) else "above" if u0 > max(t1) else "below")
     L.append(f"Masses about 1.5-2 reproduce the thesis' cell counts in all three methods; {m0:g} "
-             f"is the default (seed {seed} gives {int(t2_15['unique_grid_cells_ours'])} cells at "
-             f"1.5, the top of the thesis' Table 1 range; over seeds {seed}-"
+             f"is the default (seed {seed} gives {int(u0)} cells at 1.5, {pos} the thesis' "
+             f"Table 1 range {int(min(t1))}-{int(max(t1))}; over seeds {seed}-"
              f"{seed + SPREAD_SEEDS - 1} and poses our blobs give "
              f"{int(t2_15['unique_grid_cells_spread_min'])}-"
              f"{int(t2_15['unique_grid_cells_spread_max'])}).")

@@ -143,7 +143,8 @@ class Surface:
     def read(self, what=("position", "velocity", "normal", "repulsion")):
         """The particle state: position (N,3), status (N,) int, velocity
         (N,3), F (N,) at the position before the last step, normal (N,3),
-        grad_norm (N,), repulsion (N,3)."""
+        grad_norm (N,), repulsion (N,3), sigma (N,): the density of the last
+        neighbour step (Eq 45, -1 where the particle was hidden in pass 1)."""
         bufs = {k: np.empty((self.count, 4), np.float32) for k in what}
         ptr = [fptr(bufs[k]) if k in bufs else None
                for k in ("position", "velocity", "normal", "repulsion")]
@@ -162,6 +163,7 @@ class Surface:
             out["grad_norm"] = bufs["normal"][:, 3].copy()
         if "repulsion" in bufs:
             out["repulsion"] = bufs["repulsion"][:, :3].copy()
+            out["sigma"] = bufs["repulsion"][:, 3].copy()   # Eq 45 density; -1: hidden in pass 1
         return out
 
     def positions(self):

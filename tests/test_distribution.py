@@ -66,11 +66,7 @@ def test_two_passes_equal_brute_force_on_a_plane(ctx):
     force_ref, sigma_ref = ref.repulsion_density(p, H_P, 1.0)
     # P_rep = (0 + f dt) (1 - damping dt), damping ~ 0, keep_normal: f = P / dt
     force = st["repulsion"] / dt
-    sigma = surf.read(("repulsion",))  # w channel is sigma; read raw below
-    raw = np.empty((len(p), 4), np.float32)
-    from harness._lib import call, fptr
-    call("sp_surface_read", surf.handle, None, None, None, fptr(raw))
-    sigma = raw[:, 3]
+    sigma = st["sigma"]
     fscale = np.linalg.norm(force_ref, axis=1).max()
     assert np.allclose(sigma, sigma_ref, rtol=1e-4, atol=0)
     assert np.all(np.linalg.norm(force - force_ref, axis=1) <= 1e-4 * np.maximum(

@@ -64,8 +64,48 @@ def test_files_well_formed(runs):
                  (r[f"{c}_diff_pct"] is None or abs(r[f"{c}_diff_pct"]) > repro.FLAG_PCT))
     section = report.split("## Differences above 10 percent")[1].split("\n## ")[0]
     assert sum(1 for l in section.splitlines() if l.startswith("- ")) == n_flag
+    for line in section.splitlines():
+        if line.startswith("- "):
+            # each line states what our atoms cover and whether the thesis'
+            # value lies within the spread of our blobs
+            assert "our" in line and ("lies within" in line or "lies outside" in line or
+                                      "lies below" in line or "lies above" in line), line
     d = res["distances"]
-    assert d["thesis"] == 4.8 and d["nearest_neighbour"] == pytest.approx(4.8, rel=0.05)
+    # N-ATOMS-1: 4.8 read as the mean over pairs closer than h at the default mass
+    assert d["thesis"] == 4.8 and d["within_h"] == pytest.approx(4.8, rel=0.05)
+    assert d["nearest_neighbour"] < 2.0
+
+
+def test_mass_readings_in_report(runs):
+    """The report compares the two readings of 3.7.1's 4.8 (mass 8.3: the
+    nearest-neighbour mean; mass 1.75, the default: the mean over pairs
+    closer than h, and the thesis' cell counts) and records that the
+    ERRATA's "about 5.6 whatever the mass" does not hold for our atoms."""
+    (out, res), _ = runs
+    report = (out / "report.md").read_text()
+    by_mass = {r["mass"]: r for r in res["mass_readings"]}
+    assert by_mass[8.3]["nn"] == pytest.approx(4.8, rel=0.05)
+    assert by_mass[8.3]["unique_a15"] > 3 * 1807
+    assert by_mass[1.75]["within_h"] == pytest.approx(4.8, rel=0.05)
+    assert 1704 * 0.9 <= by_mass[1.75]["unique_a15"] <= 1807 * 1.1
+    assert "| 8.3 | nearest neighbour (former default) |" in report
+    assert "| 1.75 | pairs < 7 (default) |" in report
+    assert "5.6 whatever" in report and "contradicts" in report
+    mid = [r["within_h"] for r in res["mass_readings"] if 1.25 <= r["mass"] <= 2.5]
+    assert max(mid) < 5.3  # far from the ERRATA's 5.6
+
+
+def test_collision_model():
+    """Eq 53 is linear: the shortest colliding offset satisfies d . p = 0
+    mod h, and a ball narrower than it has no collision (ball model of the
+    report), while a ball wider than a short offset has many."""
+    for h in (689, 2029, 4049, 6067):
+        length, d = repro.shortest_collision_offset(h)
+        assert (d[0] * 11113 + d[1] * 12979 + d[2] * 13513) % h == 0
+        assert length == pytest.approx((d[0] ** 2 + d[1] ** 2 + d[2] ** 2) ** 0.5)
+    assert repro.ball_collision_pct(18, 2029) == (0.0, 0.0, 0.0)      # 3.3 cells < 9.2
+    assert repro.ball_collision_pct(1770, 689)[1] > 80.0              # 15 cells >> 3.2
+    assert repro.shortest_collision_offset(16061) is None
 
 
 def test_deterministic(runs):

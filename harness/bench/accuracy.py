@@ -1,0 +1,406 @@
+"""`bench accuracy`: what accuracy costs in time. Error against
+milliseconds per frame over the knobs of the method:
+
+  particle count        4096 .. 262144 (sprite radius scaled so that
+                        count x radius^2 stays, the LOD rule of Figures 33-35)
+  position image        128 .. 1024 pixels for the repulsion search (3.6.4)
+  hash                  method A at cells 0.75 .. 6 (Table 2's hash sizes),
+                        A with culling, B
+  state textures        RGBA32F vs RGBA16F
+  collision filter      on vs off (off: the thesis' lookup, colliding atoms
+                        counted), at hash 689 and 6067
+  steps per frame       1, 2, 4 } atoms translating at SPEED units/s, each
+  time step             0.025, 0.05, 0.1 } frame covering steps x dt seconds
+
+A frame is the thesis' frame (hash build + upload, the steps, a 512x512
+render); the errors are float64 measures on readbacks (harness.measures):
+surface residual |F - T| / T (mean, p99), coverage of the surface F = T by
+discs of the sprite radius, density evenness (cv of sigma, Eq 45) and, with
+repulsion, the recall of the image-space search.
+
+The peer at equal accuracy: marching cubes (scikit-image) on a grid where F
+(Eq 43, float64) is evaluated with NumPy, at the grid spacing whose mesh
+vertices reach the particles' mean residual; its time (grid + marching
+cubes, CPU) against one constraint step of 65536 particles.
+"""
+import math
+import time
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .. import measures
+from .. import reference as ref
+from . import constraint as C
+from .pipeline import density_cv, search_quality
+from .timing import markdown_table, write_csv
+
+BASE = dict(count=65536, method="A", hash_size=6067, cell=1.5, fmt="rgba32f", filter=True,
+            dt=0.05, k=1, res=None, sprite=C.SPRITE)
+SETTLE_TIME = 7.5            # seconds of settling (150 steps at dt 0.05, the default scene)
+SPEED = 4.0                  # units per second, the moving-atom knobs
+MOVE_TIME = 2.0              # seconds of motion before the errors are read
+TABLE2 = {0.75: 39019, 1.0: 16061, 1.5: 6067, 2.0: 4049, 3.0: 1523, 6.0: 631}
+MC_TARGET_RATIO = 10.0
+INTEGER_HASH = ("integer hash: not built (the float hash is exact in its documented range; "
+                "see DEVIATIONS N-HASH-*)")
+
+
+def _label(c):
+    return c["label"]
+
+
+class Runner:
+    def __init__(self, ctx, x, quick, reps):
+        self.ctx, self.x, self.quick, self.reps = ctx, x, quick, reps
+        self.samples = measures.surface_samples(x.astype(np.float64), n=4000 if quick else 20000,
+                                                seed=0)
+        self.cache = {}
+
+    # ---------------------------------------------------------- timing
+    def _time(self, parts, budget_ms=6000.0):
+        """Fenced parts; as many repeats as fit the budget (3 .. reps)."""
+        for f in parts.values():
+            f()
+        self.ctx.finish()
+        t0 = time.perf_counter()
+        for f in parts.values():
+            f()
+        self.ctx.finish()
+        first = (time.perf_counter() - t0) * 1e3
+        reps = int(np.clip(budget_ms / max(first, 1e-3), 3, self.reps))
+        t = C.time_frame(self.ctx, parts, reps, warmup=0, whole=False)
+        row = {f"{k}_ms": v.median for k, v in t.items() if k != "sum"}
+        # the sum of the parts' medians: steadier than the median of the sums on a shared machine
+        frame = sum(row.values())
+        row.update(frame_ms=frame, frame_q1_ms=t["sum"].q1, frame_q3_ms=t["sum"].q3,
+                   fps=1e3 / frame, repeats=reps)
+        return row
+
+    def _errors(self, surf, atoms, sprite, shift=None):
+        st = surf.read(("position",))
+        p = st["position"].astype(np.float64)
+        ok = st["status"] != 1
+        r = measures.surface_residual(p, atoms)
+        s = self.samples if shift is None else self.samples + shift
+        d, _ = cKDTree(p[ok]).query(s, k=1)
+        return {"residual_mean": r["mean"], "residual_p99": r["p99"], "lost_frac": r["lost_frac"],
+                "frac_below_1e-3": r["frac_below"], "coverage": float(np.mean(d <= sprite)),
+                "density_cv": density_cv(p[ok], 2 * sprite)}
+
+    def _surface(self, c, atoms, steps):
+        return C.settled(self.ctx, atoms, c["count"], c["method"], c["hash_size"], c["cell"],
+                         steps=steps, fmt=c["fmt"], collision_filter=c["filter"], dt=c["dt"])
+
+    # ---------------------------------------------------------- static atoms
+    def static(self, knob, label, **cfg):
+        c = {**BASE, **cfg}
+        key = ("static",) + tuple(sorted((k, v) for k, v in c.items()))
+        if key not in self.cache:
+            self.cache[key] = self._static(c)
+        return {"knob": knob, "label": label, **self.cache[key]}
+
+    def _static(self, c):
+        from ..distribution import Neighbours
+        x, ctx = self.x, self.ctx
+        settle = round((1.0 if self.quick else SETTLE_TIME) / c["dt"])
+        surf, h = self._surface(c, x, 0 if c["res"] else settle)
+        nb, extra = None, {}
+        if c["res"]:
+            # constraint-only settling, then repulsion steps at this image size
+            surf.step(20 if self.quick else 60)
+            nb = Neighbours(surf, resolution=c["res"], radius=2 * c["sprite"])
+            nb.set_bounds_from_atoms(x, margin=C.RADIUS + 1.0)
+            for _ in range(5 if self.quick else 20):
+                nb.step()
+                surf.step(1)
+            recall, _, _, stored = search_quality(nb, surf)
+            extra = {"recall": recall, "stored_fraction": stored,
+                     "splat_point_size_px": nb.stats()["point_size"]}
+        err = self._errors(surf, x, c["sprite"])
+        cam = C.camera_for(x, sprite_radius=c["sprite"])
+        parts = {"build": lambda: h.build(x), "upload": lambda: surf.set_hash(h)}
+        if nb is not None:
+            parts["search"] = nb.step
+        parts["constraint"] = lambda: surf.step(c["k"])
+        parts["render"] = lambda: surf.render_texture(cam, 512, 512)
+        row = {**{k: v for k, v in c.items()}, **err, **extra, **self._time(parts)}
+        for o in (nb, surf, h):
+            if o is not None:
+                o.release()
+        return row
+
+    # ---------------------------------------------------------- moving atoms
+    def moving(self, knob, label, **cfg):
+        c = {**BASE, **cfg}
+        key = ("moving",) + tuple(sorted((k, v) for k, v in c.items()))
+        if key not in self.cache:
+            self.cache[key] = self._moving(c)
+        return {"knob": knob, "label": label, **self.cache[key]}
+
+    def _moving(self, c):
+        x0, ctx = self.x, self.ctx
+        k, dt = c["k"], c["dt"]
+        v = np.array([SPEED, 0.0, 0.0], np.float32)
+        vel = np.broadcast_to(v, x0.shape).copy()
+        cam = C.camera_for(x0, sprite_radius=c["sprite"])
+        # convergence from a fresh seed: 20 frames with the atoms at rest
+        surf, h = self._surface(c, x0, 20 * k)
+        conv = measures.surface_residual(surf.positions(), x0)["mean"]
+        surf.release()
+        h.release()
+        surf, h = self._surface(c, x0, round((1.0 if self.quick else SETTLE_TIME) / dt))
+        state = {"t": 0.0, "x": x0}
+
+        def frame(advance=True):
+            if advance:
+                state["t"] += k * dt
+                state["x"] = (x0 + v * np.float32(state["t"])).astype(np.float32)
+            h.build(state["x"], vel)
+            surf.set_hash(h)
+            surf.step(k)
+        frames = max(int(round((0.5 if self.quick else MOVE_TIME) / (k * dt))), 3)
+        errs = []
+        for i in range(frames):
+            frame()
+            if i >= frames - 3:
+                errs.append(self._errors(surf, state["x"], c["sprite"], shift=v * state["t"]))
+        err = {key: float(np.mean([e[key] for e in errs])) for key in errs[0]}
+        xa = state["x"]
+        parts = {"build": lambda: h.build(xa, vel), "upload": lambda: surf.set_hash(h),
+                 "constraint": lambda: surf.step(k),
+                 "render": lambda: surf.render_texture(cam, 512, 512)}
+        row = {**c, **err, "residual_mean_after_20_frames_at_rest": conv,
+               "speed": SPEED, "seconds_per_frame": k * dt, **self._time(parts)}
+        row["ms_per_simulated_second"] = row["frame_ms"] / (k * dt)
+        surf.release()
+        h.release()
+        return row
+
+
+# ---------------------------------------------------------------- marching cubes
+
+def field_grid(atoms, lo, spacing, shape, h=C.RADIUS):
+    """F of Eq 43 (poly6, c = 1 / W(0, h), float64) on the grid lo + spacing
+    * index, summed atom by atom over the grid points within h of it."""
+    K = ref.get_kernel("poly6")
+    c = ref.default_c(h, "poly6")
+    F = np.zeros(shape)
+    ax = [lo[i] + spacing * np.arange(shape[i]) for i in range(3)]
+    for a in np.asarray(atoms, np.float64):
+        sl = []
+        for i in range(3):
+            i0 = max(int(math.floor((a[i] - h - lo[i]) / spacing)), 0)
+            i1 = min(int(math.ceil((a[i] + h - lo[i]) / spacing)) + 1, shape[i])
+            sl.append(slice(i0, i1))
+        dx, dy, dz = (ax[i][sl[i]] - a[i] for i in range(3))
+        r = np.sqrt(dx[:, None, None] ** 2 + dy[None, :, None] ** 2 + dz[None, None, :] ** 2)
+        F[tuple(sl)] += c * np.where(r < h, K.W(np.minimum(r, h), h), 0.0)
+    return F
+
+
+def marching_cubes_run(atoms, spacing, T=0.05, h=C.RADIUS):
+    """(seconds for grid + marching cubes, vertices) at one spacing."""
+    from skimage.measure import marching_cubes
+    a = np.asarray(atoms, np.float64)
+    t0 = time.perf_counter()
+    lo = a.min(0) - h - spacing
+    shape = tuple(int(v) for v in np.ceil((a.max(0) + h + spacing - lo) / spacing) + 1)
+    F = field_grid(a, lo, spacing, shape, h)
+    verts, faces, _, _ = marching_cubes(F, T, spacing=(spacing,) * 3)
+    sec = time.perf_counter() - t0
+    return sec, verts + lo, faces, int(np.prod(shape))
+
+
+def mc_sweep(atoms, spacings, target, repeats):
+    rows = []
+    for s in spacings:
+        times, verts = [], None
+        for _ in range(repeats):
+            sec, verts, faces, npts = marching_cubes_run(atoms, s)
+            times.append(sec * 1e3)
+        err = ref.residual(verts, atoms)
+        rows.append({"spacing": s, "grid_points": npts, "vertices": len(verts),
+                     "triangles": len(faces), "mc_ms": float(np.median(times)),
+                     "vertex_residual_mean": float(err.mean()),
+                     "vertex_residual_p99": float(np.percentile(err, 99))})
+        print(f"marching cubes spacing {s}: {rows[-1]['mc_ms']:.0f} ms, residual "
+              f"{rows[-1]['vertex_residual_mean']:.4f}", flush=True)
+        if rows[-1]["vertex_residual_mean"] <= target:
+            break
+    return rows
+
+
+def _interp_equal(rows, target):
+    """Spacing and ms where the vertex residual equals target, by log-log
+    interpolation between the two bracketing spacings (or extrapolation
+    from the last two when none reached it)."""
+    if len(rows) < 2:
+        return None
+    a, b = rows[-2], rows[-1]
+    la, lb = math.log(a["vertex_residual_mean"]), math.log(b["vertex_residual_mean"])
+    if la == lb:
+        return None
+    f = (math.log(target) - la) / (lb - la)
+    s = math.exp(math.log(a["spacing"]) + f * (math.log(b["spacing"]) - math.log(a["spacing"])))
+    ms = math.exp(math.log(a["mc_ms"]) + f * (math.log(b["mc_ms"]) - math.log(a["mc_ms"])))
+    return {"spacing": s, "mc_ms": ms, "extrapolated": b["vertex_residual_mean"] > target}
+
+
+# ---------------------------------------------------------------- the report
+
+def _knobs(R, quick):
+    rows = []
+    counts = (4096, 16384) if quick else (4096, 16384, 65536, 262144)
+    base_n = 4096 if quick else 65536
+    for n in counts:
+        rows.append(R.static("particle count", f"{n}", count=n,
+                             sprite=round(C.SPRITE * math.sqrt(65536 / n), 4)))
+    small = {"count": base_n, "sprite": round(C.SPRITE * math.sqrt(65536 / base_n), 4)}
+    for res in ((128, 256) if quick else (128, 256, 512, 1024)):
+        rows.append(R.static("position image", f"{res}", res=res, **small))
+    hashes = [("A", 1.5), ("A", 3.0)] if quick else [("A", c) for c in sorted(TABLE2)]
+    for m, cell in hashes:
+        rows.append(R.static("hash", f"A {cell:g}/{TABLE2[cell]}", method=m, cell=cell,
+                             hash_size=TABLE2[cell], **small))
+    rows.append(R.static("hash", "A_culled 1.5/6067", method="A_culled", **small))
+    rows.append(R.static("hash", "B 6/2029", method="B", cell=6.0, hash_size=2029, **small))
+    for fmt in ("rgba32f", "rgba16f"):
+        rows.append(R.static("state format", fmt, fmt=fmt, **small))
+    for hs in ((689,) if quick else (689, 6067)):
+        for f in (True, False):
+            rows.append(R.static("collision filter", f"{'on' if f else 'off'} {hs}", filter=f,
+                                 hash_size=hs, **small))
+    for k in ((1, 2) if quick else (1, 2, 4)):
+        rows.append(R.moving("steps per frame", f"{k}", k=k, **small))
+    for dt in ((0.05, 0.1) if quick else (0.025, 0.05, 0.1)):
+        rows.append(R.moving("time step", f"{dt:g}", dt=dt, **small))
+    return rows
+
+
+ERRORS = [("residual_mean", "mean |F-T|/T", True), ("residual_p99", "p99 |F-T|/T", True),
+          ("uncovered", "1 - coverage", True), ("density_cv", "density cv", False)]
+
+
+def _plots(out, rows):
+    plt = C.plt()
+    for knob in dict.fromkeys(r["knob"] for r in rows):
+        rr = [r for r in rows if r["knob"] == knob]
+        errs = ERRORS + ([("miss", "1 - recall", True)] if "recall" in rr[0] else [])
+        fig, axs = plt.subplots(1, len(errs), figsize=(3.3 * len(errs), 3.2))
+        for ax, (key, name, log) in zip(axs, errs):
+            xs = [r["frame_ms"] for r in rr]
+            ys = [r[key] for r in rr]
+            ax.plot(xs, ys, "o-")
+            for xv, yv, r in zip(xs, ys, rr):
+                ax.annotate(r["label"], (xv, yv), fontsize=7, xytext=(3, 3), textcoords="offset points")
+            if log and all(y > 0 for y in ys):
+                ax.set_yscale("log")
+            ax.set_xlabel("ms per frame")
+            ax.set_title(name, fontsize=9)
+        fig.suptitle(f"{knob}: error against time", fontsize=10)
+        fig.tight_layout()
+        fig.savefig(out / f"accuracy_{knob.replace(' ', '_')}.png", dpi=100)
+        plt.close(fig)
+
+
+def run(out, backend=None, quick=False, repeats=None):
+    out = C.out_dir(out)
+    reps = C.repeats_for(quick, repeats, full=9, fast=3)
+    x = C.rest_atoms()
+    with C.open_context(backend) as ctx:
+        R = Runner(ctx, x, quick, reps)
+        rows = _knobs(R, quick)
+        L = C.header(ctx, "Accuracy against time",
+                     f"100 rest atoms (seed 0); base: {'4096' if quick else '65536'} particles, "
+                     "method A, cell 1.5, hash 6067, RGBA32F, collision filter on, dt 0.05, 1 step "
+                     f"per frame, distribution off, sprite radius {C.SPRITE} at 65536 "
+                     "(count x radius^2 kept); each row changes one knob; frame = hash build + "
+                     "upload + steps + render 512x512, parts fenced, frame_ms = sum of the parts' medians "
+                     f"over 3-{reps} repeats (as many as fit 6 s)")
+    for r in rows:
+        r["uncovered"] = 1.0 - r["coverage"]
+        if "recall" in r:
+            r["miss"] = 1.0 - r["recall"]
+    base = next(r for r in rows if r["knob"] == "state format" and r["label"] == "rgba32f")
+
+    # -- marching cubes at the particles' error
+    target = base["residual_mean"]
+    spacings = (1.0, 0.5) if quick else (1.0, 0.7, 0.5, 0.35, 0.3, 0.25, 0.2, 0.15, 0.125)
+    mc = mc_sweep(x, spacings, target, 1 if quick else 3)
+    eq = _interp_equal(mc, target)
+    hit = next((m for m in mc if m["vertex_residual_mean"] <= target), None)
+    step_ms = base["constraint_ms"]
+    write_csv(out / "accuracy.csv", rows)
+    write_csv(out / "marching_cubes.csv", mc)
+
+    keys = ["label", "frame_ms", "build_ms", "upload_ms", "constraint_ms", "render_ms",
+            "residual_mean", "residual_p99", "frac_below_1e-3", "lost_frac", "coverage",
+            "density_cv"]
+    L += ["## Error against time, one knob at a time", "",
+          "Errors (float64, on readbacks after the settling): residual |F - T| / T over the "
+          "particles not lost (measures.surface_residual: mean, p99, fraction below 1e-3); "
+          "coverage: fraction of 20000 surface samples (measures.surface_samples, computed once) "
+          "within the sprite radius of a particle, as measures.coverage computes it; density_cv: "
+          "std / mean of sigma (Eq 45, h' = 2 x sprite radius, all pairs); recall: see bench "
+          "pipeline.", ""]
+    for knob in dict.fromkeys(r["knob"] for r in rows):
+        rr = [r for r in rows if r["knob"] == knob]
+        k = list(keys)
+        if knob == "position image":
+            k[1:1] = ["search_ms"]
+            k += ["recall", "stored_fraction", "splat_point_size_px"]
+        if knob in ("steps per frame", "time step"):
+            k += ["ms_per_simulated_second", "residual_mean_after_20_frames_at_rest"]
+        L += [f"### {knob}", "", markdown_table(rr, k), ""]
+        L += _finding(knob, rr)
+    L += ["### integer vs float hash", "", f"{INTEGER_HASH}.", ""]
+
+    L += ["## Marching cubes at the particles' surface error", "",
+          f"Particles ({base['count']}, base row): mean residual {target:.4g} after settling "
+          f"(p99 {base['residual_p99']:.3g}: {100 * (1 - base['frac_below_1e-3']):.1f} % of the "
+          "particles stay away from F = T, trapped where F has a pocket above T - the mean is "
+          "theirs; the median particle is below 1e-3). Marching cubes (skimage.measure."
+          "marching_cubes) on F evaluated with NumPy in float64 on a grid over the atoms' box "
+          "grown by h; error = mean |F - T| / T at the mesh vertices, evaluated exactly "
+          "(harness.reference.residual); time = grid evaluation + marching cubes "
+          "(time.perf_counter, CPU, median of the repeats).", "",
+          markdown_table(mc), ""]
+    if eq:
+        ratio = eq["mc_ms"] / step_ms
+        frame_ratio = eq["mc_ms"] / base["frame_ms"]
+        how = ("extrapolated (log-log) beyond the finest spacing measured" if eq["extrapolated"]
+               else "interpolated (log-log) between the two bracketing spacings")
+        met = ratio >= MC_TARGET_RATIO
+        L += [f"Equal surface error at spacing {eq['spacing']:.3g}: {eq['mc_ms']:.1f} ms per "
+              f"surface ({how}; measured: " +
+              (f"spacing {hit['spacing']:g} reaches {hit['vertex_residual_mean']:.4g} in "
+               f"{hit['mc_ms']:.1f} ms" if hit else "no spacing reached it") + "). "
+              f"One constraint step of the particles: {step_ms:.2f} ms; the particles keep the "
+              "surface from frame to frame (temporal coherence, thesis 1.3), so one step per "
+              f"frame holds it: marching cubes / particle step = {ratio:.1f}x. Against the "
+              f"particles' whole frame ({base['frame_ms']:.1f} ms: hash build, upload, step and "
+              f"512x512 render) {frame_ratio:.1f}x (the mesh is not rendered in this time).",
+              "",
+              f"Target (particles >= {MC_TARGET_RATIO:g}x faster at equal surface error, "
+              f"{base['count']} particles): {'met' if met else 'missed'} ({ratio:.1f}x).", ""]
+        if base["count"] != 65536:
+            L.append("(--quick: fewer particles; the target is stated for 65536.)\n")
+    (out / "report.md").write_text("\n".join(L))
+    _plots(out, rows)
+    return 0
+
+
+def _finding(knob, rr):
+    if len(rr) < 2:
+        return []
+    lo, hi = min(rr, key=lambda r: r["frame_ms"]), max(rr, key=lambda r: r["frame_ms"])
+    best = min(rr, key=lambda r: r["residual_mean"])
+    s = (f"Cheapest {lo['label']} ({lo['frame_ms']:.1f} ms, residual {lo['residual_mean']:.3g}, "
+         f"coverage {lo['coverage']:.3f}, cv {lo['density_cv']:.3f}); dearest {hi['label']} "
+         f"({hi['frame_ms']:.1f} ms, residual {hi['residual_mean']:.3g}, coverage "
+         f"{hi['coverage']:.3f}, cv {hi['density_cv']:.3f}); lowest mean residual: "
+         f"{best['label']} ({best['residual_mean']:.3g}).")
+    if "recall" in rr[0]:
+        s += " Recall: " + ", ".join(f"{r['label']}: {r['recall']:.3f}" for r in rr) + "."
+    return [s, ""]
