@@ -502,8 +502,8 @@ def repro_tables(out_dir, seed=0):
     L.append("The thesis' \"average distance between two fluid atoms 4.8\" has two readings, "
              "and the mass (which the thesis does not give) decides which one holds:")
     L.append("")
-    L.append("| mass | reading of 4.8 | nearest neighbour | pairs < 7 | unique cells (A, cell 1.5, h 6067) | "
-             "elements per nonempty grid cell (A, 1.5) |")
+    L.append("| mass | reading of 4.8 | nearest neighbour | pairs < 7 | "
+             "unique cells (A, cell 1.5, h 6067) | elements per nonempty grid cell (A, 1.5) |")
     L.append("| --- | --- | --- | --- | --- | --- |")
     m0 = desc["mass"]
     for m, label in ((FORMER_MASS, "nearest neighbour (former default)"),

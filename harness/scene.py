@@ -416,7 +416,8 @@ EFFECTS = {
     "walls": {**_ON, "box_min": Vec3([-20.0, -20.0, -20.0]), "box_max": Vec3([20.0, 20.0, 20.0]),
               "stiffness": Float(50.0, **_POS)},
     "bullet": {**_ON, "position": Vec3([-40.0, 0.0, 0.0]), "velocity": Vec3([40.0, 0.0, 0.0]),
-               "radius": Float(2.0, **_POS), "start_frame": Int(0, 0)},
+               "radius": Float(2.0, **_POS),
+               "start_frame": Int(0, 0, doc="the frame at whose start the bullet is at `position`")},
     "scripted_motion": {**_ON, "kind": Choice("velocity", ("velocity", "orbit", "keyframes")),
                         "velocity": Vec3([0.0, 0.0, 0.0]), "axis": Vec3([0.0, 1.0, 0.0], nonzero=True),
                         "center": Vec3([0.0, 0.0, 0.0]), "angular_speed": Float(0.5),
@@ -525,6 +526,7 @@ def parse_scene(text, path="<string>", overrides=None, base_dir=None):
     """Validates scene text. path names it in messages; atom files are
     relative to base_dir (default: path's folder, or the working directory
     for "<string>")."""
+    path = os.fspath(path)
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

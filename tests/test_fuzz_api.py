@@ -35,6 +35,7 @@ import ctypes as C
 import json
 import math
 import os
+import re
 import time
 from collections import Counter
 from pathlib import Path
@@ -48,7 +49,7 @@ from harness._lib import fptr
 from harness.longrun import check_invariants, surface_params
 
 FUZZ_SECONDS = float(os.environ.get("SURFPART_FUZZ_SECONDS") or 0)
-N_FUZZ_TESTS = 8                     # the @fuzz tests below share the budget
+N_FUZZ_TESTS = 7                     # the @fuzz tests below share the budget
 COUNTS = Counter()                   # examples executed, per test and outcome
 TWO24 = 1 << 24
 I32_MAX = 2 ** 31 - 1
@@ -99,14 +100,20 @@ def _report_counts():
 # ---------------------------------------------------------------- strategies
 
 NAN, INF = float("nan"), float("inf")
+
+
+def f32(x):
+    return float(np.float32(x))
+
+
 SPECIAL_FLOATS = [0.0, -0.0, NAN, INF, -INF, 1e-45, 1e-40, 1e-30, 1e-6, 1e-3, 0.05, 0.5, 1.0, 1.5,
                   2.0, 3.0, 7.0, 8.0, 100.0, 1e4, 1e6, 1e7, 1e30, 3.4e38, -1.0, -1e30]
 
 
 def wild_float(lo=None, hi=None):
     """Special values, any float32, and plausible magnitudes."""
-    plausible = st.floats(min_value=1e-3 if lo is None else lo, max_value=1e3 if hi is None else hi,
-                          width=32)
+    plausible = st.floats(min_value=f32(1e-3 if lo is None else lo),
+                          max_value=f32(1e3 if hi is None else hi), width=32)
     return st.one_of(st.sampled_from(SPECIAL_FLOATS), st.floats(width=32), plausible, plausible)
 
 
@@ -116,12 +123,19 @@ wild_int = st.one_of(st.sampled_from(SPECIAL_INTS), st.integers(-(2 ** 31), I32_
                      st.integers(-4, 70))
 
 
-def f32(x):
-    return float(np.float32(x))
-
-
 def finite_pos(x):
     return math.isfinite(x) and x > 0
+
+
+@st.composite
+def mostly_valid(draw, valid, wild, max_wild=3):
+    """A dict of fields: each drawn from `valid` (plausible values), then up
+    to max_wild of them replaced by a draw from `wild` (NaN, inf, negative,
+    huge, ...): most examples get past validation, every field is attacked."""
+    d = draw(st.fixed_dictionaries(valid))
+    for k in draw(st.lists(st.sampled_from(sorted(wild)), max_size=max_wild, unique=True)):
+        d[k] = draw(wild[k])
+    return d
 
 
 def rejected(rc):
@@ -269,17 +283,22 @@ class _SurfaceView:
         return dict(self.desc)
 
 
-surface_fields = st.fixed_dictionaries({
-    "particle_count": st.sampled_from([0, -1, 1, 2, 3, 17, 100, 1000, TWO24, I32_MAX, -(2 ** 31)]),
-    "radius": wild_float(1e-2, 10.0), "scale": wild_float(), "threshold": wild_float(1e-3, 1.0),
-    "feedback": wild_float(0.0, 40.0), "dt": wild_float(1e-3, 0.2), "max_step": wild_float(),
-    "eps_grad": wild_float(1e-9, 1e-3), "kernel": st.sampled_from([0, 1, 2, -1]),
-    "no_environment": st.sampled_from([0, 1]), "format": st.sampled_from([0, 1, 2, -3]),
-    "no_collision_filter": st.sampled_from([0, 1]), "hash_method": st.sampled_from([0, 1, 2, 3, -1]),
-    "reseed_lost": st.sampled_from([0, 1]), "seed": st.integers(0, 2 ** 32 - 1),
-    "trap_steps": st.sampled_from([0, -1, 1, 40, 4096, 4097, I32_MAX]),
-    "trap_residual": wild_float(1e-4, 1.0),
-})
+_pos = lambda lo, hi: st.floats(min_value=f32(lo), max_value=f32(hi), width=32)
+surface_fields = mostly_valid(
+    {"particle_count": st.sampled_from([0, 1, 2, 3, 17, 100, 1000]), "radius": _pos(0.3, 8.0),
+     "scale": st.sampled_from([0.0, 1.0, 17.2]), "threshold": _pos(0.01, 0.5),
+     "feedback": _pos(0.0, 30.0), "dt": _pos(0.005, 0.06), "max_step": _pos(0.01, 2.0),
+     "eps_grad": st.sampled_from([0.0, 1e-6, 1e-4]), "kernel": st.sampled_from([0, 1]),
+     "no_environment": st.sampled_from([0, 1]), "format": st.sampled_from([0, 0, 1]),
+     "no_collision_filter": st.sampled_from([0, 1]), "hash_method": st.sampled_from([0, 1, 2]),
+     "reseed_lost": st.sampled_from([0, 1]), "seed": st.integers(0, 2 ** 32 - 1),
+     "trap_steps": st.sampled_from([0, 1, 40, 4096]), "trap_residual": st.sampled_from([0.0, 0.01, 0.5])},
+    {"particle_count": st.sampled_from([-1, TWO24, I32_MAX, -(2 ** 31)]),
+     "radius": wild_float(), "scale": wild_float(), "threshold": wild_float(), "feedback": wild_float(),
+     "dt": wild_float(), "max_step": wild_float(), "eps_grad": wild_float(),
+     "kernel": st.sampled_from([2, -1, I32_MAX]), "format": st.sampled_from([2, -3]),
+     "hash_method": st.sampled_from([3, -1]), "trap_steps": st.sampled_from([-1, 4097, I32_MAX]),
+     "trap_residual": wild_float()})
 
 MUST_BE_POSITIVE = ("radius", "scale", "threshold", "dt", "max_step", "eps_grad", "trap_residual")
 
@@ -348,15 +367,15 @@ def test_surface_desc(ctx, f, n_atoms, spread, atom_speed, seed, steps):
 
 # ---------------------------------------------------------------- hash
 
-hash_fields = st.fixed_dictionaries({
-    "method": st.sampled_from([0, 1, 2, 3, -1]),
-    "hash_size": st.one_of(st.sampled_from([0, -1, 1, 2, 689, 6067, 99817, 1 << 20, TWO24, I32_MAX]),
-                           st.integers(1, 1 << 16)),
-    "cell_size": wild_float(0.05, 50.0), "offset": wild_float(-100.0, 100.0),
-    "radius": wild_float(0.05, 10.0),
-    "texture_width": st.sampled_from([0, -1, 1, 7, 64, 4096, 16384, 16385, I32_MAX]),
-    "max_texture_size": st.sampled_from([0, -1, 1, 8, 4096, 16384, I32_MAX]),
-})
+hash_fields = mostly_valid(
+    {"method": st.sampled_from([0, 1, 2]),
+     "hash_size": st.one_of(st.sampled_from([0, 1, 2, 689, 6067, 99817, 1 << 20]), st.integers(1, 1 << 16)),
+     "cell_size": _pos(0.5, 20.0), "offset": _pos(-10.0, 10.0), "radius": _pos(0.3, 5.0),
+     "texture_width": st.sampled_from([0, 1, 7, 64, 4096]), "max_texture_size": st.sampled_from([0, 4096, 16384])},
+    {"method": st.sampled_from([3, -1]), "hash_size": st.sampled_from([-1, TWO24, I32_MAX, -(2 ** 31)]),
+     "cell_size": wild_float(), "offset": wild_float(), "radius": wild_float(),
+     "texture_width": st.sampled_from([-1, 16384, 16385, I32_MAX]),
+     "max_texture_size": st.sampled_from([-1, 1, 8, I32_MAX])})
 
 
 def atom_array(n, scale, specials, rng):
@@ -421,9 +440,13 @@ def test_hash_desc_and_build(f, n, scale, specials, with_vel, big_count, seed):
         if rc:
             COUNTS["hash.build_rejected"] += 1
             exc = rejected(rc)
+            m = re.search(r"positions\[(\d+)\]", str(exc))
             if count == n and bad_x:
-                assert isinstance(exc, errors.InvalidArgumentError)
-                assert f"positions[{bad_x[0]}]" in str(exc), exc
+                # atoms are checked in order: the message names the first bad
+                # one, the non-finite one or an earlier atom out of range
+                assert m, exc
+                i = int(m.group(1))
+                assert i < bad_x[0] or (i == bad_x[0] and isinstance(exc, errors.InvalidArgumentError)), exc
             return
         COUNTS["hash.built"] += 1
         assert count == n and 0 <= count < TWO24, f"count {count} accepted"
@@ -484,15 +507,23 @@ def test_hash_indices(n, scale, cell, offset, h, specials, seed):
 # ---------------------------------------------------------------- atoms
 
 vec3 = st.lists(wild_float(-50.0, 50.0), min_size=3, max_size=3)
-atoms_fields = st.fixed_dictionaries({
-    "effects": st.sampled_from([0, 1, 2, 3, 4, 5, 7, 8, 9, 15, 16, 0xFFFFFFFF]),
-    "kernel_radius": wild_float(0.5, 20.0), "rest_density": wild_float(1e-3, 1.0),
-    "mass": wild_float(0.1, 10.0), "stiffness": wild_float(0.1, 100.0),
-    "viscosity": wild_float(0.01, 5.0), "dt": wild_float(1e-3, 0.6),
-    "integrator": st.sampled_from([0, 1, 2, -1]), "gravity": vec3, "box_min": vec3, "box_max": vec3,
-    "wall_stiffness": wild_float(1.0, 100.0), "bullet_position": vec3, "bullet_velocity": vec3,
-    "bullet_radius": wild_float(0.1, 5.0), "max_speed": wild_float(1.0, 1e3),
-})
+ok_vec3 = st.lists(_pos(-30.0, 30.0), min_size=3, max_size=3)
+box_lo = st.lists(_pos(-40.0, -10.0), min_size=3, max_size=3)
+box_hi = st.lists(_pos(10.0, 40.0), min_size=3, max_size=3)
+atoms_fields = mostly_valid(
+    {"effects": st.sampled_from([0, 1, 2, 3, 5, 7, 9, 15]), "kernel_radius": _pos(2.0, 10.0),
+     "rest_density": _pos(0.01, 0.2), "mass": st.sampled_from([0.0, 1.0, 1.75, 8.3]),
+     "stiffness": st.sampled_from([0.0, 5.0, 20.0]), "viscosity": st.sampled_from([0.0, 0.1, 0.5]),
+     "dt": st.sampled_from([0.0, 0.01, 0.05, 0.2]), "integrator": st.sampled_from([0, 1]),
+     "gravity": ok_vec3, "box_min": box_lo, "box_max": box_hi, "wall_stiffness": _pos(1.0, 100.0),
+     "bullet_position": ok_vec3, "bullet_velocity": ok_vec3, "bullet_radius": _pos(0.5, 4.0),
+     "max_speed": st.sampled_from([0.0, 10.0, 100.0])},
+    {"effects": st.sampled_from([16, 0xFFFFFFFF, 0x80000000]), "kernel_radius": wild_float(),
+     "rest_density": wild_float(), "mass": wild_float(), "stiffness": wild_float(),
+     "viscosity": wild_float(), "dt": wild_float(), "integrator": st.sampled_from([2, -1]),
+     "gravity": vec3, "box_min": vec3, "box_max": vec3, "wall_stiffness": wild_float(),
+     "bullet_position": vec3, "bullet_velocity": vec3, "bullet_radius": wild_float(),
+     "max_speed": wild_float()})
 
 
 @fuzz
@@ -557,13 +588,14 @@ def test_atoms_desc_and_arrays(f, n, spacing, specials, with_vel, count, steps, 
 
 # ---------------------------------------------------------------- neighbours
 
-neighbour_fields = st.fixed_dictionaries({
-    "resolution": st.sampled_from([0, -1, 8, 15, 16, 17, 64, 200, 512, 16385, I32_MAX]),
-    "radius": wild_float(0.05, 3.0), "strength": wild_float(0.1, 10.0), "damping": wild_float(0.0, 10.0),
-    "keep_normal": st.sampled_from([0, 1]), "fixed_projection": st.sampled_from([0, 1]),
-    "dispersion_factor": wild_float(0.01, 2.0), "max_speed": wild_float(0.0, 100.0),
-    "seed": st.integers(0, 2 ** 32 - 1),
-})
+neighbour_fields = mostly_valid(
+    {"resolution": st.sampled_from([0, 16, 17, 64, 200, 512]), "radius": _pos(0.05, 2.0),
+     "strength": _pos(0.1, 5.0), "damping": _pos(0.0, 5.0), "keep_normal": st.sampled_from([0, 1]),
+     "fixed_projection": st.sampled_from([0, 1]), "dispersion_factor": _pos(0.05, 2.0),
+     "max_speed": st.sampled_from([0.0, 1.0, 20.0]), "seed": st.integers(0, 2 ** 32 - 1)},
+    {"resolution": st.sampled_from([-1, 8, 15, 16385, I32_MAX]), "radius": wild_float(),
+     "strength": wild_float(), "damping": wild_float(), "dispersion_factor": wild_float(),
+     "max_speed": wild_float()})
 
 
 @fuzz
@@ -659,12 +691,22 @@ define_text = st.one_of(
     st.text(alphabet=st.characters(blacklist_characters="\x00", codec="utf-8"), max_size=300))
 
 
+def known_program_bug(vert, frag):
+    """BUG-MESA-LINK: Mesa 22.3 (llvmpipe) reads freed memory in glLinkProgram
+    when one stage was given the other stage's source (a .frag file as the
+    vertex shader, a .vert file as the fragment shader); sp_program_create
+    passes such pairs on to GL (tests/hard_cases/test_programs.py). Such
+    pairs are not drawn here: they corrupt the process."""
+    return vert.endswith(".frag") or frag.endswith(".vert")
+
+
 @fuzz
 @given(vert=st.sampled_from(FILE_NAMES), frag=st.sampled_from(FILE_NAMES), defines=define_text)
 def test_program_create(ctx, vert, frag, defines):
     """sp_program_create with odd file names (missing, directories, paths
     out of glsl/, binary files, format strings, 300 characters) and random
     defines: a program or a ShaderError / IOFailure naming the problem."""
+    assume(not known_program_bug(vert, frag))
     out = C.c_void_p()
     rc = _lib.fn("sp_program_create")(ctx.handle, vert.encode(), frag.encode(),
                                       None if defines is None else defines.encode(), C.byref(out))

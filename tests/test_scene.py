@@ -564,3 +564,16 @@ def test_scripted_motion_kinds():
 
     x, v = scripted_motion(parse_scene("[atoms]\n"), x0, 1.0)
     np.testing.assert_array_equal(x, x0)
+
+
+def test_camera_kwargs_fit_surface_camera():
+    sc = parse_scene("[atoms]\n[camera]\nmode = \"residual\"\nbackground = [0.5, 0.5, 0.5]\n[effects.constraint]\n")
+    kw = S.camera_kwargs(sc)
+    assert kw["mode"] == "residual" and kw["background"] == (0.5, 0.5, 0.5) and kw["eye"] == (0.0, 0.0, 60.0)
+    from dataclasses import fields
+    try:
+        from harness.surface import Camera
+    except Exception:            # the ctypes layer is not importable without the library
+        pytest.skip("harness.surface not importable")
+    names = {f.name for f in fields(Camera)}
+    assert set(kw) <= names, set(kw) - names

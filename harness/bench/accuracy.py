@@ -10,7 +10,11 @@ milliseconds per frame over the knobs of the method:
   collision filter      on vs off (off: the thesis' lookup, colliding atoms
                         counted), at hash 689 and 6067
   steps per frame       1, 2, 4 } atoms translating at SPEED units/s, each
-  time step             0.025, 0.05, 0.1 } frame covering steps x dt seconds
+  time step             0.025, 0.05, 0.1 } frame covering steps x dt seconds:
+                        the atoms move and the hash is sent once per frame
+                        (as Pipeline.frame does), then the steps; the
+                        particles are compared with the atoms at the time
+                        their steps integrated to (t + steps x dt)
 
 A frame is the thesis' frame (hash build + upload, the steps, a 512x512
 render); the errors are float64 measures on readbacks (harness.measures):
@@ -164,7 +168,11 @@ class Runner:
         for i in range(frames):
             frame()
             if i >= frames - 3:
-                errs.append(self._errors(surf, state["x"], c["sprite"], shift=v * state["t"]))
+                # the steps integrate from t to t + k dt with the atoms' velocities (P_env,
+                # Eq 37): the particles stand for the atoms at t + k dt
+                te = np.float32(state["t"] + k * dt)
+                errs.append(self._errors(surf, (x0 + v * te).astype(np.float32), c["sprite"],
+                                         shift=v * te))
         err = {key: float(np.mean([e[key] for e in errs])) for key in errs[0]}
         xa = state["x"]
         parts = {"build": lambda: h.build(xa, vel), "upload": lambda: surf.set_hash(h),
@@ -235,6 +243,8 @@ def _interp_equal(rows, target):
     """Spacing and ms where the vertex residual equals target, by log-log
     interpolation between the two bracketing spacings (or extrapolation
     from the last two when none reached it)."""
+    if len(rows) == 1 and rows[0]["vertex_residual_mean"] <= target:
+        return {"spacing": rows[0]["spacing"], "mc_ms": rows[0]["mc_ms"], "extrapolated": False}
     if len(rows) < 2:
         return None
     a, b = rows[-2], rows[-1]
@@ -353,6 +363,14 @@ def run(out, backend=None, quick=False, repeats=None):
         if knob in ("steps per frame", "time step"):
             k += ["ms_per_simulated_second", "residual_mean_after_20_frames_at_rest"]
         L += [f"### {knob}", "", markdown_table(rr, k), ""]
+        if knob in ("steps per frame", "time step"):
+            L += [f"Atoms translating at {SPEED:g} units/s (after {SETTLE_TIME:g} s of settling at "
+                  f"rest, {MOVE_TIME:g} s of motion): per frame the atoms move by steps x dt x "
+                  "speed and the hash is rebuilt and sent (Pipeline.frame's order), then the "
+                  "steps run on that hash; the errors (mean over the last 3 frames) compare the "
+                  "particles with the atoms at the time the steps integrated to. "
+                  "ms_per_simulated_second = frame_ms / (steps x dt); "
+                  "residual_mean_after_20_frames_at_rest: from a fresh seed, static atoms.", ""]
         L += _finding(knob, rr)
     L += ["### integer vs float hash", "", f"{INTEGER_HASH}.", ""]
 

@@ -30,9 +30,14 @@ TIMING_METHOD = ("glFinish before and after each timed stage, time.perf_counter 
 
 # ---------------------------------------------------------------- shared set-up
 
+_START = {}
+
+
 def open_context(backend=None):
     """A context without KHR_debug (error callbacks cost time per call)."""
+    import os
     from ..gl import Context
+    _START["load"] = os.getloadavg()
     return Context(backend=backend, debug=False)
 
 
@@ -136,17 +141,22 @@ def time_interleaved(ctx, fns, repeats=7, warmup=2):
 
 def load_line():
     import os
-    return "load average (1, 5, 15 min) %.2f %.2f %.2f" % os.getloadavg()
+    now = "load average (1, 5, 15 min) %.2f %.2f %.2f at the end" % os.getloadavg()
+    if "load" in _START:
+        now += ", %.2f %.2f %.2f at the start" % _START["load"]
+    return now
 
 
 def header(ctx, title, what):
     """The first lines of every report.md: renderer, clock, machine."""
+    import os
     import numpy
     return [f"# {title}", "",
             f"- Renderer: {renderer_line(ctx)}",
             f"- Timing method: {TIMING_METHOD}.",
             f"- Machine: {machine_line()}; Python {platform.python_version()}, NumPy {numpy.__version__}; "
-            f"{load_line()} at the end of the run (the machine is shared: other processes add noise)",
+            f"{load_line()} of the run (the machine is shared with other processes: a load above "
+            f"{os.cpu_count()} means they competed for the cores and the times are inflated)",
             f"- Run: {datetime.datetime.now().isoformat(timespec='seconds')}; {what}",
             ""]
 

@@ -302,69 +302,90 @@ def _particle_lookups(positions, hs, cell, hash_size, state_width):
             "pos_lockstep": lock(c2)}
 
 
-def _lookups_only(ctx, positions, sw, sh, hs, h0, method, repeats, rounds):
+class _LookupsOnly:
     """bench_atom_lookups.frag over the settled particles with the real hash
     and with the empty one: the constraint pass' lookups without its
-    arithmetic. Returns the two Timings' rows, the difference and the
-    matched-entry count the pass read back."""
-    from ..hash_grid import METHODS
-    n = len(positions)
-    st = np.zeros((sw * sh, 4), np.float32)
-    st[:n, :3] = positions
-    made = []
+    arithmetic. fns["real"], fns["empty"] draw one pass each."""
 
-    def tex(w, h, data):
-        t = ctx.texture(w, h, data=data)
-        made.append(t)
-        return t
-    pos_tex = tex(sw, sh, st.reshape(sh, sw, 4))
-    target = tex(sw, sh, None)
-    prog = ctx.program("fullscreen.vert", "bench_atom_lookups.frag",
-                       defines={"SP_HASH_METHOD": METHODS[method.lower()], "SP_COLLISION_FILTER": 1})
-    res = {}
-    try:
-        binds = {}
+    def __init__(self, ctx, positions, sw, sh, hs, h0, method):
+        from ..hash_grid import METHODS
+        self.ctx = ctx
+        n = len(positions)
+        st = np.zeros((sw * sh, 4), np.float32)
+        st[:n, :3] = positions
+        self._made = []
+        self.pos_tex = self._tex(sw, sh, st.reshape(sh, sw, 4))
+        self.target = self._tex(sw, sh, None)
+        self.prog = ctx.program("fullscreen.vert", "bench_atom_lookups.frag",
+                                defines={"SP_HASH_METHOD": METHODS[method.lower()], "SP_COLLISION_FILTER": 1})
+        self.n, self.sw, self.sh = n, sw, sh
+        self.binds = {}
         for name, h in (("real", hs), ("empty", h0)):
             tx = h.textures()
             d = h.desc
-            binds[name] = dict(
-                table=tex(tx["table"].shape[1], tx["table"].shape[0], tx["table"]),
-                pp=tex(tx["position_pool"].shape[1], tx["position_pool"].shape[0], tx["position_pool"]),
-                vp=tex(tx["velocity_pool"].shape[1], tx["velocity_pool"].shape[0], tx["velocity_pool"]),
+            self.binds[name] = dict(
+                table=self._tex(tx["table"].shape[1], tx["table"].shape[0], tx["table"]),
+                pp=self._tex(tx["position_pool"].shape[1], tx["position_pool"].shape[0], tx["position_pool"]),
+                vp=self._tex(tx["velocity_pool"].shape[1], tx["velocity_pool"].shape[0], tx["velocity_pool"]),
                 cell=d["cell_size"], offset=d["offset"], hash_size=d["hash_size"], radius=d["radius"])
+        self.fns = {k: self._fn(k) for k in self.binds}
 
-        def bind(b):
-            prog["u_state_size"] = (float(sw), float(sh))
-            prog["u_count"] = float(n)
-            prog["u_position"] = pos_tex
-            prog["u_table"] = b["table"]
-            prog["u_atom_pos"] = b["pp"]
-            prog["u_atom_vel"] = b["vp"]
-            prog["u_table_size"] = (float(b["table"].width), float(b["table"].height))
-            prog["u_pool_size"] = (float(b["pp"].width), float(b["pp"].height))
-            prog["u_cell"] = float(b["cell"])
-            prog["u_offset"] = float(b["offset"])
-            prog["u_hash_size"] = float(b["hash_size"])
-            prog["u_query_radius"] = float(b["radius"])
+    def _tex(self, w, h, data):
+        t = self.ctx.texture(w, h, data=data)
+        self._made.append(t)
+        return t
 
-        def fn_for(name):
-            def fn():
-                bind(binds[name])
-                ctx.draw(prog, target)
-            return fn
-        ts = {k: Timing(f"lookups only, {k} hash") for k in binds}
-        for _ in range(rounds):
-            for k in binds:
-                ts[k].samples_ms += time_gpu(ctx, fn_for(k), k, repeats=repeats).samples_ms
-        fn_for("real")()
-        matched = int(round(float(target.read()[..., 3].astype(np.float64).sum())))
-        res = {"real": ts["real"].row(), "empty": ts["empty"].row(),
-               "atom_lookup_ms": ts["real"].median - ts["empty"].median, "matched": matched}
-    finally:
-        prog.release()
-        for t in made:
+    def _bind(self, b):
+        prog = self.prog
+        prog["u_state_size"] = (float(self.sw), float(self.sh))
+        prog["u_count"] = float(self.n)
+        prog["u_position"] = self.pos_tex
+        prog["u_table"] = b["table"]
+        prog["u_atom_pos"] = b["pp"]
+        prog["u_atom_vel"] = b["vp"]
+        prog["u_table_size"] = (float(b["table"].width), float(b["table"].height))
+        prog["u_pool_size"] = (float(b["pp"].width), float(b["pp"].height))
+        prog["u_cell"] = float(b["cell"])
+        prog["u_offset"] = float(b["offset"])
+        prog["u_hash_size"] = float(b["hash_size"])
+        prog["u_query_radius"] = float(b["radius"])
+
+    def _fn(self, name):
+        def fn():
+            self._bind(self.binds[name])
+            self.ctx.draw(self.prog, self.target)
+        return fn
+
+    def matched(self):
+        """Position-pool reads the real pass made (the sum of its w)."""
+        self.fns["real"]()
+        return int(round(float(self.target.read()[..., 3].astype(np.float64).sum())))
+
+    def release(self):
+        self.prog.release()
+        for t in self._made:
             t.release()
-    return res
+        self._made.clear()
+
+
+def _paired(ctx, fns, rounds, warmup=2):
+    """Interleaved timing: every round times each fn once (glFinish-fenced),
+    so that load from other processes hits all of them alike. Returns
+    {name: Timing}."""
+    for _ in range(warmup):
+        for fn in fns.values():
+            fn()
+    ctx.finish()
+    ts = {k: Timing(k) for k in fns}
+    for _ in range(rounds):
+        for k, fn in fns.items():
+            ts[k].samples_ms += time_gpu(ctx, fn, k, repeats=1, warmup=0).samples_ms
+    return ts
+
+
+def _ratio_stats(num, den):
+    r = sorted(a / b for a, b in zip(num.samples_ms, den.samples_ms) if b > 0)
+    return {"median": statistics.median(r), "q1": float(np.quantile(r, 0.25)), "q3": float(np.quantile(r, 0.75))}
 
 
 def _interp_ns(rows, variant, footprint):
@@ -379,7 +400,7 @@ def _interp_ns(rows, variant, footprint):
     return float(np.interp(math.log2(max(footprint, 1)), xs, ys))
 
 
-def constraint_relation(ctx, rows, repeats=7, rounds=3, settle=40, method="A"):
+def constraint_relation(ctx, rows, rounds=21, settle=40, method="A"):
     """Real constraint step vs the no-lookup floor vs the prediction."""
     from ..atoms import default_rest_atoms
     from ..hash_grid import SpatialHash
@@ -407,16 +428,28 @@ def constraint_relation(ctx, rows, repeats=7, rounds=3, settle=40, method="A"):
             flo.seed(atoms, seed=1)
             flo.step(2)
             ctx.finish()
-            t_real, t_floor = Timing("constraint, real hash"), Timing("constraint, empty hash (floor)")
-            for _ in range(rounds):
-                t_real.samples_ms += time_gpu(ctx, lambda: real.step(1), "r", repeats=repeats).samples_ms
-                t_floor.samples_ms += time_gpu(ctx, lambda: flo.step(1), "f", repeats=repeats).samples_ms
             state = real.read(("position", "velocity"))
             fl_state = flo.read(("velocity",))
             ss = real.stats()
             sw, sh = ss["state_width"], ss["state_height"]
             look = _particle_lookups(state["position"], hs, cfg["cell_size"], cfg["hash_size"], sw)
-            only = _lookups_only(ctx, state["position"], sw, sh, hs, h0, method, repeats, rounds)
+            lo = _LookupsOnly(ctx, state["position"], sw, sh, hs, h0, method)
+            try:
+                ts = _paired(ctx, {"real": lambda: real.step(1), "floor": lambda: flo.step(1),
+                                   "lookups_real": lo.fns["real"], "lookups_empty": lo.fns["empty"]},
+                             rounds)
+                matched = lo.matched()
+            finally:
+                lo.release()
+            t_real, t_floor = ts["real"], ts["floor"]
+            t_real.label, t_floor.label = "constraint, real hash", "constraint, empty hash (floor)"
+            only = {"real": ts["lookups_real"].row(), "empty": ts["lookups_empty"].row(),
+                    "atom_lookup_ms": ts["lookups_real"].median - ts["lookups_empty"].median,
+                    "matched": matched}
+            ratios = {"real_over_floor": _ratio_stats(t_real, t_floor)}
+            ex = Timing("x")
+            ex.samples_ms = [a - b for a, b in zip(ts["lookups_real"].samples_ms, ts["lookups_empty"].samples_ms)]
+            ratios["lookups_only_over_floor"] = _ratio_stats(ex, t_floor)
         finally:
             real.release()
             flo.release()
@@ -449,7 +482,8 @@ def constraint_relation(ctx, rows, repeats=7, rounds=3, settle=40, method="A"):
         "measured_atom_share": (real_ms - floor_ms) / real_ms,
     })
     out["lookups_only_over_floor"] = only["atom_lookup_ms"] / floor_ms
-    out["met"] = out["ratio_real_over_floor"] <= 2.0
+    out["paired_ratios"] = ratios
+    out["met"] = ratios["real_over_floor"]["median"] <= 2.0
     return out
 
 
@@ -550,21 +584,82 @@ def _plot_constraint(out, rel):
 
 # ------------------------------------------------------------------ the report
 
+KNEE_FACTORS = (1.5, 4.0)
+
+
+def _variant_key(r):
+    return (r["format"], r["addressing"], r["dependent"], r["order"])
+
+
+def _variant_name(k):
+    return f"{k[0]}, {k[1]}, {'dependent' if k[2] in (True, 'True') else 'independent'}, {k[3]}"
+
+
+def _sustained_knee(pts, plateau, factor):
+    """The smallest footprint from which on every measured point exceeds
+    factor x plateau (a single noisy point does not make a knee)."""
+    knee = None
+    for fp, v in reversed(pts):
+        if v > factor * plateau:
+            knee = fp
+        else:
+            break
+    return knee
+
+
 def _knees(rows, caches):
-    """Per variant: the plateau (median of the two smallest footprints) and
-    the first footprint whose ns per lookup exceeds 1.5 x the plateau."""
+    """Per variant: the plateau (median of the three smallest footprints)
+    and the footprints from which on the cost stays above 1.5 x and 4 x it."""
     out = []
-    keyf = lambda r: (r["format"], r["addressing"], r["dependent"], r["order"])  # noqa: E731
-    for key in sorted({keyf(r) for r in rows}, key=str):
-        pts = sorted((r["footprint_bytes"], r["ns_per_lookup"]) for r in rows if keyf(r) == key)
-        plateau = statistics.median([p[1] for p in pts[:2]])
-        knee = next((fp for fp, v in pts if v > 1.5 * plateau), None)
-        out.append({"format": key[0], "addressing": key[1], "dependent": key[2], "order": key[3],
-                    "plateau_ns": round(plateau, 3), "largest_ns": round(pts[-1][1], 3),
-                    "largest_footprint": _fmt_bytes(pts[-1][0]),
-                    "growth": round(pts[-1][1] / plateau, 2) if plateau > 0 else float("nan"),
-                    "knee_at": _fmt_bytes(knee) if knee else "none"})
+    for key in sorted({_variant_key(r) for r in rows}, key=str):
+        pts = sorted((r["footprint_bytes"], r["ns_per_lookup"]) for r in rows if _variant_key(r) == key)
+        plateau = statistics.median([p[1] for p in pts[:3]])
+        row = {"variant": _variant_name(key), "plateau_ns": round(plateau, 3),
+               "largest_ns": round(pts[-1][1], 3), "largest_footprint": _fmt_bytes(pts[-1][0]),
+               "growth": round(pts[-1][1] / plateau, 2) if plateau > 0 else float("nan")}
+        for f in KNEE_FACTORS:
+            k = _sustained_knee(pts, plateau, f)
+            row[f"above_{f:g}x_from"] = _fmt_bytes(k) if k else "none"
+            row[f"_k{f:g}"] = k
+        out.append(row)
     return out
+
+
+def _pivot(rows):
+    fps = sorted({r["footprint_bytes"] for r in rows})
+    out = []
+    for key in sorted({_variant_key(r) for r in rows}, key=str):
+        row = {"variant": _variant_name(key)}
+        for fp in fps:
+            v = [r["ns_per_lookup"] for r in rows if _variant_key(r) == key and r["footprint_bytes"] == fp]
+            row[_fmt_bytes(fp)] = round(v[0], 2) if v else ""
+        out.append(row)
+    return out
+
+
+def _knee_summary(kn, caches):
+    """A data-driven sentence on where the knees are against the caches."""
+    def typical(order, f):
+        ks = [r[f"_k{f:g}"] for r in kn if r["variant"].endswith(order)]
+        ks = [k for k in ks if k]
+        return (int(statistics.median_low(ks)), len(ks), sum(1 for r in kn if r["variant"].endswith(order))) \
+            if ks else (None, 0, sum(1 for r in kn if r["variant"].endswith(order)))
+    lines = []
+    for order in ORDERS:
+        parts = []
+        for f in KNEE_FACTORS:
+            k, n, tot = typical(order, f)
+            parts.append(f"above {f:g} x the plateau from {_fmt_bytes(k)} on (median over the {n} of {tot} "
+                         "variants that get there)" if k else f"never above {f:g} x the plateau to the end")
+        lines.append(f"{order.capitalize()} order: " + "; ".join(parts) + ".")
+    l2, l3 = caches.get(2), caches.get(3)
+    lines.append(
+        f"Caches (sysfs): L2 {_fmt_bytes(l2) if l2 else '?'} per core, L3 {_fmt_bytes(l3) if l3 else '?'}. "
+        "This is a KVM guest: the L3 figure is what the hypervisor reports (the host's, shared with other "
+        "guests), not what this guest can keep resident, so the knee measured here is the effective last-level "
+        "capacity; the largest float-exact pool (2^24 texels: 256 MiB in RGBA32F, sp_texel_uv's limit) stays "
+        "below the reported L3.")
+    return " ".join(lines) + "\n"
 
 
 def run(out, backend=None, quick=False, repeats=None):
@@ -619,14 +714,15 @@ def run(out, backend=None, quick=False, repeats=None):
                         pool.release()
                         del tex
         bench.release()
-        rel = constraint_relation(ctx, rows, repeats=3 if quick else 7, rounds=2 if quick else 3,
-                                  settle=10 if quick else 40)
+        rel = constraint_relation(ctx, rows, rounds=7 if quick else 31, settle=10 if quick else 40)
     write_csv(out / "lookups.csv", rows)
     write_csv(out / "lookups_per_n.csv", per_n)
     write_csv(out / "checks.csv", checks)
     rel_rows = [dict(rel["real"], what="real hash (method A, cell 1.5, hash 6067)"),
                 dict(rel["floor"], what=f"floor: {rel['floor_hash']}, pools never read")]
     write_csv(out / "constraint.csv", rel_rows)
+    import json
+    (out / "constraint.json").write_text(json.dumps(rel, indent=1, default=str) + "\n")
     _plots(out, rows, per_n, caches, lookups, None)
     _plot_constraint(out, rel)
     _report(out, rows, rel, caches, renderer, lookups, repeats, quick, checks, frags, (load0, _load()))
@@ -641,6 +737,7 @@ def _load():
 
 
 def _report(out, rows, rel, caches, renderer, lookups, repeats, quick, checks, frags, loads=(None, None)):
+    rel_rounds = rel["real"]["n"]
     L = []
     L.append("# Texture-lookup microbenchmarks\n")
     L.append(f"- Renderer: {renderer}")
@@ -651,7 +748,8 @@ def _report(out, rows, rel, caches, renderer, lookups, repeats, quick, checks, f
              "other processes on its 2 cores add noise)")
     L.append("- Timing: glFinish + perf_counter around each pass (GL timer queries miss llvmpipe's "
              f"deferred rasterisation); one warm-up pass per N, then {repeats} rounds, each round timing "
-             f"every N once (interleaved); medians, IQR over the per-round slopes.")
+             f"every N once (interleaved); medians, IQR over the per-round slopes. The constraint comparison: "
+             f"{rel_rounds} interleaved rounds of real step, floor step and the two lookups-only passes.")
     L.append(f"- Pass: fullscreen {TARGET[0]} x {TARGET[1]} = {frags} fragments, N in {list(lookups)} "
              "(a compile-time define); ns per lookup = least-squares slope of the pass time over N / fragments "
              "(the N = 0 pass is the same pass without lookups).")
@@ -660,24 +758,16 @@ def _report(out, rows, rel, caches, renderer, lookups, repeats, quick, checks, f
     L.append(f"- Read-back check of the shader against NumPy: {'all ok' if ok else 'FAILED'} "
              f"({len(checks)} configurations, N = 4).\n")
 
-    L.append("## ns per lookup\n")
-    L.append("Each row: one variant at one pool footprint (slope over N; q1/q3 of the per-round slopes).\n")
-    keys = ["format", "addressing", "dependent", "order", "footprint", "ns_per_lookup", "ns_q1", "ns_q3",
-            "baseline_ms"]
-    L.append(markdown_table(rows, keys))
-
-    # summary: variant means at smallest / largest
+    L.append("## ns per lookup (slope over N), variant x pool footprint\n")
+    L.append(markdown_table(_pivot(rows)))
+    L.append("Per-round spread (q1/q3 of the per-round slopes), the N = 0 baseline and the per-N values: "
+             "lookups.csv and lookups_per_n.csv.\n")
     L.append("## Plateau, growth and the cache knee\n")
-    L.append("plateau = median of the two smallest footprints; knee = first footprint above 1.5 x plateau.\n")
+    L.append("plateau = median of the three smallest footprints; 'above f x from' = the smallest footprint from "
+             "which on every measured footprint costs more than f x the plateau.\n")
     kn = _knees(rows, caches)
-    L.append(markdown_table(kn))
-    llc = max(caches) if caches else None
-    if llc:
-        L.append(f"Last-level cache as sysfs reports it: L{llc} {_fmt_bytes(caches[llc])}. "
-                 "This is a KVM guest: the L3 size is the host's as the hypervisor passes it through, shared "
-                 "with other guests, and the largest float-exact pool (2^24 texels, 256 MiB in RGBA32F) stays "
-                 "below it, so 'beyond the LLC' is not reached; the knees that show are L2's "
-                 f"({_fmt_bytes(caches.get(2, 0))} per core).\n")
+    L.append(markdown_table([{k: v for k, v in r.items() if not k.startswith("_")} for r in kn]))
+    L.append(_knee_summary(kn, caches))
 
     # side by side ratios at the largest and smallest common footprint
     L.append("## Side-by-side ratios\n")
@@ -732,11 +822,15 @@ def _report(out, rows, rel, caches, renderer, lookups, repeats, quick, checks, f
              f"(per-atom kernel arithmetic, Eq 36-38, loop and divergence): lookups are "
              f"{100 * lo['atom_lookup_ms'] / r['real']['median_ms']:.0f} % of the step.\n")
     L.append("### Target: atom-lookup cost within a factor 2 of the no-lookup floor\n")
-    L.append(f"real / floor = {r['ratio_real_over_floor']:.2f} (lookup excess (real - floor) / floor = "
+    pr_ = r["paired_ratios"]
+    a_, b_ = pr_["real_over_floor"], pr_["lookups_only_over_floor"]
+    L.append(f"real / floor = {a_['median']:.2f} (median of the per-round ratios, IQR {a_['q1']:.2f}-{a_['q3']:.2f}; "
+             f"ratio of the medians {r['ratio_real_over_floor']:.2f}; lookup excess (real - floor) / floor = "
              f"{r['lookup_excess_over_floor']:.2f}): **{'met' if r['met'] else 'not met'}** "
-             "(read as real step <= 2 x floor step, same run, same context). Read instead as the lookups "
-             f"alone against the floor: {r['lookups_only_over_floor']:.2f} x the floor "
-             f"({'within' if r['lookups_only_over_floor'] <= 2 else 'beyond'} a factor 2).\n")
+             "(read as real step <= 2 x floor step, same run, same context, rounds interleaved). Read instead "
+             f"as the atom attribute lookups alone (measured with bench_atom_lookups.frag) against the floor: "
+             f"{b_['median']:.2f} x the floor (IQR {b_['q1']:.2f}-{b_['q3']:.2f}; "
+             f"{'within' if b_['median'] <= 2 else 'beyond'} a factor 2).\n")
     L.append(_why(r))
     (out / "report.md").write_text("\n".join(L) + "\n")
 

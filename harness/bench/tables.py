@@ -229,24 +229,31 @@ def _shape(T, controls, n):
     L.append("- Atom lookups removed: " + "; ".join(
         f"cell {c['cell_size']:g}: {c['fps']:.2f} fps (normal {c['fps_normal_ours']:.2f}; thesis "
         f"{c['fps_thesis']} vs {c['fps_normal_thesis']})" for c in c6) + ".")
-    render = np.median([r["render_ms"] for r in t2])
+    render = float(np.median([r["render_ms"] for r in t2]))
+    share = float(np.median([r["render_ms"] / r["frame_ms"] for r in t2]))
+    per_read = ", ".join(f"{r['cell_size']:g}: {1e6 * r['constraint_ms'] / (n * r['avg_elts_nonempty_hash']):.1f}"
+                         for r in t2)
     L += ["", "## Why ours differ from the thesis", "",
-          f"- The render is a large fixed part of our frame: {render:.1f} ms for {n} sprites at "
-          "512x512 on llvmpipe (bench constraint: about half of it is a per-point vertex cost, "
-          "independent of the sprite size). It is the same in every row, so our frame rates are "
-          "flatter than the thesis'; `fps_no_render` shows the shape of the hash work alone.",
-          "- Our 'GPU' is two CPU cores (llvmpipe) shared with the hash build: there is no "
-          "CPU-GPU overlap, so the CPU and GPU parts add up instead of the slower one setting "
-          "the pace as on the thesis' GeForce 6800GT + Pentium 4.",
-          "- Texture lookups are CPU memory reads on llvmpipe; the cost per atom read (cell 6: "
-          "about 14 atoms per bucket) is relatively much higher than a 2005 GPU's texture cache "
-          "hit, so big cells are punished harder; tiny cells mean bigger tables and pools "
-          "(more cache misses) and more CPU insertions.",
-          "- Our blob covers more grid cells than the thesis' (repro report below: "
-          "unique cells and collisions), so every method-A row inserts the same elements but "
-          "fills more buckets.",
+          f"- The render is a large part of every frame here: {render:.1f} ms for {n} sprites at "
+          f"512x512 on llvmpipe (median {100 * share:.0f} % of a Table 2 frame; bench constraint "
+          "splits it into a per-point vertex cost and the fill). It is the same in every row, so "
+          "our frame rates vary less than the thesis'; `fps_no_render` (build + upload + "
+          "constraint) shows the shape of the hash work alone.",
+          "- Our 'GPU' is the same two CPU cores (llvmpipe) that build the hash: the CPU and "
+          "GPU parts add up and cannot overlap, where the thesis' GeForce 6800GT ran beside its "
+          "Pentium 4.",
+          "- The hash build in C on a current CPU is fast against the thesis' (cell 0.75, "
+          f"{t2[-1]['added_elements']} insertions: {t2[-1]['build_ms']:.2f} ms here), so the "
+          "CPU-bound end of Table 2 (thesis 10-12 fps at cell 0.75) is not reproduced: the CPU "
+          "side grows, but stays small against the render.",
+          "- Estimated constraint cost per atom entry a particle reads (constraint ms / "
+          "(particles x average entries per nonempty bucket), ns) per cell size, Table 2: "
+          f"{per_read}. Big cells make every particle read many atoms, which llvmpipe pays in "
+          "CPU time per texel fetch.",
           "- The collision filter (DEVIATIONS N-HASH-FILTER) is on by default; Table 1's "
-          "`fps_nofilter` is the thesis-literal lookup.", ""]
+          "`fps_nofilter` is the thesis-literal lookup.",
+          "- Our atoms' cell counts (structural columns below) differ from the thesis' where the "
+          "repro report says so; the timings follow our counts.", ""]
     return L
 
 
