@@ -16,8 +16,12 @@ class UsageError(Exception):
     """Invalid input from the user: exit code 2."""
 
 
-INPUT_ERRORS = (UsageError, errors.InvalidArgumentError, errors.OutOfRangeError,
-                errors.LimitError, errors.IOFailure, FileNotFoundError)
+def _input_errors():
+    """Exceptions that mean bad user input (exit code 2)."""
+    from .io import AtomFileError
+    from .scene import SceneError
+    return (UsageError, SceneError, AtomFileError, errors.InvalidArgumentError,
+            errors.OutOfRangeError, errors.LimitError, errors.IOFailure, FileNotFoundError)
 
 
 def _cmd_info(args):
@@ -106,7 +110,7 @@ def main(argv=None):
         return 2 if exc.code else 0
     try:
         return int(args.fn(args) or 0)
-    except INPUT_ERRORS as exc:
+    except _input_errors() as exc:
         if os.environ.get("SURFPART_TRACEBACK"):
             raise
         print(f"error: {exc}", file=sys.stderr)

@@ -45,3 +45,23 @@ SCENE_TOLERANCE = {"max_diff": 255, "max_pixels": 800}
           description="issue 4: the thesis' 100 atoms at rest, 65536 particles settled (make run)")
 def default_scene(ctx):
     return scene_frame(ctx, "default.toml")
+
+
+# One frame of every shipped scene (issue 6), at a small size so the suite
+# stays fast: 2048 particles, 128 x 128, 10 settle steps, the 3rd frame.
+SMALL_SCENE = {"surface.particle_count": 2048, "scene.settle_steps": 10, "camera.width": 128,
+               "camera.height": 128}
+SMALL_TOLERANCE = {"max_diff": 255, "max_pixels": 160}   # 1 % of the pixels
+
+
+def _register_scene(path):
+    name = f"scene_{path.stem}"
+
+    @register(name, tolerance=SMALL_TOLERANCE,
+              description=f"issue 6: scenes/{path.name}, frame 3 at 2048 particles, 128 x 128")
+    def producer(ctx):
+        return scene_frame(ctx, path.name, frames=3, **SMALL_SCENE)
+    return producer
+
+
+SCENE_PRODUCERS = {p.stem: _register_scene(p) for p in sorted(SCENES.glob("*.toml"))}

@@ -73,13 +73,16 @@ class Pipeline:
                 kw["wall_stiffness"] = fx["walls"]["stiffness"]
             if "bullet" in fx:
                 b = fx["bullet"]
-                kw["bullet_position"] = b["position"]
+                # start_frame: the C bullet's clock starts with the atoms, so a
+                # later start is the same flight begun further back
+                t0 = b.get("start_frame", 0) * scene.atom_dt * scene.atom_steps_per_frame
+                kw["bullet_position"] = [p - v * t0 for p, v in zip(b["position"], b["velocity"])]
                 kw["bullet_velocity"] = b["velocity"]
                 kw["bullet_radius"] = b["radius"]
             self.atoms = Atoms(self.atom_positions, self.atom_velocities, effects=set(on), **kw)
         self.scripted = fx.get("scripted_motion")
         self.atoms_dynamic = bool(self.atoms is not None or self.scripted
-                                  or scene.atoms.get("_sequence"))
+                                  or scene.atoms.get("sequence"))
 
         # -- hash (always: the constraint and the bounds need the atoms)
         hs = scene.hash
@@ -91,10 +94,13 @@ class Pipeline:
         # -- surface particles
         sp = scene.surface
         params = {k: sp[k] for k in ("radius", "threshold", "feedback", "dt", "max_step") if k in sp}
+        if params.get("feedback") == 0:
+            params["feedback"] = 1e-30   # 0 selects the C default; a requested 0 is no feedback
         self.surface = Surface(ctx, particle_count=sp["particle_count"], hash_method=hs["method"],
                                kernel=sp.get("kernel", "poly6"), fmt=sp.get("format", "rgba32f"),
                                collision_filter=sp.get("collision_filter", True),
                                reseed_lost=sp.get("reseed_lost", False), seed=self.seed,
+                               use_environment=fx.get("constraint", {}).get("environment", True),
                                timing=timing, **params)
         self.dt = self.surface.params()["dt"]
 
@@ -181,7 +187,8 @@ class Pipeline:
         s = self.surface.stats()
         n = self.neighbours.stats() if self.neighbours is not None else {}
         return {"draw_calls": s["draw_calls"], "bytes_uploaded": s["bytes_uploaded"],
-                "bytes_read_back": s["bytes_read_back"], "constraint_ms": s["constraint_ms"],
+                "bytes_read_back": s["bytes_read_back"] + self.surface.image_bytes_read,
+                "constraint_ms": s["constraint_ms"],
                 "render_ms": s["render_ms"], "upload_ms": s["upload_ms"],
                 "search_ms": n.get("search_ms", 0.0), "integrate_ms": n.get("integrate_ms", 0.0),
                 "dispersion_ms": n.get("dispersion_ms", 0.0)}
@@ -227,9 +234,11 @@ class Pipeline:
             view = view / (np.linalg.norm(view) or 1.0)
             dist = rad / math.tan(math.radians(c["fov_y_degrees"]) / 2) * 1.05
             eye, target = tuple(centre + view * dist), tuple(centre)
+        # an all-zero colour selects the C default (white): a requested black is 1e-6
+        bg = tuple(c["background"]) if any(c["background"]) else (1e-6, 1e-6, 1e-6)
         return Camera(eye=tuple(eye), target=tuple(target), up=tuple(c["up"]),
                       fov_y_degrees=c["fov_y_degrees"], sprite_radius=c["sprite_radius"],
-                      mode=c["mode"], background=tuple(c["background"]))
+                      mode=c["mode"], background=bg, density_ref=c.get("density_ref") or 1.0)
 
     def render(self):
         c = self.scene.camera
@@ -240,13 +249,16 @@ class Pipeline:
         the render. Returns (image or None, record)."""
         t0 = _now()
         moved = self._move_atoms(self.scene.atom_steps_per_frame)
-        if self.scene.atoms.get("_sequence"):
+        if self.scene.atoms.get("sequence") and self.frame_index > 0:
+            # one file per frame: the velocities the file gives, else the
+            # finite difference over one frame's time
             from .scene import atom_frame
-            nxt = atom_frame(self.scene, self.frame_index)
-            if nxt is not None:
-                self.atom_velocities = ((nxt - self.atom_positions) / self.dt).astype(np.float32)
-                self.atom_positions = np.ascontiguousarray(nxt, np.float32)
-                moved = True
+            nxt, vel = atom_frame(self.scene, self.frame_index, velocities=True)
+            if vel is None:
+                vel = (nxt - self.atom_positions) / (self.dt * self.scene.steps_per_frame)
+            self.atom_velocities = np.ascontiguousarray(vel, np.float32)
+            self.atom_positions = np.ascontiguousarray(nxt, np.float32)
+            moved = True
         t1 = _now()
         uploaded = self._upload_atoms() if moved else False
         t2 = _now()

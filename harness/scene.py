@@ -34,7 +34,6 @@ it is one file per frame; hash.cell_size is 1.5 (A, A_culled) or
 [atoms] (mass, stiffness, viscosity, dt) stay 0.
 """
 import copy
-import dataclasses
 import datetime
 import difflib
 import json

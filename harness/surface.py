@@ -119,6 +119,7 @@ class Surface:
         self.count = self.desc["particle_count"]
         self.hash_method = hash_method
         self._target = None
+        self.image_bytes_read = 0
         ctx._objects.append(self)
 
     @property
@@ -197,7 +198,9 @@ class Surface:
     def render(self, camera, width=512, height=512):
         """An 8-bit RGB image (row 0 at the top)."""
         from .runner import to_uint8
-        return to_uint8(self.render_texture(camera, width, height).read())
+        tex = self.render_texture(camera, width, height)
+        self.image_bytes_read += width * height * 16   # counted in the run report
+        return to_uint8(tex.read())
 
     def stats(self):
         s = _lib.SurfaceStats()

@@ -27,3 +27,13 @@ def test_same_scene_same_image(ctx):
     a = golden_cases.default_scene(ctx)
     b = golden_cases.default_scene(ctx)
     assert np.array_equal(a, b)
+
+
+import pytest  # noqa: E402
+
+
+@pytest.mark.parametrize("stem", sorted(golden_cases.SCENE_PRODUCERS))
+def test_shipped_scene_golden(ctx, request, stem):
+    """One frame of each shipped scene against its golden (issue 6)."""
+    img = golden_cases.SCENE_PRODUCERS[stem](ctx)
+    golden.assert_golden(f"scene_{stem}", img, ctx.info(), request)

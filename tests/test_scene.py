@@ -2,7 +2,6 @@
 rest_blob shape needs build/libsurfpart.so for its SPH relaxation)."""
 import glob
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -354,7 +353,6 @@ def test_cube_lattice():
     x, v = initial_atoms(sc)
     assert x.shape == (125, 3) and not v.any()
     ideal = S._lattice("cube", 20.0, 4.8) + [1, 2, 3]
-    order = np.lexsort(ideal.T[::-1])
     # jitter below 1 % of the spacing, and not zero
     d = np.abs(x.astype(np.float64) - ideal)
     assert d.max() <= 0.01 * 4.8 + 1e-5 and d.max() > 0
@@ -362,7 +360,6 @@ def test_cube_lattice():
     x2, _ = initial_atoms(sc.with_overrides({"scene.seed": 5}))
     assert not np.array_equal(x, x2)
     assert np.array_equal(x, initial_atoms(sc)[0])
-    del order
 
 
 def test_jitter_moves_lattice_off_cell_boundaries():
@@ -547,7 +544,8 @@ def test_scripted_motion_kinds():
     x0 = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 3.0]], np.float32)
     sc = parse_scene("[atoms]\n[effects.scripted_motion]\nkind = \"velocity\"\nvelocity = [1, 0, 0]\n")
     x, v = scripted_motion(sc, x0, 2.0)
-    np.testing.assert_allclose(x, x0 + [2, 0, 0]) and np.testing.assert_allclose(v, [[1, 0, 0]] * 2)
+    np.testing.assert_allclose(x, x0 + [2, 0, 0])
+    np.testing.assert_allclose(v, [[1, 0, 0]] * 2)
 
     sc = parse_scene("[atoms]\n[effects.scripted_motion]\nkind = \"orbit\"\naxis = [0, 0, 2]\n"
                      "center = [0, 0, 0]\nangular_speed = 0.5\n")
@@ -558,9 +556,11 @@ def test_scripted_motion_kinds():
     sc = parse_scene("[atoms]\n[effects.scripted_motion]\nkind = \"keyframes\"\n"
                      "keyframes = [{time = 0.0, offset = [0, 0, 0]}, {time = 2.0, offset = [4, 0, 0]}]\n")
     x, v = scripted_motion(sc, x0, 1.0)
-    np.testing.assert_allclose(x, x0 + [2, 0, 0]) and np.testing.assert_allclose(v, [[2, 0, 0]] * 2)
+    np.testing.assert_allclose(x, x0 + [2, 0, 0])
+    np.testing.assert_allclose(v, [[2, 0, 0]] * 2)
     x, v = scripted_motion(sc, x0, 5.0)            # held after the last keyframe
-    np.testing.assert_allclose(x, x0 + [4, 0, 0]) and not v.any()
+    np.testing.assert_allclose(x, x0 + [4, 0, 0])
+    assert not v.any()
 
     x, v = scripted_motion(parse_scene("[atoms]\n"), x0, 1.0)
     np.testing.assert_array_equal(x, x0)

@@ -111,6 +111,8 @@ def _measure_point(ctx, atoms, particles, hash_size, repeats, search, settle, sp
         info.update(added_elements=st["added_elements"], unique_grid_cells=st["unique_grid_cells"],
                     avg_elts_nonempty_hash=round(st["avg_elts_nonempty_hash"], 3),
                     collision_pct=round(st["collision_pct"], 3), pool_texels=st["pool_width"] * st["pool_height"])
+        info["unique_keys"] = unique_cells_and_keys(atoms, CELL, hs.desc["radius"])[1]
+        info["avg_elts_nonempty_grid"] = round(st["avg_elts_nonempty_grid"], 3)
         surf = Surface(ctx, particle_count=particles, hash_method=METHOD, timing=True, seed=1)
         try:
             res["hash_upload"] = _stat_samples(lambda: surf.stats()["upload_ms"], lambda: surf.set_hash(hs),
@@ -137,6 +139,29 @@ def _measure_point(ctx, atoms, particles, hash_size, repeats, search, settle, sp
     for k, t in res.items():
         t.label = k
     return res, info
+
+
+def unique_cells_and_keys(atoms, cell=CELL, radius=3.0):
+    """(unique grid cells, unique Eq 53 keys Bx p1 + By p2 + Bz p3) of the
+    cells method A fills: the cells of each atom's box [a - r, a + r]. Two
+    distinct cells with one key share a bucket whatever the hash size, and
+    the collision filter (which compares keys) cannot tell them apart."""
+    x = np.asarray(atoms, np.float64)
+    lo = np.floor((x - radius) / cell).astype(np.int64)
+    hi = np.floor((x + radius) / cell).astype(np.int64)
+    span = int((hi - lo).max()) + 1
+    d = np.stack(np.meshgrid(*[np.arange(span)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    codes = []
+    for off in d:
+        c = lo + off
+        ok = np.all(c <= hi, axis=1)
+        c = c[ok] + (1 << 20)
+        codes.append((c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2])
+    u = np.unique(np.concatenate(codes))
+    m = (1 << 21) - 1
+    cells = np.stack([(u >> 42) & m, (u >> 21) & m, u & m], -1) - (1 << 20)
+    keys = cells @ np.array([11113, 12979, 13513], np.int64)
+    return len(u), len(np.unique(keys))
 
 
 def growth_exponent(xs, ys, fraction=UPPER_FRACTION):
@@ -294,8 +319,60 @@ def _report(out, rows, fits, renderer, repeats, quick, spacing, search_max, load
                 row[stage] = m["median_ms"] if m else ""
             info = rr[0] if rr else {}
             row["elements"] = info.get("added_elements", "")
-            row["avg_elts/cell"] = info.get("avg_elts_nonempty_hash", "")
+            if sweep == "atoms":
+                row["unique cells"] = info.get("unique_grid_cells", "")
+                row["unique keys"] = info.get("unique_keys", "")
+                row["collision %"] = info.get("collision_pct", "")
+                row["elts/grid cell"] = info.get("avg_elts_nonempty_grid", "")
+            row["elts/hash cell"] = info.get("avg_elts_nonempty_hash", "")
             row["lost"] = info.get("lost_fraction", "")
             tab.append(row)
         L.append(markdown_table(tab))
+    L += _notes(rows, fits)
     (out / "report.md").write_text("\n".join(L) + "\n")
+
+
+def _notes(rows, fits):
+    """Data-driven remarks on the exponents."""
+    L = ["## Notes\n"]
+    fit = {(f["sweep"], f["stage"]): f for f in fits}
+    ar = sorted((r for r in rows if r["sweep"] == "atoms" and r["stage"] == "constraint"), key=lambda r: r["atoms"])
+    if len(ar) >= 2:
+        a0, a1 = ar[0], ar[-1]
+        k = fit.get(("atoms", "constraint"), {}).get("exponent", float("nan"))
+        L.append(
+            f"- Constraint pass against atoms (k = {k:.2f}, expected 0 at {ATOM_SWEEP_PARTICLES} particles): "
+            f"elements per nonempty hash cell go from {a0['avg_elts_nonempty_hash']} ({a0['atoms']} atoms) to "
+            f"{a1['avg_elts_nonempty_hash']} ({a1['atoms']} atoms), per grid cell from "
+            f"{a0['avg_elts_nonempty_grid']} to {a1['avg_elts_nonempty_grid']} (the blob's surface-to-volume "
+            f"ratio falls), and collisions reach {a1['collision_pct']} % although the hash size grows with the "
+            f"atoms (6067 n / 100).")
+        kc = [(r["atoms"], r["unique_grid_cells"] - r["unique_keys"], r["unique_grid_cells"]) for r in ar]
+        big = [t for t in kc if t[1] > 0]
+        if big:
+            (n0, d0, u0), (n1, d1, u1) = big[0], big[-1]
+            L.append(
+                "  The collisions at large n are key collisions of Eq 53 itself: "
+                + f"{n0} atoms: {u0} unique cells but {u0 - d0} distinct keys"
+                + (f"; {n1} atoms: {u1} cells, {u1 - d1} keys" if len(big) > 1 else "")
+                + ". The key Bx p1 + By p2 + Bz p3 (p = 11113, 12979, 13513, close together) cancels for "
+                "small integer differences once the world spans about 100 cells per axis; cells with one key "
+                "share a bucket at any hash size and pass the collision filter (it compares keys), so a "
+                "particle reads and evaluates more atoms. The pools also outgrow L2 (bench lookups: lookups "
+                "cost more beyond it).")
+    hb = fit.get(("atoms", "hash_build"))
+    if hb:
+        extra = (" Above linear: the element arrays (16 bytes x 2 pools x 125 per atom, 400 MB at 10^5 atoms) "
+                 "leave the caches, a likely cause." if hb["exponent"] > 1.15 else "")
+        L.append(f"- Hash build against atoms: k = {hb['exponent']:.2f}. Method A inserts 125 elements per atom "
+                 "(cell 1.5, radius 3) and fills a table as large as the hash (Theorem 2: O(n_b + n_a))." + extra)
+    rd = fit.get(("particles", "render"))
+    if rd:
+        L.append(f"- Render against particles: k = {rd['exponent']:.2f} (one sprite per particle into a fixed "
+                 "512 x 512 image).")
+    L.append("- SPH step, hash build and upload do not depend on the particle count, nor render on the atom "
+             "count (the camera frames the blob, so the sprites shrink as it grows): exponents near 0.")
+    L.append("- Timings come from a machine shared with other processes (load average in the header): medians "
+             "damp that noise, exponents over 1-2 decades are robust to it, single points are not.\n")
+    return L
+

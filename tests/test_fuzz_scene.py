@@ -1,0 +1,552 @@
+"""Property tests (Hypothesis) of the two parsers in Python: scene files
+(harness.scene.parse_scene) and atom files (harness.io.read_points).
+
+Property: whatever the input, the only exceptions are SceneError and
+AtomFileError (both ValueError subclasses) with a non-empty message; an
+accepted scene is JSON-ready (to_dict) and an accepted atom file gives
+finite float32 (N, 3) arrays.
+
+Inputs: random text; TOML built from the schema (every section and key of
+harness.scene.SCHEMA / EFFECTS, values of the right type, the wrong type,
+NaN / inf, out of range, wrong array lengths, unknown keys); the shipped
+scenes with random edits; random overrides; random bytes under every atom
+file suffix; PLY / VTK / NPY / NPZ files with random headers, counts, types
+and truncated or overlong bodies.
+
+There is no parser in C (the library takes numbers and arrays only), so no
+libFuzzer target: docs/HARD_CASES.md.
+
+Normal suite: a few derandomized examples per test. SURFPART_FUZZ_SECONDS:
+run each test again and again for its share of the seconds; counts are
+printed (pytest -s) and written to $SURFPART_FUZZ_REPORT/test_fuzz_scene.json.
+"""
+import io
+import json
+import math
+import os
+import struct
+import time
+import tomllib
+import zipfile
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, note, settings, strategies as st
+
+from harness import scene as sc
+from harness.io import AtomFileError, SUFFIXES, read_points
+from harness.scene import SceneError, parse_scene
+
+ROOT = Path(__file__).resolve().parent.parent
+FUZZ_SECONDS = float(os.environ.get("SURFPART_FUZZ_SECONDS") or 0)
+N_FUZZ_TESTS = 6
+COUNTS = Counter()
+
+if FUZZ_SECONDS:
+    _SETTINGS = settings(max_examples=300, deadline=None, derandomize=False, database=None,
+                         suppress_health_check=list(HealthCheck))
+else:
+    _SETTINGS = settings(max_examples=25, deadline=None, derandomize=True, database=None,
+                         suppress_health_check=list(HealthCheck))
+
+
+def fuzz(test):
+    inner = _SETTINGS(test)
+
+    def run(*args, **kwargs):
+        if not FUZZ_SECONDS:
+            return inner(*args, **kwargs)
+        end = time.monotonic() + FUZZ_SECONDS / N_FUZZ_TESTS
+        while time.monotonic() < end:
+            inner(*args, **kwargs)
+            COUNTS[f"{test.__name__}.rounds"] += 1
+
+    import inspect
+    run.__name__ = test.__name__
+    run.__doc__ = test.__doc__
+    run.__signature__ = inspect.signature(inner)
+    return run
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _report_counts():
+    yield
+    data = dict(sorted(COUNTS.items()))
+    print("\nfuzz execution counts (test_fuzz_scene):", json.dumps(data, indent=1))
+    rep = os.environ.get("SURFPART_FUZZ_REPORT")
+    if rep:
+        Path(rep).mkdir(parents=True, exist_ok=True)
+        (Path(rep) / "test_fuzz_scene.json").write_text(
+            json.dumps({"seconds": FUZZ_SECONDS, "counts": data}, indent=1))
+
+
+# ---------------------------------------------------------------- scenes
+
+def lattice_too_costly(raw):
+    """KNOWN-SLOW (harness/scene.py _lattice_count): a cube / sphere lattice
+    of 1.7e7 to 1.3e8 points is built in full (seconds, GBs) before it is
+    rejected or accepted; the fuzzer leaves such inputs out
+    (test_huge_lattice_is_rejected_without_building_it)."""
+    a = raw.get("atoms") if isinstance(raw, dict) else None
+    if not isinstance(a, dict):
+        return False
+    size, spacing = a.get("size", 20.0), a.get("spacing", 4.8)
+    if isinstance(size, bool) or isinstance(spacing, bool):
+        return False
+    if not isinstance(size, (int, float)) or not isinstance(spacing, (int, float)):
+        return False
+    try:
+        ratio = float(size) / float(spacing)
+    except (ZeroDivisionError, OverflowError):
+        return False
+    return math.isfinite(ratio) and ratio > 60
+
+
+def costly(text, overrides=None):
+    try:
+        raw = tomllib.loads(text)
+    except Exception:
+        return False
+    for k, v in (overrides or {}).items():
+        if k in ("atoms.size", "atoms.spacing"):
+            raw.setdefault("atoms", {})
+            if isinstance(raw["atoms"], dict):
+                raw["atoms"][k.split(".")[1]] = v
+    a = raw.get("atoms")
+    if isinstance(a, dict) and a.get("shape") == "rest_blob":
+        return False
+    return lattice_too_costly(raw)
+
+
+def check_scene(text, overrides=None, base_dir=None, tag="scene"):
+    """parse_scene must return a Scene or raise SceneError."""
+    if costly(text, overrides):
+        COUNTS[f"{tag}.skipped_costly_lattice"] += 1
+        return None
+    try:
+        s = parse_scene(text, path="<fuzz>", overrides=overrides, base_dir=base_dir)
+    except SceneError as exc:
+        assert str(exc), "SceneError without a message"
+        COUNTS[f"{tag}.rejected"] += 1
+        return None
+    COUNTS[f"{tag}.accepted"] += 1
+    json.dumps(s.to_dict(), default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+    return s
+
+
+def toml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{json.dumps(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(v)
+
+
+def to_toml(doc):
+    """A dict of tables (and effects.<name> tables) as TOML text."""
+    lines = []
+    for sec, table in doc.items():
+        if sec == "effects" and isinstance(table, dict):
+            for name, t in table.items():
+                if isinstance(t, dict):
+                    lines.append(f"[effects.{json.dumps(name)}]")
+                    lines += [f"{json.dumps(k)} = {toml_value(v)}" for k, v in t.items()]
+                else:
+                    lines.append(f"effects.{json.dumps(name)} = {toml_value(t)}")
+            continue
+        if isinstance(table, dict):
+            lines.append(f"[{json.dumps(sec)}]")
+            lines += [f"{json.dumps(k)} = {toml_value(v)}" for k, v in table.items()]
+        else:
+            lines.insert(0, f"{json.dumps(sec)} = {toml_value(table)}")
+    return "\n".join(lines) + "\n"
+
+
+ODD_FLOATS = [float("nan"), float("inf"), -float("inf"), -1.0, 0.0, -0.0, 1e-300, 1e300, 1e30, 1e6,
+              16777216.0, 0.5, 2.0]
+any_scalar = st.one_of(st.booleans(), st.integers(-2 ** 63, 2 ** 63 - 1), st.sampled_from(ODD_FLOATS),
+                       st.floats(), st.text(max_size=12), st.sampled_from(["A", "B", "file", "{frame}.npy"]))
+any_value = st.recursive(any_scalar, lambda c: st.one_of(st.lists(c, max_size=4),
+                                                        st.dictionaries(st.text(max_size=6), c, max_size=3)),
+                         max_leaves=8)
+
+
+def spec_value(spec):
+    """Values of the right type for a schema Spec, in and out of range, and
+    wrong types now and then."""
+    S = sc
+    if isinstance(spec, S.Choice):
+        right = st.sampled_from(list(spec.options) + ["", "X"])
+    elif isinstance(spec, S.Bool):
+        right = st.booleans()
+    elif isinstance(spec, S.Int):
+        lo = spec.lo if spec.lo is not None else -10
+        hi = spec.hi if spec.hi is not None else lo + 1000
+        right = st.one_of(st.integers(lo, min(hi, lo + 200)), st.sampled_from([lo - 1, hi + 1, lo, hi, 0]))
+    elif isinstance(spec, S.Float):
+        lo = spec.lo if spec.lo is not None else -100.0
+        hi = spec.hi if spec.hi is not None else lo + 100.0
+        right = st.one_of(st.floats(min_value=float(lo), max_value=float(min(hi, lo + 100.0))),
+                          st.sampled_from(ODD_FLOATS + [float(lo), float(hi)]))
+    elif isinstance(spec, S.Vec3):
+        comp = st.one_of(st.floats(-50, 50), st.sampled_from(ODD_FLOATS))
+        right = st.one_of(st.lists(comp, min_size=3, max_size=3), st.lists(comp, max_size=5))
+    elif isinstance(spec, S.Points):
+        p3 = st.lists(st.floats(-20, 20), min_size=3, max_size=3)
+        right = st.one_of(st.lists(p3, min_size=1, max_size=6),
+                          st.lists(st.lists(st.sampled_from(ODD_FLOATS), max_size=4), max_size=3))
+    elif isinstance(spec, S.Tables):
+        right = st.lists(st.fixed_dictionaries({}, optional={k: spec_value(v) for k, v in spec.schema.items()}),
+                         max_size=3)
+    elif isinstance(spec, S.Str):
+        right = st.one_of(st.text(max_size=20), st.sampled_from(["atoms.npy", "bad.ply", "frame_{frame}.npy",
+                                                                 "missing.vtk", "../x.npy", ""]))
+    else:
+        right = any_value
+    return st.one_of(right, right, right, any_value)
+
+
+def table_strategy(schema):
+    opt = {k: spec_value(v) for k, v in schema.items()}
+    return st.fixed_dictionaries({}, optional=opt).flatmap(
+        lambda d: st.dictionaries(st.text(min_size=1, max_size=8), any_scalar, max_size=1).map(
+            lambda extra: {**d, **extra}) if d else st.just(d))
+
+
+@st.composite
+def scene_doc(draw):
+    doc = {}
+    for sec, schema in sc.SCHEMA.items():
+        if sec == "atoms" or draw(st.booleans()):
+            doc[sec] = draw(table_strategy(schema))
+    if draw(st.integers(0, 9)) == 0:
+        doc.pop("atoms", None)
+    effects = {}
+    for name in draw(st.lists(st.sampled_from(sorted(sc.EFFECTS)), max_size=5, unique=True)):
+        effects[name] = draw(st.one_of(table_strategy(sc.EFFECTS[name]), st.booleans()))
+    if effects:
+        doc["effects"] = effects
+    if draw(st.integers(0, 15)) == 0:
+        doc[draw(st.text(min_size=1, max_size=8))] = draw(st.one_of(any_scalar, st.just({})))
+    return doc
+
+
+@pytest.fixture(scope="module")
+def atom_dir(tmp_path_factory):
+    """A folder of atom files the structured scenes may name."""
+    d = tmp_path_factory.mktemp("atoms")
+    x = np.random.default_rng(0).normal(size=(20, 3)).astype(np.float32)
+    np.save(d / "atoms.npy", x)
+    for i in range(3):
+        np.save(d / f"frame_{i}.npy", x + i)
+    (d / "bad.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n1\n")
+    return d
+
+
+@fuzz
+@given(text=st.one_of(st.text(), st.text(alphabet="[]=.\"' \n#abcdefxyz0123456789-+e_{}", max_size=400)))
+def test_parse_scene_random_text(text):
+    """Random text: a Scene or a SceneError naming the problem."""
+    check_scene(text, tag="text")
+
+
+@fuzz
+@given(doc=scene_doc(), overrides=st.one_of(
+    st.none(),
+    st.dictionaries(st.one_of(st.sampled_from(sc.ALL_KEYS), st.text(max_size=12),
+                              st.sampled_from(["scene", "effects.sph", "effects", ".", "a..b",
+                                               "atoms.count.x"])),
+                    any_value, max_size=3)))
+def test_parse_scene_structured(atom_dir, doc, overrides):
+    """TOML built from the schema with right and wrong types, NaN / inf,
+    values in and out of range, unknown keys, and random overrides."""
+    text = to_toml(doc)
+    note(text)
+    check_scene(text, overrides=overrides, base_dir=str(atom_dir), tag="structured")
+
+
+SHIPPED = sorted((ROOT / "scenes").glob("*.toml"))
+
+
+@fuzz
+@given(which=st.integers(0, max(0, len(SHIPPED) - 1)),
+       edits=st.lists(st.tuples(st.sampled_from(["delete", "duplicate", "replace", "insert", "swap"]),
+                                st.integers(0, 10 ** 6), st.one_of(st.sampled_from(
+                                    ["nan", "inf", "-1", "0", "1e300", "\"x\"", "[1, 2]", "true", "{}",
+                                     "[[atoms]]", "=", "\"", "[effects]", "1e-300", "16777216"]),
+                                    st.text(max_size=8))),
+                      min_size=1, max_size=4))
+def test_parse_scene_mutated_shipped(which, edits):
+    """The shipped scenes with lines deleted, duplicated, swapped, values
+    replaced and junk inserted."""
+    lines = SHIPPED[which].read_text().splitlines()
+    for kind, pos, tok in edits:
+        if not lines:
+            break
+        i = pos % len(lines)
+        if kind == "delete":
+            del lines[i]
+        elif kind == "duplicate":
+            lines.insert(i, lines[i])
+        elif kind == "swap":
+            j = (pos // 7) % len(lines)
+            lines[i], lines[j] = lines[j], lines[i]
+        elif kind == "replace" and "=" in lines[i]:
+            lines[i] = lines[i].split("=", 1)[0] + "= " + tok
+        else:
+            lines.insert(i, tok)
+    check_scene("\n".join(lines) + "\n", base_dir=str(ROOT / "scenes"), tag="mutated")
+
+
+@fuzz
+@given(items=st.lists(st.one_of(st.text(max_size=30), st.sampled_from(
+    ["scene.frames=2", "scene.frames=", "=3", "a.b.c=[1,", "surface.radius=nan", "x", "effects.sph=true",
+     "effects.sph.enabled=false", "camera.eye=[0, 0, 90]"])), max_size=4))
+def test_parse_overrides(items):
+    """harness.scene.parse_overrides on command-line strings, then a scene
+    with them: only SceneError."""
+    try:
+        ov = sc.parse_overrides(items)
+    except SceneError as exc:
+        assert str(exc)
+        COUNTS["overrides.rejected"] += 1
+        return
+    COUNTS["overrides.parsed"] += 1
+    check_scene('[atoms]\nshape = "inline"\npositions = [[0, 0, 0], [1, 0, 0]]\n', overrides=ov,
+                tag="overrides")
+
+
+# ---------------------------------------------------------------- atom files
+
+def known_io_bug(path, exc):
+    """BUG-IO-NPY (harness/io.py _read_npy catches only ValueError and
+    EOFError around np.load): a damaged .npy lets other exceptions out of
+    numpy - zipfile.BadZipFile (the file starts like a zip), MemoryError (the
+    header claims a huge shape), tokenize.TokenError (unbalanced header) -
+    instead of AtomFileError (test_damaged_npy_raises_atomfileerror). True
+    when `exc` came out of np.load inside _read_npy."""
+    import traceback
+    if Path(path).suffix.lower() != ".npy":
+        return False
+    frames = traceback.extract_tb(exc.__traceback__)
+    return (any(f.name == "_read_npy" for f in frames)
+            and any("numpy" in f.filename for f in frames))
+
+
+def check_points(path):
+    try:
+        d = read_points(path)
+    except AtomFileError as exc:
+        assert str(exc).startswith(str(path)), exc
+        COUNTS[f"points{Path(path).suffix}.rejected"] += 1
+        return None
+    except Exception as exc:
+        if not known_io_bug(path, exc):
+            raise
+        COUNTS[f"points.known_bug_npy.{type(exc).__name__}"] += 1
+        return None
+    COUNTS[f"points{Path(path).suffix}.accepted"] += 1
+    x, v = d["positions"], d["velocities"]
+    assert x.dtype == np.float32 and x.ndim == 2 and x.shape[1] == 3 and np.isfinite(x).all()
+    if v is not None:
+        assert v.dtype == np.float32 and v.shape == x.shape and np.isfinite(v).all()
+    return d
+
+
+@fuzz
+@given(data=st.binary(max_size=600), suffix=st.sampled_from(list(SUFFIXES) + [".PLY", ".txt", ""]),
+       prefix=st.sampled_from([b"", b"ply\n", b"ply\nformat ascii 1.0\n", b"# vtk DataFile Version 3.0\n",
+                               b"\x93NUMPY\x01\x00", b"PK\x03\x04"]))
+def test_read_points_random_bytes(tmp_path_factory, data, suffix, prefix):
+    """Random bytes (with a plausible magic prefix now and then) under every
+    suffix: points or AtomFileError."""
+    d = tmp_path_factory.getbasetemp() / "fuzzbytes"
+    d.mkdir(exist_ok=True)
+    p = d / f"f{suffix}"
+    p.write_bytes(prefix + data)
+    check_points(p)
+
+
+PLY_TYPES = ["char", "uchar", "short", "ushort", "int", "uint", "float", "double", "int8", "float32",
+             "float64", "bogus"]
+
+
+@st.composite
+def ply_file(draw):
+    fmt = draw(st.sampled_from(["ascii", "binary_little_endian", "binary_big_endian", "binary_middle"]))
+    n = draw(st.sampled_from([0, 1, 3, 7, -1, 2 ** 31, 10 ** 12]))
+    props = draw(st.lists(st.tuples(st.sampled_from(["x", "y", "z", "vx", "vy", "vz", "nx", "w", "x"]),
+                                    st.sampled_from(PLY_TYPES)), max_size=8))
+    if draw(st.booleans()):
+        props = [("x", "float"), ("y", "float"), ("z", "float")] + props
+    lst = draw(st.booleans())
+    head = [b"ply", f"format {fmt} 1.0".encode(), b"comment fuzz", f"element vertex {n}".encode()]
+    head += [f"property {t} {name}".encode() for name, t in props]
+    if lst:
+        head.append(b"property list uchar int vertex_indices")
+    if draw(st.booleans()):
+        head += [b"element face 2", b"property list uchar int vertex_index"]
+    head.append(b"end_header")
+    text = b"\n".join(head) + b"\n"
+    if fmt == "ascii":
+        rows = draw(st.integers(0, 8))
+        toks = st.one_of(st.floats(-1e3, 1e3).map(repr), st.sampled_from(["nan", "inf", "1e39", "x", "-", "3"]))
+        body = "\n".join(" ".join(draw(st.lists(toks, min_size=0, max_size=len(props) + 2)))
+                         for _ in range(rows)).encode()
+    else:
+        body = draw(st.binary(max_size=200))
+        if draw(st.booleans()) and 0 < n < 100:
+            vals = np.random.default_rng(n).normal(size=n * max(1, len(props))).astype(
+                "<f4" if fmt == "binary_little_endian" else ">f4")
+            body = vals.tobytes() + body[:draw(st.integers(0, 8))]
+    return text + body
+
+
+@st.composite
+def vtk_file(draw):
+    binary = draw(st.booleans())
+    n = draw(st.sampled_from([0, 1, 3, 5, -2, 10 ** 12]))
+    vtype = draw(st.sampled_from(["float", "double", "int", "char", "bogus", "unsigned_int"]))
+    ds = draw(st.sampled_from(["UNSTRUCTURED_GRID", "POLYDATA", "STRUCTURED_POINTS", ""]))
+    lines = [b"# vtk DataFile Version 3.0", b"fuzz", b"BINARY" if binary else b"ASCII",
+             f"DATASET {ds}".encode(), f"POINTS {n} {vtype}".encode()]
+    if binary and 0 < n < 100:
+        dt = {"float": ">f4", "double": ">f8", "int": ">i4"}.get(vtype, ">f4")
+        body = np.random.default_rng(n).normal(size=3 * n).astype(dt).tobytes()
+        body = body[:draw(st.integers(0, len(body) + 4))]
+    else:
+        toks = st.one_of(st.floats(-1e3, 1e3).map(repr), st.sampled_from(["nan", "inf", "x", "1e400"]))
+        body = " ".join(draw(st.lists(toks, max_size=3 * max(0, min(n, 6)) + 3))).encode()
+    tail = draw(st.sampled_from([b"", b"\nPOINT_DATA 3\nVECTORS velocity float\n0 0 0 1 1 1 2 2 2\n",
+                                 b"\nPOINT_DATA 5\nSCALARS v float 3\nLOOKUP_TABLE default\n1 2 3\n",
+                                 b"\nPOINT_DATA 1\nFIELD FieldData 1\nvel 3 1 float\n1 2 3\n",
+                                 b"\nCELLS 1 2\n1 0\n"]))
+    return b"\n".join(lines) + b"\n" + body + tail
+
+
+@st.composite
+def npy_bytes(draw):
+    kind = draw(st.sampled_from(["ok", "dtype", "shape", "header", "object", "truncate"]))
+    n = draw(st.integers(0, 6))
+    cols = draw(st.sampled_from([3, 3, 4, 2, 1]))
+    a = np.random.default_rng(n).normal(size=(n, cols))
+    if kind == "dtype":
+        a = a.astype(draw(st.sampled_from(["f2", "f4", "f8", "i1", "u8", "c8", "?", ">f4", "U3", "V8", "M8[s]"])))
+    if kind == "shape":
+        a = np.zeros(draw(st.sampled_from([(), (3,), (2, 3, 3), (0, 3), (1, 0)])))
+    buf = io.BytesIO()
+    if kind == "object":
+        np.save(buf, np.array([[1, None, "x"]], dtype=object), allow_pickle=True)
+    else:
+        try:
+            np.save(buf, a)
+        except Exception:
+            np.save(buf, np.zeros((1, 3)))
+    b = buf.getvalue()
+    if kind == "header":
+        # a header that claims a huge or odd shape for a small body
+        shape = draw(st.sampled_from(["(1000000000000, 3)", "(-1, 3)", "(3,)", "(2, 3", "'x'", "(2**62, 3)"]))
+        descr = draw(st.sampled_from(["'<f4'", "'<f8'", "'|O'", "'<q'", "'bogus'"]))
+        header = f"{{'descr': {descr}, 'fortran_order': False, 'shape': {shape}, }}".encode()
+        header += b" " * (63 - (len(header) + 10) % 64) + b"\n"
+        b = b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header)) + header + b[-draw(st.integers(0, 48)):]
+    if kind == "truncate":
+        b = b[:draw(st.integers(0, len(b)))]
+    return b
+
+
+@st.composite
+def npz_bytes(draw):
+    buf = io.BytesIO()
+    names = draw(st.lists(st.sampled_from(["positions", "x", "pos", "velocities", "v", "vel", "other"]),
+                          min_size=0, max_size=3, unique=True))
+    arrays = {}
+    for k in names:
+        shp = draw(st.sampled_from([(4, 3), (4, 3), (3, 3), (4, 2), (4,), (0, 3)]))
+        arrays[k] = np.random.default_rng(len(k)).normal(size=shp).astype(
+            draw(st.sampled_from(["f4", "f8", "i4", "c8", "?"])))
+        if draw(st.integers(0, 4)) == 0 and arrays[k].size:
+            arrays[k].flat[0] = np.nan if arrays[k].dtype.kind in "fc" else 0
+    if draw(st.booleans()):
+        np.savez_compressed(buf, **arrays)
+    else:
+        np.savez(buf, **arrays)
+    b = buf.getvalue()
+    cut = draw(st.sampled_from([None, None, 10, 30, len(b) // 2, len(b) - 5]))
+    if cut is not None:
+        b = b[:max(0, cut)]
+    if draw(st.integers(0, 5)) == 0:
+        zb = io.BytesIO()
+        with zipfile.ZipFile(zb, "w") as z:
+            z.writestr("positions.npy", draw(npy_bytes()))
+        b = zb.getvalue()
+    return b
+
+
+@fuzz
+@given(kind=st.sampled_from(["ply", "vtk", "npy", "npz"]), data=st.data())
+def test_read_points_structured(tmp_path_factory, kind, data):
+    """PLY / VTK / NPY / NPZ with random headers, counts (0, negative,
+    10^12), property types, lists, trailing elements, truncated or overlong
+    bodies, NaN / inf, wrong dtypes and shapes, pickled object arrays."""
+    gen = {"ply": ply_file, "vtk": vtk_file, "npy": npy_bytes, "npz": npz_bytes}[kind]
+    b = data.draw(gen())
+    d = tmp_path_factory.getbasetemp() / "fuzzstruct"
+    d.mkdir(exist_ok=True)
+    p = d / f"f.{kind}"
+    p.write_bytes(b)
+    check_points(p)
+
+
+# ---------------------------------------------------------------- findings
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="BUG (harness/scene.py _lattice_count): a cube lattice of "
+                   "size / spacing = 260 (1.8e7 > 2^24 - 1 points) is built in full before it is "
+                   "rejected: seconds and GBs per parse; count it from the axis lengths first")
+def test_huge_lattice_is_rejected_without_building_it():
+    t = time.perf_counter()
+    with pytest.raises(SceneError, match="at most 16777215"):
+        parse_scene('[atoms]\nshape = "cube"\nsize = 260.0\nspacing = 1.0\n')
+    assert time.perf_counter() - t < 1.0
+
+
+def _npy_header(text):
+    header = text.encode()
+    header += b" " * (63 - (len(header) + 10) % 64) + b"\n"
+    return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header)) + header
+
+
+DAMAGED_NPY = {
+    "zip-signature": b"PK\x03\x04" + b"\x00" * 20,
+    "huge-shape": _npy_header("{'descr': '<f4', 'fortran_order': False, 'shape': (1000000000000, 3), }")
+    + b"\x00" * 48,
+    "unbalanced-header": _npy_header("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3, }")
+    + b"\x00" * 24,
+}
+
+
+@pytest.mark.parametrize("case", sorted(DAMAGED_NPY))
+@pytest.mark.xfail(strict=True, reason="BUG (harness/io.py _read_npy): only ValueError / EOFError "
+                   "from np.load become AtomFileError; a zip signature raises zipfile.BadZipFile, a "
+                   "header claiming shape (10^12, 3) MemoryError (np.load allocates 11 TiB), an "
+                   "unbalanced header tokenize.TokenError")
+def test_damaged_npy_raises_atomfileerror(tmp_path, case):
+    p = tmp_path / "atoms.npy"
+    p.write_bytes(DAMAGED_NPY[case])
+    with pytest.raises(AtomFileError, match="atoms.npy"):
+        read_points(p)
