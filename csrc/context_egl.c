@@ -9,8 +9,8 @@
  * made current with EGL_NO_SURFACE (EGL_KHR_surfaceless_context).
  *
  * An EGLDisplay is shared by every context of its platform in the process,
- * and eglTerminate would destroy all of them: displays are reference counted
- * here and terminated when their last context goes. libEGL itself is never
+ * and eglTerminate would destroy all of them: displays are counted here and
+ * never terminated (see sp__display_unref). libEGL itself is never
  * dlclose'd (Mesa's drivers do not support being unloaded). */
 #include "gl.h"
 
@@ -122,14 +122,15 @@ static int sp__display_ref(EGLDisplay dpy, int delta)
     return 1; /* table full: never terminate this display */
 }
 
+/* The last context of a display going does not terminate it: eglTerminate
+ * makes Mesa unload its driver, and a driver loaded and unloaded a thousand
+ * times (create/destroy cycles) is slower and hides its allocations from
+ * LeakSanitizer behind an unloaded module. An initialised display is
+ * process state held by libEGL, reused by the next context. */
 static void sp__display_unref(EGLDisplay dpy)
 {
     for (int i = 0; i < SP__EGL_MAX_DISPLAYS; ++i)
-        if (sp__displays[i].dpy == dpy && --sp__displays[i].refs <= 0) {
-            sp__egl.Terminate(dpy);
-            sp__displays[i].dpy = NULL;
-            sp__displays[i].refs = 0;
-        }
+        if (sp__displays[i].dpy == dpy && sp__displays[i].refs > 0) sp__displays[i].refs--;
 }
 
 /* A hardware device display, or EGL_NO_DISPLAY. */

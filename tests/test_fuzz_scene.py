@@ -337,12 +337,17 @@ def known_io_bug(path, exc):
     EOFError around np.load): a damaged .npy lets other exceptions out of
     numpy - zipfile.BadZipFile (the file starts like a zip), MemoryError (the
     header claims a huge shape), tokenize.TokenError (unbalanced header) -
-    instead of AtomFileError (test_damaged_npy_raises_atomfileerror). True
-    when `exc` came out of np.load inside _read_npy."""
+    instead of AtomFileError (test_damaged_npy_raises_atomfileerror); and
+    BUG-IO-NPZ-MEMBER below. True when `exc` is one of these."""
     import traceback
-    if Path(path).suffix.lower() != ".npy":
-        return False
     frames = traceback.extract_tb(exc.__traceback__)
+    suffix = Path(path).suffix.lower()
+    if suffix == ".npz":
+        # BUG-IO-NPZ-MEMBER: a member "positions.npy" that is not an .npy
+        # array comes back from NpzFile as bytes: AttributeError in _real_array
+        return isinstance(exc, AttributeError) and any(f.name == "_real_array" for f in frames)
+    if suffix != ".npy":
+        return False
     return (any(f.name == "_read_npy" for f in frames)
             and any("numpy" in f.filename for f in frames))
 
@@ -549,4 +554,15 @@ def test_damaged_npy_raises_atomfileerror(tmp_path, case):
     p = tmp_path / "atoms.npy"
     p.write_bytes(DAMAGED_NPY[case])
     with pytest.raises(AtomFileError, match="atoms.npy"):
+        read_points(p)
+
+
+@pytest.mark.xfail(strict=True, reason="BUG (harness/io.py _read_npz): an .npz whose member "
+                   "positions.npy is not an .npy array (here empty) comes back from NpzFile as bytes, "
+                   "and _real_array raises AttributeError instead of AtomFileError")
+def test_npz_member_that_is_not_an_array_raises_atomfileerror(tmp_path):
+    p = tmp_path / "atoms.npz"
+    with zipfile.ZipFile(p, "w") as z:
+        z.writestr("positions.npy", b"")
+    with pytest.raises(AtomFileError, match="atoms.npz"):
         read_points(p)
