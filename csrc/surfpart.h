@@ -482,6 +482,90 @@ SP_API sp_result sp_neighbours_disperse(sp_neighbours *n);
 SP_API sp_result sp_neighbours_read(sp_neighbours *n, float *image, float *accum, float *matrix16);
 SP_API sp_result sp_neighbours_get_stats(sp_neighbours *n, sp_neighbours_stats *out);
 
+/* ================================================================ approximations of 3.8 (issue 8)
+ *
+ * Per-cell records built beside a method-B hash (csrc/approx.c), and a
+ * surface option that replaces the atoms of a particle's neighbouring cells
+ * by them, the particle's own cell staying exact:
+ *   AMA        the Adaptive Monopole Approximation (3.8.4, Eq 54-55): one
+ *              atom per neighbour cell at the lens where the particle's
+ *              sphere meets the grid cell sphere, mass Eq 55, velocity the
+ *              cell's average (DEVIATIONS E-5, N-AMA-*);
+ *   MULTIPOLE  the moments of Eq 74 (orders 0-2) of the kernel 1/|x - a|
+ *              (Eq 59, not a smoothing kernel: 3.8.3) about an expansion
+ *              centre per cell, used where Figure 40's condition
+ *              |x - o| > rho holds (DEVIATIONS N-MP-*).
+ * The exact path (mode 0) stays the default and compiles as before. */
+
+/* Texels per cell record in the record texture (row-major, record r at
+ * texels 6r .. 6r + 5):
+ *   0 (grid cell centre xyz, cell key)        the key as in the velocity pool's w
+ *   1 (average velocity xyz, atom count)
+ *   2 (expansion centre o xyz, rho)           rho = max |a - o| over the cell's atoms
+ *   3 (M00, M10, Re M11, Im M11)              Eq 74 with c = 1, Y_s^t normalised as
+ *   4 (M20, Re M21, Im M21, Re M22)           sqrt((s-|t|)!/(s+|t|)!) P_s^|t| e^(i t phi)
+ *   5 (Im M22, sphere radius, grid cells in the record, 0)
+ * The cell table has one texel per bucket, laid out as the hash cell table:
+ * (first record, records, 0, 0). */
+#define SP_CELL_RECORD_TEXELS 6
+
+typedef struct sp_hash_cells_desc {
+    int enabled;           /* 1: sp_hash_build also builds the records (method B only) */
+    int merge_buckets;     /* 1: one record per bucket, the grid cells that collide in it
+                              merged (the hash structure 3.8.3 warns about); 0: one
+                              record per grid cell (the leaves of Figure 42's tree) */
+    float sphere_radius;   /* R of the AMA's grid cell sphere; 0: cell_size / 2, the
+                              atom radius of Eq 54 when cell_size = 2 radius */
+} sp_hash_cells_desc;
+
+typedef struct sp_hash_cells_stats {
+    int64_t records;             /* records built */
+    int64_t colliding_buckets;   /* buckets holding more than one grid cell */
+    int64_t max_records_per_bucket;
+    double build_ms;             /* CPU time of the records (inside sp_hash_build) */
+    int64_t bytes;               /* cell table + record texture, as uploaded */
+    int table_width, table_height;
+    int record_width, record_height;
+    float sphere_radius;         /* resolved */
+    int merge_buckets;
+} sp_hash_cells_stats;
+
+/* Sets what the next sp_hash_build builds besides the hash (desc NULL or
+ * enabled 0: nothing, the default). Invalidates records already built. */
+SP_API sp_result sp_hash_set_cells(sp_hash *hash, const sp_hash_cells_desc *desc);
+SP_API sp_result sp_hash_get_cells_stats(sp_hash *hash, sp_hash_cells_stats *out);
+/* cell_table: table_width*table_height*4 floats; records:
+ * record_width*record_height*4. Either may be NULL. */
+SP_API sp_result sp_hash_get_cell_textures(sp_hash *hash, float *cell_table, float *records);
+
+typedef enum sp_approx_mode {
+    SP_APPROX_EXACT = 0,         /* every atom of the 8 cells, the surface kernel (default) */
+    SP_APPROX_AMA = 1,           /* 3.8.4 */
+    SP_APPROX_MULTIPOLE = 2,     /* 3.8.1-3.8.3: kernel 1/|x - a|, Eq 74 for neighbour cells */
+    SP_APPROX_INVERSE_EXACT = 3  /* kernel 1/|x - a| over every atom of the 8 cells: the
+                                    exact function MULTIPOLE approximates */
+} sp_approx_mode;
+
+typedef struct sp_approx_desc {
+    int mode;                /* sp_approx_mode; all but EXACT need hash_method B and records */
+    int order;               /* MULTIPOLE: 0 monopole, 1 dipole, 2 quadrupole */
+    int no_fallback;         /* MULTIPOLE: 1 uses the expansion also where |x - o| <= rho
+                                (divergent, 3.8.3); 0 reads that cell's atoms instead */
+    int ama_kernel;          /* AMA: 0 the surface kernel at the lens centroid (3.8.4);
+                                1 the kernel averaged over the lens (N-AMA-3) */
+    int fixed_atom_gradient; /* AMA kernel 0: 1 the gradient of a fixed atom at the lens
+                                centroid; 0 the gradient of the approximated F (N-AMA-2) */
+    int count_lookups;       /* 1: the normal texture holds (table texels, atom texels,
+                                record texels, fallback cells) instead of the normal */
+    float min_distance;      /* 1/|x - a| is evaluated at max(|x - a|, this); 0: 1e-3 radius */
+} sp_approx_desc;
+
+/* Switches the constraint pass to an approximation (rebuilds its program).
+ * Call sp_surface_set_hash afterwards when the mode needs records. NULL:
+ * back to the exact default. */
+SP_API sp_result sp_surface_set_approx(sp_surface *s, const sp_approx_desc *desc);
+SP_API sp_result sp_surface_get_approx(sp_surface *s, sp_approx_desc *out);
+
 #ifdef __cplusplus
 }
 #endif

@@ -50,7 +50,7 @@ def _run_for(pipe, seconds):
 def fig22(ctx, out, q):
     f = Figure("22", "Three choices for the radius used at visualisation of the atoms: 0.7, 1.5 and "
                      "3.0 units (3.7.1); the default is 3.0.")
-    n = 16384 if q else 65536
+    n = 8192 if q else 65536
     for r in (0.7, 1.5, 3.0):
         sc = _scene("default.toml", **{"surface.radius": r, "surface.particle_count": n,
                                        "camera.sprite_radius": 0.35 * min(1.0, r / 3.0) ** 0.5})

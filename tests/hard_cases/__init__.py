@@ -1,0 +1,5 @@
+"""Hard cases: inputs where the thesis' equations break down or float
+arithmetic runs out, and the defined behaviour for each. The catalogue is
+docs/HARD_CASES.md (name, what it stresses, thesis equation, defined
+behaviour, test); the invariants every state must keep are
+harness.longrun.check_invariants."""
