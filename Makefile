@@ -50,15 +50,20 @@ test-quick: setup all
 # The suite against the sanitizer build. Python itself is not instrumented,
 # so the ASan runtime is preloaded; leaks inside Mesa and CPython are
 # suppressed by scripts/lsan.supp, leaks in libsurfpart are not.
+# Sanitizer reports go to test-output/asan/ (pytest captures stderr) and
+# are printed when the run fails.
 test-asan: setup asan
-	@set -e; for b in $(BACKENDS); do \
+	@rm -rf test-output/asan; mkdir -p test-output/asan; set -e; for b in $(BACKENDS); do \
 	    echo "=== pytest under ASan+UBSan, backend $$b"; \
 	    SURFPART_BACKEND=$$b SURFPART_LIB=build-asan/libsurfpart.so \
 	    LD_PRELOAD="$$($(CC) -print-file-name=libasan.so) $$($(CC) -print-file-name=libubsan.so)" \
-	    ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:halt_on_error=1 \
+	    ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:halt_on_error=1:allocator_may_return_null=1:log_path=$(CURDIR)/test-output/asan/asan \
 	    LSAN_OPTIONS=suppressions=$(CURDIR)/scripts/lsan.supp:print_suppressions=0 \
-	    UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-	    $(PY) -m pytest -q -p no:cacheprovider tests -m "not slow" $(PYTEST_ARGS); \
+	    UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:log_path=$(CURDIR)/test-output/asan/ubsan \
+	    $(PY) -m pytest -q -p no:cacheprovider tests -m "not slow" $(PYTEST_ARGS) \
+	    || { cat test-output/asan/* 2>/dev/null; exit 1; }; \
+	    if grep -l -e "ERROR: " -e "runtime error" test-output/asan/* >/dev/null 2>&1; then \
+	        cat test-output/asan/*; exit 1; fi; \
 	done
 
 golden-update: setup all

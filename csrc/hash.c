@@ -52,6 +52,7 @@
  * sort over the buckets: O(n_b + n_a), Theorem 2 (3.6.3).
  */
 #include "internal.h"
+#include "approx_internal.h"
 
 #include <float.h>
 #include <stdlib.h>
@@ -130,6 +131,7 @@ struct sp_hash {
     float *sorted_cells;            /* 3 per element, bucket order (scratch) */
     int *pool_atom;                 /* atom index of each pool element */
     int *start;                     /* hash_size + 1 */
+    sp__cells cells;                /* issue 8: per-cell records (csrc/approx.c), off by default */
 };
 
 void sp_hash_desc_defaults(sp_hash_desc *d)
@@ -228,6 +230,7 @@ void sp_hash_destroy(sp_hash *hs)
     free(hs->sorted_cells);
     free(hs->pool_atom);
     free(hs->start);
+    sp__cells_free(&hs->cells);
     free(hs);
 }
 
@@ -399,6 +402,13 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
     memmove(start + 1, start, (size_t)nb * sizeof(int));
     start[0] = 0;
 
+    /* issue 8: the per-cell records, from the pools just sorted (sorted_cells
+     * is still in pool order here; the table loop below sorts it) */
+    hs->cells.built = 0;
+    if (hs->cells.d.enabled)
+        SP_TRY(sp__cells_build(&hs->cells, d, hs->stats.table_width, hs->stats.table_height, start, hs->ppool,
+                               hs->vpool, hs->sorted_cells));
+
     /* the table, and the statistics of Tables 1-4 */
     int tw = hs->stats.table_width, th = hs->stats.table_height;
     memset(hs->table, 0, (size_t)tw * th * 4 * sizeof(float));
@@ -519,4 +529,57 @@ sp_result sp__hash_desc(sp_hash *hs, sp_hash_desc *out)
     SP_CHECK_PTR(out);
     *out = hs->d;
     return SP_OK;
+}
+
+/* ---------------------------------------------------------------- per-cell records (issue 8) */
+
+sp_result sp_hash_set_cells(sp_hash *hs, const sp_hash_cells_desc *desc)
+{
+    SP_CHECK_PTR(hs);
+    sp_hash_cells_desc d = {0};
+    if (desc) d = *desc;
+    if (d.enabled != 0 && d.enabled != 1)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "cells.enabled = %d: must be 0 or 1", d.enabled);
+    if (d.merge_buckets != 0 && d.merge_buckets != 1)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "cells.merge_buckets = %d: must be 0 or 1", d.merge_buckets);
+    if (!isfinite(d.sphere_radius) || d.sphere_radius < 0.0f)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "cells.sphere_radius = %g: must be finite and >= 0 (0: cell_size / 2)",
+                        (double)d.sphere_radius);
+    if (d.enabled && hs->d.method != SP_HASH_B)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT,
+                        "cells.enabled = 1 needs hash method 2 (B): each atom in one grid cell (3.8.1); method = %d",
+                        hs->d.method);
+    hs->cells.d = d;
+    hs->cells.built = 0;
+    return SP_OK;
+}
+
+sp_result sp_hash_get_cells_stats(sp_hash *hs, sp_hash_cells_stats *out)
+{
+    SP_CHECK_PTR(hs);
+    SP_CHECK_PTR(out);
+    if (!hs->built || !hs->cells.built)
+        return sp__fail(SP_ERR_STATE, "sp_hash_get_cells_stats: no records (sp_hash_set_cells with enabled = 1, "
+                                      "then sp_hash_build)");
+    *out = hs->cells.stats;
+    return SP_OK;
+}
+
+sp_result sp_hash_get_cell_textures(sp_hash *hs, float *cell_table, float *records)
+{
+    SP_CHECK_PTR(hs);
+    if (!hs->built || !hs->cells.built)
+        return sp__fail(SP_ERR_STATE, "sp_hash_get_cell_textures: no records (sp_hash_set_cells with enabled = 1, "
+                                      "then sp_hash_build)");
+    const sp_hash_cells_stats *st = &hs->cells.stats;
+    if (cell_table)
+        memcpy(cell_table, hs->cells.table, (size_t)st->table_width * st->table_height * 4 * sizeof(float));
+    if (records)
+        memcpy(records, hs->cells.records, (size_t)st->record_width * st->record_height * 4 * sizeof(float));
+    return SP_OK;
+}
+
+const sp__cells *sp__hash_cells(sp_hash *hs)
+{
+    return hs && hs->built && hs->cells.built ? &hs->cells : NULL;
 }

@@ -12,6 +12,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #define SP__MAX_FILES 32
 
@@ -38,13 +39,23 @@ static int sp__append(sp__src *s, const char *text, size_t n)
     return 1;
 }
 
+#define SP__MAX_SHADER_BYTES (1 << 20)
+
+/* A regular file of at most 1 MiB, or NULL (a directory "opens" on Linux and
+ * reports a size of LONG_MAX). */
 static char *sp__read_file(const char *path, size_t *len)
 {
+    struct stat st;
+    if (stat(path, &st) != 0 || !S_ISREG(st.st_mode) || st.st_size > SP__MAX_SHADER_BYTES) return NULL;
     FILE *f = fopen(path, "rb");
     if (!f) return NULL;
     fseek(f, 0, SEEK_END);
     long n = ftell(f);
     fseek(f, 0, SEEK_SET);
+    if (n < 0 || n > SP__MAX_SHADER_BYTES) {
+        fclose(f);
+        return NULL;
+    }
     char *b = malloc((size_t)(n > 0 ? n : 0) + 1);
     if (b && n > 0 && fread(b, 1, (size_t)n, f) != (size_t)n) {
         free(b);
@@ -71,7 +82,8 @@ static sp_result sp__expand(sp_context *ctx, sp__src *s, const char *file, const
     snprintf(path, sizeof path, "%s/%s", ctx->glsl_dir, file);
     char *text = sp__read_file(path, NULL);
     if (!text)
-        return sp__fail(SP_ERR_IO, "shader file '%s' not found in glsl_dir '%s'%s%s", file, ctx->glsl_dir,
+        return sp__fail(SP_ERR_IO, "shader file '%s' not found (or not a regular file under 1 MiB) in glsl_dir '%s'%s%s",
+                        file, ctx->glsl_dir,
                         from ? " (included from " : "", from ? from : "");
     char line[64];
     int n = snprintf(line, sizeof line, "#line 1 %d\n", id);

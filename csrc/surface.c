@@ -5,6 +5,7 @@
  * Per step the CPU sets a handful of uniforms and issues one draw; no
  * particle data crosses the bus unless sp_surface_read is called. */
 #include "surface_internal.h"
+#include "approx_internal.h"
 
 #include <stdio.h>
 #include <stdlib.h>
@@ -86,12 +87,27 @@ sp_result sp__surface_draw(sp_surface *s, sp_program *p, sp_texture **t, int n, 
     return sp_draw(s->ctx, p, t, n, d);
 }
 
+/* The defines of the constraint program; issue 8's SP_APPROX* lines only
+ * when an approximation or the lookup count is on, so the default program
+ * is the one built before. */
+static void sp__constraint_defines(const sp_surface *s, char *defines, size_t size)
+{
+    int n = snprintf(defines, size,
+                     "#define SP_HASH_METHOD %d\n#define SP_COLLISION_FILTER %d\n#define SP_SURFACE_KERNEL %d\n",
+                     s->desc.hash_method, s->desc.no_collision_filter ? 0 : 1, s->desc.kernel);
+    const sp_approx_desc *a = &s->approx;
+    if ((a->mode != SP_APPROX_EXACT || a->count_lookups) && n > 0 && (size_t)n < size)
+        snprintf(defines + n, size - (size_t)n,
+                 "#define SP_APPROX %d\n#define SP_MP_ORDER %d\n#define SP_MP_FALLBACK %d\n"
+                 "#define SP_AMA_KERNEL %d\n#define SP_AMA_FIXED_GRADIENT %d\n#define SP_COUNT_LOOKUPS %d\n",
+                 a->mode, a->order, a->no_fallback ? 0 : 1, a->ama_kernel, a->fixed_atom_gradient,
+                 a->count_lookups);
+}
+
 static sp_result sp__build_programs(sp_surface *s)
 {
-    char defines[256];
-    snprintf(defines, sizeof defines,
-             "#define SP_HASH_METHOD %d\n#define SP_COLLISION_FILTER %d\n#define SP_SURFACE_KERNEL %d\n",
-             s->desc.hash_method, s->desc.no_collision_filter ? 0 : 1, s->desc.kernel);
+    char defines[512];
+    sp__constraint_defines(s, defines, sizeof defines);
     SP_TRY(sp_program_create(s->ctx, "fullscreen.vert", "constraint.frag", defines, &s->constraint));
     SP_TRY(sp_program_create(s->ctx, "sprite.vert", "sprite.frag", defines, &s->sprite));
     s->stats.program_builds += 2;
@@ -151,6 +167,7 @@ void sp_surface_destroy(sp_surface *s)
     sp_texture_destroy(s->table);
     sp_texture_destroy(s->pool_pos);
     sp_texture_destroy(s->pool_vel);
+    sp_texture_destroy(s->records);
     sp_program_destroy(s->constraint);
     sp_program_destroy(s->sprite);
     free(s->staging);
@@ -195,12 +212,37 @@ sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
                         hd.method, s->desc.hash_method);
     size_t tn = (size_t)st.table_width * st.table_height * 4u;
     size_t pn = (size_t)st.pool_width * st.pool_height * 4u;
+    /* issue 8: an approximation needs the hash's cell records */
+    const sp__cells *cells = NULL;
+    if (s->approx.mode == SP_APPROX_AMA || s->approx.mode == SP_APPROX_MULTIPOLE) {
+        cells = sp__hash_cells(hash);
+        if (!cells)
+            return sp__fail(SP_ERR_STATE, "approx mode = %d needs the hash's cell records: sp_hash_set_cells "
+                                          "(enabled = 1) before sp_hash_build", s->approx.mode);
+        if (s->approx.mode == SP_APPROX_AMA && cells->stats.merge_buckets)
+            return sp__fail(SP_ERR_STATE, "approx mode = 1 (AMA) needs one record per grid cell: the hash's "
+                                          "records merge buckets (merge_buckets = 1)");
+    }
     SP_TRY(sp__surface_staging(s, tn + 2 * pn));
     float *table = s->staging, *ppos = table + tn, *pvel = ppos + pn;
     SP_TRY(sp_hash_get_textures(hash, table, ppos, pvel));
+    if (cells) /* the table's z, w: (first record, records) of each bucket */
+        for (size_t i = 0; i < tn; i += 4) {
+            table[i + 2] = cells->table[i];
+            table[i + 3] = cells->table[i + 1];
+        }
     SP_TRY(sp__upload_sized(s, &s->table, st.table_width, st.table_height, table));
     SP_TRY(sp__upload_sized(s, &s->pool_pos, st.pool_width, st.pool_height, ppos));
     SP_TRY(sp__upload_sized(s, &s->pool_vel, st.pool_width, st.pool_height, pvel));
+    s->cells_uploaded = 0;
+    if (cells) {
+        const sp_hash_cells_stats *cs = &cells->stats;
+        SP_TRY(sp__upload_sized(s, &s->records, cs->record_width, cs->record_height, cells->records));
+        s->sphere_radius = cs->sphere_radius;
+        s->cells_merged = (float)cs->merge_buckets;
+        s->cell_volume = hd.cell_size * hd.cell_size * hd.cell_size;
+        s->cells_uploaded = 1;
+    }
     s->cell_size = hd.cell_size;
     s->offset = hd.offset;
     s->hash_size = (float)hd.hash_size;
@@ -278,6 +320,72 @@ static void sp__set_hash_uniforms(sp_surface *s, sp_program *p)
     sp_program_set_texture(p, "u_atom_vel", 4, s->pool_vel);
 }
 
+/* issue 8: the uniforms of ama.glsl, multipole.glsl and cell_records.glsl */
+static void sp__set_approx_uniforms(sp_surface *s, sp_program *p)
+{
+    const sp_approx_desc *a = &s->approx;
+    float mind = a->min_distance > 0.0f ? a->min_distance : 1e-3f * s->desc.radius;
+    sp_program_set_float(p, "u_min_distance", 1, &mind);
+    if (!s->cells_uploaded) return;
+    float v2[2] = {(float)s->records->width, (float)s->records->height};
+    sp_program_set_float(p, "u_records_size", 2, v2);
+    sp_program_set_float(p, "u_cells_merged", 1, &s->cells_merged);
+    sp_program_set_float(p, "u_sphere_radius", 1, &s->sphere_radius);
+    sp_program_set_float(p, "u_cell_volume", 1, &s->cell_volume);
+    sp_program_set_texture(p, "u_records", 5, s->records);
+}
+
+sp_result sp_surface_set_approx(sp_surface *s, const sp_approx_desc *desc)
+{
+    SP_CHECK_PTR(s);
+    sp_approx_desc a = {0};
+    if (desc) a = *desc;
+    if (a.mode < SP_APPROX_EXACT || a.mode > SP_APPROX_INVERSE_EXACT)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT,
+                        "approx.mode = %d: must be 0 (exact), 1 (AMA), 2 (multipole) or 3 (inverse exact)", a.mode);
+    if (a.mode != SP_APPROX_EXACT && s->desc.hash_method != SP_HASH_B)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT,
+                        "approx.mode = %d needs hash_method = 2 (B: own cell and neighbour cells, 3.8.1); "
+                        "hash_method = %d", a.mode, s->desc.hash_method);
+    if (a.order < 0 || a.order > 2)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "approx.order = %d: must be 0, 1 or 2 (monopole .. quadrupole)",
+                        a.order);
+    if (a.ama_kernel != 0 && a.ama_kernel != 1)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "approx.ama_kernel = %d: must be 0 (centroid) or 1 (lens average)",
+                        a.ama_kernel);
+    if ((a.no_fallback != 0 && a.no_fallback != 1) || (a.fixed_atom_gradient != 0 && a.fixed_atom_gradient != 1) ||
+        (a.count_lookups != 0 && a.count_lookups != 1))
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "approx.no_fallback, fixed_atom_gradient, count_lookups: must be 0 or 1");
+    if (!isfinite(a.min_distance) || a.min_distance < 0.0f)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "approx.min_distance = %g: must be finite and >= 0 (0: 1e-3 radius)",
+                        (double)a.min_distance);
+    SP_TRY(sp__bind(s->ctx));
+    sp_approx_desc old = s->approx;
+    s->approx = a;
+    char defines[512];
+    sp__constraint_defines(s, defines, sizeof defines);
+    sp_program *p = NULL;
+    sp_result r = sp_program_create(s->ctx, "fullscreen.vert", "constraint.frag", defines, &p);
+    if (r != SP_OK) {
+        s->approx = old;
+        return r;
+    }
+    sp_program_destroy(s->constraint);
+    s->constraint = p;
+    s->stats.program_builds++;
+    /* records uploaded for one mode serve the other, except merged ones for the AMA */
+    if (a.mode == SP_APPROX_AMA && s->cells_merged > 0.5f) s->cells_uploaded = 0;
+    return SP_OK;
+}
+
+sp_result sp_surface_get_approx(sp_surface *s, sp_approx_desc *out)
+{
+    SP_CHECK_PTR(s);
+    SP_CHECK_PTR(out);
+    *out = s->approx;
+    return SP_OK;
+}
+
 void sp__surface_state_uniforms(sp_surface *s, sp_program *p)
 {
     float v2[2] = {(float)s->width, (float)s->height};
@@ -297,6 +405,12 @@ sp_result sp_surface_step(sp_surface *s, int steps)
     const sp_surface_desc *d = &s->desc;
     sp__surface_state_uniforms(s, p);
     sp__set_hash_uniforms(s, p);
+    if (s->approx.mode != SP_APPROX_EXACT || s->approx.count_lookups) {
+        if ((s->approx.mode == SP_APPROX_AMA || s->approx.mode == SP_APPROX_MULTIPOLE) && !s->cells_uploaded)
+            return sp__fail(SP_ERR_STATE, "sp_surface_step: approx mode = %d has no cell records uploaded "
+                                          "(sp_surface_set_hash after sp_surface_set_approx)", s->approx.mode);
+        sp__set_approx_uniforms(s, p);
+    }
     float eps2 = d->eps_grad * d->scale / d->radius;
     eps2 *= eps2;
     float use_env = d->no_environment ? 0.0f : 1.0f;

@@ -33,27 +33,91 @@ uniform float u_query_radius;   // r of the query box (method B)
 
 void sp_visit_atom(vec3 p, vec3 a, vec3 v);
 
+// Issue 8 (3.8): SP_COUNT_LOOKUPS 1 counts the texels read per particle in
+// g_lookups = (table texels, atom pool texels, cell record texels, multipole
+// cells read atom by atom); SP_APPROX 1 (AMA, ama.glsl) or 2 (multipole,
+// multipole.glsl) replaces each neighbour cell of method B by its record,
+// the particle's own cell B(p) staying exact. With neither defined this file
+// compiles as before.
+#ifndef SP_APPROX
+#define SP_APPROX 0
+#endif
+#ifndef SP_COUNT_LOOKUPS
+#define SP_COUNT_LOOKUPS 0
+#endif
+#if SP_COUNT_LOOKUPS
+vec4 g_lookups;
+#endif
+
 void sp_visit_cell(vec3 p, vec3 cell)
 {
     float bucket = sp_hash_cell(cell, u_hash_size);
     vec4 entry = texture(u_table, sp_texel_uv(bucket, u_table_size.x, 1.0 / u_table_size));
     float key = sp_cell_key(cell);
+#if SP_COUNT_LOOKUPS
+    g_lookups.x += 1.0;
+#endif
     for (float k = 0.0; k < entry.y; k += 1.0) {
         vec2 uv = sp_texel_uv(entry.x + k, u_pool_size.x, 1.0 / u_pool_size);
         vec4 av = texture(u_atom_vel, uv);
+#if SP_COUNT_LOOKUPS
+        g_lookups.y += 1.0;
+#endif
 #if SP_COLLISION_FILTER
         if (av.w != key) continue;
 #endif
         vec4 ap = texture(u_atom_pos, uv);
+#if SP_COUNT_LOOKUPS
+        g_lookups.y += 1.0;
+#endif
         sp_visit_atom(p, ap.xyz, av.xyz);
     }
 }
+
+#if SP_APPROX == 1 || SP_APPROX == 2
+// Defined by ama.glsl / multipole.glsl: the neighbour cell `cell` whose
+// table texel is `entry` = (first atom, atoms, first record, records).
+void sp_visit_approx_cell(vec3 p, vec3 cell, float key, vec4 entry);
+
+// The atoms of the grid cell with this key in the bucket of `entry` (the
+// multipole's fallback where Figure 40's condition fails): the loop of
+// sp_visit_cell without a second table lookup.
+void sp_visit_entry_atoms(vec3 p, float key, vec4 entry)
+{
+    for (float k = 0.0; k < entry.y; k += 1.0) {
+        vec2 uv = sp_texel_uv(entry.x + k, u_pool_size.x, 1.0 / u_pool_size);
+        vec4 av = texture(u_atom_vel, uv);
+#if SP_COUNT_LOOKUPS
+        g_lookups.y += 1.0;
+#endif
+        if (av.w != key) continue;
+        vec4 ap = texture(u_atom_pos, uv);
+#if SP_COUNT_LOOKUPS
+        g_lookups.y += 1.0;
+#endif
+        sp_visit_atom(p, ap.xyz, av.xyz);
+    }
+}
+
+void sp_visit_neighbour(vec3 p, vec3 cell)
+{
+    float bucket = sp_hash_cell(cell, u_hash_size);
+    vec4 entry = texture(u_table, sp_texel_uv(bucket, u_table_size.x, 1.0 / u_table_size));
+#if SP_COUNT_LOOKUPS
+    g_lookups.x += 1.0;
+#endif
+    sp_visit_approx_cell(p, cell, sp_cell_key(cell), entry);
+}
+#endif
 
 void sp_for_each_atom(vec3 p)
 {
 #if SP_HASH_METHOD == 2
     vec3 lo = sp_cell(p - vec3(u_query_radius), u_cell, u_offset);
     vec3 hi = sp_cell(p + vec3(u_query_radius), u_cell, u_offset);
+#if SP_APPROX == 1 || SP_APPROX == 2
+    vec3 own = sp_cell(p, u_cell, u_offset);
+#endif
     // The 8 corner cells; where lo == hi on an axis (cell larger than the
     // box) the corner repeats, and is visited once.
     for (int i = 0; i < 8; ++i) {
@@ -62,7 +126,12 @@ void sp_for_each_atom(vec3 p)
         if ((sel.x > 0.5 && lo.x == hi.x) || (sel.y > 0.5 && lo.y == hi.y) ||
             (sel.z > 0.5 && lo.z == hi.z))
             continue;
+#if SP_APPROX == 1 || SP_APPROX == 2
+        if (c == own) sp_visit_cell(p, c);
+        else sp_visit_neighbour(p, c);
+#else
         sp_visit_cell(p, c);
+#endif
     }
 #else
     sp_visit_cell(p, sp_cell(p, u_cell, u_offset));

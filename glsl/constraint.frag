@@ -25,6 +25,12 @@
 // |F - T| / T > u_trap_residual; with re-seeding on, a particle lost or
 // trapped for u_trap_steps steps is placed inside a random atom's sphere and
 // finds the surface again (DEVIATIONS N-SURF-TRAP).
+// Issue 8 (3.8): SP_APPROX 1 (AMA, ama.glsl) and 2 (multipole,
+// multipole.glsl) approximate a particle's neighbour cells; 2 and 3 (the
+// multipole's exact peer) use Eq 59's kernel 1/|x - a| (no radius, floored
+// at u_min_distance) for the atoms they read. SP_COUNT_LOOKUPS 1 writes the
+// texel counts of atom_lookup.glsl into the normal output. Undefined (the
+// default), the pass is the one described above.
 #include "kernels.glsl"
 #include "hash.glsl"
 #include "particle_state.glsl"
@@ -59,6 +65,25 @@ vec3 g_wv;
 float g_w;
 float g_inside;
 
+#if SP_APPROX >= 2
+uniform float u_min_distance;   // 1/|x - a| is taken at max(|x - a|, this)
+
+// Eq 56 with Eq 59's kernel for one atom (modes 2, 3).
+void sp_visit_atom(vec3 p, vec3 a, vec3 v)
+{
+    vec3 d = p - a;
+    float r = length(d);
+    float rr = max(r, u_min_distance);
+    vec3 g = r < u_min_distance ? vec3(0.0) : (-u_scale / (rr * rr * rr)) * d;
+    g_F += u_scale / rr;
+    g_Fx += g;
+    g_Fq_qdot -= dot(g, v);
+    float w = length(g);
+    g_wv += w * v;
+    g_w += w;
+    g_inside += 1.0;
+}
+#else
 // Called by sp_for_each_atom (atom_lookup.glsl) for each atom the hash returns.
 void sp_visit_atom(vec3 p, vec3 a, vec3 v)
 {
@@ -73,6 +98,25 @@ void sp_visit_atom(vec3 p, vec3 a, vec3 v)
     g_w += w;
     g_inside += 1.0;
 }
+#endif
+
+#if SP_APPROX == 1 || SP_APPROX == 2
+// One approximated neighbour cell: its F, gradient g and velocity v enter as
+// one atom's would (F^q.q' gets -g.v, Eq 38 the weight |g|).
+void sp_add_term(float F, vec3 g, vec3 v)
+{
+    g_F += F;
+    g_Fx += g;
+    g_Fq_qdot -= dot(g, v);
+    float w = length(g);
+    g_wv += w * v;
+    g_w += w;
+    g_inside += 1.0;
+}
+#endif
+#include "cell_records.glsl"
+#include "ama.glsl"
+#include "multipole.glsl"
 
 float sp_rand(float a, float b, float c)
 {
@@ -95,6 +139,9 @@ void main()
     vec3 p_rep = texture(u_repulsion, uv).xyz;
 
     g_F = 0.0; g_Fx = vec3(0.0); g_Fq_qdot = 0.0; g_wv = vec3(0.0); g_w = 0.0; g_inside = 0.0;
+#if SP_COUNT_LOOKUPS
+    g_lookups = vec4(0.0);
+#endif
     sp_for_each_atom(p);
 
     bool trapped = g_inside > 0.0 && stuck >= u_trap_steps;
@@ -112,6 +159,9 @@ void main()
         o_position = vec4(p, 1.0 + 4.0 * min(stuck + 1.0, 4096.0));
         o_velocity = vec4(0.0);
         o_normal = vec4(0.0);
+#if SP_COUNT_LOOKUPS
+        o_normal = g_lookups;
+#endif
         return;
     }
     vec3 p_env = g_w > 0.0 ? g_wv / g_w : vec3(0.0);
@@ -135,4 +185,7 @@ void main()
     o_position = vec4(p + vel * u_dt, status + 4.0 * stuck);      // Euler (Figure 14 step 2)
     o_velocity = vec4(vel, g_F);
     o_normal = g2 >= u_eps_grad2 ? vec4(-g_Fx / grad_len, grad_len) : vec4(0.0, 0.0, 0.0, grad_len);
+#if SP_COUNT_LOOKUPS
+    o_normal = g_lookups;
+#endif
 }

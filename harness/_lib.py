@@ -196,6 +196,39 @@ class NeighboursStats(C.Structure):
     ]
 
 
+# issue 8 (3.8): per-cell records and the approximation of the constraint
+class HashCellsDesc(C.Structure):
+    _fields_ = [("enabled", C.c_int), ("merge_buckets", C.c_int), ("sphere_radius", C.c_float)]
+
+
+class HashCellsStats(C.Structure):
+    _fields_ = [
+        ("records", C.c_int64),
+        ("colliding_buckets", C.c_int64),
+        ("max_records_per_bucket", C.c_int64),
+        ("build_ms", C.c_double),
+        ("bytes", C.c_int64),
+        ("table_width", C.c_int),
+        ("table_height", C.c_int),
+        ("record_width", C.c_int),
+        ("record_height", C.c_int),
+        ("sphere_radius", C.c_float),
+        ("merge_buckets", C.c_int),
+    ]
+
+
+class ApproxDesc(C.Structure):
+    _fields_ = [
+        ("mode", C.c_int),
+        ("order", C.c_int),
+        ("no_fallback", C.c_int),
+        ("ama_kernel", C.c_int),
+        ("fixed_atom_gradient", C.c_int),
+        ("count_lookups", C.c_int),
+        ("min_distance", C.c_float),
+    ]
+
+
 def struct_dict(s):
     """A ctypes Structure as a plain dict (arrays as lists, bytes as str)."""
     out = {}
@@ -277,6 +310,12 @@ _SIGNATURES = {
     "sp_surface_get_stats": (_R, [_P, C.POINTER(SurfaceStats)]),
     "sp_surface_reset_stats": (_R, [_P]),
     "sp_surface_texture": (_P, [_P, C.c_int]),
+    # approximations of 3.8 (issue 8)
+    "sp_hash_set_cells": (_R, [_P, C.POINTER(HashCellsDesc)]),
+    "sp_hash_get_cells_stats": (_R, [_P, C.POINTER(HashCellsStats)]),
+    "sp_hash_get_cell_textures": (_R, [_P, c_float_p, c_float_p]),
+    "sp_surface_set_approx": (_R, [_P, C.POINTER(ApproxDesc)]),
+    "sp_surface_get_approx": (_R, [_P, C.POINTER(ApproxDesc)]),
     # neighbours and dispersion
     "sp_neighbours_desc_defaults": (None, [C.POINTER(NeighboursDesc)]),
     "sp_neighbours_create": (_R, [_P, C.POINTER(NeighboursDesc), C.POINTER(_P)]),

@@ -65,8 +65,14 @@ EQUAL_VOLUME = (3.0 / (4.0 * math.pi)) ** (1.0 / 3.0)   # R / s of the sphere wi
 
 
 def default_sphere_radius(cell_size):
-    """R of N-AMA-1: the sphere with the volume of the cubic cell, s (3 / (4 pi))^(1/3)."""
-    return float(np.float32(np.float32(cell_size) * np.float32(EQUAL_VOLUME)))
+    """The library's default R of the grid cell sphere: s / 2, the atom radius r of
+    Eq 54 when s = 2 r (N-AMA-1)."""
+    return float(F32(0.5) * F32(cell_size))
+
+
+def equal_volume_radius(cell_size):
+    """The alternative R of N-AMA-1: the sphere with the cell's volume, s (3 / (4 pi))^(1/3)."""
+    return float(F32(F32(cell_size) * F32(EQUAL_VOLUME)))
 
 
 # =========================================================================== lens (Eq 54)
@@ -120,12 +126,16 @@ def lens(d, r, R):
         out["dt"][inner] = 1.0
     dm = d[mid]
     if dm.size:
-        V = math.pi * (a - dm) ** 2 * (dm + 2 * a - 3 * (r - R) ** 2 / dm) / 12.0
-        x1 = (dm * dm + r * r - R * R) / (2 * dm)
-        x2 = dm - x1
-        h2 = R - x2
+        # cap heights in factored form (no cancellation near d = r + R):
+        # h1 = r - x1 = (a - d)(R + d - r) / (2d), h2 = R - x2 = (a - d)(r + d - R) / (2d)
+        e = a - dm
+        h1 = e * (R + dm - r) / (2 * dm)
+        h2 = e * (r + dm - R) / (2 * dm)
+        V1 = math.pi * h1 * h1 * (3 * r - h1) / 3.0
         V2 = math.pi * h2 * h2 * (3 * R - h2) / 3.0
-        ac2 = np.maximum(r * r - x1 * x1, 0.0)
+        V = V1 + V2       # = pi (a - d)^2 (d + 2a - 3 (r - R)^2 / d) / 12
+        x1 = r - h1
+        ac2 = h1 * (2 * r - h1)
         t = dm * V2 / V
         out["V"][mid], out["V2"][mid], out["x1"][mid], out["ac2"][mid], out["t"][mid] = V, V2, x1, ac2, t
         out["dV"][mid] = -math.pi * ac2
@@ -463,6 +473,7 @@ class ApproxParams:
     order: int = 2                  # multipole order 0..2
     fallback: bool = True           # multipole: atoms where |x - o| <= rho
     fixed_atom: bool = False        # AMA: gradient of a fixed atom (N-AMA-2 alternative)
+    ama_kernel: str = "centre"      # AMA: "centre" (3.8.4) or "lens" (the kernel averaged over the lens)
     min_distance: float = 0.0       # 1/r floored here; 0: 1e-3 h
 
 
@@ -470,7 +481,7 @@ def min_distance(params, ap):
     return ap.min_distance if ap.min_distance > 0 else 1e-3 * float(params.h)
 
 
-def ama_cell(p, rec, cells, params, fixed_atom=False):
+def ama_cell(p, rec, cells, params, fixed_atom=False, kernel="centre"):
     """The AMA term of one neighbour cell at one particle: (F, grad, N_ia)."""
     p = np.asarray(p, F64)
     K = ref.get_kernel(params.kernel)
@@ -478,16 +489,22 @@ def ama_cell(p, rec, cells, params, fixed_atom=False):
     g = np.asarray(rec.centre, F64)
     dv = g - p
     d = float(np.sqrt(dv @ dv))
+    vol = F64(F32(F32(cells.cell_size) * F32(cells.cell_size)) * F32(cells.cell_size))
+    u = dv / d if d > 0 else np.zeros(3)
+    if kernel == "lens":
+        I, dI = lens_integral(d, h, cells.sphere_radius, h, params.kernel)
+        if I[0] <= 0.0 or rec.count == 0:
+            return 0.0, np.zeros(3), 0.0
+        return c * rec.count / vol * I[0], -u * c * rec.count / vol * dI[0], \
+            rec.count * float(lens_volume(np.array([d]), h, cells.sphere_radius)[0]) / vol
     L = lens(np.array([d]), h, cells.sphere_radius)
     V, t = float(L["V"][0]), float(L["t"][0])
     if V <= 0.0 or rec.count == 0:
         return 0.0, np.zeros(3), 0.0
-    vol = F64(F32(cells.cell_size) ** 3)
     N = rec.count * V / vol
     W = float(K.W(np.array(t), h))
     dW = float(K.dW(np.array(t), h))
     F = c * N * W
-    u = dv / d if d > 0 else np.zeros(3)
     if fixed_atom:
         grad = -c * N * dW * u          # grad W(p - l) with l = p + t u fixed
     else:
@@ -593,7 +610,7 @@ def approx_terms(p, cells: Cells, params=ref.SurfaceParams(), ap: ApproxParams =
                 continue
             out["record_texels"][i] += 1                  # k1: (velocity, count)
             if ap.mode == "ama":
-                Fj, gj, N = ama_cell(p[i], rec, cells, params, ap.fixed_atom)
+                Fj, gj, N = ama_cell(p[i], rec, cells, params, ap.fixed_atom, ap.ama_kernel)
                 if N > 0.0:
                     add(Fj, gj, rec.velocity)
                     cnt += 1
@@ -650,26 +667,180 @@ def exact_poly6(p, cells: Cells, params=ref.SurfaceParams()):
 
 def exact_inverse(p, cells: Cells, params=ref.SurfaceParams(), rmin=None):
     """c sum 1/|x - a| over the atoms of the particle's 8 corner cells (the same cells
-    the shader reads, collision-filtered): the exact function with the multipole's
-    kernel. Returns (F, grad, F_own)."""
+    the shader reads, collision-filtered; 1/|x - a| floored at rmin, default 1e-3 h):
+    the exact function with the multipole's kernel, summed directly. Returns
+    (F, grad, F_own)."""
+    ap = ApproxParams(mode="inverse_exact", min_distance=0.0 if rmin is None else float(rmin))
+    r = approx_field(p, cells, params, ap)
+    return r["F"], r["Fx"], r["F_own"]
+
+
+# =========================================================================== vectorised field
+
+_CODE_BIAS = 1 << 20
+
+
+def _codes(b):
+    """An int64 code per cell (B components within +-2^20)."""
+    b = np.asarray(b, F64).astype(np.int64) + _CODE_BIAS
+    return (b[..., 0] << 42) | (b[..., 1] << 21) | b[..., 2]
+
+
+def _expand(keys_sorted, order, want):
+    """For each code in `want` (k,), the positions in `order` of the items with that
+    code: (row index into want (K,), item index (K,))."""
+    lo = np.searchsorted(keys_sorted, want, "left")
+    hi = np.searchsorted(keys_sorted, want, "right")
+    cnt = hi - lo
+    rows = np.repeat(np.arange(len(want)), cnt)
+    first = np.repeat(lo, cnt)
+    within = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    return rows, order[first + within]
+
+
+def _expansion_pairs(y, M, order, rmin):
+    """The truncated expansion per pair: y (k, 3) = x - o, M (k, 9). (f (k,), grad (k, 3))."""
+    rr = np.maximum(np.sqrt(np.sum(y * y, 1)), rmin)
+    v, g = solid_cs(y)
+    coef = np.where(IMAG, -M, M) * TWICE
+    f = np.zeros(len(y))
+    G = np.zeros((len(y), 3))
+    for k in range(9):
+        s = DEGREE[k]
+        if s > order:
+            continue
+        den = rr ** (2 * s + 1)
+        f += coef[:, k] * v[:, k] / den
+        G += coef[:, k, None] * (g[:, k, :] / den[:, None]
+                                 - (2 * s + 1) * (v[:, k] / (den * rr * rr))[:, None] * y)
+    return f, G
+
+
+def approx_field(p, cells: Cells, params=ref.SurfaceParams(), ap: ApproxParams = ApproxParams()):
+    """F and F^x of the approximated function at many points, vectorised (the same
+    rules as approx_terms, without the velocity terms and lookup counts). Returns a
+    dict: F, Fx, F_own (the own cell's part), count (atoms and approximated cells
+    contributing), fallback (multipole cells read atom by atom)."""
     p = np.asarray(p, F64).reshape(-1, 3)
-    rmin = 1e-3 * float(params.h) if rmin is None else rmin
-    F = np.zeros(len(p))
-    G = np.zeros((len(p), 3))
-    Fo = np.zeros(len(p))
+    p32 = p.astype(F32)
+    n = len(p)
+    K = ref.get_kernel(params.kernel)
+    h, c = float(params.h), float(params.c)
+    rmin = min_distance(params, ap)
+    inverse = ap.mode in ("multipole", "inverse_exact")
+    approx = ap.mode in ("ama", "multipole")
+    r32 = F32(cells.radius)
+    lo = cells_float32(p32 - r32, cells.cell_size, cells.offset)
+    hi = cells_float32(p32 + r32, cells.cell_size, cells.offset)
+    own = cells_float32(p32, cells.cell_size, cells.offset)
+    own_code = _codes(own)
     A = cells.atoms.astype(F64)
-    for i in range(len(p)):
-        corners, own = query_cells(p[i].astype(F32), cells.cell_size, cells.offset, cells.radius)
-        for bb in corners:
-            ix = cells.by_cell.get(bb)
-            if ix is None:
-                continue
-            f, g = inverse_sum(p[i][None], A[ix], rmin)
-            F[i] += params.c * f[0]
-            G[i] += params.c * g[0]
-            if bb == own:
-                Fo[i] += params.c * f[0]
-    return F, G, Fo
+    acode = _codes(cells.atom_cells)
+    aorder = np.argsort(acode, kind="stable")
+    asorted = acode[aorder]
+    out = dict(F=np.zeros(n), Fx=np.zeros((n, 3)), F_own=np.zeros(n), count=np.zeros(n, np.int64),
+               fallback=np.zeros(n, np.int64))
+    exact_rows, exact_cells, exact_own = [], [], []
+    appr_rows, appr_cells = [], []
+    for i in range(8):
+        sel = np.array([(i & 1), (i >> 1) & 1, (i >> 2) & 1], bool)
+        cc = np.where(sel, hi, lo)
+        valid = ~np.any(sel & (lo == hi), axis=1)
+        code = _codes(cc)
+        is_own = code == own_code
+        ex = valid & (is_own | (not approx))
+        exact_rows.append(np.nonzero(ex)[0])
+        exact_cells.append(cc[ex])
+        exact_own.append(is_own[ex])
+        ax = valid & ~is_own & approx
+        appr_rows.append(np.nonzero(ax)[0])
+        appr_cells.append(cc[ax])
+
+    def add_exact(rows, cc, is_own):
+        r_, a_ = _expand(asorted, aorder, _codes(cc))
+        i_ = rows[r_]
+        d = p[i_] - A[a_]
+        rr = np.sqrt(np.sum(d * d, 1))
+        if inverse:
+            rf = np.maximum(rr, rmin)
+            f = c / rf
+            g = np.where((rr < rmin)[:, None], 0.0, -c * d / (rf ** 3)[:, None])
+            use = np.ones(len(rr), bool)
+        else:
+            use = rr < h
+            f = np.where(use, c * K.W(rr, h), 0.0)
+            g = c * K.grad(d, h) * use[:, None]
+        np.add.at(out["F"], i_, f)
+        np.add.at(out["Fx"], i_, g)
+        np.add.at(out["count"], i_, use.astype(np.int64))
+        if is_own is not None:
+            o = is_own[r_]
+            np.add.at(out["F_own"], i_[o], f[o])
+
+    for rows, cc, io in zip(exact_rows, exact_cells, exact_own):
+        if len(rows):
+            add_exact(rows, cc, io)
+    if not approx:
+        return out
+    # the record of each approximated (particle, cell)
+    recs = cells.records
+    if cells.merged:
+        rec_of = {r.bucket: k for k, r in enumerate(recs)}
+    else:
+        rec_of = {_codes(np.asarray(r.cell, F32)).item(): k for k, r in enumerate(recs)}
+    cen = np.array([r.centre for r in recs]).reshape(-1, 3)
+    oo = np.array([r.o for r in recs]).reshape(-1, 3)
+    rho = np.array([r.rho for r in recs])
+    cnt = np.array([r.count for r in recs], F64)
+    MM = np.array([r.moments for r in recs]).reshape(-1, 9)
+    vol = F64(F32(F32(cells.cell_size) * F32(cells.cell_size)) * F32(cells.cell_size))
+    for rows, cc in zip(appr_rows, appr_cells):
+        if not len(rows):
+            continue
+        if cells.merged:
+            keys = hash_cells_float32(cc, cells.hash_size).astype(np.int64).tolist()
+        else:
+            keys = _codes(cc).tolist()
+        k = np.array([rec_of.get(x, -1) for x in keys])
+        have = k >= 0
+        rows, cc, k = rows[have], cc[have], k[have]
+        if not len(rows):
+            continue
+        if ap.mode == "ama":
+            dv = cen[k] - p[rows]
+            d = np.sqrt(np.sum(dv * dv, 1))
+            u = np.where((d > 0)[:, None], dv / np.where(d > 0, d, 1.0)[:, None], 0.0)
+            if ap.ama_kernel == "lens":
+                I, dI = lens_integral(d, h, cells.sphere_radius, h, params.kernel)
+                F = c * cnt[k] / vol * I
+                G = -u * (c * cnt[k] / vol * dI)[:, None]
+                use = I > 0
+            else:
+                L = lens(d, h, cells.sphere_radius)
+                N = cnt[k] * L["V"] / vol
+                W, dW = K.W(L["t"], h), K.dW(L["t"], h)
+                F = c * N * W
+                if ap.fixed_atom:
+                    G = -u * (c * N * dW)[:, None]
+                else:
+                    G = -u * (c * cnt[k] / vol * (L["dV"] * W + L["V"] * dW * L["dt"]))[:, None]
+                use = L["V"] > 0
+            np.add.at(out["F"], rows, np.where(use, F, 0.0))
+            np.add.at(out["Fx"], rows, G * use[:, None])
+            np.add.at(out["count"], rows, use.astype(np.int64))
+            continue
+        y = p[rows] - oo[k]
+        far = np.sqrt(np.sum(y * y, 1)) > rho[k]
+        ex = ~far & ap.fallback
+        if ex.any():
+            np.add.at(out["fallback"], rows[ex], 1)
+            add_exact(rows[ex], cc[ex], None)
+        e = ~ex
+        f, g = _expansion_pairs(y[e], MM[k[e]], ap.order, rmin)
+        np.add.at(out["F"], rows[e], c * f)
+        np.add.at(out["Fx"], rows[e], c * g)
+        np.add.at(out["count"], rows[e], 1)
+    return out
 
 
 # =========================================================================== measures
@@ -724,19 +895,88 @@ def lens_integral(d, r, R, h, kernel="poly6"):
     terms of dI/dd cancel (the area is continuous, and vanishes or meets W(h) = 0 at
     the other limits). Returns (I, dI) float64 arrays."""
     K = ref.get_kernel(kernel)
-    d = np.atleast_1d(np.asarray(d, F64))
-    I = np.zeros(d.shape)
-    dI = np.zeros(d.shape)
-    for k, dd in enumerate(d):
-        b = min(r, max(R - dd, 0.0))
-        if b > 0:
-            x = 0.5 * b * (GAUSS5_X + 1)
-            I[k] += 0.5 * b * np.sum(GAUSS5_W * K.W(x, h) * 4 * math.pi * x * x)
-        lo, hi = abs(dd - R), min(r, dd + R)
-        if hi > lo and dd > 0:
-            x = lo + 0.5 * (hi - lo) * (GAUSS5_X + 1)
-            w = 0.5 * (hi - lo) * GAUSS5_W * K.W(x, h)
-            q = R * R - (x - dd) ** 2
-            I[k] += np.sum(w * math.pi * x * q / dd)
-            dI[k] += np.sum(w * math.pi * x * (2 * (x - dd) / dd - q / (dd * dd)))
+    d = np.atleast_1d(np.asarray(d, F64))[:, None]
+    b = np.minimum(r, np.maximum(R - d, 0.0))
+    x = 0.5 * b * (GAUSS5_X + 1)
+    I = np.sum(0.5 * b * GAUSS5_W * K.W(x, h) * 4 * math.pi * x * x, 1)
+    lo, hi = np.abs(d - R), np.minimum(r, d + R)
+    ok = (hi > lo) & (d > 0)
+    span = np.where(ok, hi - lo, 0.0)
+    dd = np.where(d > 0, d, 1.0)
+    x = lo + 0.5 * span * (GAUSS5_X + 1)
+    w = 0.5 * span * GAUSS5_W * K.W(x, h)
+    q = (R - x + dd) * (R + x - dd)
+    I = I + np.sum(w * math.pi * x * q / dd, 1)
+    dI = np.sum(w * math.pi * x * (2 * (x - dd) / dd - q / (dd * dd)), 1)
     return I, dI
+
+
+# =========================================================================== the library's side
+
+def enable_cells(spatial_hash, merge=False, sphere_radius=None):
+    """sp_hash_set_cells: the next build() of this (method B) SpatialHash also builds
+    the per-cell records; merge=True: one record per bucket (3.8.3's problem)."""
+    from . import _lib
+    d = _lib.HashCellsDesc(1, int(bool(merge)), float(sphere_radius or 0.0))
+    _lib.call("sp_hash_set_cells", spatial_hash._h(), C.byref(d))
+
+
+def cell_stats(spatial_hash):
+    from . import _lib
+    st = _lib.HashCellsStats()
+    _lib.call("sp_hash_get_cells_stats", spatial_hash._h(), C.byref(st))
+    return _lib.struct_dict(st)
+
+
+def cell_textures(spatial_hash):
+    """(cell table (H, W, 4), records (n, 6, 4)): float32 arrays as uploaded."""
+    from . import _lib
+    st = cell_stats(spatial_hash)
+    table = np.zeros((st["table_height"], st["table_width"], 4), F32)
+    rec = np.zeros((st["record_height"], st["record_width"], 4), F32)
+    _lib.call("sp_hash_get_cell_textures", spatial_hash._h(), _lib.fptr(table), _lib.fptr(rec))
+    n = int(st["records"])
+    return table, rec.reshape(-1, 4)[:n * RECORD_TEXELS].reshape(n, RECORD_TEXELS, 4)
+
+
+KERNEL_IDS = {"centre": 0, "lens": 1}
+
+
+def set_approx(surface, mode="ama", order=2, fallback=True, ama_kernel="centre", fixed_atom=False,
+               count_lookups=False, min_distance=0.0):
+    """sp_surface_set_approx on a harness.surface.Surface (hash_method "B"); call
+    surface.set_hash(...) afterwards (the records are uploaded with the hash)."""
+    from . import _lib
+    from .errors import InvalidArgumentError
+    if mode not in MODES:
+        raise InvalidArgumentError(f"mode = {mode!r}: must be one of {list(MODES)}")
+    if ama_kernel not in KERNEL_IDS:
+        raise InvalidArgumentError(f"ama_kernel = {ama_kernel!r}: must be one of {list(KERNEL_IDS)}")
+    d = _lib.ApproxDesc(MODES[mode], int(order), int(not fallback), KERNEL_IDS[ama_kernel], int(bool(fixed_atom)),
+                        int(bool(count_lookups)), float(min_distance))
+    _lib.call("sp_surface_set_approx", surface.handle, C.byref(d))
+
+
+def get_approx(surface):
+    from . import _lib
+    d = _lib.ApproxDesc()
+    _lib.call("sp_surface_get_approx", surface.handle, C.byref(d))
+    return _lib.struct_dict(d)
+
+
+def evaluate_gpu(surface, points, repulsion=None):
+    """F and F^x of the surface's constraint pass at `points` (one step from them;
+    the pass writes F at the old position into velocity.w and -F^x / |F^x|,
+    |F^x| into the normal). Returns (F, grad, state) float64; with
+    count_lookups on, state["lookups"] is the (n, 4) texel count instead and
+    grad is NaN."""
+    p = np.asarray(points, F32).reshape(-1, 3)
+    surface.write(p, repulsion if repulsion is not None else np.zeros_like(p))
+    surface.step(1)
+    st = surface.read(("position", "velocity", "normal"))
+    F = st["F"].astype(F64)
+    if get_approx(surface)["count_lookups"]:
+        st["lookups"] = np.concatenate([st["normal"], st["grad_norm"][:, None]], 1)
+        return F, np.full((len(p), 3), np.nan), st
+    G = -st["normal"].astype(F64) * st["grad_norm"].astype(F64)[:, None]
+    return F, G, st

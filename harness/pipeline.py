@@ -103,6 +103,10 @@ class Pipeline:
                                use_environment=fx.get("constraint", {}).get("environment", True),
                                timing=timing, **params)
         self.dt = self.surface.params()["dt"]
+        if "monopole" in fx:   # issue 8: the Adaptive Monopole Approximation (3.8.4), hash method B
+            from . import approx
+            approx.enable_cells(self.hash)
+            approx.set_approx(self.surface, "ama")
 
         # -- distribution: objects exist only when the effect is on
         self.neighbours = None

@@ -173,17 +173,28 @@ def known_surface_bug(d):
     return h < 2e-4 or c > 1e15 or T > 1e15 or c * max(1.0, 1.0 / h) > 1e15
 
 
-def known_neighbours_bug(d, bound):
-    """BUG-NB-RADIUS: h' below ~1e-6 makes W_spiky(0, h') overflow, sigma =
-    inf; BUG-NB-POINTSIZE: h' * resolution / (2 bound) beyond int range
-    wraps the pass-2 sprite size (UB) instead of LimitError."""
-    return d["radius"] < 1e-5 or d["radius"] * d["resolution"] / (2 * bound) > 2 ** 30
+def known_neighbours_bug(d, bound, n=1):
+    """BUG-NB-SIGMA: the density sum of Eq 45 overflows float: h' below ~3e-7
+    (h'^6 underflows, W_spiky(0, h') = inf) or c W_spiky(0, h') (n + 1) beyond
+    FLT_MAX (strength near 3e38): sigma = inf; BUG-NB-POINTSIZE: h' *
+    resolution / (2 bound) beyond int range wraps the pass-2 sprite size
+    (UB) instead of LimitError."""
+    w0 = 15.0 / (math.pi * max(d["radius"], 1e-30) ** 3)
+    return (d["radius"] < 1e-5 or d["strength"] * w0 * (n + 1) > 1e37
+            or d["radius"] * d["resolution"] / (2 * bound) > 2 ** 30)
 
 
 def known_atoms_bug(desc, x, v):
     """BUG-ATOMS-OVERFLOW: v + a dt or x + v dt beyond float range gives inf,
     and clamp_speed(inf) gives NaN (walls far out, huge gravity, huge
-    positions with huge max_speed)."""
+    positions with huge max_speed). BUG-ATOMS-RHO: the self density
+    m W_poly6(0, h) = 1.567 m / h^3 stored as float underflows to 0 (h = 1e30,
+    m = 1e-45) or overflows: a = f / rho = NaN."""
+    h = float(desc.kernel_radius) or 7.0
+    m = float(desc.mass) or 1.75
+    rho_self = 315.0 / (64.0 * math.pi) * m / h ** 3
+    if not (1e-36 < rho_self < 1e36):
+        return True
     big = 1e36
     xm = float(np.abs(x).max(initial=0.0))
     vm = float(np.abs(v).max(initial=0.0)) if v is not None else 0.0
@@ -641,7 +652,7 @@ def test_neighbours_desc(ctx, f, bound_c, bound_r, n, steps, disperse, seed):
             rejected(rc)
             assert not (np.isfinite(c).all() and finite_pos(f32(bound_r)))
             return
-        bugs = known_neighbours_bug(desc, f32(bound_r))
+        bugs = known_neighbours_bug(desc, f32(bound_r), n)
         ppu = desc["resolution"] / (2.0 * f32(bound_r))
         size = 2 * math.ceil(desc["radius"] * ppu) + 2 if math.isfinite(desc["radius"] * ppu) else math.inf
         for _ in range(steps):

@@ -115,7 +115,7 @@ class Runner:
             surf.step(20 if self.quick else 60)
             nb = Neighbours(surf, resolution=c["res"], radius=2 * c["sprite"])
             nb.set_bounds_from_atoms(x, margin=C.RADIUS + 1.0)
-            for _ in range(5 if self.quick else 20):
+            for _ in range(10 if self.quick else 100):
                 nb.step()
                 surf.step(1)
             recall, _, _, stored = search_quality(nb, surf)
@@ -164,10 +164,11 @@ class Runner:
             surf.set_hash(h)
             surf.step(k)
         frames = max(int(round((0.5 if self.quick else MOVE_TIME) / (k * dt))), 3)
-        errs = []
+        errs, lag = [], []
         for i in range(frames):
             frame()
             if i >= frames - 3:
+                lag.append(measures.surface_residual(surf.positions(), state["x"])["mean"])
                 # the steps integrate from t to t + k dt with the atoms' velocities (P_env,
                 # Eq 37): the particles stand for the atoms at t + k dt
                 te = np.float32(state["t"] + k * dt)
@@ -178,7 +179,8 @@ class Runner:
         parts = {"build": lambda: h.build(xa, vel), "upload": lambda: surf.set_hash(h),
                  "constraint": lambda: surf.step(k),
                  "render": lambda: surf.render_texture(cam, 512, 512)}
-        row = {**c, **err, "residual_mean_after_20_frames_at_rest": conv,
+        row = {**c, **err, "residual_mean_vs_frame_atoms": float(np.mean(lag)),
+               "residual_mean_after_20_frames_at_rest": conv,
                "speed": SPEED, "seconds_per_frame": k * dt, **self._time(parts)}
         row["ms_per_simulated_second"] = row["frame_ms"] / (k * dt)
         surf.release()
@@ -267,8 +269,11 @@ def _knobs(R, quick):
         rows.append(R.static("particle count", f"{n}", count=n,
                              sprite=round(C.SPRITE * math.sqrt(65536 / n), 4)))
     small = {"count": base_n, "sprite": round(C.SPRITE * math.sqrt(65536 / base_n), 4)}
+    # a quarter of the particles at the default sprite (h' = 0.7, as bench pipeline's 16384
+    # rows): pass 2 costs particles x point size^2, which 65536 at 1024 pixels cannot afford
     for res in ((128, 256) if quick else (128, 256, 512, 1024)):
-        rows.append(R.static("position image", f"{res}", res=res, **small))
+        rows.append(R.static("position image", f"{res}", res=res, count=base_n // 4,
+                             sprite=C.SPRITE))
     hashes = [("A", 1.5), ("A", 3.0)] if quick else [("A", c) for c in sorted(TABLE2)]
     for m, cell in hashes:
         rows.append(R.static("hash", f"A {cell:g}/{TABLE2[cell]}", method=m, cell=cell,
@@ -353,22 +358,31 @@ def run(out, backend=None, quick=False, repeats=None):
           "coverage: fraction of 20000 surface samples (measures.surface_samples, computed once) "
           "within the sprite radius of a particle, as measures.coverage computes it; density_cv: "
           "std / mean of sigma (Eq 45, h' = 2 x sprite radius, all pairs); recall: see bench "
-          "pipeline.", ""]
+          "pipeline. Position-image rows: a quarter of the base particles at sprite radius "
+          f"{C.SPRITE} (h' = {2 * C.SPRITE:g}), {20 if quick else 60} constraint steps, then "
+          f"{10 if quick else 100} steps of repulsion (passes 1-2, Eq 47) and constraint, no "
+          "dispersion.", ""]
     for knob in dict.fromkeys(r["knob"] for r in rows):
         rr = [r for r in rows if r["knob"] == knob]
         k = list(keys)
         if knob == "position image":
-            k[1:1] = ["search_ms"]
+            k[1:1] = ["count", "search_ms"]
             k += ["recall", "stored_fraction", "splat_point_size_px"]
         if knob in ("steps per frame", "time step"):
-            k += ["ms_per_simulated_second", "residual_mean_after_20_frames_at_rest"]
+            k += ["ms_per_simulated_second", "residual_mean_vs_frame_atoms",
+                  "residual_mean_after_20_frames_at_rest"]
         L += [f"### {knob}", "", markdown_table(rr, k), ""]
         if knob in ("steps per frame", "time step"):
             L += [f"Atoms translating at {SPEED:g} units/s (after {SETTLE_TIME:g} s of settling at "
                   f"rest, {MOVE_TIME:g} s of motion): per frame the atoms move by steps x dt x "
                   "speed and the hash is rebuilt and sent (Pipeline.frame's order), then the "
                   "steps run on that hash; the errors (mean over the last 3 frames) compare the "
-                  "particles with the atoms at the time the steps integrated to. "
+                  "particles with the atoms at the time the steps integrated to (t + steps x dt: "
+                  "Euler with P_env = the atoms' velocity carries them there); "
+                  "residual_mean_vs_frame_atoms compares them with the atoms the frame's hash "
+                  "holds (time t, what the frame shows the fluid at). With more than one step "
+                  "per hash the later steps read stale atoms: P_env carries the particles ahead "
+                  "while the feedback pulls them back to the old surface. "
                   "ms_per_simulated_second = frame_ms / (steps x dt); "
                   "residual_mean_after_20_frames_at_rest: from a fresh seed, static atoms.", ""]
         L += _finding(knob, rr)

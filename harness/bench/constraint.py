@@ -210,7 +210,7 @@ def run(out, backend=None, quick=False, repeats=None):
     csv_rows = []
     for k, v in rows.items():
         r = v.row()
-        r.update(key=k, particles=n if k != "render_one" else 1, hash_method="A", cell_size=1.5,
+        r.update(key=k, min_ms=round(min(v.samples_ms), 4), particles=n if k != "render_one" else 1, hash_method="A", cell_size=1.5,
                  hash_size=6067, width=512, height=512,
                  thesis_target_fps=THESIS_BEST_FPS if k in ("both", "thesis_frame") else "")
         csv_rows.append(r)
@@ -222,7 +222,8 @@ def run(out, backend=None, quick=False, repeats=None):
     both = t["both"]
     L += ["## Milliseconds per frame", "",
           markdown_table([{"what": v.label, "median ms": v.median, "q1": v.q1, "q3": v.q3,
-                           "fps": v.fps} for v in rows.values()]), "",
+                           "min": min(v.samples_ms), "fps": v.fps} for v in rows.values()]), "",
+          "(min: the fastest repeat, less sensitive to other processes on the shared machine.)", "",
           f"Thesis target (Table 3 best: cell 1.5, hash 6067, culled, GeForce 6800GT): "
           f"{THESIS_BEST_FPS} fps = {1e3 / THESIS_BEST_FPS:.2f} ms per frame. Ours, constraint + "
           f"render: {1e3 / both:.2f} fps ({'met' if 1e3 / both >= THESIS_BEST_FPS else 'missed'}); "

@@ -366,6 +366,11 @@ def _notes(rows, fits):
                  "leave the caches, a likely cause." if hb["exponent"] > 1.15 else "")
         L.append(f"- Hash build against atoms: k = {hb['exponent']:.2f}. Method A inserts 125 elements per atom "
                  "(cell 1.5, radius 3) and fills a table as large as the hash (Theorem 2: O(n_b + n_a))." + extra)
+    sp = fit.get(("atoms", "sph_step"))
+    if sp and sp["exponent"] > 1.1:
+        L.append(f"- SPH step against atoms: k = {sp['exponent']:.2f}, a little above linear; a likely cause is "
+                 "the ball's surface-to-volume ratio: the share of atoms with a full neighbourhood (about 41 "
+                 "within h = 7 at this spacing) grows with n.")
     rd = fit.get(("particles", "render"))
     if rd:
         L.append(f"- Render against particles: k = {rd['exponent']:.2f} (one sprite per particle into a fixed "

@@ -52,6 +52,7 @@ def _measure(ctx, surf, x, cam, method, hash_size, cell, reps, settle=0, render_
     row = {f"{k}_ms": t[k].median for k in PARTS}
     row.update(frame_ms=t["frame"].median, frame_q1_ms=t["frame"].q1, frame_q3_ms=t["frame"].q3,
                sum_ms=t["sum"].median, fps=t["frame"].fps,
+               fps_from_min=1e3 / min(t["frame"].samples_ms),
                fps_no_render=1e3 / (row["build_ms"] + row["upload_ms"] + row["constraint_ms"]),
                cpu_ms=row["build_ms"] + row["upload_ms"], hash_build_ms_c=st["build_ms"],
                added_elements=st["added_elements"], unique_grid_cells=st["unique_grid_cells"],
@@ -68,7 +69,7 @@ def _merge_csv(path, fps_rows):
     for r, m in zip(rows, fps_rows):
         assert int(r["hash_size"]) == m["hash_size"]
         r["avg_fps_ours"] = round(m["fps"], 2)
-        for k in ("frame_ms", "frame_q1_ms", "frame_q3_ms", "build_ms", "upload_ms", "cpu_ms",
+        for k in ("fps_from_min", "frame_ms", "frame_q1_ms", "frame_q3_ms", "build_ms", "upload_ms", "cpu_ms",
                   "constraint_ms", "render_ms", "sum_ms", "fps_no_render", "fps_nofilter",
                   "constraint_ms_nofilter", "particles", "repeats"):
             if k in m:
@@ -160,12 +161,13 @@ class _Nothing:
 
 
 def _shape(T, controls, n):
-    keys = ["hash_size", "cell_size", "fps_thesis", "fps", "fps_no_render", "build_ms", "upload_ms",
+    keys = ["hash_size", "cell_size", "fps_thesis", "fps", "fps_from_min", "fps_no_render", "build_ms", "upload_ms",
             "constraint_ms", "render_ms", "frame_ms", "added_elements", "avg_elts_nonempty_hash"]
     L = ["## Frames per second, ours beside the thesis'", "",
          "fps = 1000 / median frame ms (build + upload + 1 constraint step + render 512x512, back "
          "to back); the parts are timed separately (each fenced); `fps_no_render` leaves the "
-         "render out (build + upload + constraint).", ""]
+         "render out (build + upload + constraint); `fps_from_min` = 1000 / the fastest frame, "
+         "less sensitive to other processes on the shared machine than the median.", ""]
     for name in ("table1", "table2", "table3", "table4"):
         k = keys + (["collision_pct", "fps_nofilter", "constraint_ms_nofilter"] if name == "table1" else [])
         L += [f"### {name} (method {T[name][0]['method']})", "", markdown_table(T[name], k), ""]

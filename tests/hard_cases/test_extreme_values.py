@@ -1,0 +1,249 @@
+"""Denormal (1e-40) and huge (1e30, 3e38) coordinates, NaN and Inf in the
+inputs, and parameter values at the ends of their accepted ranges.
+
+Defined behaviour: a value that cannot be represented where it goes is
+rejected with an error naming it (the index of the atom or particle); an
+accepted value never puts NaN or Inf into a state buffer. NaN / Inf atoms
+in sp_atoms_create / sp_atoms_set are tests/test_atoms.py::
+test_nan_position_names_index, in sp_hash_build / sp_hash_indices
+tests/test_hash.py::test_bad_input_errors, in sp_texture_upload
+tests/test_gpu_basics.py::test_nan_upload_rejected, in sp_surface_write
+tests/test_surface.py::test_bad_surface_parameters."""
+import numpy as np
+import pytest
+
+from harness import errors
+from harness.atoms import Atoms
+from harness.distribution import Neighbours
+from harness.hash_grid import SpatialHash
+from harness.longrun import check_invariants
+from harness.surface import Surface
+
+from .helpers import Run, run_steps
+
+DENORMAL = np.float32(1e-40)
+
+
+# ---------------------------------------------------------------- denormals
+
+def test_denormal_coordinates_on_the_gpu(ctx):
+    """Atoms and particles at 1e-40 (a float32 denormal): the GPU may flush
+    denormals to zero (llvmpipe does: a particle at 1e-40 reads back as 0),
+    so a particle there coincides with an atom at 0 or 1e-40 - degenerate,
+    finite - and one 1 unit away is corrected normally."""
+    atoms = np.float32([[DENORMAL, DENORMAL, DENORMAL], [0, 0, 0]])
+    p = np.float32([[0, 0, 0], [DENORMAL, 0, 0], [1.0, DENORMAL, 0]])
+    st = run_steps(ctx, atoms, p, steps=5)
+    assert st["status"][0] == 2 and st["status"][1] == 2
+    assert np.all(np.abs(st["position"][:2]) <= DENORMAL)
+    assert st["status"][2] in (0, 3)
+
+
+def test_denormal_coordinates_in_the_hash_and_sph():
+    """Denormal atom positions hash like 0 (cell 0) on the CPU and keep SPH
+    finite (coincident-like atoms: grad W = 0 at r = 0)."""
+    x = np.float32([[DENORMAL, 0, 0], [0, DENORMAL, 0], [0, 0, 0], [-DENORMAL, 0, DENORMAL]])
+    with SpatialHash() as h:
+        st = h.build(x)
+        assert st["unique_grid_cells"] > 0
+        assert set(h.query((0, 0, 0)).tolist()) == {0, 1, 2, 3}
+    with Atoms(x, effects={"sph"}) as a:
+        a.step(50)
+        assert np.isfinite(a.positions).all() and np.isfinite(a.velocities).all()
+
+
+# ---------------------------------------------------------------- huge values
+
+@pytest.mark.parametrize("far", [1e30, 3e38, -3.4e38])
+def test_huge_particle_coordinates_are_lost_and_kept(ctx, far):
+    """A particle at 1e30 or near FLT_MAX: p - a overflows |d|^2 to inf >= h^2,
+    so no atom is within reach: lost (status 1), position kept, v = 0, and
+    the others are unaffected. No NaN anywhere (the hash of its cell is
+    clamped into [0, h))."""
+    p = np.float32([[far, -far / 2, far], [1.0, 0.0, 0.0]])
+    st = run_steps(ctx, [[0, 0, 0]], p, steps=3)
+    assert st["status"][0] == 1
+    assert np.array_equal(st["position"][0], p[0])
+    assert np.all(st["velocity"][0] == 0)
+    assert st["status"][1] in (0, 3)
+
+
+def test_huge_particles_with_repulsion_stay_finite(ctx):
+    """The image-space search (3.6.4) with particles at 1e30 and 3e38 among
+    normal ones: they fall outside the orthographic box and are not drawn;
+    P_rep stays finite and within the repulsion limit."""
+    atoms = np.float32([[0, 0, 0]])
+    p = np.float32([[1e30, 0, 0], [3e38, 3e38, -3e38], [2.3, 0, 0], [0, 2.3, 0], [2.3, 0.2, 0]])
+    with Run(ctx, atoms, p) as r:
+        nb = Neighbours(r.surface, resolution=64)
+        nb.set_bounds((0, 0, 0), 5.0)
+        r.repulsion = nb.desc["max_speed"]
+        for _ in range(3):
+            nb.step()
+            nb.disperse()
+            r.step(1)
+        st = r.last()
+        assert np.array_equal(st["position"][:2], p[:2])
+        assert st["sigma"][0] == -1 and st["sigma"][1] == -1
+        nb.release()
+
+
+def test_huge_atom_coordinates_in_sph_stay_finite():
+    """SPH at 1e30 (the CPU grid clamps its cell indices to +-2^40, the sums
+    run in double): two atoms 1 apart near x = 1e30 interact as near 0
+    (their float32 x coincide), stay finite."""
+    x = np.float32([[1e30, 0, 0], [1e30, 1, 0], [-1e30, 5, 5]])
+    with Atoms(x, effects={"sph", "gravity"}) as a:
+        a.step(20)
+        assert np.isfinite(a.positions).all() and np.isfinite(a.velocities).all()
+        assert np.isfinite(a.densities).all()
+
+
+OVERFLOW_BUG = ("BUG (csrc/atoms.c step_once): finite inputs overflow float in the update: "
+                "v + a dt beyond FLT_MAX becomes inf and clamp_speed(inf) gives inf * 0 = NaN; "
+                "x + v dt beyond FLT_MAX becomes inf. Clamp in double before the float store "
+                "(or bound |x| and max_speed * dt at create)")
+
+
+@pytest.mark.xfail(strict=True, reason=OVERFLOW_BUG)
+@pytest.mark.parametrize("case", ["wall-far-outside", "huge-gravity", "position-overflow"])
+def test_atoms_update_never_overflows(case):
+    """Whatever finite inputs sp_atoms_create accepts, positions and
+    velocities stay finite after steps."""
+    if case == "wall-far-outside":
+        # penalty acceleration 50 * 3e38 = 1.5e40, times dt: inf
+        a = Atoms(np.float32([[-3e38, 0, 0], [1, 1, 0]]), effects={"walls"},
+                  box_min=(0, 0, 0), box_max=(10, 10, 10))
+    elif case == "huge-gravity":
+        a = Atoms(np.float32([[0, 0, 0]]), effects={"gravity"}, gravity=(0, -3e38, 0),
+                  max_speed=3.4e38, dt=0.6)
+    else:
+        a = Atoms(np.float32([[3.4e38, 0, 0], [0, 0, 0]]), np.float32([[3e38, 0, 0], [0, 0, 0]]),
+                  effects={"sph"}, max_speed=3.4e38)
+    with a:
+        a.step(30)
+        assert np.isfinite(a.positions).all() and np.isfinite(a.velocities).all()
+
+
+@pytest.mark.xfail(strict=True, reason="BUG (csrc/atoms.c evaluate_density): the density is "
+                   "stored as float; where the self term m W_poly6(0, h) = 1.567 m / h^3 underflows "
+                   "(kernel_radius 1e30 or mass 1e-45, both accepted) rho = 0 and a = f / rho = NaN "
+                   "after one step (found by tests/test_fuzz_api.py)")
+@pytest.mark.parametrize("field,value", [("kernel_radius", 1e30), ("mass", 1e-45)])
+def test_extreme_sph_parameters_stay_finite(field, value):
+    with Atoms(np.float32([[0, 0, 0], [3.5, 0, 0]]), effects={"sph"}, **{field: value}) as a:
+        a.step(3)
+        assert np.isfinite(a.positions).all() and np.isfinite(a.velocities).all()
+        assert np.isfinite(a.densities).all()
+
+
+# ---------------------------------------------------------------- NaN / Inf inputs
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_hash_velocity_names_the_atom(bad):
+    x = np.zeros((6, 3), np.float32)
+    v = np.zeros((6, 3), np.float32)
+    v[4, 1] = bad
+    with SpatialHash() as h:
+        with pytest.raises(errors.InvalidArgumentError, match=r"velocities\[4\]"):
+            h.build(x, v)
+
+
+def test_non_finite_query_point_and_bounds_rejected(ctx):
+    with SpatialHash() as h:
+        h.build(np.zeros((2, 3), np.float32))
+        with pytest.raises(errors.InvalidArgumentError, match="point"):
+            h.query((np.nan, 0, 0))
+    with Run(ctx, [[0, 0, 0]], [[1, 0, 0]]) as r:
+        nb = Neighbours(r.surface, resolution=16)
+        with pytest.raises(errors.InvalidArgumentError, match="centre"):
+            nb.set_bounds((0, np.inf, 0), 1.0)
+        nb.release()
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_atoms_never_reach_the_gpu(ctx, bad):
+    """The paths by which atoms get to the GPU all refuse NaN / Inf before
+    anything is uploaded: the hash build (names the atom), the seeding, the
+    particle write (names the particle); the state stays what it was."""
+    x = np.zeros((5, 3), np.float32)
+    x[2, 0] = bad
+    with Run(ctx, [[0, 0, 0]], [[1.0, 0, 0], [0, 2.0, 0]]) as r:
+        r.step(1)
+        before = r.last()["position"].copy()
+        with pytest.raises(errors.InvalidArgumentError, match=r"positions\[2\]"):
+            r.hash.build(x)
+        with pytest.raises(errors.InvalidArgumentError):
+            r.surface.seed(x)
+        p = np.float32([[1.0, 0, 0], [bad, 0, 0]])
+        with pytest.raises(errors.InvalidArgumentError, match="particle 1"):
+            r.surface.write(p)
+        assert np.array_equal(r.surface.positions(), before)
+        inv = check_invariants(r.surface, r.atoms, r.vel, residual=False)
+        assert inv["ok"], inv["violations"]
+
+
+@pytest.mark.xfail(strict=True, reason="BUG (csrc/surface.c sp_surface_seed): NaN / Inf atom "
+                   "positions are rejected as 'atom_positions: not all finite' without the index "
+                   "of the bad atom (every other entry point names it)")
+def test_seed_with_non_finite_atom_names_the_index(ctx):
+    x = np.zeros((5, 3), np.float32)
+    x[3, 1] = np.nan
+    with Run(ctx, [[0, 0, 0]], [[1.0, 0, 0]]) as r:
+        with pytest.raises(errors.InvalidArgumentError, match=r"\b3\b"):
+            r.surface.seed(x)
+
+
+# ---------------------------------------------------------------- parameter extremes
+
+@pytest.mark.xfail(strict=True, reason="BUG (glsl/kernels.glsl): radius h below ~6e-5 is "
+                   "accepted ((0, 1e6]) but h^9 underflows float: 315 / (64 pi h^9) = inf, F = inf, "
+                   "|F^x| = inf * 0 = NaN, NaN positions (measured at h = 1e-5). Reject small radii "
+                   "or evaluate the kernels in units of h")
+def test_tiny_surface_radius_stays_finite(ctx):
+    r_ = 1e-5
+    atoms = np.float32([[0, 0, 0]])
+    with SpatialHash(radius=r_, cell_size=1.5) as h:
+        h.build(atoms)
+        s = Surface(ctx, particle_count=3, radius=r_)
+        s.set_hash(h)
+        s.write(np.float32([[0.3 * r_, 0, 0], [0.1 * r_, 0.2 * r_, 0.3 * r_], [0, 0, 0]]))
+        s.step(2)
+        inv = check_invariants(s, atoms, np.zeros_like(atoms), residual=False)
+        s.release()
+    assert inv["ok"], inv["violations"]
+
+
+@pytest.mark.xfail(strict=True, reason="BUG (csrc/surface.c, glsl/constraint.frag): scale c above "
+                   "~1e19 is accepted (<= 1e30) but F^x . F^x overflows float to inf: lam = "
+                   "inf / inf = NaN, NaN positions (measured at c = 1e25)")
+def test_huge_scale_stays_finite(ctx):
+    atoms = np.float32([[0, 0, 0], [1, 0, 0]])
+    with SpatialHash() as h:
+        h.build(atoms)
+        s = Surface(ctx, particle_count=3, scale=1e25)
+        s.set_hash(h)
+        s.write(np.float32([[2.0, 0.3, 0], [0.5, 0.2, 0.3], [0.9, 1.5, 0]]))
+        s.step(3)
+        inv = check_invariants(s, atoms, np.zeros_like(atoms), residual=False)
+        s.release()
+    assert inv["ok"], inv["violations"]
+
+
+@pytest.mark.xfail(strict=True, reason="BUG (eps_grad threshold, N-REF-3): the degenerate test "
+                   "|F^x| < eps_grad c / h grows like h^2 with the default c = 1 / W(0, h) while "
+                   "|F^x| falls like 1 / h: from h ~ 140 (accepted up to 1e6) every particle is "
+                   "'degenerate' and Eq 36 never corrects (measured: h = 200, all status 2). The "
+                   "threshold should scale like c W(0, h) / h")
+def test_large_radius_still_corrects(ctx):
+    h_ = 200.0
+    atoms = np.float32([[0, 0, 0]])
+    with SpatialHash(radius=h_, cell_size=h_) as h:
+        h.build(atoms)
+        s = Surface(ctx, particle_count=3, radius=h_)
+        s.set_hash(h)
+        s.write(np.float32([[0.3 * h_, 0, 0], [0.1 * h_, 0.2 * h_, 0.3 * h_], [0, 0.9 * h_, 0]]))
+        s.step(2)
+        st = s.read()
+        s.release()
+    assert np.all(st["status"] != 2), st["status"]
