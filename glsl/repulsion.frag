@@ -14,10 +14,15 @@ uniform float u_radius;          // h'
 uniform float u_strength;        // c of Eq 45-46
 
 in vec4 v_base;
+flat in vec2 v_disc;
 out vec4 o_accum;
 
 void main()
 {
+    // Outside the projected disc of radius h' (plus a pixel for the
+    // rasteriser's snapping) no particle can lie within h': skip the fetch.
+    vec2 off = (gl_PointCoord - 0.5) * v_disc.x;
+    if (dot(off, off) > (v_disc.y + 1.0) * (v_disc.y + 1.0)) discard;
     vec4 q = texture(u_image, gl_FragCoord.xy / u_image_size);
     if (q.w < 0.0 || q.w == v_base.w) discard;   // empty, or the base particle itself
     vec3 d = q.xyz - v_base.xyz;                 // p_j - p_i

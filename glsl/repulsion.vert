@@ -9,6 +9,7 @@ uniform float u_radius;          // h'
 uniform float u_pixels_per_unit; // of the position image
 
 out vec4 v_base;                 // base particle position, index
+flat out vec2 v_disc;            // (sprite size, disc radius) in pixels
 
 void main()
 {
@@ -16,5 +17,6 @@ void main()
     vec4 p = texture(u_position, sp_particle_uv(index));
     v_base = vec4(p.xyz, index);
     gl_PointSize = 2.0 * ceil(u_radius * u_pixels_per_unit) + 2.0;
+    v_disc = vec2(gl_PointSize, u_radius * u_pixels_per_unit);
     gl_Position = sp_is_lost(p.w) ? vec4(2.0, 2.0, 2.0, 1.0) : sp_ortho_clip(p.xyz);
 }

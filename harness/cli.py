@@ -93,7 +93,7 @@ def build_parser():
     s.set_defaults(fn=_cmd_repro)
 
     s = sub.add_parser("bench", help="benchmarks (timings live here, never in tests)")
-    s.add_argument("what", choices=["constraint", "pipeline", "tables", "accuracy", "lookups", "scaling", "effects"])
+    s.add_argument("what", choices=["constraint", "pipeline", "tables", "accuracy", "lookups", "scaling", "effects", "approx"])
     s.add_argument("--out", required=True)
     s.add_argument("--backend", default=None)
     s.add_argument("--quick", action="store_true", help="small sizes (the test suite's smoke run)")

@@ -226,7 +226,8 @@ def fig36(ctx, out, q):
     return f
 
 
-FIGURES = (fig22, fig26_28, fig29_30, fig31_32_38_39, fig33_35, fig36)
+from .figures_approx import fig44_45  # noqa: E402 (issue 8; imports Figure from here)
+FIGURES = (fig22, fig26_28, fig29_30, fig31_32_38_39, fig33_35, fig36, fig44_45)
 
 
 def repro_figures(out, backend=None, quick=False, only=None):

@@ -85,8 +85,8 @@ FULL = (
 )
 # The reduced configuration of tests/test_longrun.py.
 QUICK = (
-    {"scene": "scenes/bullet.toml", "steps": 300, "particle_count": 1024, "every": 20},
-    {"scene": "scenes/drop.toml", "steps": 300, "particle_count": 1024, "every": 20},
+    {"scene": "scenes/bullet.toml", "steps": 500, "particle_count": 1024, "every": 20},
+    {"scene": "scenes/drop.toml", "steps": 500, "particle_count": 1024, "every": 20},
     {"scene": "scenes/default.toml", "steps": 600, "particle_count": 512, "every": 30},
 )
 

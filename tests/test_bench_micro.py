@@ -124,9 +124,9 @@ def test_scaling_quick_run_via_cli(ctx, tmp_path):
                         "--backend", backend_name()], cwd=ROOT, env=env, capture_output=True, text=True,
                        timeout=120)
     assert p.returncode == 0, p.stderr
-    for name in ("scaling.csv", "exponents.csv", "report.md", "scaling.png"):
+    for name in ("scaling.csv", "exponents.csv", "report.md", "scaling.png", "scaling_cpu.png"):
         assert (tmp_path / name).is_file(), name
-    assert _is_png(tmp_path / "scaling.png")
+    assert _is_png(tmp_path / "scaling.png") and _is_png(tmp_path / "scaling_cpu.png")
     rows = _rows(tmp_path / "scaling.csv")
     parts = {int(r["particles"]) for r in rows if r["sweep"] == "particles"}
     atoms = {int(r["atoms"]) for r in rows if r["sweep"] == "atoms"}
@@ -138,6 +138,7 @@ def test_scaling_quick_run_via_cli(ctx, tmp_path):
     fits = _rows(tmp_path / "exponents.csv")
     assert {(f["sweep"], f["stage"]) for f in fits} >= {("particles", "constraint"), ("atoms", "hash_build")}
     for f in fits:
-        assert math.isfinite(float(f["exponent"]))
+        assert math.isfinite(float(f["exponent"])) and math.isfinite(float(f["exponent_cpu"]))
+    assert all(float(r["cpu_median_ms"]) >= 0 for r in rows)
     rep = (tmp_path / "report.md").read_text()
     assert ctx.renderer in rep and "Growth exponents" in rep

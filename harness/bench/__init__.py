@@ -10,12 +10,13 @@ Reports (one module each):
   accuracy    error against time over the knobs (issue 7), with marching cubes
   lookups     texture-lookup microbenchmarks (issue 7)
   scaling     time against particle and atom counts (issue 7)
+  approx      AMA and multipole moments of 3.8 beside the exact method (issue 8)
 """
 import importlib
 
 from ..cli import UsageError
 
-REPORTS = ("constraint", "pipeline", "effects", "tables", "accuracy", "lookups", "scaling")
+REPORTS = ("constraint", "pipeline", "effects", "tables", "accuracy", "lookups", "scaling", "approx")
 
 
 def main(args):

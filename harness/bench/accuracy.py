@@ -306,10 +306,11 @@ def _plots(out, rows):
         for ax, (key, name, log) in zip(axs, errs):
             xs = [r["frame_ms"] for r in rr]
             ys = [r[key] for r in rr]
-            ax.plot(xs, ys, "o-")
-            for xv, yv, r in zip(xs, ys, rr):
-                ax.annotate(r["label"], (xv, yv), fontsize=7, xytext=(3, 3), textcoords="offset points")
-            if log and all(y > 0 for y in ys):
+            ax.plot(xs, ys, "o")
+            for j, (xv, yv, r) in enumerate(zip(xs, ys, rr)):
+                ax.annotate(r["label"], (xv, yv), fontsize=7, xytext=(3, 3 + 7 * (j % 2)),
+                            textcoords="offset points")
+            if log and all(y > 0 for y in ys) and max(ys) > 10 * min(ys):
                 ax.set_yscale("log")
             ax.set_xlabel("ms per frame")
             ax.set_title(name, fontsize=9)

@@ -121,6 +121,40 @@ def time_frame(ctx, parts, repeats=7, warmup=2, whole=True):
     return out
 
 
+def time_frames_interleaved(ctx, configs, repeats=7, warmup=2):
+    """time_frame for several configurations side by side: each round runs
+    one frame of every configuration (its parts fenced one by one, then
+    the same parts back to back), so that a drifting machine load falls on
+    all of them alike. configs: {key: {part name: fn}}; returns {key:
+    {part name: Timing, "sum": Timing, "frame": Timing}}."""
+    for _ in range(warmup):
+        for parts in configs.values():
+            for f in parts.values():
+                f()
+    ctx.finish()
+    out = {k: {**{n: Timing(n) for n in parts}, "sum": Timing("sum of parts"),
+               "frame": Timing("frame")} for k, parts in configs.items()}
+    for _ in range(repeats):
+        for k, parts in configs.items():
+            tot = 0.0
+            for n, f in parts.items():
+                ctx.finish()
+                t0 = time.perf_counter()
+                f()
+                ctx.finish()
+                dt = (time.perf_counter() - t0) * 1e3
+                out[k][n].samples_ms.append(dt)
+                tot += dt
+            out[k]["sum"].samples_ms.append(tot)
+            ctx.finish()
+            t0 = time.perf_counter()
+            for f in parts.values():
+                f()
+            ctx.finish()
+            out[k]["frame"].samples_ms.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
 def time_interleaved(ctx, fns, repeats=7, warmup=2):
     """{key: Timing} of several configurations timed round-robin (one
     sample of each per round), so that a drifting machine load falls on all

@@ -202,11 +202,13 @@ class LookupBench:
     def measure(self, pool, count, params, dependent, addressing, lookups, repeats, warmup=1):
         """Interleaved rounds over the N values; returns {N: Timing} and the
         per-round slopes (ms per lookup per fragment-pass)."""
-        fns = {}
+        from .scaling import CpuClock
+        fns, clocks = {}, {}
         for n in lookups:
             prog = self.program(n, dependent, addressing)
             self.bind(prog, pool, count, params)
-            fns[n] = self.pass_fn(prog, n, count)
+            clocks[n] = CpuClock(self.ctx)
+            fns[n] = clocks[n].wrap(self.pass_fn(prog, n, count))
         timings = {n: Timing(f"N={n}") for n in lookups}
         for n in lookups:
             for _ in range(warmup):
@@ -221,6 +223,7 @@ class LookupBench:
         for r in range(repeats):
             y = np.array([timings[n].samples_ms[r] for n in lookups])
             slopes.append(np.polyfit(ns, y, 1)[0])
+        self.last_cpu = {n: clocks[n].timing(f"N={n}", warmup) for n in lookups}
         return timings, slopes
 
     def check(self, pool_tex, count, params, tex, dependent, addressing, n=4):
@@ -376,10 +379,15 @@ def _paired(ctx, fns, rounds, warmup=2):
         for fn in fns.values():
             fn()
     ctx.finish()
+    from .scaling import CpuClock
     ts = {k: Timing(k) for k in fns}
+    clocks = {k: CpuClock(ctx) for k in fns}
+    wrapped = {k: clocks[k].wrap(fn) for k, fn in fns.items()}
     for _ in range(rounds):
-        for k, fn in fns.items():
+        for k, fn in wrapped.items():
             ts[k].samples_ms += time_gpu(ctx, fn, k, repeats=1, warmup=0).samples_ms
+    for k in fns:
+        ts[k].cpu = clocks[k].timing(k, 0)
     return ts
 
 
@@ -450,6 +458,12 @@ def constraint_relation(ctx, rows, rounds=21, settle=40, method="A"):
             ex = Timing("x")
             ex.samples_ms = [a - b for a, b in zip(ts["lookups_real"].samples_ms, ts["lookups_empty"].samples_ms)]
             ratios["lookups_only_over_floor"] = _ratio_stats(ex, t_floor)
+            ratios["cpu_real_over_floor"] = _ratio_stats(t_real.cpu, t_floor.cpu)
+            exc = Timing("x")
+            exc.samples_ms = [a - b for a, b in zip(ts["lookups_real"].cpu.samples_ms,
+                                                    ts["lookups_empty"].cpu.samples_ms)]
+            ratios["cpu_lookups_only_over_floor"] = _ratio_stats(exc, t_floor.cpu)
+            cpu_rows = {k: ts[k].cpu.row() for k in ts}
         finally:
             real.release()
             flo.release()
@@ -483,6 +497,7 @@ def constraint_relation(ctx, rows, rounds=21, settle=40, method="A"):
     })
     out["lookups_only_over_floor"] = only["atom_lookup_ms"] / floor_ms
     out["paired_ratios"] = ratios
+    out["cpu"] = cpu_rows
     out["met"] = ratios["real_over_floor"]["median"] <= 2.0
     return out
 
@@ -607,12 +622,12 @@ def _sustained_knee(pts, plateau, factor):
     return knee
 
 
-def _knees(rows, caches):
+def _knees(rows, caches, col="ns_per_lookup"):
     """Per variant: the plateau (median of the three smallest footprints)
     and the footprints from which on the cost stays above 1.5 x and 4 x it."""
     out = []
     for key in sorted({_variant_key(r) for r in rows}, key=str):
-        pts = sorted((r["footprint_bytes"], r["ns_per_lookup"]) for r in rows if _variant_key(r) == key)
+        pts = sorted((r["footprint_bytes"], r[col]) for r in rows if _variant_key(r) == key)
         plateau = statistics.median([p[1] for p in pts[:3]])
         row = {"variant": _variant_name(key), "plateau_ns": round(plateau, 3),
                "largest_ns": round(pts[-1][1], 3), "largest_footprint": _fmt_bytes(pts[-1][0]),
@@ -625,13 +640,13 @@ def _knees(rows, caches):
     return out
 
 
-def _pivot(rows):
+def _pivot(rows, col="ns_per_lookup"):
     fps = sorted({r["footprint_bytes"] for r in rows})
     out = []
     for key in sorted({_variant_key(r) for r in rows}, key=str):
         row = {"variant": _variant_name(key)}
         for fp in fps:
-            v = [r["ns_per_lookup"] for r in rows if _variant_key(r) == key and r["footprint_bytes"] == fp]
+            v = [r[col] for r in rows if _variant_key(r) == key and r["footprint_bytes"] == fp]
             row[_fmt_bytes(fp)] = round(v[0], 2) if v else ""
         out.append(row)
     return out
@@ -698,7 +713,11 @@ def run(out, backend=None, quick=False, repeats=None):
                             for addr in ADDRESSING:
                                 variant = {"format": fmt, "order": order, "dependent": dep, "addressing": addr}
                                 timings, slopes = bench.measure(pool, count, params, dep, addr, lookups, repeats)
-                                rows.append(_fit_row(variant, fp, count, timings, slopes, frags, lookups))
+                                row = _fit_row(variant, fp, count, timings, slopes, frags, lookups)
+                                cpu_meds = [bench.last_cpu[n].median for n in lookups]
+                                row["ns_per_lookup_cpu"] = round(float(np.polyfit(
+                                    np.array(lookups, float), cpu_meds, 1)[0] * 1e6 / frags), 4)
+                                rows.append(row)
                                 t0 = timings[0].median if 0 in timings else 0.0
                                 for n in lookups:
                                     t = timings[n]
@@ -709,7 +728,8 @@ def run(out, backend=None, quick=False, repeats=None):
                                                       extra_ns_per_fragment=round((t.median - t0) * 1e6 / frags, 3),
                                                       ns_per_lookup=round((t.median - t0) * 1e6 / (n * frags), 4)
                                                       if n else float("nan"),
-                                                      method=t.method))
+                                                      method=t.method,
+                                                      cpu_median_ms=round(bench.last_cpu[n].median, 4)))
                     finally:
                         pool.release()
                         del tex
@@ -762,12 +782,25 @@ def _report(out, rows, rel, caches, renderer, lookups, repeats, quick, checks, f
     L.append(markdown_table(_pivot(rows)))
     L.append("Per-round spread (q1/q3 of the per-round slopes), the N = 0 baseline and the per-N values: "
              "lookups.csv and lookups_per_n.csv.\n")
+    L.append("The same in process CPU time (time.process_time over the same passes: all threads of this "
+             "process, llvmpipe's rasteriser threads included, glFinish inside; other processes on the shared "
+             "machine stretch the wall clock, not this):\n")
+    L.append(markdown_table(_pivot(rows, "ns_per_lookup_cpu")))
+    cw = [r["ns_per_lookup_cpu"] / r["ns_per_lookup"] for r in rows if r["ns_per_lookup"] > 0]
+    if cw:
+        L.append(f"CPU / wall per lookup: median {statistics.median(cw):.2f} (2 would mean both cores busy "
+                 "for the whole pass, 1 one core's worth of work or the other core taken by other processes).\n")
     L.append("## Plateau, growth and the cache knee\n")
     L.append("plateau = median of the three smallest footprints; 'above f x from' = the smallest footprint from "
              "which on every measured footprint costs more than f x the plateau.\n")
     kn = _knees(rows, caches)
+    L.append("Wall clock:\n")
     L.append(markdown_table([{k: v for k, v in r.items() if not k.startswith("_")} for r in kn]))
     L.append(_knee_summary(kn, caches))
+    knc = _knees(rows, caches, "ns_per_lookup_cpu")
+    L.append("Process CPU time (less disturbed by the other processes on the machine):\n")
+    L.append(markdown_table([{k: v for k, v in r.items() if not k.startswith("_")} for r in knc]))
+    L.append(_knee_summary(knc, caches).split(" Caches (sysfs)")[0] + "\n")
 
     # side by side ratios at the largest and smallest common footprint
     L.append("## Side-by-side ratios\n")
@@ -796,7 +829,8 @@ def _report(out, rows, rel, caches, renderer, lookups, repeats, quick, checks, f
              f"(F > 0 at {100 * r['real_F_positive_fraction']:.1f} % with the real hash).\n")
     pr = []
     for order, p in r["predictions"].items():
-        pr.append({"ns/lookup from": f"independent, texture(), rgba32f, {order}, at {_fmt_bytes(r['lookup_footprint_bytes'])}",
+        src = f"independent, texture(), rgba32f, {order}, at {_fmt_bytes(r['lookup_footprint_bytes'])}"
+        pr.append({"ns/lookup from": src,
                    "ns_per_lookup": round(p["ns_per_lookup"], 3),
                    "predicted lookup ms (per lane)": round(p["lookup_ms"], 3),
                    "predicted lookup ms (8-lane)": round(p["lookup_ms_lockstep"], 3),
@@ -831,6 +865,12 @@ def _report(out, rows, rel, caches, renderer, lookups, repeats, quick, checks, f
              f"as the atom attribute lookups alone (measured with bench_atom_lookups.frag) against the floor: "
              f"{b_['median']:.2f} x the floor (IQR {b_['q1']:.2f}-{b_['q3']:.2f}; "
              f"{'within' if b_['median'] <= 2 else 'beyond'} a factor 2).\n")
+    c_, d_ = pr_["cpu_real_over_floor"], pr_["cpu_lookups_only_over_floor"]
+    L.append(f"In process CPU time (same rounds): real / floor = {c_['median']:.2f} (IQR {c_['q1']:.2f}-"
+             f"{c_['q3']:.2f}), lookups alone / floor = {d_['median']:.2f} (IQR {d_['q1']:.2f}-{d_['q3']:.2f}); "
+             f"medians real {r['cpu']['real']['median_ms']:.2f} ms, floor {r['cpu']['floor']['median_ms']:.2f} ms, "
+             f"lookups-only passes {r['cpu']['lookups_real']['median_ms']:.2f} / "
+             f"{r['cpu']['lookups_empty']['median_ms']:.2f} ms.\n")
     L.append(_why(r))
     (out / "report.md").write_text("\n".join(L) + "\n")
 

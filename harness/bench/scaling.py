@@ -25,6 +25,7 @@ upper part of each sweep (UPPER_FRACTION of the points, at least 3), where
 fixed per-call overheads no longer dominate.
 """
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -82,16 +83,57 @@ def _camera(atoms, radius):
                   far_plane=float(dist + 4 * rad + 10))
 
 
+class CpuClock:
+    """Process CPU time (time.process_time: every thread of this process,
+    llvmpipe's rasteriser threads included) of each call of a wrapped fn,
+    glFinish inside. A second clock beside the wall-clock rule of timing.py:
+    other processes on a shared machine stretch wall time, not this."""
+
+    def __init__(self, ctx=None):
+        self.ctx = ctx
+        self.samples_ms = []
+
+    def wrap(self, fn):
+        def wrapped():
+            c0 = time.process_time()
+            fn()
+            if self.ctx is not None:
+                self.ctx.finish()
+            self.samples_ms.append((time.process_time() - c0) * 1e3)
+        return wrapped
+
+    def timing(self, label, warmup):
+        t = Timing(label, method="process CPU time, all threads")
+        t.samples_ms = self.samples_ms[warmup:]
+        return t
+
+
+def _timed_gpu(ctx, fn, label, repeats, warmup=2):
+    clk = CpuClock(ctx)
+    wall = time_gpu(ctx, clk.wrap(fn), label, repeats=repeats, warmup=warmup)
+    return wall, clk.timing(label, warmup)
+
+
+def _timed_cpu(fn, label, repeats, warmup=1):
+    clk = CpuClock()
+    wall = time_cpu(clk.wrap(fn), label, repeats=repeats, warmup=warmup)
+    return wall, clk.timing(label, warmup)
+
+
 def _stat_samples(get, fn, repeats, warmup=1):
-    """Samples of a stats counter's increase across fn() (ms)."""
+    """Samples of a stats counter's increase across fn() (ms), and the
+    process CPU time of the same calls."""
     for _ in range(warmup):
         fn()
     t = Timing("", method="glFinish + perf_counter (library stats)")
+    c = Timing("", method="process CPU time, all threads")
     for _ in range(repeats):
         before = get()
+        c0 = time.process_time()
         fn()
+        c.samples_ms.append((time.process_time() - c0) * 1e3)
         t.samples_ms.append(get() - before)
-    return t
+    return t, c
 
 
 def _measure_point(ctx, atoms, particles, hash_size, repeats, search, settle, sph=True):
@@ -104,9 +146,9 @@ def _measure_point(ctx, atoms, particles, hash_size, repeats, search, settle, sp
     cpu_reps = max(3, repeats // 2) if len(atoms) >= 30000 else repeats
     if sph:
         with Atoms(atoms, effects={"sph"}) as a:
-            res["sph_step"] = time_cpu(lambda: a.step(1), "sph_step", repeats=cpu_reps)
+            res["sph_step"] = _timed_cpu(lambda: a.step(1), "sph_step", repeats=cpu_reps)
     with SpatialHash(method=METHOD, hash_size=hash_size, cell_size=CELL) as hs:
-        res["hash_build"] = time_cpu(lambda: hs.build(atoms), "hash_build", repeats=cpu_reps)
+        res["hash_build"] = _timed_cpu(lambda: hs.build(atoms), "hash_build", repeats=cpu_reps)
         st = hs.stats
         info.update(added_elements=st["added_elements"], unique_grid_cells=st["unique_grid_cells"],
                     avg_elts_nonempty_hash=round(st["avg_elts_nonempty_hash"], 3),
@@ -120,10 +162,10 @@ def _measure_point(ctx, atoms, particles, hash_size, repeats, search, settle, sp
             surf.seed(atoms, seed=1)
             surf.step(settle)
             ctx.finish()
-            res["constraint"] = time_gpu(ctx, lambda: surf.step(1), "constraint", repeats=repeats)
+            res["constraint"] = _timed_gpu(ctx, lambda: surf.step(1), "constraint", repeats=repeats)
             cam = _camera(atoms, surf.params()["radius"])
-            res["render"] = time_gpu(ctx, lambda: surf.render_texture(cam, *RENDER_SIZE), "render",
-                                     repeats=repeats)
+            res["render"] = _timed_gpu(ctx, lambda: surf.render_texture(cam, *RENDER_SIZE), "render",
+                                       repeats=repeats)
             if search:
                 nb = Neighbours(surf, resolution=512, radius=0.7, seed=1)
                 try:
@@ -136,8 +178,8 @@ def _measure_point(ctx, atoms, particles, hash_size, repeats, search, settle, sp
             info["lost_fraction"] = round(float(np.mean(s["status"] == 1)), 4)
         finally:
             surf.release()
-    for k, t in res.items():
-        t.label = k
+    for k, (t, c) in res.items():
+        t.label = c.label = k
     return res, info
 
 
@@ -197,7 +239,7 @@ def run(out, backend=None, quick=False, repeats=None):
                                        settle=5 if quick else 10)
             for stage, t in res.items():
                 rows.append(dict(sweep="particles", particles=n, atoms=len(base_atoms), hash_size=HASH_SIZE,
-                                 stage=stage, **_trow(t), **info))
+                                 stage=stage, **_trow(*t), **info))
         for na in atom_counts:
             atoms = lattice_blob(na, spacing)
             hsz = max(HASH_SIZE, int(round(HASH_SIZE * na / 100)))
@@ -205,7 +247,7 @@ def run(out, backend=None, quick=False, repeats=None):
                                        settle=5 if quick else 10)
             for stage, t in res.items():
                 rows.append(dict(sweep="atoms", particles=ATOM_SWEEP_PARTICLES, atoms=na, hash_size=hsz,
-                                 stage=stage, **_trow(t), **info))
+                                 stage=stage, **_trow(*t), **info))
     fits = _fits(rows)
     write_csv(out / "scaling.csv", rows)
     write_csv(out / "exponents.csv", fits)
@@ -222,58 +264,68 @@ def _load():
         return None
 
 
-def _trow(t):
+def _trow(t, c):
     return {"median_ms": round(t.median, 4), "q1_ms": round(t.q1, 4), "q3_ms": round(t.q3, 4),
-            "n": len(t.samples_ms), "method": t.method}
+            "n": len(t.samples_ms), "method": t.method, "cpu_median_ms": round(c.median, 4),
+            "cpu_q1_ms": round(c.q1, 4), "cpu_q3_ms": round(c.q3, 4)}
 
 
 def _fits(rows):
     out = []
     for sweep, xkey in (("particles", "particles"), ("atoms", "atoms")):
         for stage in STAGES:
-            pts = sorted((r[xkey], r["median_ms"]) for r in rows if r["sweep"] == sweep and r["stage"] == stage)
+            sel = sorted((r for r in rows if r["sweep"] == sweep and r["stage"] == stage), key=lambda r: r[xkey])
+            pts = [(r[xkey], r["median_ms"]) for r in sel]
             if len(pts) < 2:
                 continue
             k, used, x0 = growth_exponent([p[0] for p in pts], [p[1] for p in pts])
-            out.append({"sweep": sweep, "stage": stage, "exponent": round(k, 3), "expected": EXPECTED[sweep][stage],
+            kc, _, _ = growth_exponent([r[xkey] for r in sel], [r["cpu_median_ms"] for r in sel])
+            out.append({"sweep": sweep, "stage": stage, "exponent": round(k, 3), "exponent_cpu": round(kc, 3),
+                        "expected": EXPECTED[sweep][stage],
                         "points_used": used, "from": x0, "to": pts[-1][0],
                         "ms_at_max": round(pts[-1][1], 3)})
     return out
 
 
 def _plots(out, rows, fits):
+    _plot(out / "scaling.png", rows, fits, "median_ms", "q1_ms", "q3_ms", "exponent", "ms per frame (stage, wall)")
+    _plot(out / "scaling_cpu.png", rows, fits, "cpu_median_ms", "cpu_q1_ms", "cpu_q3_ms", "exponent_cpu",
+          "process CPU ms per frame (stage, all threads)")
+
+
+def _plot(path, rows, fits, med, q1, q3, expkey, ylabel):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, 2, figsize=(13, 5))
     for ax, sweep in zip(axes, ("particles", "atoms")):
         for stage in STAGES:
-            pts = sorted((r[sweep], r["median_ms"], r["q1_ms"], r["q3_ms"]) for r in rows
+            pts = sorted((r[sweep], r[med], r[q1], r[q3]) for r in rows
                          if r["sweep"] == sweep and r["stage"] == stage)
             if not pts:
                 continue
             x = np.array([p[0] for p in pts], float)
             y = np.array([p[1] for p in pts], float)
             fit = next((f for f in fits if f["sweep"] == sweep and f["stage"] == stage), None)
-            lab = STAGE_LABEL[stage] + (f"  (k = {fit['exponent']:.2f})" if fit else "")
+            lab = STAGE_LABEL[stage] + (f"  (k = {fit[expkey]:.2f})" if fit else "")
             line, = ax.plot(x, np.maximum(y, 1e-4), "o-", ms=4, label=lab)
             ax.fill_between(x, np.maximum([p[2] for p in pts], 1e-4), np.maximum([p[3] for p in pts], 1e-4),
                             color=line.get_color(), alpha=0.15)
-            if fit and fit["from"] is not None and np.isfinite(fit["exponent"]):
+            if fit and fit["from"] is not None and np.isfinite(fit[expkey]):
                 sel = x >= fit["from"]
                 x0, y0 = x[sel][0], y[sel][0]
                 xx = x[sel]
-                ax.plot(xx, y0 * (xx / x0) ** fit["exponent"], ":", color=line.get_color(), lw=1)
+                ax.plot(xx, y0 * (xx / x0) ** fit[expkey], ":", color=line.get_color(), lw=1)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("surface particles" if sweep == "particles" else "fluid atoms")
-        ax.set_ylabel("ms per frame (stage)")
+        ax.set_ylabel(ylabel)
         ax.set_title(f"{sweep} sweep" + (" (100 atoms, hash 6067)" if sweep == "particles"
                                           else f" ({ATOM_SWEEP_PARTICLES} particles, hash 6067 n/100)"))
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out / "scaling.png", dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
@@ -285,7 +337,12 @@ def _report(out, rows, fits, renderer, repeats, quick, spacing, search_max, load
     L.append("- Timing: CPU stages perf_counter; GPU stages glFinish + perf_counter (GL timer queries miss "
              "llvmpipe's deferred rasterisation); hash upload and repulsion search from the library's stats "
              "(upload_ms, search_ms: glFinish-fenced with timing on); median (IQR) over "
-             f"{repeats} repetitions after a warm-up (fewer for the CPU stages at >= 30000 atoms).")
+             f"{repeats} repetitions after a warm-up (fewer for the CPU stages at >= 30000 atoms). "
+             "Beside it, in the same repetitions, the process CPU time (time.process_time: all threads, "
+             "llvmpipe's rasteriser threads included, glFinish inside): on this shared machine other processes "
+             "stretch the wall clock by whatever share of the 2 cores they take at that moment, and a sweep "
+             "runs over minutes, so wall-clock exponents inherit the load's drift; CPU time does not (it counts "
+             "both cores' work, so it is up to 2 x the wall time of a well-parallelised GPU stage).")
     L.append("- " + ("QUICK run (smoke sizes): indicative only." if quick else "Full run."))
     L.append(f"- Particle sweep: {sorted({r['particles'] for r in rows if r['sweep'] == 'particles'})} particles, "
              "default_rest_atoms(seed 0, 100 atoms), method A, cell 1.5, hash 6067; repulsion search only "
@@ -295,14 +352,16 @@ def _report(out, rows, fits, renderer, repeats, quick, spacing, search_max, load
              f"at the rest spacing (m / rho0)^(1/3) = {spacing:.3f}, the atoms nearest the centre (a ball, "
              f"constant density), hash size 6067 n / 100, {ATOM_SWEEP_PARTICLES} particles seeded on it.")
     L.append(f"- Growth exponent: least-squares slope of log t over log n over the upper "
-             f"{int(100 * UPPER_FRACTION)} % of each sweep's points (at least 3).\n")
+             f"{int(100 * UPPER_FRACTION)} % of each sweep's points (at least 3); `exponent` from the wall "
+             "clock, `exponent_cpu` from the process CPU time. Plots: scaling.png (wall), scaling_cpu.png (CPU).\n")
     L.append("## Growth exponents\n")
     L.append(markdown_table(fits))
     L.append("expected: 1 for a stage linear in the swept count, 0 for one that does not depend on it.\n")
     notes = []
     for f in fits:
         if f["expected"] == 1 and np.isfinite(f["exponent"]) and abs(f["exponent"] - 1) > 0.25:
-            notes.append(f"- {f['sweep']} / {f['stage']}: k = {f['exponent']:.2f}, away from 1.")
+            notes.append(f"- {f['sweep']} / {f['stage']}: k = {f['exponent']:.2f} (wall), "
+                         f"{f['exponent_cpu']:.2f} (CPU time), away from 1.")
     if notes:
         L.append("Stages away from linear:\n")
         L += notes
@@ -340,8 +399,10 @@ def _notes(rows, fits):
     if len(ar) >= 2:
         a0, a1 = ar[0], ar[-1]
         k = fit.get(("atoms", "constraint"), {}).get("exponent", float("nan"))
+        kc = fit.get(("atoms", "constraint"), {}).get("exponent_cpu", float("nan"))
         L.append(
-            f"- Constraint pass against atoms (k = {k:.2f}, expected 0 at {ATOM_SWEEP_PARTICLES} particles): "
+            f"- Constraint pass against atoms (k = {k:.2f} wall, {kc:.2f} CPU; expected 0 at "
+            f"{ATOM_SWEEP_PARTICLES} particles): "
             f"elements per nonempty hash cell go from {a0['avg_elts_nonempty_hash']} ({a0['atoms']} atoms) to "
             f"{a1['avg_elts_nonempty_hash']} ({a1['atoms']} atoms), per grid cell from "
             f"{a0['avg_elts_nonempty_grid']} to {a1['avg_elts_nonempty_grid']} (the blob's surface-to-volume "
@@ -363,17 +424,20 @@ def _notes(rows, fits):
     hb = fit.get(("atoms", "hash_build"))
     if hb:
         extra = (" Above linear: the element arrays (16 bytes x 2 pools x 125 per atom, 400 MB at 10^5 atoms) "
-                 "leave the caches, a likely cause." if hb["exponent"] > 1.15 else "")
-        L.append(f"- Hash build against atoms: k = {hb['exponent']:.2f}. Method A inserts 125 elements per atom "
+                 "leave the caches, a likely cause." if min(hb["exponent"], hb["exponent_cpu"]) > 1.15 else "")
+        L.append(f"- Hash build against atoms: k = {hb['exponent']:.2f} (CPU {hb['exponent_cpu']:.2f}). "
+                 "Method A inserts 125 elements per atom "
                  "(cell 1.5, radius 3) and fills a table as large as the hash (Theorem 2: O(n_b + n_a))." + extra)
     sp = fit.get(("atoms", "sph_step"))
-    if sp and sp["exponent"] > 1.1:
-        L.append(f"- SPH step against atoms: k = {sp['exponent']:.2f}, a little above linear; a likely cause is "
+    if sp and min(sp["exponent"], sp["exponent_cpu"]) > 1.1:
+        L.append(f"- SPH step against atoms: k = {sp['exponent']:.2f} (CPU {sp['exponent_cpu']:.2f}), "
+                 "a little above linear; a likely cause is "
                  "the ball's surface-to-volume ratio: the share of atoms with a full neighbourhood (about 41 "
                  "within h = 7 at this spacing) grows with n.")
     rd = fit.get(("particles", "render"))
     if rd:
-        L.append(f"- Render against particles: k = {rd['exponent']:.2f} (one sprite per particle into a fixed "
+        L.append(f"- Render against particles: k = {rd['exponent']:.2f} (CPU {rd['exponent_cpu']:.2f}; "
+                 "one sprite per particle into a fixed "
                  "512 x 512 image).")
     L.append("- SPH step, hash build and upload do not depend on the particle count, nor render on the atom "
              "count (the camera frames the blob, so the sprites shrink as it grows): exponents near 0.")

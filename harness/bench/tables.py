@@ -34,32 +34,38 @@ def _rows():
     return out
 
 
-def _measure(ctx, surf, x, cam, method, hash_size, cell, reps, settle=0, render_surf=None,
-             constraint_surf=None):
-    """Times build, upload, constraint and render of one configuration.
-    constraint_surf: step another surface instead (the control)."""
-    h = C.make_hash(method, hash_size, cell)
-    st = h.build(x)
-    surf.set_hash(h)
-    if settle:
-        surf.step(settle)
-    step_s = constraint_surf or surf
-    rend_s = render_surf or surf
-    parts = {"build": lambda: h.build(x), "upload": lambda: surf.set_hash(h),
-             "constraint": lambda: step_s.step(1),
-             "render": lambda: rend_s.render_texture(cam, 512, 512)}
-    t = C.time_frame(ctx, parts, reps)
-    row = {f"{k}_ms": t[k].median for k in PARTS}
-    row.update(frame_ms=t["frame"].median, frame_q1_ms=t["frame"].q1, frame_q3_ms=t["frame"].q3,
-               sum_ms=t["sum"].median, fps=t["frame"].fps,
-               fps_from_min=1e3 / min(t["frame"].samples_ms),
-               fps_no_render=1e3 / (row["build_ms"] + row["upload_ms"] + row["constraint_ms"]),
-               cpu_ms=row["build_ms"] + row["upload_ms"], hash_build_ms_c=st["build_ms"],
-               added_elements=st["added_elements"], unique_grid_cells=st["unique_grid_cells"],
-               collision_pct=st["collision_pct"], avg_elts_nonempty_hash=st["avg_elts_nonempty_hash"],
-               repeats=reps)
-    h.release()
-    return row
+class _Config:
+    """One frame configuration: its own surface (particles copied from a
+    settled one) and hash, and the four parts of the thesis' frame."""
+
+    def __init__(self, ctx, settled, x, cam, method, hash_size, cell, steps, filt=True,
+                 constraint_surf=None):
+        from ..surface import Surface
+        self.h = C.make_hash(method, hash_size, cell)
+        self.stats = self.h.build(x)
+        self.surf = Surface(ctx, particle_count=settled.count, hash_method=method,
+                            collision_filter=filt)
+        self.surf.write(positions=settled.positions())
+        self.surf.set_hash(self.h)
+        self.surf.step(steps)
+        step_s = constraint_surf or self.surf
+        self.parts = {"build": lambda: self.h.build(x), "upload": lambda: self.surf.set_hash(self.h),
+                      "constraint": lambda: step_s.step(1),
+                      "render": lambda: self.surf.render_texture(cam, 512, 512)}
+
+    def row(self, t):
+        st = self.stats
+        row = {f"{k}_ms": t[k].median for k in PARTS}
+        row.update(frame_ms=t["frame"].median, frame_q1_ms=t["frame"].q1,
+                   frame_q3_ms=t["frame"].q3, sum_ms=t["sum"].median, fps=t["frame"].fps,
+                   fps_from_min=1e3 / min(t["frame"].samples_ms),
+                   fps_no_render=1e3 / (row["build_ms"] + row["upload_ms"] + row["constraint_ms"]),
+                   cpu_ms=row["build_ms"] + row["upload_ms"], hash_build_ms_c=st["build_ms"],
+                   added_elements=st["added_elements"], unique_grid_cells=st["unique_grid_cells"],
+                   collision_pct=st["collision_pct"],
+                   avg_elts_nonempty_hash=st["avg_elts_nonempty_hash"],
+                   repeats=len(t["frame"].samples_ms))
+        return row
 
 
 def _merge_csv(path, fps_rows):
@@ -87,51 +93,60 @@ def run(out, backend=None, quick=False, repeats=None):
     with C.open_context(backend) as ctx:
         cam = C.camera_for(x)
         settle = 40 if quick else C.SETTLE
-        surfs = {"A": C.settled(ctx, x, n, "A", 6067, 1.5, settle)[0],
-                 "A_culled": C.settled(ctx, x, n, "A_culled", 6067, 1.5, settle)[0],
-                 "B": C.settled(ctx, x, n, "B", 2029, 6.0, settle)[0]}
-        nofilter = None if quick else C.settled(ctx, x, n, "A", 6067, 1.5, settle,
-                                                collision_filter=False)[0]
-        for r in rows:
-            r.update(_measure(ctx, surfs[r["method"]], x, cam, r["method"], r["hash_size"],
-                              r["cell_size"], reps), particles=n)
-            if r["table"] == "table1" and nofilter is not None:
-                # the thesis-literal lookup: colliding atoms of other cells are read too
-                m = _measure(ctx, nofilter, x, cam, "A", r["hash_size"], 1.5, reps, settle=40)
+        base = {"A": C.settled(ctx, x, n, "A", 6067, 1.5, settle)[0],
+                "A_culled": C.settled(ctx, x, n, "A_culled", 6067, 1.5, settle)[0],
+                "B": C.settled(ctx, x, n, "B", 2029, 6.0, settle)[0]}
+        cfg = {}
+        for i, r in enumerate(rows):
+            cfg[i] = _Config(ctx, base[r["method"]], x, cam, r["method"], r["hash_size"],
+                             r["cell_size"], 5)
+            if r["table"] == "table1" and not quick:
+                # the thesis-literal lookup: colliding atoms of other cells are read too;
+                # 40 steps let the particles move to the surface of that (wrong) field
+                cfg[("nofilter", i)] = _Config(ctx, base["A"], x, cam, "A", r["hash_size"], 1.5,
+                                               40, filt=False)
+        # -- the controls of 3.7.2 (Table 2, method A): the constraint runs on a blank surface
+        controls = []
+        for cell, fps_t in CONTROL_FPS.items():
+            i = next(i for i, r in enumerate(rows) if r["table"] == "table2" and r["cell_size"] == cell)
+            blank = Surface(ctx, particle_count=n, hash_method="A")
+            e = C.make_hash("A", rows[i]["hash_size"], cell)
+            est = e.build(np.array([FAR_ATOM], np.float32))
+            blank.set_hash(e)
+            blank.write(positions=base["A"].positions())
+            blank.step(1)
+            lost = float(np.mean(blank.read(("position",))["status"] == 1))
+            cfg[("removed", i)] = _Config(ctx, base["A"], x, cam, "A", rows[i]["hash_size"], cell,
+                                          5, constraint_surf=blank)
+            cfg[("off", i)] = _Config(ctx, base["A"], x, cam, "A", rows[i]["hash_size"], cell, 5,
+                                      constraint_surf=_Nothing())
+            controls += [{"control": "atom lookups removed", "cell_size": cell, "i": i,
+                          "hash_size": rows[i]["hash_size"], "fps_thesis": fps_t,
+                          "empty_table_nonempty_buckets": est["nonempty_buckets"],
+                          "lost_after_step": lost},
+                         {"control": "surface simulation off (no constraint pass)", "i": i,
+                          "cell_size": cell, "hash_size": rows[i]["hash_size"], "fps_thesis": ""}]
+        print(f"{len(cfg)} configurations, {reps} rounds", flush=True)
+        T = C.time_frames_interleaved(ctx, {k: c.parts for k, c in cfg.items()}, reps)
+        for i, r in enumerate(rows):
+            r.update(cfg[i].row(T[i]), particles=n)
+            if ("nofilter", i) in cfg:
+                m = cfg[("nofilter", i)].row(T[("nofilter", i)])
                 r["fps_nofilter"], r["constraint_ms_nofilter"] = m["fps"], m["constraint_ms"]
             print(f"{r['table']} hash {r['hash_size']} cell {r['cell_size']}: {r['fps']:.2f} fps "
                   f"(thesis {r['fps_thesis']})", flush=True)
-
-        # -- the controls of 3.7.2 (Table 2, method A)
-        controls = []
-        blank = Surface(ctx, particle_count=n, hash_method="A")
-        base = surfs["A"]
-        for cell, fps_t in CONTROL_FPS.items():
-            row = next(r for r in rows if r["table"] == "table2" and r["cell_size"] == cell)
-            e = C.make_hash("A", row["hash_size"], cell)
-            est = e.build(np.array([FAR_ATOM], np.float32))
-            blank.set_hash(e)
-            blank.write(positions=base.positions())
-            blank.step(1)
-            lost = float(np.mean(blank.read(("position",))["status"] == 1))
-            m = _measure(ctx, base, x, cam, "A", row["hash_size"], cell, reps, constraint_surf=blank)
-            controls.append({"control": "atom lookups removed", "cell_size": cell,
-                             "hash_size": row["hash_size"], "fps_thesis": fps_t,
-                             "fps_normal_thesis": row["fps_thesis"], "fps_normal_ours": row["fps"],
-                             "empty_table_nonempty_buckets": est["nonempty_buckets"],
-                             "lost_after_step": lost, **m})
-            m2 = _measure(ctx, base, x, cam, "A", row["hash_size"], cell, reps,
-                          constraint_surf=_Nothing())
-            controls.append({"control": "surface simulation off (no constraint pass)",
-                             "cell_size": cell, "hash_size": row["hash_size"], "fps_thesis": "",
-                             "fps_normal_thesis": row["fps_thesis"], "fps_normal_ours": row["fps"],
-                             **m2})
-            e.release()
+        for c in controls:
+            i = c.pop("i")
+            key = ("removed" if c["control"] == "atom lookups removed" else "off", i)
+            c.update(fps_normal_thesis=rows[i]["fps_thesis"], fps_normal_ours=rows[i]["fps"],
+                     **cfg[key].row(T[key]))
         L = C.header(ctx, "Tables 1-4 (3.7.2): frame rates beside the thesis'",
                      f"{n} particles, default rest atoms (seed 0, 100 atoms), radius 3, "
                      f"distribution off, collision filter on (default; Table 1 also off), "
-                     f"{settle} settle steps per method, render 512x512 sprite radius {C.SPRITE}; "
-                     f"{reps} repeats per part after 2 warm-up frames")
+                     f"{settle} settle steps per method (positions copied into one surface per "
+                     f"row, 5 more steps with its hash), render 512x512 sprite radius {C.SPRITE}; "
+                     f"every row has its own surface and all rows are timed side by side: "
+                     f"{reps} rounds of one frame per row after 2 warm-up rounds")
 
     # ------------------------------------------------------------ files
     res = repro.repro_tables(out)   # table1..4.csv + report.md (structural columns)

@@ -1,0 +1,48 @@
+"""Shader programs built from the wrong files (found by tests/test_fuzz_api.py).
+
+Mesa 22.3's llvmpipe reads freed memory in glLinkProgram when one stage was
+compiled from the other stage's source (AddressSanitizer: heap-use-after-free
+in swrast_dri.so under sp_program_create, shader.c's LinkProgram); without
+ASan the process crashes some of the time, later. sp_program_create passes
+such pairs on to GL. The check runs in a child process, since the bug
+corrupts the process it happens in."""
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from harness import _lib
+
+CHILD = textwrap.dedent("""
+    import ctypes as C, sys
+    from harness import _lib, errors
+    from harness.gl import Context
+    ctx = Context()
+    out = C.c_void_p()
+    for _ in range(50):
+        rc = _lib.fn("sp_program_create")(ctx.handle, b"constraint.frag", b"fullscreen.vert", None,
+                                          C.byref(out))
+        _lib.fn("sp_program_destroy")(out)
+        if rc == 0:
+            sys.exit("accepted a fragment shader as the vertex stage")
+        try:
+            _lib.raise_for(rc)
+        except errors.InvalidArgumentError:
+            continue            # refused before GL: what the fix should do
+        except errors.SurfpartError as exc:
+            sys.exit(f"reached GL: {exc}")
+    print("ok")
+""")
+
+
+@pytest.mark.xfail(strict=True, reason="BUG (csrc/shader.c sp_program_create, Mesa 22.3 "
+                   "llvmpipe): a .frag file given as the vertex shader (or a .vert file as the "
+                   "fragment shader) goes on to glLinkProgram, where Mesa reads freed memory "
+                   "(ASan: heap-use-after-free in swrast_dri.so; crashes 2 of 3 runs of a 24-call "
+                   "fuzz sequence). Refuse a stage file whose suffix names the other stage "
+                   "(INVALID_ARGUMENT) before compiling")
+def test_swapped_stages_are_refused_before_gl(ctx):
+    r = subprocess.run([sys.executable, "-c", CHILD], cwd=_lib.ROOT, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", (r.returncode, r.stdout, r.stderr[-2000:])
