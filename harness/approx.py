@@ -11,19 +11,22 @@ per-cell numbers built beside the hash:
   the "grid cell sphere" (centre: the grid cell's centre, radius R), carrying
   N_ia = N_ga V_lens / V_cell atoms (Eq 55) and the cell's average velocity.
   Choices (DEVIATIONS N-AMA-*):
-    - R is the radius of the sphere with the cell's volume,
-      R = s (3 / (4 pi))^(1/3) = 1.2407 r at s = 2 r (N-AMA-1); with R = r
-      (Eq 54 read literally) the lens misses the cube's corners and Eq 55
-      undercounts (measured in `bench approx`).
+    - R = s / 2 by default, the atom radius r of Eq 54 at s = 2 r (N-AMA-1);
+      the sphere with the cell's volume, R = s (3 / (4 pi))^(1/3) = 1.24 r,
+      is measured beside it (`equal_volume_radius`): the kernel at the lens
+      centroid overcounts and R = r's lens undercounts, and the two partly
+      cancel, so the equal-volume sphere is worse.
     - The lens volume is the general two-sphere lens (Eq 54 corrected, E-5);
       for R = r it is pi (4r + d)(2r - d)^2 / 12.
     - The approximating atom sits at the lens' centroid, t = d V2 / V from
       the particle towards the cell centre (V2: the cell sphere's cap). For
       R = r that is the midpoint the thesis names.
-    - F = c N_ia W(t); its gradient is the gradient of that function of the
-      particle position, -u dF/dd (u the unit vector to the cell centre),
-      which includes how the lens' mass and centre move with the particle
-      (N-AMA-2); `fixed_atom=True` gives the gradient of a fixed atom instead.
+    - F = c N_ia W(t) ("centre", 3.8.4) or the same mass spread over the lens
+      ("lens": c n / s^3 times the integral of W over the lens, N-AMA-3); its
+      gradient is the gradient of that function of the particle position,
+      -u dF/dd (u the unit vector to the cell centre), which includes how the
+      lens' mass and centre move with the particle (N-AMA-2);
+      `fixed_atom=True` gives the gradient of a fixed atom instead.
     - F^q.q' = -grad F_cell . v_cell and the Eq 38 weight |grad F_cell|, as for
       one atom moving with the cell's average velocity.
 
@@ -859,13 +862,14 @@ def density_classes(counts):
     return lab, (float(q1), float(q2))
 
 
-def rel_errors(F, G, F_ref, G_ref, floor=1e-3):
-    """Per point |F - F_ref| / |F_ref| and |G - G_ref| / |G_ref|; the gradient error is
-    NaN where |G_ref| is below `floor` times its median (a relative error of a
-    vanishing gradient means nothing)."""
+def rel_errors(F, G, F_ref, G_ref, floor=1e-3, F_floor=0.0):
+    """Per point |F - F_ref| / max(|F_ref|, F_floor) and |G - G_ref| / |G_ref|; the
+    gradient error is NaN where |G_ref| is below `floor` times its median (a relative
+    error of a vanishing gradient means nothing). F_floor = T measures F below the
+    threshold in units of T (far outside the fluid F_ref -> 0)."""
     F, G, F_ref, G_ref = (np.asarray(a, F64) for a in (F, G, F_ref, G_ref))
     with np.errstate(divide="ignore", invalid="ignore"):
-        eF = np.abs(F - F_ref) / np.abs(F_ref)
+        eF = np.abs(F - F_ref) / np.maximum(np.abs(F_ref), F_floor)
         gn = np.linalg.norm(G_ref, axis=1)
         eG = np.linalg.norm(G - G_ref, axis=1) / gn
     eF[~np.isfinite(eF)] = np.nan

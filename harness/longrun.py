@@ -42,7 +42,9 @@ The invariants (docs/HARD_CASES.md, "Invariants"):
 
 `long_run` drives harness.pipeline.Pipeline over a scene, checks the
 invariants every `every` surface steps, and records the residual (mean,
-p99), the evenness of the particle density (cv of sigma of Eq 45 from
+p99; for moving atoms also against the atoms advanced by their velocity
+over the frame's surface steps, "lead": the particles follow P_env ahead of
+the discrete atom steps), the evenness of the particle density (cv of sigma of Eq 45 from
 reference.repulsion_density_pairs on a subsample, exact pair search), the
 lost fraction and the largest particle speed with its bound. With `out` it
 writes series.csv, plot.png and report.md.
@@ -90,7 +92,8 @@ QUICK = (
     {"scene": "scenes/default.toml", "steps": 600, "particle_count": 512, "every": 30},
 )
 
-SERIES_COLUMNS = ("step", "time", "phase", "residual_mean", "residual_p99", "residual_max", "cv",
+SERIES_COLUMNS = ("step", "time", "phase", "residual_mean", "residual_p99", "residual_max",
+                  "residual_mean_lead", "residual_p99_lead", "cv",
                   "cv_gpu", "lost_frac", "degenerate_frac", "clipped_frac", "max_speed",
                   "speed_bound", "max_atom_speed", "max_repulsion", "nonfinite", "wall_s")
 
@@ -319,12 +322,28 @@ def long_run(scene_path, steps, particle_count=None, every=100, out=None, *, ove
                                        residual_sample=residual_sample, state=st)
                 cv, _ = evenness(st["position"][:, :3], h_p, c_rep, evenness_sample,
                                  seed=pipe.step_count, status=status_of(st["position"][:, 3]))
+                # the particles of a frame were stepped steps_per_frame * dt past
+                # the atoms' positions with P_env = the atoms' velocities: the
+                # residual against the atoms advanced by that much separates the
+                # tracking lag of discrete atom steps from the surface's error
+                lead_mean = lead_p99 = float("nan")
+                if pipe.atoms_dynamic and phase == "frames":
+                    keep = status_of(st["position"][:, 3]) != 1
+                    ahead = pipe.atom_positions + pipe.atom_velocities * np.float32(
+                        scene.steps_per_frame * prm.dt)
+                    pos = st["position"][keep, :3]
+                    if residual_sample is not None and len(pos) > residual_sample:
+                        pos = pos[np.random.default_rng(0).choice(len(pos), int(residual_sample), replace=False)]
+                    if len(pos):
+                        rl = ref.residual(pos, ahead, prm)
+                        lead_mean, lead_p99 = float(rl.mean()), float(np.percentile(rl, 99))
                 sig = st["repulsion"][:, 3]
                 sig = sig[(sig > 0) & np.isfinite(sig)]
                 cv_gpu = float(sig.std() / sig.mean()) if pipe.neighbours is not None and sig.size else float("nan")
                 row = dict(step=pipe.step_count, time=pipe.step_count * prm.dt, phase=phase,
                            residual_mean=inv["residual_mean"], residual_p99=inv["residual_p99"],
-                           residual_max=inv["residual_max"], cv=cv, cv_gpu=cv_gpu,
+                           residual_max=inv["residual_max"], residual_mean_lead=lead_mean,
+                           residual_p99_lead=lead_p99, cv=cv, cv_gpu=cv_gpu,
                            lost_frac=inv["lost_frac"], degenerate_frac=inv["degenerate_frac"],
                            clipped_frac=inv["clipped_frac"], max_speed=inv["max_speed"],
                            speed_bound=inv["speed_bound"], max_atom_speed=inv["max_atom_speed"],
@@ -394,13 +413,18 @@ def summarise(res):
         out[c] = {"first": float(a[0]) if a.size else float("nan"),
                   "last": float(a[-1]) if a.size else float("nan"),
                   "max": float(a.max()) if a.size else float("nan")}
-    settled = {c: _finite(s[c][half:]) for c in ("residual_p99", "residual_mean", "cv", "lost_frac")}
+    settled = {c: _finite(s[c][half:]) for c in ("residual_p99", "residual_mean", "cv", "lost_frac",
+                                                "residual_mean_lead", "residual_p99_lead")}
     out["settled"] = {
         "residual_p99_max": float(settled["residual_p99"].max()) if settled["residual_p99"].size else float("nan"),
         "residual_p99_mean": float(settled["residual_p99"].mean()) if settled["residual_p99"].size else float("nan"),
         "residual_mean_mean": float(settled["residual_mean"].mean()) if settled["residual_mean"].size else float("nan"),
         "cv_mean": float(settled["cv"].mean()) if settled["cv"].size else float("nan"),
         "lost_max": float(settled["lost_frac"].max()) if settled["lost_frac"].size else float("nan"),
+        "residual_mean_lead_mean": (float(settled["residual_mean_lead"].mean())
+                                    if settled["residual_mean_lead"].size else float("nan")),
+        "residual_p99_lead_mean": (float(settled["residual_p99_lead"].mean())
+                                   if settled["residual_p99_lead"].size else float("nan")),
     }
     margin = [b - v for v, b in zip(s["max_speed"], s["speed_bound"])]
     out["speed_margin_min"] = float(min(margin)) if margin else float("nan")
@@ -443,6 +467,9 @@ def plot(res, path):
     fig, ax = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
     for c, lab in (("residual_mean", "mean"), ("residual_p99", "p99")):
         ax[0, 0].semilogy(step, np.maximum(np.asarray(s[c], np.float64), 1e-12), label=lab)
+    if np.isfinite(np.asarray(s["residual_p99_lead"], np.float64)).any():
+        ax[0, 0].semilogy(step, np.maximum(np.asarray(s["residual_p99_lead"], np.float64), 1e-12),
+                          label="p99, atoms advanced (lead)", alpha=0.7)
     ax[0, 0].set_title("residual |F - T| / T (not lost)")
     ax[0, 0].legend()
     ax[0, 1].plot(step, s["cv"], label="cv sigma (reference)")
@@ -479,10 +506,14 @@ def report_md(results, failures=()):
              "Invariants checked at every sample (harness/longrun.py; docs/HARD_CASES.md):",
              "finite state (16 channels), position.w = status + 4 stuck, |v| <= max|v_atom| + R + max_step/dt "
              "(R: the repulsion limit), lost fraction, residual |F - T| / T (float64 reference).", "",
+             "The residual is measured against the atoms of the current frame; 'lead' against "
+             "the atoms advanced by their velocity over the frame's surface steps (the particles "
+             "follow P_env ahead of the discrete atom steps). Settled: the second half of the checks.",
+             "",
              "| scene | particles | steps | checks | wall s | violations | non-finite | "
-             "settled residual p99 (max / mean) | settled residual mean | cv (settled mean) | "
-             "lost (settled max) | min speed margin | growth p99 / cv |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "settled residual p99 (max / mean) | settled residual mean | lead mean / p99 | "
+             "cv (settled mean) | lost (settled max) | min speed margin | growth p99 / cv |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in results:
         sm = r["summary"]
         st = sm["settled"]
@@ -490,7 +521,8 @@ def report_md(results, failures=()):
             f"| {r['scene']} | {r['particle_count']} | {r['steps_run']} | {sm['checks']} | "
             f"{r['wall_s']:.0f} | {sm['violations']} | {sm['nonfinite_total']} | "
             f"{_g(st['residual_p99_max'])} / {_g(st['residual_p99_mean'])} | "
-            f"{_g(st['residual_mean_mean'])} | {_g(st['cv_mean'])} | {_g(st['lost_max'])} | "
+            f"{_g(st['residual_mean_mean'])} | {_g(st['residual_mean_lead_mean'])} / "
+            f"{_g(st['residual_p99_lead_mean'])} | {_g(st['cv_mean'])} | {_g(st['lost_max'])} | "
             f"{_g(sm['speed_margin_min'])} | {_g(sm['growth']['residual_p99'], '.2f')} / "
             f"{_g(sm['growth']['cv'], '.2f')} |")
     for r in results:

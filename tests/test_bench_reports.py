@@ -111,12 +111,12 @@ def test_accuracy_report(tmp_path):
     _run(accuracy, tmp_path)
     text = _check(tmp_path, ["accuracy.csv", "marching_cubes.csv"],
                   [f"accuracy_{k}.png" for k in ("particle_count", "position_image", "hash",
-                                                  "state_format", "collision_filter",
+                                                  "re-seeding", "state_format", "collision_filter",
                                                   "steps_per_frame", "time_step")],
                   ["integer hash: not built", "Marching cubes"])
     rows = _rows(tmp_path / "accuracy.csv")
     knobs = {r["knob"] for r in rows}
-    assert knobs == {"particle count", "position image", "hash", "state format",
+    assert knobs == {"particle count", "position image", "hash", "re-seeding", "state format",
                      "collision filter", "steps per frame", "time step"}
     for r in rows:
         assert _num(r["residual_mean"]) >= 0 and 0 <= _num(r["coverage"]) <= 1

@@ -168,9 +168,13 @@ def known_surface_bug(d):
     underflows h^9 in kernels.glsl (inf / NaN in F, |F^x|, positions);
     BUG-SURF-SCALE: |F^x|^2 overflows float (scale c above ~1e18 / W) and
     |F^x| = inf is stored in normal.w; BUG-SURF-HUGE-T: the threshold
-    term phi (F - T) overflows (T or c near 1e30)."""
+    term phi (F - T) overflows (T or c near 1e30); BUG-EPS-UNDERFLOW: the
+    squared threshold (eps_grad c / h)^2 underflows to 0 in float (eps_grad
+    1e-20, c 1e-30), so F^x = 0 passes `g2 >= eps2` and Eq 36 divides by 0."""
     h, c, T = d["radius"], d["scale"], d["threshold"]
-    return h < 2e-4 or c > 1e15 or T > 1e15 or c * max(1.0, 1.0 / h) > 1e15
+    eps2 = (float(np.float32(d["eps_grad"] * c / h))) ** 2
+    return (h < 2e-4 or c > 1e15 or T > 1e15 or c * max(1.0, 1.0 / h) > 1e15
+            or eps2 < 1e-37)
 
 
 def known_neighbours_bug(d, bound, n=1):
@@ -591,8 +595,9 @@ def test_atoms_desc_and_arrays(f, n, spacing, specials, with_vel, count, steps, 
         else:
             assert np.isfinite(xs).all() and np.isfinite(vs).all() and np.isfinite(rho).all(), \
                 f"non-finite atoms after {steps} steps, desc {_lib.struct_dict(res)}"
-            sp = np.sqrt((vs.astype(np.float64) ** 2).sum(1))
-            assert sp.max(initial=0) <= res.max_speed * (1 + 1e-5) + 1e-6
+            if steps:   # speeds are clamped in the steps, not at create
+                sp = np.sqrt((vs.astype(np.float64) ** 2).sum(1))
+                assert sp.max(initial=0) <= res.max_speed * (1 + 1e-5) + 1e-6
     finally:
         _lib.fn("sp_atoms_destroy")(out)
 

@@ -40,7 +40,7 @@ from .pipeline import density_cv, search_quality
 from .timing import markdown_table, write_csv
 
 BASE = dict(count=65536, method="A", hash_size=6067, cell=1.5, fmt="rgba32f", filter=True,
-            dt=0.05, k=1, res=None, sprite=C.SPRITE)
+            dt=0.05, k=1, res=None, sprite=C.SPRITE, reseed=False)
 SETTLE_TIME = 7.5            # seconds of settling (150 steps at dt 0.05, the default scene)
 SPEED = 4.0                  # units per second, the moving-atom knobs
 MOVE_TIME = 2.0              # seconds of motion before the errors are read
@@ -94,7 +94,8 @@ class Runner:
 
     def _surface(self, c, atoms, steps):
         return C.settled(self.ctx, atoms, c["count"], c["method"], c["hash_size"], c["cell"],
-                         steps=steps, fmt=c["fmt"], collision_filter=c["filter"], dt=c["dt"])
+                         steps=steps, fmt=c["fmt"], collision_filter=c["filter"], dt=c["dt"],
+                         reseed_lost=c["reseed"])
 
     # ---------------------------------------------------------- static atoms
     def static(self, knob, label, **cfg):
@@ -242,21 +243,29 @@ def mc_sweep(atoms, spacings, target, repeats):
 
 
 def _interp_equal(rows, target):
-    """Spacing and ms where the vertex residual equals target, by log-log
-    interpolation between the two bracketing spacings (or extrapolation
-    from the last two when none reached it)."""
-    if len(rows) == 1 and rows[0]["vertex_residual_mean"] <= target:
-        return {"spacing": rows[0]["spacing"], "mc_ms": rows[0]["mc_ms"], "extrapolated": False}
+    """Spacing and ms where the vertex residual equals target: log-log
+    interpolation between the two spacings that bracket it, or, when none
+    reached it, extrapolation of log-log fits over the finest three."""
+    for a, b in zip(rows, rows[1:]):
+        if b["vertex_residual_mean"] <= target < a["vertex_residual_mean"]:
+            la, lb = math.log(a["vertex_residual_mean"]), math.log(b["vertex_residual_mean"])
+            f = (math.log(target) - la) / (lb - la)
+            lerp = lambda u, v: math.exp(math.log(u) + f * (math.log(v) - math.log(u)))
+            return {"spacing": lerp(a["spacing"], b["spacing"]), "mc_ms": lerp(a["mc_ms"], b["mc_ms"]),
+                    "grid_points": lerp(a["grid_points"], b["grid_points"]), "extrapolated": False}
+    if rows and rows[0]["vertex_residual_mean"] <= target:
+        return {**{k: rows[0][k] for k in ("spacing", "mc_ms", "grid_points")}, "extrapolated": False}
     if len(rows) < 2:
         return None
-    a, b = rows[-2], rows[-1]
-    la, lb = math.log(a["vertex_residual_mean"]), math.log(b["vertex_residual_mean"])
-    if la == lb:
-        return None
-    f = (math.log(target) - la) / (lb - la)
-    s = math.exp(math.log(a["spacing"]) + f * (math.log(b["spacing"]) - math.log(a["spacing"])))
-    ms = math.exp(math.log(a["mc_ms"]) + f * (math.log(b["mc_ms"]) - math.log(a["mc_ms"])))
-    return {"spacing": s, "mc_ms": ms, "extrapolated": b["vertex_residual_mean"] > target}
+    tail = rows[-3:]
+    ls = np.log([r["spacing"] for r in tail])
+    e_fit = np.polyfit(ls, np.log([r["vertex_residual_mean"] for r in tail]), 1)
+    t_fit = np.polyfit(ls, np.log([r["mc_ms"] for r in tail]), 1)
+    g_fit = np.polyfit(ls, np.log([r["grid_points"] for r in tail]), 1)
+    sp = (math.log(target) - e_fit[1]) / e_fit[0]
+    return {"spacing": math.exp(sp), "mc_ms": math.exp(np.polyval(t_fit, sp)),
+            "grid_points": math.exp(np.polyval(g_fit, sp)), "extrapolated": True,
+            "error_order": float(e_fit[0]), "time_order": float(t_fit[0])}
 
 
 # ---------------------------------------------------------------- the report
@@ -280,6 +289,8 @@ def _knobs(R, quick):
                              hash_size=TABLE2[cell], **small))
     rows.append(R.static("hash", "A_culled 1.5/6067", method="A_culled", **small))
     rows.append(R.static("hash", "B 6/2029", method="B", cell=6.0, hash_size=2029, **small))
+    for rs in (False, True):
+        rows.append(R.static("re-seeding", "on" if rs else "off", reseed=rs, **small))
     for fmt in ("rgba32f", "rgba16f"):
         rows.append(R.static("state format", fmt, fmt=fmt, **small))
     for hs in ((689,) if quick else (689, 6067)):
@@ -340,13 +351,11 @@ def run(out, backend=None, quick=False, repeats=None):
             r["miss"] = 1.0 - r["recall"]
     base = next(r for r in rows if r["knob"] == "state format" and r["label"] == "rgba32f")
 
-    # -- marching cubes at the particles' error
-    target = base["residual_mean"]
-    spacings = (1.0, 0.5) if quick else (1.0, 0.7, 0.5, 0.35, 0.3, 0.25, 0.2, 0.15, 0.125)
-    mc = mc_sweep(x, spacings, target, 1 if quick else 3)
-    eq = _interp_equal(mc, target)
-    hit = next((m for m in mc if m["vertex_residual_mean"] <= target), None)
-    step_ms = base["constraint_ms"]
+    # -- marching cubes at the particles' error (default particles, and with re-seeding)
+    reseeded = next(r for r in rows if r["knob"] == "re-seeding" and r["label"] == "on")
+    spacings = (1.0, 0.5) if quick else (1.0, 0.7, 0.5, 0.35, 0.3, 0.25, 0.2, 0.15, 0.125, 0.1)
+    mc = mc_sweep(x, spacings, min(base["residual_mean"], reseeded["residual_mean"]),
+                  1 if quick else 3)
     write_csv(out / "accuracy.csv", rows)
     write_csv(out / "marching_cubes.csv", mc)
 
@@ -390,35 +399,48 @@ def run(out, backend=None, quick=False, repeats=None):
     L += ["### integer vs float hash", "", f"{INTEGER_HASH}.", ""]
 
     L += ["## Marching cubes at the particles' surface error", "",
-          f"Particles ({base['count']}, base row): mean residual {target:.4g} after settling "
-          f"(p99 {base['residual_p99']:.3g}: {100 * (1 - base['frac_below_1e-3']):.1f} % of the "
-          "particles stay away from F = T, trapped where F has a pocket above T - the mean is "
-          "theirs; the median particle is below 1e-3). Marching cubes (skimage.measure."
-          "marching_cubes) on F evaluated with NumPy in float64 on a grid over the atoms' box "
-          "grown by h; error = mean |F - T| / T at the mesh vertices, evaluated exactly "
-          "(harness.reference.residual); time = grid evaluation + marching cubes "
-          "(time.perf_counter, CPU, median of the repeats).", "",
+          "Marching cubes (skimage.measure.marching_cubes) on F (Eq 43) evaluated with NumPy in "
+          "float64 on a grid over the atoms' box grown by h (atom by atom over the grid points "
+          "within h; equal to harness.reference.field to 1e-12, tested); error = mean |F - T| / T "
+          "at the mesh vertices, evaluated exactly (harness.reference.residual); time = grid "
+          "evaluation + marching cubes (time.perf_counter, CPU, one thread, median of the "
+          "repeats). The particle side: one constraint step (the base rows' constraint_ms, "
+          "fenced), since the particles keep the surface from frame to frame (temporal "
+          "coherence, thesis 1.3) and one step per frame holds it.", "",
           markdown_table(mc), ""]
-    if eq:
+    for name, prow in (("default particles (re-seeding off, as scenes/default.toml)", base),
+                       ("particles with re-seeding of lost and trapped particles", reseeded)):
+        target, step_ms = prow["residual_mean"], prow["constraint_ms"]
+        eq = _interp_equal(mc, target)
+        L += [f"### {name}", "",
+              f"{prow['count']} particles: mean residual {target:.4g} after settling (p99 "
+              f"{prow['residual_p99']:.3g}; {100 * (1 - prow['frac_below_1e-3']):.1f} % of the "
+              "particles above 1e-3" + (": trapped in pockets where F stays above T, far from "
+                                         "F = T; the mean is theirs" if not prow["reseed"] else "")
+              + f"); one constraint step {step_ms:.2f} ms.", ""]
+        if eq is None:
+            L += ["No marching-cubes estimate (too few spacings).", ""]
+            continue
         ratio = eq["mc_ms"] / step_ms
-        frame_ratio = eq["mc_ms"] / base["frame_ms"]
-        how = ("extrapolated (log-log) beyond the finest spacing measured" if eq["extrapolated"]
-               else "interpolated (log-log) between the two bracketing spacings")
-        met = ratio >= MC_TARGET_RATIO
-        L += [f"Equal surface error at spacing {eq['spacing']:.3g}: {eq['mc_ms']:.1f} ms per "
-              f"surface ({how}; measured: " +
-              (f"spacing {hit['spacing']:g} reaches {hit['vertex_residual_mean']:.4g} in "
-               f"{hit['mc_ms']:.1f} ms" if hit else "no spacing reached it") + "). "
-              f"One constraint step of the particles: {step_ms:.2f} ms; the particles keep the "
-              "surface from frame to frame (temporal coherence, thesis 1.3), so one step per "
-              f"frame holds it: marching cubes / particle step = {ratio:.1f}x. Against the "
-              f"particles' whole frame ({base['frame_ms']:.1f} ms: hash build, upload, step and "
-              f"512x512 render) {frame_ratio:.1f}x (the mesh is not rendered in this time).",
+        if eq["extrapolated"]:
+            how = (f"extrapolated from the finest three spacings (error ~ spacing^"
+                   f"{eq['error_order']:.2f}, time ~ spacing^{eq['time_order']:.2f}): a grid of "
+                   f"{eq['grid_points']:.3g} points, beyond this machine's memory"
+                   if eq["grid_points"] > 2e9 else
+                   f"extrapolated from the finest three spacings (error ~ spacing^"
+                   f"{eq['error_order']:.2f}, time ~ spacing^{eq['time_order']:.2f})")
+        else:
+            how = "interpolated (log-log) between the two spacings that bracket it"
+        L += [f"Equal surface error at spacing {eq['spacing']:.3g}: {eq['mc_ms']:.4g} ms per "
+              f"surface ({how}). Marching cubes / particle step = {ratio:.3g}x; against the "
+              f"particles' whole frame ({prow['frame_ms']:.1f} ms: hash build, upload, step, "
+              f"512x512 render; the mesh is not even rendered) {eq['mc_ms'] / prow['frame_ms']:.3g}x.",
               "",
               f"Target (particles >= {MC_TARGET_RATIO:g}x faster at equal surface error, "
-              f"{base['count']} particles): {'met' if met else 'missed'} ({ratio:.1f}x).", ""]
-        if base["count"] != 65536:
-            L.append("(--quick: fewer particles; the target is stated for 65536.)\n")
+              f"{prow['count']} particles): {'met' if ratio >= MC_TARGET_RATIO else 'missed'} "
+              f"({ratio:.3g}x).", ""]
+    if base["count"] != 65536:
+        L.append("(--quick: fewer particles; the target is stated for 65536.)\n")
     (out / "report.md").write_text("\n".join(L))
     _plots(out, rows)
     return 0

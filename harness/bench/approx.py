@@ -24,11 +24,13 @@ atoms (mass and c / 8, 8x the atoms per cell: ~47, the 10-100 of 3.8.2);
 "splash": the rest atoms plus 50 isolated spray atoms 10-18 units out.
 
 Errors (float64 on readbacks): at points on the exact surface F = T
-(measures.surface_samples) the constraint pass' F (velocity.w) and F^x
-(normal x |F^x|) against the exact function with the same kernel (poly6 for
-the AMA rows, c sum 1/|x - a| over the same 8 cells for the multipole rows):
-|dF| / |F| and |dF^x| / |F^x|, mean and p99, by local atom density (atoms
-within 2h, tertiles over all points of all sets: sparse, medium, dense).
+(measures.surface_samples: where the particles live) and at points in the
+atoms' spheres (where they are seeded: inside and around the fluid), the
+constraint pass' F (velocity.w) and F^x (normal x |F^x|) against the exact
+function with the same kernel (poly6 for the AMA rows, c sum 1/|x - a| over
+the same 8 cells for the multipole rows): |dF| / max(F, T) and
+|dF^x| / |F^x|, mean and p99, by local atom density (atoms within 2h,
+tertiles of each data set and point set: sparse, medium, dense).
 Beside them the float64 evaluation of the same approximation against the
 exact function (the method's error: truncation for the multipole) and the
 shader against that float64 evaluation (the implementation's error).
@@ -39,7 +41,10 @@ multipole cells read atom by atom; checked against harness.approx's count.
 
 Time: the constraint pass alone per method, from the same settled positions
 (written before each timed step), methods interleaved round by round; frame =
-constraint + a 512x512 render (the same for every method).
+constraint + a 512x512 render (the same for every method). The machine is
+shared: the same exact step has measured 25 ms and 80 ms in runs minutes
+apart, so read the ratios within one run (speedup_vs_exact), not the
+absolute numbers across runs.
 
 On the surface over time: particles settled by the exact method, then N
 steps driven by each method, atoms at rest or turning about the vertical
@@ -133,18 +138,19 @@ def _ap(method):
 
 # ---------------------------------------------------------------- errors
 
-def _err_rows(name, label, fam, lab, F, G, Fm, Gm, Fe, Ge, extra):
+def _err_rows(name, where, label, fam, lab, F, G, Fm, Gm, Fe, Ge, extra, T):
     rows = []
-    eF, eG = A.rel_errors(F, G, Fe, Ge)
-    mF, mG = A.rel_errors(Fm, Gm, Fe, Ge) if Fm is not None else (None, None)
+    eF, eG = A.rel_errors(F, G, Fe, Ge, F_floor=T)
+    mF, mG = A.rel_errors(Fm, Gm, Fe, Ge, F_floor=T) if Fm is not None else (None, None)
     # implementation: shader against the float64 evaluation of the same approximation,
-    # relative to the exact function's magnitude
+    # relative to the exact function's magnitude (at least T)
     with np.errstate(divide="ignore", invalid="ignore"):
-        iF = np.abs(F - Fm) / np.abs(Fe) if Fm is not None else None
+        iF = np.abs(F - Fm) / np.maximum(np.abs(Fe), T) if Fm is not None else None
         iG = (np.linalg.norm(G - Gm, axis=1) / np.linalg.norm(Ge, axis=1)) if Fm is not None else None
     for cls in ("all",) + CLASSES:
         m = np.ones(len(F), bool) if cls == "all" else lab == cls
-        row = {"dataset": name, "method": label, "kernel": fam, "density": cls, "n": int(m.sum())}
+        row = {"dataset": name, "points": where, "method": label, "kernel": fam, "density": cls,
+               "n": int(m.sum())}
         for key, arr in (("F", eF), ("grad", eG)):
             s = A.summarise(arr[m])
             row[f"{key}_err_mean"], row[f"{key}_err_p99"] = s["mean"], s["p99"]
@@ -160,47 +166,64 @@ def _err_rows(name, label, fam, lab, F, G, Fm, Gm, Fe, Ge, extra):
     return rows
 
 
+def volume_samples(x, n, h, seed):
+    """n points uniform in the balls of radius h around uniformly chosen atoms (where
+    the particles are seeded, N-SURF-SEED): inside the fluid and around it."""
+    rng = np.random.default_rng(seed)
+    j = rng.integers(0, len(x), n)
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return x[j].astype(np.float64) + d * (h * rng.random(n) ** (1 / 3))[:, None]
+
+
 def errors_table(ctx, sets, quick, log):
-    """Rows of the error table, and the pooled density edges."""
+    """Rows of the error table, and the density edges of each data set and point set."""
     n = 400 if quick else 2000
-    pts, counts = {}, []
+    rows, edges = [], {}
     for name, (x, prm, _) in sets.items():
-        p = measures.surface_samples(x.astype(np.float64), prm, n=n, seed=11)
-        pts[name] = p
-        counts.append(A.local_density(p, x, 2 * RADIUS))
-    allc = np.concatenate(counts)
-    q1, q2 = np.quantile(allc, [1 / 3, 2 / 3])
-    rows = []
-    for (name, (x, prm, _)), cnt in zip(sets.items(), counts):
-        p = pts[name]
-        lab = np.where(cnt <= q1, "sparse", np.where(cnt <= q2, "medium", "dense"))
-        exact_p6 = ref.field(p, x.astype(np.float64), prm.h, prm.c, prm.kernel)
-        cells_py = {}
-        for m in METHODS:
-            label, fam, mode, kw, hs, merged = m
-            key = (hs, merged)
-            if key not in cells_py:
-                cells_py[key] = A.build_cells(x, None, CELL, 0.0, hs, RADIUS, merge=merged)
-            cells = cells_py[key]
-            if fam == "poly6":
-                Fe, Ge = exact_p6
+        for where in ("surface", "volume"):
+            if where == "surface":
+                p = measures.surface_samples(x.astype(np.float64), prm, n=n, seed=11)
             else:
-                Fe, Ge, _ = A.exact_inverse(p, cells, prm)
-            with make_hash(x, hs, merged) as h:
-                s = make_surface(ctx, len(p), prm, m)
-                s.set_hash(h)
-                F, G, _ = A.evaluate_gpu(s, p)
-                s.release()
-            fm = A.approx_field(p, cells, prm, _ap(m))
-            extra = {"fallback_cells": fm["fallback"]}
-            rows += _err_rows(name, label, fam, lab, F, G, fm["F"], fm["Fx"], Fe, Ge, extra)
-            log(f"errors {name} {label}: F {rows[-4]['F_err_mean']:.3g} / p99 {rows[-4]['F_err_p99']:.3g}")
-        cells = A.build_cells(x, None, CELL, 0.0, HASH, RADIUS, sphere_radius=A.equal_volume_radius(CELL))
-        for label, kw in FLOAT64_ONLY:
-            fm = A.approx_field(p, cells, prm, A.ApproxParams(mode="ama", **kw))
-            rows += _err_rows(name, label, "poly6", lab, fm["F"], fm["Fx"], None, None, *exact_p6,
-                              {"fallback_cells": fm["fallback"]})
-    return rows, (float(q1), float(q2)), pts
+                p = volume_samples(x, n, RADIUS, 12)
+            cnt = A.local_density(p, x, 2 * RADIUS)
+            q1, q2 = np.quantile(cnt, [1 / 3, 2 / 3])
+            edges[(name, where)] = (float(q1), float(q2))
+            lab = np.where(cnt <= q1, "sparse", np.where(cnt <= q2, "medium", "dense"))
+            rows += _errors_at(ctx, name, where, x, prm, p, lab, log)
+    return rows, edges
+
+
+def _errors_at(ctx, name, where, x, prm, p, lab, log):
+    """The error rows of one data set and point set (see the module's docstring)."""
+    rows = []
+    exact_p6 = ref.field(p, x.astype(np.float64), prm.h, prm.c, prm.kernel)
+    cells_py = {}
+    for m in METHODS:
+        label, fam, mode, kw, hs, merged = m
+        key = (hs, merged)
+        if key not in cells_py:
+            cells_py[key] = A.build_cells(x, None, CELL, 0.0, hs, RADIUS, merge=merged)
+        cells = cells_py[key]
+        if fam == "poly6":
+            Fe, Ge = exact_p6
+        else:
+            Fe, Ge, _ = A.exact_inverse(p, cells, prm)
+        with make_hash(x, hs, merged) as h:
+            s = make_surface(ctx, len(p), prm, m)
+            s.set_hash(h)
+            F, G, _ = A.evaluate_gpu(s, p)
+            s.release()
+        fm = A.approx_field(p, cells, prm, _ap(m))
+        extra = {"fallback_cells": fm["fallback"]}
+        rows += _err_rows(name, where, label, fam, lab, F, G, fm["F"], fm["Fx"], Fe, Ge, extra, prm.T)
+        log(f"errors {name} {where} {label}: F {rows[-4]['F_err_mean']:.3g} / p99 {rows[-4]['F_err_p99']:.3g}")
+    cells = A.build_cells(x, None, CELL, 0.0, HASH, RADIUS, sphere_radius=A.equal_volume_radius(CELL))
+    for label, kw in FLOAT64_ONLY:
+        fm = A.approx_field(p, cells, prm, A.ApproxParams(mode="ama", **kw))
+        rows += _err_rows(name, where, label, "poly6", lab, fm["F"], fm["Fx"], None, None, *exact_p6,
+                          {"fallback_cells": fm["fallback"]}, prm.T)
+    return rows
 
 
 # ---------------------------------------------------------------- lookups and time
@@ -244,7 +267,6 @@ def timing_table(ctx, sets, quick, reps, log):
                              "table_texels": float(L[:, 0].mean()), "atom_texels": float(L[:, 1].mean()),
                              "record_texels": float(L[:, 2].mean()),
                              "texels_total": float(L[:, :3].sum(1).mean()),
-                             "atoms_read": float(L[:, 1].mean()) / 2.0,
                              "fallback_cells": float(L[:, 3].mean()), "count_matches_cpu": agree,
                              "records": cst["records"], "colliding_buckets": cst["colliding_buckets"],
                              "records_build_ms": cst["build_ms"], "records_bytes": cst["bytes"]})
@@ -360,7 +382,7 @@ def accuracy_points(ctx, quick, reps):
     prm = ref.SurfaceParams()
     n = 16384 if quick else 65536
     cam = C.camera_for(x)
-    out = []
+    out, objs, parts = [], [], {}
     for label in STAY_METHODS:
         m = next(mm for mm in METHODS if mm[0] == label)
         h = make_hash(x, cells=m[2] != "exact")    # the exact frame builds no records
@@ -369,18 +391,20 @@ def accuracy_points(ctx, quick, reps):
         s.seed(x, seed=1)
         s.step(40 if quick else 150)
         r = measures.surface_residual(s.positions(), x.astype(np.float64), prm)
-        parts = {"build": lambda h=h: h.build(x), "upload": lambda h=h, s=s: s.set_hash(h),
-                 "constraint": lambda s=s: s.step(1),
-                 "render": lambda s=s: s.render_texture(cam, 512, 512)}
-        t = C.time_frame(ctx, parts, reps, warmup=1, whole=False)
-        row = {"knob": "approximation (issue 8)", "label": label, "method": "B", "hash_size": HASH,
-               "cell": CELL, "count": n, **{f"{k}_ms": v.median for k, v in t.items() if k != "sum"}}
-        row["frame_ms"] = sum(v.median for k, v in t.items() if k != "sum")
-        row.update(residual_mean=r["mean"], residual_p99=r["p99"], lost_frac=r["lost_frac"],
-                   **{"frac_below_1e-3": r["frac_below"]})
-        out.append(row)
-        s.release()
-        h.release()
+        objs += [s, h]
+        for part, f in (("build", lambda h=h: h.build(x)), ("upload", lambda h=h, s=s: s.set_hash(h)),
+                        ("constraint", lambda s=s: s.step(1)),
+                        ("render", lambda s=s: s.render_texture(cam, 512, 512))):
+            parts[(label, part)] = f
+        out.append({"knob": "approximation (issue 8)", "label": label, "method": "B", "hash_size": HASH,
+                    "cell": CELL, "count": n, "residual_mean": r["mean"], "residual_p99": r["p99"],
+                    "lost_frac": r["lost_frac"], "frac_below_1e-3": r["frac_below"]})
+    t = C.time_interleaved(ctx, parts, reps, warmup=1)     # methods and parts round-robin
+    for row in out:
+        ms = {part: t[(row["label"], part)].median for part in ("build", "upload", "constraint", "render")}
+        row.update({f"{k}_ms": v for k, v in ms.items()}, frame_ms=sum(ms.values()))
+    for o in objs:
+        o.release()
     return out
 
 
@@ -413,7 +437,7 @@ def truncation_table():
 def _plots(out, err, tim, stay, tr, pyplot):
     # accuracy against time
     fig, ax = pyplot.subplots(figsize=(7, 4.5))
-    e_all = {(r["dataset"], r["method"]): r for r in err if r["density"] == "all"}
+    e_all = {(r["dataset"], r["method"]): r for r in err if r["density"] == "all" and r["points"] == "surface"}
     for fam, mk in (("poly6", "o"), ("inverse", "s")):
         for r in tim:
             if r["kernel"] != fam:
@@ -432,20 +456,23 @@ def _plots(out, err, tim, stay, tr, pyplot):
     fig.savefig(out / "approx_error_vs_time.png", dpi=120)
     pyplot.close(fig)
     # by density class
-    fig, axes = pyplot.subplots(1, 2, figsize=(11, 4))
-    meths = [m[0] for m in METHODS] + [m[0] for m in FLOAT64_ONLY]
-    for ax, key in zip(axes, ("F_err_mean", "grad_err_mean")):
-        for j, cls in enumerate(CLASSES):
-            ys = []
-            for mth in meths:
-                rr = [r[key] for r in err if r["method"] == mth and r["density"] == cls and r["dataset"] == "rest"]
-                ys.append(rr[0] if rr else np.nan)
-            ax.bar(np.arange(len(meths)) + 0.27 * (j - 1), np.maximum(ys, 1e-9), width=0.27, label=cls)
-        ax.set_xticks(np.arange(len(meths)))
-        ax.set_xticklabels(meths, rotation=70, fontsize=7)
-        ax.set_yscale("log")
-        ax.set_title(f"rest atoms: {key}")
-        ax.legend(fontsize=7)
+    fig, axes = pyplot.subplots(2, 2, figsize=(11, 8))
+    meths = [m[0] for m in METHODS if m[0] not in ("exact", "inverse_exact", "inverse_exact_h13")] + \
+        [m[0] for m in FLOAT64_ONLY]
+    for row_ax, where in zip(axes, ("surface", "volume")):
+        for ax, key in zip(row_ax, ("F_err_mean", "grad_err_mean")):
+            for j, cls in enumerate(CLASSES):
+                ys = []
+                for mth in meths:
+                    rr = [r[key] for r in err if r["method"] == mth and r["density"] == cls
+                          and r["dataset"] == "rest" and r["points"] == where]
+                    ys.append(rr[0] if rr else np.nan)
+                ax.bar(np.arange(len(meths)) + 0.27 * (j - 1), np.maximum(ys, 1e-9), width=0.27, label=cls)
+            ax.set_xticks(np.arange(len(meths)))
+            ax.set_xticklabels(meths, rotation=70, fontsize=7)
+            ax.set_yscale("log")
+            ax.set_title(f"rest atoms, {where} points: {key}", fontsize=9)
+            ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "approx_density.png", dpi=120)
     pyplot.close(fig)
@@ -488,7 +515,7 @@ def run(out, backend=None, quick=False, repeats=None):
 
     sets = datasets(quick)
     with C.open_context(backend) as ctx:
-        err, edges, pts = errors_table(ctx, sets, quick, log)
+        err, edges = errors_table(ctx, sets, quick, log)
         tim = timing_table(ctx, sets, quick, reps, log)
         stay = stay_table(ctx, {k: v for k, v in sets.items() if k in (("rest",) if quick else sets)}, quick, log)
         points = accuracy_points(ctx, quick, reps)
@@ -505,13 +532,18 @@ def run(out, backend=None, quick=False, repeats=None):
     lines += ["## Data sets", ""]
     for k, (x, prm, desc) in sets.items():
         lines.append(f"- **{k}**: {len(x)} atoms, c = {prm.c:.4g}; {desc}")
-    lines += ["", f"Density classes (atoms within 2h = {2 * RADIUS:g} of a surface point, tertiles over all "
-                  f"points): sparse <= {edges[0]:g} < medium <= {edges[1]:g} < dense.", ""]
-    lines += ["## Error at the surface, by density", "",
-              "Relative to the exact function with the same kernel. `float64_*`: the approximation "
+    lines += ["", f"Density classes: the atoms within 2h = {2 * RADIUS:g} of a point, split at the tertiles "
+                  "of each data set and point set (sparse <= q1 < medium <= q2 < dense): "
+              + "; ".join(f"{k[0]} {k[1]} {v[0]:g} / {v[1]:g}" for k, v in edges.items()) + ".", ""]
+    lines += ["## Error by density", "",
+              "At points on the exact surface F = T (`surface`, where the particles live) and at points "
+              "inside the atoms' spheres (`volume`, where they are seeded). "
+              "Relative to the exact function with the same kernel: |dF| / max(F, T) (below the threshold "
+              "in units of T: outside the fluid F -> 0), |dF^x| / |F^x| (points where |F^x| is below "
+              "1e-3 of its median left out). `float64_*`: the approximation "
               "evaluated in float64 (the method's own error; for the multipole the truncation); "
               "`impl_*`: shader minus float64 evaluation over the exact magnitude.", ""]
-    keys = ["dataset", "method", "density", "n", "F_err_mean", "F_err_p99", "grad_err_mean", "grad_err_p99",
+    keys = ["dataset", "points", "method", "density", "n", "F_err_mean", "F_err_p99", "grad_err_mean", "grad_err_p99",
             "float64_F_err_mean", "float64_F_err_p99", "impl_F_max", "impl_grad_p99", "fallback_cells"]
     lines.append(markdown_table(err, keys))
     lines += ["## Lookups per particle and time", "",

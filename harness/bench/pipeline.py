@@ -83,7 +83,8 @@ def summarise(pipe, recs):
 def run(out, backend=None, quick=False, repeats=None):
     from ..pipeline import Pipeline
     out = C.out_dir(out)
-    reps = C.repeats_for(quick, repeats, full=7, fast=3)
+    # 10 frames of 1 step: one dispersion event (every 10 steps) falls inside
+    reps = C.repeats_for(quick, repeats, full=10, fast=10)
     counts = (4096, 16384) if quick else (16384, 65536)
     resolutions = (256, 512)
     steps = 20 if quick else 100      # 100 x 0.05 s = 5 s (the thesis: about 10 s to even out, 3.7.4)
@@ -158,7 +159,9 @@ def run(out, backend=None, quick=False, repeats=None):
                  ", ".join(f"{k} {100 * v / r['passes_ms']:.0f} %" for k, v in parts) +
                  f". Pass 2 draws every particle as a {px}x{px}-pixel point (the disc of h' = "
                  f"{r.get('h_p', 0.7):g} at this image resolution) with additive RGBA32F blending: "
-                 f"{r['particles'] * px * px / 1e6:.0f} M fragments per step, shaded by llvmpipe on "
+                 f"{r['particles'] * px * px / 1e6:.0f} M fragments per step "
+                 f"({1e6 * r['repulsion_search_ms'] / (r['particles'] * px * px):.1f} ns each, "
+                 "passes 1 and 2 together), shaded by llvmpipe on "
                  "the same two CPU cores that run everything else; the render of the sprites adds a "
                  "per-point vertex cost and the fill (bench constraint). Without the render: "
                  f"{1e3 / (r['passes_ms'] - r['render_ms']):.1f} fps.")

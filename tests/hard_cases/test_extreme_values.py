@@ -214,6 +214,25 @@ def test_tiny_surface_radius_stays_finite(ctx):
     assert inv["ok"], inv["violations"]
 
 
+@pytest.mark.xfail(strict=True, reason="BUG (csrc/surface.c, glsl/constraint.frag): the squared "
+                   "degenerate threshold (eps_grad c / h)^2 is computed in float and underflows to 0 "
+                   "for accepted eps_grad <= ~1e-20 (or scale <= ~1e-30); a particle at an atom's "
+                   "centre (F^x = 0) then passes `g2 >= eps2` (0 >= 0) and Eq 36 divides by zero: "
+                   "NaN position (found by tests/test_fuzz_api.py). Use g2 > eps2, or floor eps2")
+@pytest.mark.parametrize("kw", [{"eps_grad": 1e-20}, {"scale": 1e-30}], ids=["eps_grad", "scale"])
+def test_particle_at_atom_centre_with_tiny_threshold(ctx, kw):
+    atoms = np.float32([[0, 0, 0]])
+    with SpatialHash() as h:
+        h.build(atoms)
+        s = Surface(ctx, particle_count=2, **kw)
+        s.set_hash(h)
+        s.write(np.float32([[0, 0, 0], [1.0, 0, 0]]))
+        s.step(2)
+        inv = check_invariants(s, atoms, np.zeros_like(atoms), residual=False)
+        s.release()
+    assert inv["ok"], inv["violations"]
+
+
 @pytest.mark.xfail(strict=True, reason="BUG (csrc/surface.c, glsl/constraint.frag): scale c above "
                    "~1e19 is accepted (<= 1e30) but F^x . F^x overflows float to inf: lam = "
                    "inf / inf = NaN, NaN positions (measured at c = 1e25)")
