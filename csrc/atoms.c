@@ -279,7 +279,7 @@ static void evaluate_density(sp_atoms *a)
         double rho = a->d.mass * sum;
         a->rho_s[k] = rho;
         a->p_s[k] = a->d.stiffness * (rho - a->d.rest_density); /* Eq 4 */
-        a->rho[g->order[k]] = (float)rho;
+        a->rho[g->order[k]] = rho < FLT_MAX ? (float)rho : FLT_MAX; /* stays finite */
         a->p[g->order[k]] = (float)a->p_s[k];
     }
 }
@@ -322,13 +322,34 @@ static void evaluate_sph(sp_atoms *a)
 
 /* ---------------------------------------------------------------- step */
 
-static void clamp_speed(float *v, double vmax)
+/* A double as a finite float: NaN becomes 0, beyond +-FLT_MAX is clamped.
+ * Accepted inputs can still overflow float in an update (a wall 3e38 away
+ * gives an acceleration of 1e40); the state must stay finite whatever
+ * happens (issue 9: found by tests/test_fuzz_api.py). */
+static float finite_f(double v)
 {
-    double s2 = (double)v[0] * v[0] + (double)v[1] * v[1] + (double)v[2] * v[2];
+    if (v != v) return 0.0f;
+    if (v > FLT_MAX) return FLT_MAX;
+    if (v < -FLT_MAX) return -FLT_MAX;
+    return (float)v;
+}
+
+static void clamp_speed_d(double *v, double vmax)
+{
+    for (int j = 0; j < 3; ++j)
+        if (!isfinite(v[j])) v[j] = v[j] != v[j] ? 0.0 : (v[j] > 0 ? vmax : -vmax);
+    double s2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
     if (s2 > vmax * vmax) {
         double k = vmax / sqrt(s2);
-        for (int j = 0; j < 3; ++j) v[j] = (float)(v[j] * k);
+        for (int j = 0; j < 3; ++j) v[j] *= k;
     }
+}
+
+static void clamp_speed(float *v, double vmax)
+{
+    double w[3] = {v[0], v[1], v[2]};
+    clamp_speed_d(w, vmax);
+    for (int j = 0; j < 3; ++j) v[j] = finite_f(w[j]);
 }
 
 static void step_once(sp_atoms *a)
@@ -342,7 +363,7 @@ static void step_once(sp_atoms *a)
         float *x = a->x + 3 * i, *v = a->v + 3 * i;
         double acc[3] = {0, 0, 0};
         /* Eq 3: a = f / rho (the self term keeps rho >= m W(0) > 0) */
-        if (sph)
+        if (sph && a->rho[i] > 0.0f) /* rho underflows to 0 only for absurd masses or radii */
             for (int k = 0; k < 3; ++k) acc[k] = a->f[3 * i + k] / (double)a->rho[i];
         if (d->effects & SP_ATOMS_GRAVITY)
             for (int k = 0; k < 3; ++k) acc[k] += d->gravity[k];
@@ -353,11 +374,14 @@ static void step_once(sp_atoms *a)
                 if (x[k] < d->box_min[k]) acc[k] += d->wall_stiffness * (d->box_min[k] - x[k]);
                 if (x[k] > d->box_max[k]) acc[k] -= d->wall_stiffness * (x[k] - d->box_max[k]);
             }
-        float vold[3] = {v[0], v[1], v[2]};
-        for (int k = 0; k < 3; ++k) v[k] = (float)(v[k] + acc[k] * dt); /* Eq 22, v */
-        clamp_speed(v, d->max_speed);
-        const float *vx = d->integrator == SP_INTEGRATOR_EULER ? vold : v;
-        for (int k = 0; k < 3; ++k) x[k] = (float)(x[k] + vx[k] * dt); /* Eq 22, x */
+        double vold[3] = {v[0], v[1], v[2]}, vnew[3];
+        for (int k = 0; k < 3; ++k) vnew[k] = vold[k] + acc[k] * dt; /* Eq 22, v */
+        clamp_speed_d(vnew, d->max_speed);
+        const double *vx = d->integrator == SP_INTEGRATOR_EULER ? vold : vnew;
+        for (int k = 0; k < 3; ++k) {
+            v[k] = finite_f(vnew[k]);
+            x[k] = finite_f(x[k] + vx[k] * dt); /* Eq 22, x */
+        }
         if (d->effects & SP_ATOMS_WALLS)
             /* damping of the normal component while outside and moving out */
             for (int k = 0; k < 3; ++k)

@@ -29,6 +29,7 @@ static uint32_t cell_hash(int64_t cx, int64_t cy, int64_t cz, uint32_t cap)
 static int64_t cell_of(float x, double h)
 {
     double q = floor((double)x / h);
+    if (q != q) q = 0.0; /* NaN never reaches here from atoms.c; be safe anyway */
     if (q > SP__CELL_CLAMP) q = SP__CELL_CLAMP;
     if (q < -SP__CELL_CLAMP) q = -SP__CELL_CLAMP;
     return (int64_t)q;

@@ -53,10 +53,13 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
     if (d.resolution < 16 || d.resolution > max)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "resolution = %d: must be in [16, %d] (GL_MAX_TEXTURE_SIZE)",
                         d.resolution, max);
-    if (!isfinite(d.radius) || d.radius <= 0)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "radius = %g: h' must be finite and > 0", (double)d.radius);
-    if (!isfinite(d.strength) || d.strength <= 0)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "strength = %g: must be finite and > 0", (double)d.strength);
+    /* Bounds that keep Eq 45-46 finite in float: W_spiky(0, h') = 15 / (pi h'^6)
+     * is 4.8e18 at h' = 1e-3, and c W(0, h') summed over a pixel's worth of
+     * neighbours stays far below FLT_MAX for c <= 1e6. */
+    if (!isfinite(d.radius) || d.radius < 1e-3f || d.radius > 1e4f)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "radius = %g: h' must be in [1e-3, 1e4]", (double)d.radius);
+    if (!isfinite(d.strength) || d.strength <= 0 || d.strength > 1e6f)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "strength = %g: must be in (0, 1e6]", (double)d.strength);
     if (!isfinite(d.damping) || d.damping < 0)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "damping = %g: must be finite and >= 0", (double)d.damping);
     if (!isfinite(d.max_speed) || d.max_speed < 0)
@@ -196,12 +199,15 @@ sp_result sp_neighbours_step(sp_neighbours *n)
     sp__next_direction(n, dir);
     sp__ortho(n->centre, n->bound, dir, n->ortho);
     n->pixels_per_unit = (float)n->desc.resolution / (2.0f * n->bound);
-    int size = 2 * (int)ceilf(n->desc.radius * n->pixels_per_unit) + 2;
-    if (size > (int)ctx->info.max_point_size)
+    /* in double, checked before any conversion to int */
+    double size = 2.0 * ceil((double)n->desc.radius * n->desc.resolution / (2.0 * n->bound)) + 2.0;
+    if (!(size <= (double)ctx->info.max_point_size))
         return sp__fail(SP_ERR_LIMIT,
-                        "pass 2 sprite of %d px exceeds the point size limit %g: lower resolution (%d) or h' (%g)",
-                        size, (double)ctx->info.max_point_size, n->desc.resolution, (double)n->desc.radius);
-    n->stats.point_size = size;
+                        "pass 2 sprite of %g px exceeds the point size limit %g: lower resolution (%d) or h' (%g), "
+                        "or raise the bounding radius (%g)",
+                        size, (double)ctx->info.max_point_size, n->desc.resolution, (double)n->desc.radius,
+                        (double)n->bound);
+    n->stats.point_size = (int)size;
     sp_texture *pos = s->position[s->cur];
     int count = s->desc.particle_count;
 
