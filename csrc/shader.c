@@ -192,6 +192,13 @@ sp_result sp_program_create(sp_context *ctx, const char *vert_file, const char *
     *out = NULL;
     SP_CHECK_PTR(vert_file);
     SP_CHECK_PTR(frag_file);
+    /* A fragment shader given as the vertex stage (or the reverse) makes
+     * Mesa 22.3 read freed memory at link time: refuse it by name first. */
+    size_t lv = strlen(vert_file), lf = strlen(frag_file);
+    if (lv < 5 || strcmp(vert_file + lv - 5, ".vert") != 0)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "vert_file = '%s': a vertex shader file must end in .vert", vert_file);
+    if (lf < 5 || strcmp(frag_file + lf - 5, ".frag") != 0)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "frag_file = '%s': a fragment shader file must end in .frag", frag_file);
     SP_TRY(sp__bind(ctx));
     sp_gl *gl = &ctx->gl;
     GLuint vs = 0, fs = 0;

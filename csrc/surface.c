@@ -7,6 +7,7 @@
 #include "surface_internal.h"
 #include "approx_internal.h"
 
+#include <float.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -48,8 +49,20 @@ static sp_result sp__validate(const sp_surface_desc *d, int max_tex)
         return sp__fail(SP_ERR_OUT_OF_RANGE,
                         "particle_count = %d: must be in [1, %lld] (float-exact indices, GL_MAX_TEXTURE_SIZE^2)",
                         d->particle_count, cap);
-    SP_TRY(sp__check_positive("radius", d->radius, 1e6f));
-    SP_TRY(sp__check_positive("scale", d->scale, 1e30f));
+    /* Bounds that keep Eq 36 finite in float (tests/hard_cases): h^9 in
+     * W_poly6 underflows below h ~ 6e-5; the peak of a lone atom's F,
+     * c W(0, h), and so |F^x|^2 must stay far from FLT_MAX. */
+    if (!isfinite(d->radius) || d->radius < 1e-3f || d->radius > 1e4f)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "radius = %g: must be in [1e-3, 1e4]", (double)d->radius);
+    {
+        double h3 = (double)d->radius * d->radius * d->radius;
+        double w0 = d->kernel == SP_KERNEL_SPIKY ? 15.0 / (M_PI * h3) : 315.0 / (64.0 * M_PI * h3);
+        double peak = (double)d->scale * w0;
+        if (!isfinite(d->scale) || !(peak >= 1e-6 && peak <= 1e6))
+            return sp__fail(SP_ERR_OUT_OF_RANGE,
+                            "scale = %g: c W(0, h) (a lone atom's peak F) = %g must be in [1e-6, 1e6]",
+                            (double)d->scale, peak);
+    }
     SP_TRY(sp__check_positive("threshold", d->threshold, 1e30f));
     if (!isfinite(d->feedback) || d->feedback < 0.0f || d->feedback * d->dt >= 2.0f)
         return sp__fail(SP_ERR_OUT_OF_RANGE,
@@ -57,7 +70,8 @@ static sp_result sp__validate(const sp_surface_desc *d, int max_tex)
                         (double)d->feedback, (double)d->dt);
     SP_TRY(sp__check_positive("dt", d->dt, 10.0f));
     SP_TRY(sp__check_positive("max_step", d->max_step, 1e6f));
-    SP_TRY(sp__check_positive("eps_grad", d->eps_grad, 1.0f));
+    if (!isfinite(d->eps_grad) || d->eps_grad < 1e-12f || d->eps_grad > 1.0f)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "eps_grad = %g: must be in [1e-12, 1]", (double)d->eps_grad);
     if (d->trap_steps < 1 || d->trap_steps > 4096)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "trap_steps = %d: must be in [1, 4096]", d->trap_steps);
     SP_TRY(sp__check_positive("trap_residual", d->trap_residual, 1e6f));
@@ -272,8 +286,9 @@ sp_result sp_surface_seed(sp_surface *s, const float *atoms, int atom_count, uin
     SP_CHECK_PTR(s);
     SP_CHECK_PTR(atoms);
     if (atom_count < 1) return sp__fail(SP_ERR_OUT_OF_RANGE, "atom_count = %d: must be >= 1", atom_count);
-    if (!sp__all_finite(atoms, (size_t)atom_count * 3))
-        return sp__fail(SP_ERR_INVALID_ARGUMENT, "atom_positions: not all finite");
+    for (int i = 0; i < atom_count; ++i)
+        if (!sp__all_finite(atoms + 3 * (size_t)i, 3))
+            return sp__fail(SP_ERR_INVALID_ARGUMENT, "atom_positions[%d] is not finite", i);
     size_t n = (size_t)s->width * s->height * 4u;
     SP_TRY(sp__surface_staging(s, n));
     float *buf = s->staging;
@@ -411,8 +426,12 @@ sp_result sp_surface_step(sp_surface *s, int steps)
                                           "(sp_surface_set_hash after sp_surface_set_approx)", s->approx.mode);
         sp__set_approx_uniforms(s, p);
     }
-    float eps2 = d->eps_grad * d->scale / d->radius;
-    eps2 *= eps2;
+    /* |F^x| below eps_grad c W(0, h) / h is degenerate (N-REF-3): the scale
+     * of a lone atom's gradient, in double so the square cannot underflow */
+    double h3 = (double)d->radius * d->radius * d->radius;
+    double w0 = d->kernel == SP_KERNEL_SPIKY ? 15.0 / (M_PI * h3) : 315.0 / (64.0 * M_PI * h3);
+    double eps = (double)d->eps_grad * d->scale * w0 / d->radius;
+    float eps2 = (float)fmax(eps * eps, (double)FLT_MIN);
     float use_env = d->no_environment ? 0.0f : 1.0f;
     sp_program_set_float(p, "u_radius", 1, &d->radius);
     sp_program_set_float(p, "u_scale", 1, &d->scale);

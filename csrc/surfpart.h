@@ -349,13 +349,15 @@ typedef enum sp_particle_status {
 
 typedef struct sp_surface_desc {
     int particle_count;      /* [1, 2^24), default 65536 (3.7.2) */
-    float radius;            /* h of Eq 43, default 3.0 (3.7.1, Figure 22) */
-    float scale;             /* c of Eq 43, default 1 / W(0, h): a lone atom peaks at F = 1 */
+    float radius;            /* h of Eq 43, default 3.0 (3.7.1, Figure 22), in [1e-3, 1e4] */
+    float scale;             /* c of Eq 43, default 1 / W(0, h): a lone atom peaks at F = 1;
+                                c W(0, h) must lie in [1e-6, 1e6] */
     float threshold;         /* T of Eq 24, default 0.05 */
     float feedback;          /* phi of Eq 33, default 8 per second */
     float dt;                /* time step, default 0.05 */
     float max_step;          /* bound on the Eq 36 correction per step, default 0.5 units */
-    float eps_grad;          /* |F^x| below eps_grad * scale / radius is degenerate; default 1e-6 */
+    float eps_grad;          /* |F^x| below eps_grad * scale * W(0, h) / radius is degenerate;
+                                default 1e-6, in [1e-12, 1] */
     int kernel;              /* sp_kernel, default POLY6 */
     int no_environment;      /* 1: P_env off (P = P_repulsion only, Figure 12) */
     int format;              /* sp_format of the state textures, default RGBA32F */

@@ -247,16 +247,16 @@ def default_c(h=3.0, kernel="poly6") -> float:
     return 1.0 / get_kernel(kernel).W0(h)
 
 
-def grad_threshold(eps_grad, c, h) -> float:
-    """The absolute degenerate-gradient threshold on |F^x|: eps_grad * c / h.
-
-    The same expression as the C side (sp_surface_desc.eps_grad: "|F^x| below
-    eps_grad * scale / radius is degenerate"), so statuses agree with the
-    shader. It scales with c; with the default c = 1/W(0, h) it grows like h^2
-    while |F^x| shrinks like 1/h, which is harmless over the radii in use
-    (0.7 ... 7): the threshold stays below 1e-3 of a lone atom's peak |F^x|.
-    With the defaults: 1e-6 * 17.2339 / 3 = 5.74e-6. docs/DEVIATIONS.md N-REF-3."""
-    return float(eps_grad) * float(c) / float(h)
+def grad_threshold(eps_grad, c, h, kernel="poly6") -> float:
+    """The absolute degenerate-gradient threshold on |F^x|:
+    eps_grad * c W(0, h) / h, i.e. eps_grad times the scale of a lone atom's
+    gradient (its peak F over its radius), so it scales with c and h as
+    |F^x| does. The same expression as the C side (sp_surface_desc.eps_grad),
+    so statuses agree with the shader. With the defaults (c W(0, h) = 1):
+    1e-6 / 3 = 3.33e-7. (Earlier eps_grad c / h grew like h^2 while |F^x|
+    falls like 1/h: from h ~ 140 every particle was degenerate; found by
+    tests/hard_cases.) docs/DEVIATIONS.md N-REF-3."""
+    return float(eps_grad) * float(c) * get_kernel(kernel).W0(float(h)) / float(h)
 
 
 _H_DEFAULT = 3.0
@@ -275,7 +275,7 @@ class SurfaceParams:
     kernel    name or id of W in Eq 43, "poly6" (2.3.3: color field uses poly6)
     max_step  bound on |correction| * dt in world units per step, 0.5 (N-REF-4)
     eps_grad  relative degenerate-gradient threshold, 1e-6: the step is degenerate
-              where |F^x| < eps_grad * c / h (``grad_eps``; N-REF-3)
+              where |F^x| < eps_grad * c W(0, h) / h (``grad_eps``; N-REF-3)
     use_env   include P_env (Eq 37) in P (Eq 41); False gives P = P_repulsion only
 
     The fields map one to one onto sp_surface_desc (radius, scale, threshold,
@@ -302,8 +302,8 @@ class SurfaceParams:
 
     @property
     def grad_eps(self) -> float:
-        """The absolute threshold on |F^x|: eps_grad * c / h (grad_threshold)."""
-        return grad_threshold(self.eps_grad, self.c, self.h)
+        """The absolute threshold on |F^x|: eps_grad * c W(0, h) / h (grad_threshold)."""
+        return grad_threshold(self.eps_grad, self.c, self.h, self.kernel)
 
     def replace(self, **kw) -> "SurfaceParams":
         return dataclasses.replace(self, **kw)

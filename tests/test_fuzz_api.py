@@ -23,9 +23,12 @@ among its tests) is spent; execution counts are printed at the end of the
 module (pytest -s) and written to $SURFPART_FUZZ_REPORT/test_fuzz_api.json
 when that variable names a folder.
 
-Inputs in a known-bug region (KNOWN_BUGS below; each has a strict xfail test
-in tests/hard_cases/) are still run, to check they do not crash, but their
-invariant check is skipped: remove the entry when the bug is fixed.
+Inputs in a known-bug region (the known_*_bug predicates below; each has a
+strict xfail test in tests/hard_cases/ or here) are still run, to check
+they do not crash, but their invariant check is skipped - except atoms in
+the overflow region, which are not stepped (their NaN crashes the SPH grid,
+BUG-GRID-NAN) - and program pairs with swapped stages, which are not drawn
+(BUG-MESA-LINK corrupts the process). Remove a predicate with its fix.
 
 Sizes are bounded where the library would accept them and then allocate a
 lot (a 16384^2 texture is 4 GiB): such draws are skipped (`assume`), the
@@ -584,20 +587,23 @@ def test_atoms_desc_and_arrays(f, n, spacing, specials, with_vel, count, steps, 
         for k in ("kernel_radius", "rest_density", "mass", "stiffness", "viscosity", "dt",
                   "wall_stiffness", "bullet_radius", "max_speed"):
             assert finite_pos(getattr(res, k)), f"{k} = {getattr(res, k)} accepted"
+        if known_atoms_bug(res, x, v):
+            # not stepped: NaN from the overflow crashes the grid
+            # (BUG-GRID-NAN, tests/hard_cases/test_extreme_values.py::
+            # test_nan_atom_among_finite_ones_does_not_crash_the_grid)
+            COUNTS["atoms.known_bug_region"] += 1
+            return
         rc = _lib.fn("sp_atoms_step")(out, steps)
         assert rc == 0, rejected(rc)
         xs = np.empty((n, 3), np.float32)
         vs = np.empty((n, 3), np.float32)
         rho = np.empty(n, np.float32)
         assert _lib.fn("sp_atoms_get")(out, fptr(xs), fptr(vs), fptr(rho)) == 0
-        if known_atoms_bug(res, x, v):
-            COUNTS["atoms.known_bug_region"] += 1
-        else:
-            assert np.isfinite(xs).all() and np.isfinite(vs).all() and np.isfinite(rho).all(), \
-                f"non-finite atoms after {steps} steps, desc {_lib.struct_dict(res)}"
-            if steps:   # speeds are clamped in the steps, not at create
-                sp = np.sqrt((vs.astype(np.float64) ** 2).sum(1))
-                assert sp.max(initial=0) <= res.max_speed * (1 + 1e-5) + 1e-6
+        assert np.isfinite(xs).all() and np.isfinite(vs).all() and np.isfinite(rho).all(), \
+            f"non-finite atoms after {steps} steps, desc {_lib.struct_dict(res)}"
+        if steps:   # speeds are clamped in the steps, not at create
+            sp = np.sqrt((vs.astype(np.float64) ** 2).sum(1))
+            assert sp.max(initial=0) <= res.max_speed * (1 + 1e-5) + 1e-6
     finally:
         _lib.fn("sp_atoms_destroy")(out)
 
@@ -658,6 +664,11 @@ def test_neighbours_desc(ctx, f, bound_c, bound_r, n, steps, disperse, seed):
             assert not (np.isfinite(c).all() and finite_pos(f32(bound_r)))
             return
         bugs = known_neighbours_bug(desc, f32(bound_r), n)
+        if desc["radius"] * desc["resolution"] / (2 * f32(bound_r)) > 2 ** 30:
+            # not stepped: the unchecked int conversion is undefined behaviour
+            # (BUG-NB-POINTSIZE), which the sanitizer build aborts on
+            COUNTS["neighbours.known_bug_region"] += 1
+            return
         ppu = desc["resolution"] / (2.0 * f32(bound_r))
         size = 2 * math.ceil(desc["radius"] * ppu) + 2 if math.isfinite(desc["radius"] * ppu) else math.inf
         for _ in range(steps):

@@ -43,6 +43,10 @@ ROOT = Path(__file__).resolve().parent.parent
 FUZZ_SECONDS = float(os.environ.get("SURFPART_FUZZ_SECONDS") or 0)
 N_FUZZ_TESTS = 6
 COUNTS = Counter()
+# Under make test-asan every malloc goes through ASan, which aborts the
+# process on a request as large as the 11 TiB np.load makes for a header
+# claiming shape (10^12, 3): such headers are left out there.
+SANITIZED = "libasan" in os.environ.get("LD_PRELOAD", "")
 
 if FUZZ_SECONDS:
     _SETTINGS = settings(max_examples=300, deadline=None, derandomize=False, database=None,
@@ -464,7 +468,10 @@ def npy_bytes(draw):
     b = buf.getvalue()
     if kind == "header":
         # a header that claims a huge or odd shape for a small body
-        shape = draw(st.sampled_from(["(1000000000000, 3)", "(-1, 3)", "(3,)", "(2, 3", "'x'", "(2**62, 3)"]))
+        shapes = ["(-1, 3)", "(3,)", "(2, 3", "'x'", "(2, 3)", "(0, 3)"]
+        if not SANITIZED:
+            shapes += ["(1000000000000, 3)", "(2**62, 3)"]
+        shape = draw(st.sampled_from(shapes))
         descr = draw(st.sampled_from(["'<f4'", "'<f8'", "'|O'", "'<q'", "'bogus'"]))
         header = f"{{'descr': {descr}, 'fortran_order': False, 'shape': {shape}, }}".encode()
         header += b" " * (63 - (len(header) + 10) % 64) + b"\n"
@@ -551,6 +558,8 @@ DAMAGED_NPY = {
                    "header claiming shape (10^12, 3) MemoryError (np.load allocates 11 TiB), an "
                    "unbalanced header tokenize.TokenError")
 def test_damaged_npy_raises_atomfileerror(tmp_path, case):
+    if case == "huge-shape" and SANITIZED:
+        pytest.skip("ASan aborts on the 11 TiB allocation np.load attempts (checked in make test)")
     p = tmp_path / "atoms.npy"
     p.write_bytes(DAMAGED_NPY[case])
     with pytest.raises(AtomFileError, match="atoms.npy"):

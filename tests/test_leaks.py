@@ -29,6 +29,10 @@ from harness.scene import parse_scene
 from conftest import backend_name
 
 PAGE = os.sysconf("SC_PAGE_SIZE")
+# Under make test-asan the ASan runtime keeps freed memory in quarantine (RSS
+# swings by tens of MiB): the RSS bounds are not checked there, the object
+# counts are, and LeakSanitizer checks the C side at exit.
+SANITIZED = "libasan" in os.environ.get("LD_PRELOAD", "")
 
 SCENE = """
 [scene]
@@ -120,7 +124,7 @@ def test_context_and_pipeline_cycles():
     to the baseline every cycle, RSS growth below 10 MiB."""
     rss0, growth, samples = _measure_context_cycles(50, warmup=5)
     _report("context + pipeline", 50, rss0, growth, samples)
-    assert growth < 10 * 2**20
+    assert SANITIZED or growth < 10 * 2**20
 
 
 def test_pipeline_cycles_in_one_context():
@@ -143,7 +147,7 @@ def test_pipeline_cycles_in_one_context():
                 samples.append((i, rss_bytes() - rss0))
         growth = rss_bytes() - rss0
     _report("pipeline in one context", 50, rss0, growth, samples)
-    assert growth < 10 * 2**20
+    assert SANITIZED or growth < 10 * 2**20
 
 
 @pytest.mark.slow
@@ -152,4 +156,4 @@ def test_context_and_pipeline_1000_cycles():
     back to the baseline every cycle, RSS growth below 20 MiB in all."""
     rss0, growth, samples = _measure_context_cycles(1000, warmup=10)
     _report("context + pipeline", 1000, rss0, growth, samples)
-    assert growth < 20 * 2**20
+    assert SANITIZED or growth < 20 * 2**20

@@ -133,7 +133,7 @@ def test_defaults():
     p = R.SurfaceParams()
     assert (p.h, p.T, p.phi, p.dt, p.max_step, p.kernel) == (3.0, 0.05, 8.0, 0.05, 0.5, "poly6")
     assert p.c == pytest.approx(1 / float(R.W_poly6(0.0, 3.0)), rel=1e-15)
-    assert p.eps_grad == 1e-6 and p.grad_eps == pytest.approx(1e-6 * p.c / 3.0, rel=1e-14)
+    assert p.eps_grad == 1e-6 and p.grad_eps == pytest.approx(1e-6 * p.c * R.W_poly6(0.0, 3.0) / 3.0, rel=1e-12)
     assert p.use_env is True
     q = R.SurfaceParams.for_radius(1.5)
     assert q.c == pytest.approx(1 / float(R.W_poly6(0.0, 1.5))) and q.eps_grad == 1e-6

@@ -139,6 +139,7 @@ def run(out, backend=None, quick=False, repeats=None):
             i = c.pop("i")
             key = ("removed" if c["control"] == "atom lookups removed" else "off", i)
             c.update(fps_normal_thesis=rows[i]["fps_thesis"], fps_normal_ours=rows[i]["fps"],
+                     fps_normal_no_render=rows[i]["fps_no_render"],
                      **cfg[key].row(T[key]))
         L = C.header(ctx, "Tables 1-4 (3.7.2): frame rates beside the thesis'",
                      f"{n} particles, default rest atoms (seed 0, 100 atoms), radius 3, "
@@ -198,7 +199,8 @@ def _shape(T, controls, n):
           "what the hash holds), so this two-surface frame is the closest honest variant. "
           "Surface simulation off: no constraint pass at all.", "",
           markdown_table(controls, ["control", "cell_size", "hash_size", "fps_thesis", "fps",
-                                    "fps_normal_thesis", "fps_normal_ours", "build_ms",
+                                    "fps_normal_thesis", "fps_normal_ours", "fps_no_render",
+                                    "fps_normal_no_render", "build_ms",
                                     "upload_ms", "constraint_ms", "render_ms", "lost_after_step"]), ""]
 
     # -- the shape, computed
@@ -243,9 +245,16 @@ def _shape(T, controls, n):
              f"{t4[0]['constraint_ms'] / a6['constraint_ms']:.2f}x per constraint pass (thesis "
              f"{a6['fps_thesis'] / t4[0]['fps_thesis']:.2f}x per frame).")
     c6 = [c for c in controls if c["control"] == "atom lookups removed"]
-    L.append("- Atom lookups removed: " + "; ".join(
-        f"cell {c['cell_size']:g}: {c['fps']:.2f} fps (normal {c['fps_normal_ours']:.2f}; thesis "
-        f"{c['fps_thesis']} vs {c['fps_normal_thesis']})" for c in c6) + ".")
+    line = "- Atom lookups removed: " + "; ".join(
+        f"cell {c['cell_size']:g}: {c['fps']:.2f} fps (normal {c['fps_normal_ours']:.2f}; without "
+        f"the render {c['fps_no_render']:.1f} vs {c['fps_normal_no_render']:.1f}; thesis "
+        f"{c['fps_thesis']} vs {c['fps_normal_thesis']})" for c in c6) + "."
+    gain = [c["fps_no_render"] / c["fps_normal_no_render"] for c in c6]
+    if len(gain) == 2 and gain[0] > gain[1]:
+        line += (f" As in the thesis, removing the lookups helps more at cell 6 ({gain[0]:.2f}x "
+                 f"without the render: the GPU side is the bottleneck there) than at cell 0.75 "
+                 f"({gain[1]:.2f}x: the CPU side weighs more).")
+    L.append(line)
     render = float(np.median([r["render_ms"] for r in t2]))
     share = float(np.median([r["render_ms"] / r["frame_ms"] for r in t2]))
     per_read = ", ".join(f"{r['cell_size']:g}: {1e6 * r['constraint_ms'] / (n * r['avg_elts_nonempty_hash']):.1f}"

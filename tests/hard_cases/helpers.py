@@ -9,7 +9,7 @@ from harness.longrun import assert_invariants, check_invariants, read_state, sta
 from harness.surface import Surface
 
 __all__ = ["make_hash", "Run", "run_steps", "lone_atom_radius", "read_state", "status_of",
-           "check_invariants", "assert_invariants", "surface_params"]
+           "check_invariants", "assert_invariants", "surface_params", "run_child"]
 
 CELLS = {"A": (1.5, 6067), "A_culled": (1.5, 6067), "B": (6.0, 2029)}
 
@@ -100,3 +100,16 @@ def lone_atom_radius(h=3.0, T=0.05, n=1):
     """The surface F = T of n coincident atoms with c = 1 / W_poly6(0, h):
     n (1 - r^2 / h^2)^3 = T, r = h sqrt(1 - (T / n)^(1/3))."""
     return h * np.sqrt(1.0 - (T / n) ** (1.0 / 3.0))
+
+
+def run_child(code, timeout=120):
+    """Runs `code` in a fresh Python process (the environment passes on, so
+    under make test-asan the child is sanitized too) and returns
+    (returncode, stdout, stderr). For bugs that crash or hit undefined
+    behaviour in C: the sanitizers abort the process they run in."""
+    import subprocess
+    import sys
+    from harness import _lib
+    r = subprocess.run([sys.executable, "-c", code], cwd=_lib.ROOT, capture_output=True, text=True,
+                       timeout=timeout)
+    return r.returncode, r.stdout, r.stderr

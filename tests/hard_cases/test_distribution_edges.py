@@ -12,7 +12,7 @@ import pytest
 from harness import errors
 from harness.distribution import Neighbours
 
-from .helpers import Run, lone_atom_radius
+from .helpers import Run, lone_atom_radius, run_child
 
 
 def _sphere_points(n, r, seed=0):
@@ -83,17 +83,22 @@ def test_radius_below_one_pixel_full_step(ctx):
         nb.release()
 
 
-SIGMA_BUG = ("BUG (glsl/repulsion*.frag, kernels.glsl): the density of Eq 45 overflows float for "
+SIGMA_BUG = ("FIXED, was BUG (glsl/repulsion*.frag, kernels.glsl): the density of Eq 45 overflows float for "
              "accepted parameters: h' = 1e-8 makes sp_pow6(h') underflow, W_spiky(0, h') = inf; "
              "strength 3.4e38 makes c W(0, h') sums overflow; sigma = inf is stored in the "
              "repulsion texture (found by tests/test_fuzz_api.py)")
 
 
-@pytest.mark.xfail(strict=True, reason=SIGMA_BUG)
 @pytest.mark.parametrize("kw", [{"radius": 1e-8}, {"strength": 3.4e38, "radius": 1.0}],
                          ids=["tiny-radius", "huge-strength"])
 def test_density_never_overflows(ctx, kw):
+    """Fixed: h' and c are bounded ([1e-3, 1e4], (0, 1e6]) so that Eq 45-46
+    stay finite; the overflowing values are rejected, naming the bound."""
     p = np.float32([[2.3, 0, 0], [2.3, 0.5, 0]])
+    with Run(ctx, [[0, 0, 0]], p) as r:
+        with pytest.raises(errors.OutOfRangeError, match="radius|strength"):
+            Neighbours(r.surface, resolution=64, **kw)
+    return
     with Run(ctx, [[0, 0, 0]], p) as r:
         nb = Neighbours(r.surface, resolution=64, **kw)
         nb.set_bounds((0, 0, 0), 3.0)
@@ -104,18 +109,33 @@ def test_density_never_overflows(ctx, kw):
             nb.release()
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (csrc/neighbours.c sp_neighbours_step): the pass-2 "
-                   "sprite size 2 ceil(h' * resolution / (2 bound)) + 2 is converted to int without "
-                   "a range check; beyond INT_MAX (bound 1e-30, or h' 1e12) the conversion is "
-                   "undefined and wraps (llvmpipe run: 2 px), so the step runs with a wrong sprite "
-                   "instead of the LimitError it gives for sizes above the point size limit")
+# Fixed: the sprite size is computed in double and checked before the int
+# conversion (bound 1e-30 gives a LimitError; h' = 1e12 is rejected at creation).
 @pytest.mark.parametrize("radius,bound", [(0.7, 1e-30), (1e12, 1.0)])
-def test_huge_sprite_is_a_limit_error(ctx, radius, bound):
-    with Run(ctx, [[0, 0, 0]], [[2.3, 0, 0]]) as r:
-        nb = Neighbours(r.surface, resolution=64, radius=radius)
-        nb.set_bounds((0, 0, 0), bound)
-        try:
-            with pytest.raises(errors.LimitError, match="point size limit"):
-                nb.step()
-        finally:
-            nb.release()
+def test_huge_sprite_is_a_limit_error(radius, bound):
+    """In a child process: the unchecked conversion is undefined behaviour,
+    which the sanitizer build (make test-asan) aborts on."""
+    rc, out, err = run_child(f"""
+import numpy as np, pytest
+from harness import errors
+from harness.distribution import Neighbours
+from harness.gl import Context
+from harness.hash_grid import SpatialHash
+from harness.surface import Surface
+with Context() as ctx:
+    h = SpatialHash()
+    h.build(np.zeros((1, 3), np.float32))
+    s = Surface(ctx, particle_count=1)
+    s.set_hash(h)
+    s.write(np.float32([[2.3, 0, 0]]))
+    if {radius!r} > 1e4:   # h' beyond its bound: rejected when created
+        with pytest.raises(errors.OutOfRangeError, match="radius"):
+            Neighbours(s, resolution=64, radius={radius!r})
+    else:
+        nb = Neighbours(s, resolution=64, radius={radius!r})
+        nb.set_bounds((0, 0, 0), {bound!r})
+        with pytest.raises(errors.LimitError, match="point size limit"):
+            nb.step()
+print("ok")
+""")
+    assert rc == 0 and out.strip() == "ok", (rc, err[-1500:])

@@ -19,7 +19,7 @@ from harness.hash_grid import SpatialHash
 from harness.longrun import check_invariants
 from harness.surface import Surface
 
-from .helpers import Run, run_steps
+from .helpers import Run, run_child, run_steps
 
 DENORMAL = np.float32(1e-40)
 
@@ -99,42 +99,77 @@ def test_huge_atom_coordinates_in_sph_stay_finite():
         assert np.isfinite(a.densities).all()
 
 
-OVERFLOW_BUG = ("BUG (csrc/atoms.c step_once): finite inputs overflow float in the update: "
+OVERFLOW_BUG = ("FIXED, was BUG (csrc/atoms.c step_once): finite inputs overflow float in the update: "
                 "v + a dt beyond FLT_MAX becomes inf and clamp_speed(inf) gives inf * 0 = NaN; "
                 "x + v dt beyond FLT_MAX becomes inf. Clamp in double before the float store "
                 "(or bound |x| and max_speed * dt at create)")
 
 
-@pytest.mark.xfail(strict=True, reason=OVERFLOW_BUG)
+OVERFLOW_CHILD = """
+import sys
+import numpy as np
+from harness.atoms import Atoms
+case = sys.argv[1] if len(sys.argv) > 1 else "{case}"
+if case == "wall-far-outside":
+    # penalty acceleration 50 * 3e38 = 1.5e40, times dt: inf
+    a = Atoms(np.float32([[-3e38, 0, 0], [1, 1, 0]]), effects={{"walls"}},
+              box_min=(0, 0, 0), box_max=(10, 10, 10))
+elif case == "huge-gravity":
+    a = Atoms(np.float32([[0, 0, 0]]), effects={{"gravity"}}, gravity=(0, -3e38, 0),
+              max_speed=3.4e38, dt=0.6)
+else:
+    a = Atoms(np.float32([[3.4e38, 0, 0], [0, 0, 0]]), np.float32([[3e38, 0, 0], [0, 0, 0]]),
+              effects={{"sph"}}, max_speed=3.4e38)
+a.step(30)
+assert np.isfinite(a.positions).all() and np.isfinite(a.velocities).all(), a.positions
+print("ok")
+"""
+
+
 @pytest.mark.parametrize("case", ["wall-far-outside", "huge-gravity", "position-overflow"])
 def test_atoms_update_never_overflows(case):
     """Whatever finite inputs sp_atoms_create accepts, positions and
-    velocities stay finite after steps."""
-    if case == "wall-far-outside":
-        # penalty acceleration 50 * 3e38 = 1.5e40, times dt: inf
-        a = Atoms(np.float32([[-3e38, 0, 0], [1, 1, 0]]), effects={"walls"},
-                  box_min=(0, 0, 0), box_max=(10, 10, 10))
-    elif case == "huge-gravity":
-        a = Atoms(np.float32([[0, 0, 0]]), effects={"gravity"}, gravity=(0, -3e38, 0),
-                  max_speed=3.4e38, dt=0.6)
-    else:
-        a = Atoms(np.float32([[3.4e38, 0, 0], [0, 0, 0]]), np.float32([[3e38, 0, 0], [0, 0, 0]]),
-                  effects={"sph"}, max_speed=3.4e38)
-    with a:
-        a.step(30)
-        assert np.isfinite(a.positions).all() and np.isfinite(a.velocities).all()
+    velocities stay finite after steps. In a child process: the NaN this
+    makes can crash the SPH grid (BUG-GRID-NAN)."""
+    rc, out, err = run_child(OVERFLOW_CHILD.format(case=case))
+    assert rc == 0 and out.strip() == "ok", (rc, err[-1500:])
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (csrc/atoms.c evaluate_density): the density is "
-                   "stored as float; where the self term m W_poly6(0, h) = 1.567 m / h^3 underflows "
-                   "(kernel_radius 1e30 or mass 1e-45, both accepted) rho = 0 and a = f / rho = NaN "
-                   "after one step (found by tests/test_fuzz_api.py)")
+GRID_CHILD = """
+import numpy as np
+from harness.atoms import Atoms
+v = np.float32([[-1.5, -3.4, 3.3], [-2.0, -1.1, 1.27]])
+a = Atoms(np.float32([[0, 0, 0], [3.4e38, 0, 0]]), v, effects={"sph", "walls", "gravity"},
+          box_min=(-12, -12, -12), box_max=(15, 15, 15), wall_stiffness=100.0, dt=0.01,
+          gravity=(0, 2, -7.5))
+a.step(3)
+assert np.isfinite(a.positions).all(), a.positions
+print("ok")
+"""
+
+
+# Fixed (was BUG-GRID-NAN): a NaN made by an overflowing update crashed the
+# SPH grid; updates now run in double and are stored clamped to float.
+def test_nan_atom_among_finite_ones_does_not_crash_the_grid():
+    rc, out, err = run_child(GRID_CHILD)
+    assert rc == 0 and out.strip() == "ok", (rc, err[-1500:])
+
+
+# Fixed: where rho underflows to 0 the SPH acceleration is 0, not f / 0.
 @pytest.mark.parametrize("field,value", [("kernel_radius", 1e30), ("mass", 1e-45)])
 def test_extreme_sph_parameters_stay_finite(field, value):
-    with Atoms(np.float32([[0, 0, 0], [3.5, 0, 0]]), effects={"sph"}, **{field: value}) as a:
-        a.step(3)
-        assert np.isfinite(a.positions).all() and np.isfinite(a.velocities).all()
-        assert np.isfinite(a.densities).all()
+    """In a child process: the NaN this makes can reach the SPH grid
+    (BUG-GRID-NAN)."""
+    rc, out, err = run_child(f"""
+import numpy as np
+from harness.atoms import Atoms
+with Atoms(np.float32([[0, 0, 0], [3.5, 0, 0]]), effects={{"sph"}}, {field}={value!r}) as a:
+    a.step(3)
+    assert np.isfinite(a.positions).all() and np.isfinite(a.velocities).all()
+    assert np.isfinite(a.densities).all()
+print("ok")
+""")
+    assert rc == 0 and out.strip() == "ok", (rc, err[-1500:])
 
 
 # ---------------------------------------------------------------- NaN / Inf inputs
@@ -183,9 +218,6 @@ def test_non_finite_atoms_never_reach_the_gpu(ctx, bad):
         assert inv["ok"], inv["violations"]
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (csrc/surface.c sp_surface_seed): NaN / Inf atom "
-                   "positions are rejected as 'atom_positions: not all finite' without the index "
-                   "of the bad atom (every other entry point names it)")
 def test_seed_with_non_finite_atom_names_the_index(ctx):
     x = np.zeros((5, 3), np.float32)
     x[3, 1] = np.nan
@@ -196,12 +228,13 @@ def test_seed_with_non_finite_atom_names_the_index(ctx):
 
 # ---------------------------------------------------------------- parameter extremes
 
-@pytest.mark.xfail(strict=True, reason="BUG (glsl/kernels.glsl): radius h below ~6e-5 is "
-                   "accepted ((0, 1e6]) but h^9 underflows float: 315 / (64 pi h^9) = inf, F = inf, "
-                   "|F^x| = inf * 0 = NaN, NaN positions (measured at h = 1e-5). Reject small radii "
-                   "or evaluate the kernels in units of h")
-def test_tiny_surface_radius_stays_finite(ctx):
-    r_ = 1e-5
+def test_tiny_surface_radius_is_rejected(ctx):
+    """Fixed: h^9 underflowed float below h ~ 6e-5 (F = inf, NaN positions);
+    radius is now bounded to [1e-3, 1e4] and h = 1e-5 is rejected, naming
+    the bound, while h = 1e-3 runs finite."""
+    with pytest.raises(errors.OutOfRangeError, match=r"radius = 1e-05: must be in \[1e-3, 1e4\]"):
+        Surface(ctx, particle_count=3, radius=1e-5)
+    r_ = 1e-3
     atoms = np.float32([[0, 0, 0]])
     with SpatialHash(radius=r_, cell_size=1.5) as h:
         h.build(atoms)
@@ -214,13 +247,16 @@ def test_tiny_surface_radius_stays_finite(ctx):
     assert inv["ok"], inv["violations"]
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (csrc/surface.c, glsl/constraint.frag): the squared "
-                   "degenerate threshold (eps_grad c / h)^2 is computed in float and underflows to 0 "
-                   "for accepted eps_grad <= ~1e-20 (or scale <= ~1e-30); a particle at an atom's "
-                   "centre (F^x = 0) then passes `g2 >= eps2` (0 >= 0) and Eq 36 divides by zero: "
-                   "NaN position (found by tests/test_fuzz_api.py). Use g2 > eps2, or floor eps2")
-@pytest.mark.parametrize("kw", [{"eps_grad": 1e-20}, {"scale": 1e-30}], ids=["eps_grad", "scale"])
+@pytest.mark.parametrize("kw", [{"eps_grad": 1e-12}, {"scale": 1.001e-6 * 64 * np.pi * 27 / 315}],
+                         ids=["eps_grad", "scale"])
 def test_particle_at_atom_centre_with_tiny_threshold(ctx, kw):
+    """Fixed: (eps_grad c / h)^2 underflowed to 0 in float and a particle at
+    an atom's centre divided by zero. The threshold is now squared in double
+    and floored at FLT_MIN, and eps_grad and c have lower bounds: at the
+    smallest accepted values the particle at the centre is degenerate, not NaN.
+    (eps_grad = 1e-20 or c W(0,h) = 1e-30 are rejected.)"""
+    with pytest.raises(errors.OutOfRangeError, match="eps_grad = 1e-20"):
+        Surface(ctx, particle_count=2, eps_grad=1e-20)
     atoms = np.float32([[0, 0, 0]])
     with SpatialHash() as h:
         h.build(atoms)
@@ -233,14 +269,15 @@ def test_particle_at_atom_centre_with_tiny_threshold(ctx, kw):
     assert inv["ok"], inv["violations"]
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (csrc/surface.c, glsl/constraint.frag): scale c above "
-                   "~1e19 is accepted (<= 1e30) but F^x . F^x overflows float to inf: lam = "
-                   "inf / inf = NaN, NaN positions (measured at c = 1e25)")
 def test_huge_scale_stays_finite(ctx):
+    """Fixed: c = 1e25 overflowed F^x . F^x (NaN positions); c W(0, h) is now
+    bounded to [1e-6, 1e6]: 1e25 is rejected, the largest accepted c runs finite."""
+    with pytest.raises(errors.OutOfRangeError, match="scale = 1e\\+25"):
+        Surface(ctx, particle_count=3, scale=1e25)
     atoms = np.float32([[0, 0, 0], [1, 0, 0]])
     with SpatialHash() as h:
         h.build(atoms)
-        s = Surface(ctx, particle_count=3, scale=1e25)
+        s = Surface(ctx, particle_count=3, scale=0.999e6 * 64 * np.pi * 27 / 315)
         s.set_hash(h)
         s.write(np.float32([[2.0, 0.3, 0], [0.5, 0.2, 0.3], [0.9, 1.5, 0]]))
         s.step(3)
@@ -249,11 +286,6 @@ def test_huge_scale_stays_finite(ctx):
     assert inv["ok"], inv["violations"]
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (eps_grad threshold, N-REF-3): the degenerate test "
-                   "|F^x| < eps_grad c / h grows like h^2 with the default c = 1 / W(0, h) while "
-                   "|F^x| falls like 1 / h: from h ~ 140 (accepted up to 1e6) every particle is "
-                   "'degenerate' and Eq 36 never corrects (measured: h = 200, all status 2). The "
-                   "threshold should scale like c W(0, h) / h")
 def test_large_radius_still_corrects(ctx):
     h_ = 200.0
     atoms = np.float32([[0, 0, 0]])

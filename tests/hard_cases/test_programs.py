@@ -36,12 +36,7 @@ CHILD = textwrap.dedent("""
 """)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (csrc/shader.c sp_program_create, Mesa 22.3 "
-                   "llvmpipe): a .frag file given as the vertex shader (or a .vert file as the "
-                   "fragment shader) goes on to glLinkProgram, where Mesa reads freed memory "
-                   "(ASan: heap-use-after-free in swrast_dri.so; crashes 2 of 3 runs of a 24-call "
-                   "fuzz sequence). Refuse a stage file whose suffix names the other stage "
-                   "(INVALID_ARGUMENT) before compiling")
+# Fixed: sp_program_create refuses a stage file with the other stage's suffix.
 def test_swapped_stages_are_refused_before_gl(ctx):
     r = subprocess.run([sys.executable, "-c", CHILD], cwd=_lib.ROOT, capture_output=True, text=True,
                        timeout=120)
