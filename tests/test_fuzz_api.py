@@ -23,12 +23,9 @@ among its tests) is spent; execution counts are printed at the end of the
 module (pytest -s) and written to $SURFPART_FUZZ_REPORT/test_fuzz_api.json
 when that variable names a folder.
 
-Inputs in a known-bug region (the known_*_bug predicates below; each has a
-strict xfail test in tests/hard_cases/ or here) are still run, to check
-they do not crash, but their invariant check is skipped - except atoms in
-the overflow region, which are not stepped (their NaN crashes the SPH grid,
-BUG-GRID-NAN) - and program pairs with swapped stages, which are not drawn
-(BUG-MESA-LINK corrupts the process). Remove a predicate with its fix.
+The bugs these properties found (docs/HARD_CASES.md, "Bugs found") are
+fixed; no input region is exempted ("known bugs" below says how to exempt
+one while a new finding waits for its fix).
 
 Sizes are bounded where the library would accept them and then allocate a
 lot (a 16384^2 texture is 4 GiB): such draws are skipped (`assume`), the
@@ -162,57 +159,13 @@ def no_gl_error(ctx):
 
 # ---------------------------------------------------------------- known bugs
 #
-# Regions where the library is known to leave non-finite values or mis-size a
-# pass (strict xfail tests in tests/hard_cases/ name them). Examples inside
-# still run (crash check); their invariant checks are skipped.
-
-def known_surface_bug(d):
-    """Resolved surface desc d (dict). BUG-SURF-RADIUS: radius below ~1e-4
-    underflows h^9 in kernels.glsl (inf / NaN in F, |F^x|, positions);
-    BUG-SURF-SCALE: |F^x|^2 overflows float (scale c above ~1e18 / W) and
-    |F^x| = inf is stored in normal.w; BUG-SURF-HUGE-T: the threshold
-    term phi (F - T) overflows (T or c near 1e30); BUG-EPS-UNDERFLOW: the
-    squared threshold (eps_grad c / h)^2 underflows to 0 in float (eps_grad
-    1e-20, c 1e-30), so F^x = 0 passes `g2 >= eps2` and Eq 36 divides by 0."""
-    h, c, T = d["radius"], d["scale"], d["threshold"]
-    eps2 = (float(np.float32(d["eps_grad"] * c / h))) ** 2
-    return (h < 2e-4 or c > 1e15 or T > 1e15 or c * max(1.0, 1.0 / h) > 1e15
-            or eps2 < 1e-37)
-
-
-def known_neighbours_bug(d, bound, n=1):
-    """BUG-NB-SIGMA: the density sum of Eq 45 overflows float: h' below ~3e-7
-    (h'^6 underflows, W_spiky(0, h') = inf) or c W_spiky(0, h') (n + 1) beyond
-    FLT_MAX (strength near 3e38): sigma = inf; BUG-NB-POINTSIZE: h' *
-    resolution / (2 bound) beyond int range wraps the pass-2 sprite size
-    (UB) instead of LimitError."""
-    w0 = 15.0 / (math.pi * max(d["radius"], 1e-30) ** 3)
-    return (d["radius"] < 1e-5 or d["strength"] * w0 * (n + 1) > 1e37
-            or d["radius"] * d["resolution"] / (2 * bound) > 2 ** 30)
-
-
-def known_atoms_bug(desc, x, v):
-    """BUG-ATOMS-OVERFLOW: v + a dt or x + v dt beyond float range gives inf,
-    and clamp_speed(inf) gives NaN (walls far out, huge gravity, huge
-    positions with huge max_speed). BUG-ATOMS-RHO: the self density
-    m W_poly6(0, h) = 1.567 m / h^3 stored as float underflows to 0 (h = 1e30,
-    m = 1e-45) or overflows: a = f / rho = NaN."""
-    h = float(desc.kernel_radius) or 7.0
-    m = float(desc.mass) or 1.75
-    rho_self = 315.0 / (64.0 * math.pi) * m / h ** 3
-    if not (1e-36 < rho_self < 1e36):
-        return True
-    big = 1e36
-    xm = float(np.abs(x).max(initial=0.0))
-    vm = float(np.abs(v).max(initial=0.0)) if v is not None else 0.0
-    g = max(abs(float(t)) for t in desc.gravity)
-    box = max(abs(float(t)) for t in list(desc.box_min) + list(desc.box_max))
-    dt = float(desc.dt) or 0.05
-    ws = float(desc.wall_stiffness) or 50.0
-    ms = float(desc.max_speed) or 100.0
-    return (xm > big or vm > big or g * dt * 10 > big or ws * (xm + box) * dt > big
-            or (xm + ms * dt * 10) > big or float(desc.mass) > 1e30 or float(desc.stiffness) > 1e30
-            or float(desc.viscosity) > 1e30)
+# The regions of the bugs these fuzzers found (docs/HARD_CASES.md, "Bugs
+# found": BUG-SURF-RADIUS, -SCALE, EPS-UNDERFLOW, NB-SIGMA, NB-POINTSIZE,
+# ATOMS-OVERFLOW, ATOMS-RHO, GRID-NAN, MESA-LINK) were skipped here by
+# known_*_bug predicates until the fixes of commits bc50ccf and 591954f;
+# the predicates are gone and every example is checked. A new finding gets
+# a strict xfail test and, if it keeps the fuzzer from running, a predicate
+# here that names it.
 
 
 # ---------------------------------------------------------------- textures
@@ -371,11 +324,7 @@ def test_surface_desc(ctx, f, n_atoms, spread, atom_speed, seed, steps):
             assert rc == 0, rejected(rc)
             view = _SurfaceView(out, desc)
             inv = check_invariants(view, atoms, vel, surface_params(desc), residual=False)
-            if known_surface_bug(desc):
-                COUNTS["surface.known_bug_region"] += 1
-                note(f"known-bug region, invariants {inv['violations']}")
-            else:
-                assert inv["ok"], f"{inv['violations']} for desc {desc}"
+            assert inv["ok"], f"{inv['violations']} for desc {desc}"
         finally:
             _lib.fn("sp_hash_destroy")(hs)
     finally:
@@ -587,12 +536,6 @@ def test_atoms_desc_and_arrays(f, n, spacing, specials, with_vel, count, steps, 
         for k in ("kernel_radius", "rest_density", "mass", "stiffness", "viscosity", "dt",
                   "wall_stiffness", "bullet_radius", "max_speed"):
             assert finite_pos(getattr(res, k)), f"{k} = {getattr(res, k)} accepted"
-        if known_atoms_bug(res, x, v):
-            # not stepped: NaN from the overflow crashes the grid
-            # (BUG-GRID-NAN, tests/hard_cases/test_extreme_values.py::
-            # test_nan_atom_among_finite_ones_does_not_crash_the_grid)
-            COUNTS["atoms.known_bug_region"] += 1
-            return
         rc = _lib.fn("sp_atoms_step")(out, steps)
         assert rc == 0, rejected(rc)
         xs = np.empty((n, 3), np.float32)
@@ -663,12 +606,6 @@ def test_neighbours_desc(ctx, f, bound_c, bound_r, n, steps, disperse, seed):
             rejected(rc)
             assert not (np.isfinite(c).all() and finite_pos(f32(bound_r)))
             return
-        bugs = known_neighbours_bug(desc, f32(bound_r), n)
-        if desc["radius"] * desc["resolution"] / (2 * f32(bound_r)) > 2 ** 30:
-            # not stepped: the unchecked int conversion is undefined behaviour
-            # (BUG-NB-POINTSIZE), which the sanitizer build aborts on
-            COUNTS["neighbours.known_bug_region"] += 1
-            return
         ppu = desc["resolution"] / (2.0 * f32(bound_r))
         size = 2 * math.ceil(desc["radius"] * ppu) + 2 if math.isfinite(desc["radius"] * ppu) else math.inf
         for _ in range(steps):
@@ -678,9 +615,8 @@ def test_neighbours_desc(ctx, f, bound_c, bound_r, n, steps, disperse, seed):
                 exc = rejected(rc)
                 assert isinstance(exc, errors.LimitError) and size > ctx.info()["max_point_size"], exc
                 return
-            if not bugs:
-                assert size <= ctx.info()["max_point_size"], \
-                    f"sprite of {size} px accepted (limit {ctx.info()['max_point_size']})"
+            assert size <= ctx.info()["max_point_size"], \
+                f"sprite of {size} px accepted (limit {ctx.info()['max_point_size']})"
             if disperse:
                 assert _lib.fn("sp_neighbours_disperse")(nb) == 0
             assert _lib.fn("sp_surface_step")(surf, 1) == 0
@@ -688,10 +624,7 @@ def test_neighbours_desc(ctx, f, bound_c, bound_r, n, steps, disperse, seed):
         view = _SurfaceView(surf, _lib.struct_dict(_surface_desc(surf)))
         inv = check_invariants(view, atoms, np.zeros_like(atoms), repulsion_limit=desc["max_speed"],
                                residual=False)
-        if bugs:
-            COUNTS["neighbours.known_bug_region"] += 1
-        else:
-            assert inv["ok"], f"{inv['violations']} for {desc}, bound {bound_r}"
+        assert inv["ok"], f"{inv['violations']} for {desc}, bound {bound_r}"
     finally:
         _lib.fn("sp_neighbours_destroy")(nb)
         _lib.fn("sp_surface_destroy")(surf)
@@ -710,7 +643,8 @@ def _surface_desc(surf):
 FILE_NAMES = ["fullscreen.vert", "constraint.frag", "test_constant.frag", "test_broken.frag",
               "kernels.glsl", "", ".", "..", "../Makefile", "../build/libsurfpart.so", "/etc/passwd",
               "missing.frag", "a" * 300, "x\"y.frag", "..//glsl/./fullscreen.vert", "%s%s%n.frag",
-              "sub/dir/none.vert"]
+              "sub/dir/none.vert", "positions.vert", "repulsion.vert", "sprite.vert", "sprite.frag",
+              ".vert", ".frag", "a" * 300 + ".frag", "../build/libsurfpart.so.frag", "kernels.glsl.vert"]
 define_text = st.one_of(
     st.none(), st.just(""), st.just("#define SP_HASH_METHOD 2\n"),
     st.just('#include "kernels.glsl"\n'), st.just('#include "missing.glsl"\n'), st.just("#include\n"),
@@ -718,32 +652,29 @@ define_text = st.one_of(
     st.text(alphabet=st.characters(blacklist_characters="\x00", codec="utf-8"), max_size=300))
 
 
-def known_program_bug(vert, frag):
-    """BUG-MESA-LINK: Mesa 22.3 (llvmpipe) reads freed memory in glLinkProgram
-    when one stage was given the other stage's source (a .frag file as the
-    vertex shader, a .vert file as the fragment shader); sp_program_create
-    passes such pairs on to GL (tests/hard_cases/test_programs.py). Such
-    pairs are not drawn here: they corrupt the process."""
-    return vert.endswith(".frag") or frag.endswith(".vert")
-
-
 @fuzz
 @given(vert=st.sampled_from(FILE_NAMES), frag=st.sampled_from(FILE_NAMES), defines=define_text)
 def test_program_create(ctx, vert, frag, defines):
     """sp_program_create with odd file names (missing, directories, paths
     out of glsl/, binary files, format strings, 300 characters) and random
-    defines: a program or a ShaderError / IOFailure naming the problem."""
-    assume(not known_program_bug(vert, frag))
+    defines: a program or a ShaderError / IOFailure naming the problem; a
+    vertex file not ending in .vert or a fragment file not ending in .frag
+    is refused (INVALID_ARGUMENT) before GL sees it (Mesa 22.3 reads freed
+    memory linking swapped stages, BUG-MESA-LINK)."""
     out = C.c_void_p()
     rc = _lib.fn("sp_program_create")(ctx.handle, vert.encode(), frag.encode(),
                                       None if defines is None else defines.encode(), C.byref(out))
     try:
+        wrong_stage = not vert.endswith(".vert") or not frag.endswith(".frag")
         if rc:
             COUNTS["program.rejected"] += 1
             exc = rejected(rc)
             assert isinstance(exc, (errors.ShaderError, errors.IOFailure, errors.InvalidArgumentError)), exc
+            if wrong_stage:
+                assert isinstance(exc, errors.InvalidArgumentError) and "must end in" in str(exc), exc
         else:
             COUNTS["program.built"] += 1
+            assert not wrong_stage, f"built {vert} + {frag}"
     finally:
         _lib.fn("sp_program_destroy")(out)
     no_gl_error(ctx)

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, note, settings, strategies as st
+from hypothesis import HealthCheck, given, note, settings, strategies as st
 
 from harness import scene as sc
 from harness.io import AtomFileError, SUFFIXES, read_points

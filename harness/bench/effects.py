@@ -76,10 +76,10 @@ def run(out, backend=None, quick=False, repeats=None):
           " ms).", "", "## Findings", ""]
     for a, b in zip(rows, rows[1:]):
         d = {k: b[f"{k}_ms"] - a[f"{k}_ms"] for k in STAGE_KEYS}
-        top = max(d, key=d.get)
+        top = max(d, key=lambda k: abs(d[k]))
         L.append(f"- {b['variant']}: its own stages {b['own_stages_ms']:.2f} ms per frame "
                  f"({100 * b['own_stages_ms'] / max(a['passes_ms'], 1e-9):.0f} % of the previous row's "
-                 f"frame); the whole frame changed by {b['added_ms']:+.1f} ms, most in {top} "
+                 f"frame); the whole frame changed by {b['added_ms']:+.1f} ms, the largest change in {top} "
                  f"({d[top]:+.1f} ms); {b['draw_calls_per_frame']:.1f} draw calls and "
                  f"{b['bytes_uploaded_per_frame'] / 1024:.0f} KiB uploaded per frame "
                  f"(previous {a['draw_calls_per_frame']:.1f}, {a['bytes_uploaded_per_frame'] / 1024:.0f} KiB).")

@@ -83,12 +83,9 @@ def test_radius_below_one_pixel_full_step(ctx):
         nb.release()
 
 
-SIGMA_BUG = ("FIXED, was BUG (glsl/repulsion*.frag, kernels.glsl): the density of Eq 45 overflows float for "
-             "accepted parameters: h' = 1e-8 makes sp_pow6(h') underflow, W_spiky(0, h') = inf; "
-             "strength 3.4e38 makes c W(0, h') sums overflow; sigma = inf is stored in the "
-             "repulsion texture (found by tests/test_fuzz_api.py)")
-
-
+# Fixed (was BUG-NB-SIGMA, found by tests/test_fuzz_api.py): h' = 1e-8 made
+# sp_pow6(h') underflow (W_spiky(0, h') = inf) and strength 3.4e38 made the
+# sums of Eq 45 overflow: sigma = inf was stored in the repulsion texture.
 @pytest.mark.parametrize("kw", [{"radius": 1e-8}, {"strength": 3.4e38, "radius": 1.0}],
                          ids=["tiny-radius", "huge-strength"])
 def test_density_never_overflows(ctx, kw):
@@ -98,15 +95,6 @@ def test_density_never_overflows(ctx, kw):
     with Run(ctx, [[0, 0, 0]], p) as r:
         with pytest.raises(errors.OutOfRangeError, match="radius|strength"):
             Neighbours(r.surface, resolution=64, **kw)
-    return
-    with Run(ctx, [[0, 0, 0]], p) as r:
-        nb = Neighbours(r.surface, resolution=64, **kw)
-        nb.set_bounds((0, 0, 0), 3.0)
-        try:
-            nb.step()
-            r.step(1)
-        finally:
-            nb.release()
 
 
 # Fixed: the sprite size is computed in double and checked before the int

@@ -99,10 +99,10 @@ def test_huge_atom_coordinates_in_sph_stay_finite():
         assert np.isfinite(a.densities).all()
 
 
-OVERFLOW_BUG = ("FIXED, was BUG (csrc/atoms.c step_once): finite inputs overflow float in the update: "
-                "v + a dt beyond FLT_MAX becomes inf and clamp_speed(inf) gives inf * 0 = NaN; "
-                "x + v dt beyond FLT_MAX becomes inf. Clamp in double before the float store "
-                "(or bound |x| and max_speed * dt at create)")
+# Fixed (was BUG-ATOMS-OVERFLOW): finite inputs overflowed float in the update
+# of csrc/atoms.c step_once - v + a dt beyond FLT_MAX became inf and
+# clamp_speed(inf) gave inf * 0 = NaN; x + v dt beyond FLT_MAX became inf.
+# Updates now run in double and are stored clamped to float.
 
 
 OVERFLOW_CHILD = """

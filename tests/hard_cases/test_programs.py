@@ -3,14 +3,13 @@
 Mesa 22.3's llvmpipe reads freed memory in glLinkProgram when one stage was
 compiled from the other stage's source (AddressSanitizer: heap-use-after-free
 in swrast_dri.so under sp_program_create, shader.c's LinkProgram); without
-ASan the process crashes some of the time, later. sp_program_create passes
-such pairs on to GL. The check runs in a child process, since the bug
-corrupts the process it happens in."""
+ASan the process crashes some of the time, later. sp_program_create passed
+such pairs on to GL (BUG-MESA-LINK); it now refuses a stage file whose
+suffix is not the stage's. The check runs in a child process, since a
+regression would corrupt the process it happens in."""
 import subprocess
 import sys
 import textwrap
-
-import pytest
 
 from harness import _lib
 

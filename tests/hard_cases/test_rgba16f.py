@@ -11,14 +11,12 @@ The GL spec leaves the conversion of out-of-range values to half
 implementation-dependent, so another driver may store Inf instead; RGBA32F
 (the default, the thesis' format) is exact."""
 import numpy as np
-import pytest
 
-from harness import reference as ref
 from harness.gl import FORMATS
 from harness.scene import SCHEMA
 from harness.surface import surface_defaults
 
-from .helpers import Run, lone_atom_radius
+from .helpers import Run
 
 HALF_MAX = 65504.0
 
