@@ -34,6 +34,7 @@ import os
 import re
 
 import numpy as np
+from pathlib import Path
 
 __all__ = ["AtomFileError", "read_points", "write_ply", "write_vtk", "SUFFIXES"]
 
@@ -86,6 +87,8 @@ def _check_finite(path, a, what):
 
 
 def _real_array(path, a, what):
+    if not isinstance(a, np.ndarray):
+        raise AtomFileError(path, f"{what}: not an array (a damaged .npy member?)")
     if a.dtype.kind not in "fiub":
         raise AtomFileError(path, f"{what} has dtype {a.dtype}, expected a real number type")
     if a.dtype.kind == "b":
@@ -121,12 +124,27 @@ def read_points(path):
 # ---------------------------------------------------------------- numpy
 
 def _read_npy(path):
+    # The header first: its shape must fit the file, so a damaged header
+    # claiming 10^12 rows is an error here and not an 11 TiB allocation.
+    try:
+        with open(path, "rb") as f:
+            version = np.lib.format.read_magic(f)
+            read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                    else np.lib.format.read_array_header_2_0)
+            shape, _, dtype = read(f)
+            need = int(np.prod(shape, dtype=np.float64)) * np.dtype(dtype).itemsize
+            have = Path(path).stat().st_size - f.tell()
+    except Exception as exc:   # bad magic, unbalanced or unparsable header
+        raise AtomFileError(path, f"not a readable .npy array: {exc}") from exc
+    if need > have:
+        raise AtomFileError(path, f"truncated .npy file: header says shape {shape} "
+                                  f"({need} bytes), file holds {have}")
     try:
         a = np.load(path, allow_pickle=False)
-    except ValueError as exc:   # pickled object arrays, bad headers
-        raise AtomFileError(path, f"not a readable .npy array: {exc}") from exc
     except EOFError as exc:
         raise AtomFileError(path, f"truncated .npy file: {exc}") from exc
+    except Exception as exc:   # pickled object arrays, bad headers, zip signatures
+        raise AtomFileError(path, f"not a readable .npy array: {exc}") from exc
     if not isinstance(a, np.ndarray):
         raise AtomFileError(path, "not a .npy array")
     _real_array(path, a, "the array")

@@ -553,10 +553,7 @@ DAMAGED_NPY = {
 
 
 @pytest.mark.parametrize("case", sorted(DAMAGED_NPY))
-@pytest.mark.xfail(strict=True, reason="BUG (harness/io.py _read_npy): only ValueError / EOFError "
-                   "from np.load become AtomFileError; a zip signature raises zipfile.BadZipFile, a "
-                   "header claiming shape (10^12, 3) MemoryError (np.load allocates 11 TiB), an "
-                   "unbalanced header tokenize.TokenError")
+# Fixed (BUG-IO-NPY): the header is read and checked against the file size first.
 def test_damaged_npy_raises_atomfileerror(tmp_path, case):
     if case == "huge-shape" and SANITIZED:
         pytest.skip("ASan aborts on the 11 TiB allocation np.load attempts (checked in make test)")
@@ -566,9 +563,7 @@ def test_damaged_npy_raises_atomfileerror(tmp_path, case):
         read_points(p)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (harness/io.py _read_npz): an .npz whose member "
-                   "positions.npy is not an .npy array (here empty) comes back from NpzFile as bytes, "
-                   "and _real_array raises AttributeError instead of AtomFileError")
+# Fixed: a member that is not an array is an AtomFileError.
 def test_npz_member_that_is_not_an_array_raises_atomfileerror(tmp_path):
     p = tmp_path / "atoms.npz"
     with zipfile.ZipFile(p, "w") as z:
