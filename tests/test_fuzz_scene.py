@@ -44,8 +44,9 @@ FUZZ_SECONDS = float(os.environ.get("SURFPART_FUZZ_SECONDS") or 0)
 N_FUZZ_TESTS = 6
 COUNTS = Counter()
 # Under make test-asan every malloc goes through ASan, which aborts the
-# process on a request as large as the 11 TiB np.load makes for a header
-# claiming shape (10^12, 3): such headers are left out there.
+# process on a request as large as the 11 TiB np.load would make for an .npz
+# member whose header claims shape (10^12, 3) (read_points checks a plain
+# .npy's header against the file size first): such headers are left out there.
 SANITIZED = "libasan" in os.environ.get("LD_PRELOAD", "")
 
 if FUZZ_SECONDS:
@@ -336,37 +337,12 @@ def test_parse_overrides(items):
 
 # ---------------------------------------------------------------- atom files
 
-def known_io_bug(path, exc):
-    """BUG-IO-NPY (harness/io.py _read_npy catches only ValueError and
-    EOFError around np.load): a damaged .npy lets other exceptions out of
-    numpy - zipfile.BadZipFile (the file starts like a zip), MemoryError (the
-    header claims a huge shape), tokenize.TokenError (unbalanced header) -
-    instead of AtomFileError (test_damaged_npy_raises_atomfileerror); and
-    BUG-IO-NPZ-MEMBER below. True when `exc` is one of these."""
-    import traceback
-    frames = traceback.extract_tb(exc.__traceback__)
-    suffix = Path(path).suffix.lower()
-    if suffix == ".npz":
-        # BUG-IO-NPZ-MEMBER: a member "positions.npy" that is not an .npy
-        # array comes back from NpzFile as bytes: AttributeError in _real_array
-        return isinstance(exc, AttributeError) and any(f.name == "_real_array" for f in frames)
-    if suffix != ".npy":
-        return False
-    return (any(f.name == "_read_npy" for f in frames)
-            and any("numpy" in f.filename for f in frames))
-
-
 def check_points(path):
     try:
         d = read_points(path)
     except AtomFileError as exc:
         assert str(exc).startswith(str(path)), exc
         COUNTS[f"points{Path(path).suffix}.rejected"] += 1
-        return None
-    except Exception as exc:
-        if not known_io_bug(path, exc):
-            raise
-        COUNTS[f"points.known_bug_npy.{type(exc).__name__}"] += 1
         return None
     COUNTS[f"points{Path(path).suffix}.accepted"] += 1
     x, v = d["positions"], d["velocities"]
@@ -555,8 +531,6 @@ DAMAGED_NPY = {
 @pytest.mark.parametrize("case", sorted(DAMAGED_NPY))
 # Fixed (BUG-IO-NPY): the header is read and checked against the file size first.
 def test_damaged_npy_raises_atomfileerror(tmp_path, case):
-    if case == "huge-shape" and SANITIZED:
-        pytest.skip("ASan aborts on the 11 TiB allocation np.load attempts (checked in make test)")
     p = tmp_path / "atoms.npy"
     p.write_bytes(DAMAGED_NPY[case])
     with pytest.raises(AtomFileError, match="atoms.npy"):
