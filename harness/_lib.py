@@ -360,6 +360,39 @@ def fn(name):
     return f
 
 
+class Owned:
+    """A Python owner of one C handle (self._handle, None once released):
+    `release()` destroys it and is safe to call twice; a context manager;
+    released on garbage collection too. Subclasses name the C destroy
+    function in DESTROY."""
+
+    DESTROY = None
+    _handle = None
+
+    def release(self):
+        """Destroys the C object; safe to call twice."""
+        if self._handle is not None:
+            fn(self.DESTROY)(self._handle)
+            self._handle = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+
+    def __del__(self):
+        try:
+            self.release()
+        except Exception:
+            pass
+
+    def _h(self):
+        if self._handle is None:
+            raise ValueError(f"{type(self).__name__}: already released")
+        return self._handle
+
+
 def raise_for(code):
     name = RESULT_NAMES.get(code, "SP_ERR_UNKNOWN")
     msg = (lib().sp_last_error() or b"").decode(errors="replace")

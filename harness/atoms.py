@@ -80,8 +80,10 @@ def _f32(a, n, what):
     return a
 
 
-class Atoms:
+class Atoms(_lib.Owned):
     """One SPH simulation (sp_atoms). Arrays in and out are float32 NumPy."""
+
+    DESTROY = "sp_atoms_destroy"
 
     def __init__(self, positions, velocities=None, effects=None, **desc_fields):
         x = np.asarray(positions, dtype=np.float32)
@@ -97,29 +99,6 @@ class Atoms:
                   None if v is None else _lib.fptr(v), C.byref(h))
         self._handle = h
 
-    # -- lifetime
-    def release(self):
-        """Destroys the simulation; safe to call twice."""
-        if self._handle is not None:
-            _lib.fn("sp_atoms_destroy")(self._handle)
-            self._handle = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.release()
-
-    def __del__(self):
-        try:
-            self.release()
-        except Exception:
-            pass
-
-    def _h(self):
-        if self._handle is None:
-            raise ValueError("Atoms: already released")
-        return self._handle
 
     # -- simulation
     def step(self, n=1):

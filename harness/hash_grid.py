@@ -39,10 +39,12 @@ def _points(points):
     return p
 
 
-class SpatialHash:
+class SpatialHash(_lib.Owned):
     """sp_hash: build the cell table and attribute pools, read them back,
     query them. Zero / None arguments take the library's defaults (hash size
     6067, cell 1.5 or 2 radius for B, radius 3, width 4096)."""
+
+    DESTROY = "sp_hash_destroy"
 
     def __init__(self, method="A", hash_size=None, cell_size=None, offset=0.0, radius=3.0,
                  texture_width=None, max_texture_size=None):
@@ -70,28 +72,6 @@ class SpatialHash:
         self.desc = _lib.struct_dict(d)
         self.stats = None
 
-    def release(self):
-        """Destroys the hash; safe to call twice."""
-        if self._handle is not None:
-            _lib.fn("sp_hash_destroy")(self._handle)
-            self._handle = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.release()
-
-    def __del__(self):
-        try:
-            self.release()
-        except Exception:
-            pass
-
-    def _h(self):
-        if self._handle is None:
-            raise ValueError("SpatialHash: already released")
-        return self._handle
 
     def build(self, positions, velocities=None):
         """Builds the table and pools for the atoms; returns the stats dict
