@@ -35,6 +35,12 @@
  * and measures the rest (DEVIATIONS N-HASH-GPU; llvmpipe: `/` exact, no
  * fusing, only denormal x + c just below the face 0 parts).
  *
+ * UINT32 OPTION (sp_hash_function, DEVIATIONS N-HASH-UINT): Eq 53 as
+ * (uint32(Bx) p1 + uint32(By) p2 + uint32(Bz) p3) mod 2^32 mod h, each B
+ * clamped to +-2^24 and converted through int32; the same in
+ * glsl/hash.glsl under SP_HASH_FUNCTION 1. Not the thesis' arithmetic, an
+ * option beside it for measurements; the float path stays the default.
+ *
  * METHODS. A: each atom a is added to every cell of the box [a - r, a + r],
  * i.e. cells B(a - r) .. B(a + r) per axis. A_CULLED: only the cells of
  * that box whose closest point lies within r (1 + 1e-6) of a (N-HASH-2: the
@@ -110,12 +116,40 @@ static inline float sp__hash_cell(float bx, float by, float bz, float h)
     return m;
 }
 
-static inline float sp__hash_point(const float p[3], float cell, float offset, float h)
+/* SP_HASH_FUNCTION_UINT32 (the modern option beside Eq 53 in float,
+ * DEVIATIONS N-HASH-UINT): a float cell coordinate as uint32 through int32
+ * (two's complement). Clamped to +-2^24 first so that the conversion is
+ * defined for every float (the build accepts only |B| < 2^24; a query far
+ * outside reads the clamped cell's bucket); NaN gives 0. glsl/hash.glsl
+ * sp_cell_u32. */
+static inline uint32_t sp__cell_u32(float b)
+{
+    const float lim = (float)SP_FLOAT_EXACT_INT;
+    if (isnan(b)) b = 0.0f;
+    if (b < -lim) b = -lim;
+    if (b > lim) b = lim;
+    return (uint32_t)(int32_t)b;
+}
+
+/* Eq 53 in uint32 arithmetic, wrapping mod 2^32: (Bx p1 + By p2 + Bz p3)
+ * mod 2^32 mod h. glsl/hash.glsl sp_hash_cell with SP_HASH_FUNCTION 1. */
+static inline float sp__hash_cell_u32(float bx, float by, float bz, float h)
+{
+    uint32_t s = sp__cell_u32(bx) * 11113u + sp__cell_u32(by) * 12979u + sp__cell_u32(bz) * 13513u;
+    return (float)(s % (uint32_t)h);
+}
+
+static inline float sp__hash_cell_fn(int fn, float bx, float by, float bz, float h)
+{
+    return fn == SP_HASH_FUNCTION_UINT32 ? sp__hash_cell_u32(bx, by, bz, h) : sp__hash_cell(bx, by, bz, h);
+}
+
+static inline float sp__hash_point(int fn, const float p[3], float cell, float offset, float h)
 {
     float bx = sp__cell1(p[0], cell, offset);
     float by = sp__cell1(p[1], cell, offset);
     float bz = sp__cell1(p[2], cell, offset);
-    return sp__hash_cell(bx, by, bz, h);
+    return sp__hash_cell_fn(fn, bx, by, bz, h);
 }
 
 /* ---------------------------------------------------------------- objects */
@@ -164,6 +198,13 @@ static sp_result validate_cell(float s, float c)
     return SP_OK;
 }
 
+static sp_result validate_function(int fn)
+{
+    if (fn != SP_HASH_FUNCTION_FLOAT && fn != SP_HASH_FUNCTION_UINT32)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "hash_function = %d: must be 0 (FLOAT) or 1 (UINT32)", fn);
+    return SP_OK;
+}
+
 static sp_result validate_desc(const sp_hash_desc *d)
 {
     if (d->method != SP_HASH_A && d->method != SP_HASH_A_CULLED && d->method != SP_HASH_B)
@@ -171,6 +212,7 @@ static sp_result validate_desc(const sp_hash_desc *d)
                         d->method);
     SP_TRY(validate_hash_size(d->hash_size));
     SP_TRY(validate_cell(d->cell_size, d->offset));
+    SP_TRY(validate_function(d->hash_function));
     if (!isfinite(d->radius))
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "radius = %g: must be finite and > 0", d->radius);
     if (!(d->radius > 0.0f)) return sp__fail(SP_ERR_OUT_OF_RANGE, "radius = %g: must be > 0", d->radius);
@@ -283,7 +325,7 @@ static int64_t add_atom(sp_hash *hs, int i, const float *a, int64_t e, int store
                 if (d->method == SP_HASH_A_CULLED && !cell_touches_sphere(d, a, b)) continue;
                 if (store) {
                     int64_t k = e + added;
-                    hs->bucket_of[k] = (int)sp__hash_cell(b[0], b[1], b[2], h);
+                    hs->bucket_of[k] = (int)sp__hash_cell_fn(d->hash_function, b[0], b[1], b[2], h);
                     hs->atom_of[k] = i;
                     memcpy(hs->cell_of + 3 * k, b, sizeof b);
                 }
@@ -486,10 +528,10 @@ sp_result sp_hash_query(sp_hash *hs, const float point[3], int32_t *indices, int
                     float q[3] = {cx ? point[0] + d->radius : point[0] - d->radius,
                                   cy ? point[1] + d->radius : point[1] - d->radius,
                                   cz ? point[2] + d->radius : point[2] - d->radius};
-                    buckets[nq++] = (int)sp__hash_point(q, d->cell_size, d->offset, h);
+                    buckets[nq++] = (int)sp__hash_point(d->hash_function, q, d->cell_size, d->offset, h);
                 }
     } else {
-        buckets[nq++] = (int)sp__hash_point(point, d->cell_size, d->offset, h);
+        buckets[nq++] = (int)sp__hash_point(d->hash_function, point, d->cell_size, d->offset, h);
     }
     int n = 0;
     for (int q = 0; q < nq; ++q)
@@ -501,8 +543,8 @@ sp_result sp_hash_query(sp_hash *hs, const float point[3], int32_t *indices, int
     return SP_OK;
 }
 
-sp_result sp_hash_indices(const float *points, int count, float cell_size, float offset, int hash_size,
-                          float *out)
+static sp_result hash_points(int fn, const float *points, int count, float cell_size, float offset, int hash_size,
+                             float *out)
 {
     if (count < 0 || count >= SP_FLOAT_EXACT_INT)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "count = %d: must be in [0, %d)", count, SP_FLOAT_EXACT_INT);
@@ -516,8 +558,23 @@ sp_result sp_hash_indices(const float *points, int count, float cell_size, float
             return sp__fail(SP_ERR_INVALID_ARGUMENT, "points[%d] = (%g, %g, %g): must be finite", i,
                             points[3 * i], points[3 * i + 1], points[3 * i + 2]);
     float h = (float)hash_size;
-    for (int i = 0; i < count; ++i) out[i] = sp__hash_point(points + 3 * (size_t)i, cell_size, offset, h);
+    for (int i = 0; i < count; ++i) out[i] = sp__hash_point(fn, points + 3 * (size_t)i, cell_size, offset, h);
     return SP_OK;
+}
+
+sp_result sp_hash_indices(const float *points, int count, float cell_size, float offset, int hash_size,
+                          float *out)
+{
+    return hash_points(SP_HASH_FUNCTION_FLOAT, points, count, cell_size, offset, hash_size, out);
+}
+
+sp_result sp_hash_buckets(const sp_hash_desc *desc, const float *points, int count, float *out)
+{
+    SP_CHECK_PTR(desc);
+    sp_hash_desc d = *desc;
+    sp_hash_desc_defaults(&d);
+    SP_TRY(validate_function(d.hash_function));
+    return hash_points(d.hash_function, points, count, d.cell_size, d.offset, d.hash_size, out);
 }
 
 /* The resolved desc of a hash (for the surface module: the shader needs the

@@ -79,6 +79,9 @@ static sp_result sp__validate(const sp_surface_desc *d, int max_tex)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "kernel = %d: must be 0 (poly6) or 1 (spiky)", d->kernel);
     if (d->format != SP_FORMAT_RGBA32F && d->format != SP_FORMAT_RGBA16F)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "format = %d: must be 0 (RGBA32F) or 1 (RGBA16F)", d->format);
+    if (d->hash_function != SP_HASH_FUNCTION_FLOAT && d->hash_function != SP_HASH_FUNCTION_UINT32)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "hash_function = %d: must be 0 (FLOAT) or 1 (UINT32)",
+                        d->hash_function);
     if (d->hash_method < SP_HASH_A || d->hash_method > SP_HASH_B)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "hash_method = %d: must be 0 (A), 1 (A culled) or 2 (B)",
                         d->hash_method);
@@ -107,8 +110,10 @@ sp_result sp__surface_draw(sp_surface *s, sp_program *p, sp_texture **t, int n, 
 static void sp__constraint_defines(const sp_surface *s, char *defines, size_t size)
 {
     int n = snprintf(defines, size,
-                     "#define SP_HASH_METHOD %d\n#define SP_COLLISION_FILTER %d\n#define SP_SURFACE_KERNEL %d\n",
-                     s->desc.hash_method, s->desc.no_collision_filter ? 0 : 1, s->desc.kernel);
+                     "#define SP_HASH_METHOD %d\n#define SP_COLLISION_FILTER %d\n#define SP_SURFACE_KERNEL %d\n"
+                     "#define SP_HASH_FUNCTION %d\n",
+                     s->desc.hash_method, s->desc.no_collision_filter ? 0 : 1, s->desc.kernel,
+                     s->desc.hash_function);
     const sp_approx_desc *a = &s->approx;
     if ((a->mode != SP_APPROX_EXACT || a->count_lookups) && n > 0 && (size_t)n < size)
         snprintf(defines + n, size - (size_t)n,
@@ -224,6 +229,10 @@ sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
         return sp__fail(SP_ERR_INVALID_ARGUMENT,
                         "hash method = %d, but the surface was created for hash_method = %d (its shader is compiled for one)",
                         hd.method, s->desc.hash_method);
+    if (hd.hash_function != s->desc.hash_function)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT,
+                        "hash hash_function = %d, but the surface was created for hash_function = %d (its shader "
+                        "computes Eq 53 one way)", hd.hash_function, s->desc.hash_function);
     size_t tn = (size_t)st.table_width * st.table_height * 4u;
     size_t pn = (size_t)st.pool_width * st.pool_height * 4u;
     /* issue 8: an approximation needs the hash's cell records */

@@ -274,6 +274,22 @@ typedef enum sp_hash_method {
     SP_HASH_B = 2          /* added once; query the 8 corner cells (Table 4) */
 } sp_hash_method;
 
+/* The arithmetic of Eq 53 (cell -> bucket). FLOAT is the thesis' and the
+ * default: float operations only, as Shader Model 3.0 could (exact inside
+ * the range of csrc/hash.c's contract). UINT32 is a modern option beside it,
+ * for measuring (bench accuracy): (uint(Bx) p1 + uint(By) p2 + uint(Bz) p3)
+ * mod h in 32-bit unsigned arithmetic that wraps mod 2^32 (GLSL 3.30 uint),
+ * B converted through int32 (two's complement). It is a different hash
+ * function, not the same one computed otherwise: outside the float
+ * contract, and for negative cells, its buckets differ from FLOAT's. It is
+ * exact for every cell sp_hash_build accepts (|B| < 2^24) and needs no
+ * contract. The cell key of the collision filter (N-HASH-3) stays the
+ * float sum in both. DEVIATIONS N-HASH-UINT. */
+typedef enum sp_hash_function {
+    SP_HASH_FUNCTION_FLOAT = 0,
+    SP_HASH_FUNCTION_UINT32 = 1
+} sp_hash_function;
+
 #define SP_HASH_P1 11113.0f
 #define SP_HASH_P2 12979.0f
 #define SP_HASH_P3 13513.0f
@@ -288,6 +304,7 @@ typedef struct sp_hash_desc {
                               and upper bound: the caller's GL_MAX_TEXTURE_SIZE
                               (4096 when 0 and no context is known) */
     int max_texture_size;  /* the limit the pool must fit, default 16384 */
+    int hash_function;     /* sp_hash_function of Eq 53, default 0 (FLOAT) */
 } sp_hash_desc;
 
 typedef struct sp_hash_stats {
@@ -329,6 +346,11 @@ SP_API sp_result sp_hash_query(sp_hash *hash, const float point[3], int32_t *ind
  * out[i] = H(points[3i..3i+2]) in [0, hash_size). */
 SP_API sp_result sp_hash_indices(const float *points, int count, float cell_size, float offset,
                                  int hash_size, float *out);
+/* Eq 52-53 with the cell size, offset, hash size and hash_function of
+ * `desc` (defaults applied; method, radius and the texture fields are not
+ * used): out[i] in [0, hash_size), what glsl/hash.glsl computes when
+ * compiled with SP_HASH_FUNCTION = desc->hash_function. */
+SP_API sp_result sp_hash_buckets(const sp_hash_desc *desc, const float *points, int count, float *out);
 
 
 /* ---------------------------------------------------------------- surface particles (3.3-3.5) */
@@ -370,6 +392,8 @@ typedef struct sp_surface_desc {
     int trap_steps;          /* with reseed_lost: a particle off the surface (|F - T| / T >
                                 trap_residual) this many steps in a row is re-seeded too; default 40 */
     float trap_residual;     /* default 0.01 */
+    int hash_function;       /* sp_hash_function the uploaded hash was built with (the
+                                constraint shader is compiled for one), default 0 (FLOAT) */
 } sp_surface_desc;
 
 typedef struct sp_surface_stats {

@@ -7,7 +7,8 @@
 //     m = S - h*floor(S/h)                                        Eq 53 mod
 //     if (m >= h) m -= h;  if (m < 0) m += h;                     rounding fix-ups
 //     m = clamp(m, 0, h - 1)                                      beyond the exact range
-// p1, p2, p3 = 11113, 12979, 13513.
+// p1, p2, p3 = 11113, 12979, 13513. SP_HASH_FUNCTION 1 selects a uint32
+// Eq 53 instead (below); the default 0 is this float one.
 //
 // Contract (measured in tests/test_hash.py for the C side): H equals the
 // exact integer (Bx p1 + By p2 + Bz p3) mod h whenever
@@ -46,6 +47,29 @@ float sp_cell_key(vec3 b)
     return s;
 }
 
+#ifndef SP_HASH_FUNCTION
+#define SP_HASH_FUNCTION 0
+#endif
+
+#if SP_HASH_FUNCTION == 1
+// SP_HASH_FUNCTION 1 (sp_hash_function UINT32, DEVIATIONS N-HASH-UINT): a
+// modern option beside the float Eq 53, for measuring what the Shader
+// Model 3.0 arithmetic costs. Not legacy-faithful (integer operations);
+// never compiled unless asked for. csrc/hash.c sp__cell_u32 and
+// sp__hash_cell_u32 do the same: each cell coordinate clamped to +-2^24,
+// converted through int (two's complement, the bit pattern kept by
+// uint(int)), then (Bx p1 + By p2 + Bz p3) mod 2^32 (uint wraps) mod h.
+uint sp_cell_u32(float b)
+{
+    return uint(int(clamp(b, -16777216.0, 16777216.0)));
+}
+
+float sp_hash_cell(vec3 b, float hash_size)
+{
+    uint s = sp_cell_u32(b.x) * 11113u + sp_cell_u32(b.y) * 12979u + sp_cell_u32(b.z) * 13513u;
+    return float(s % uint(hash_size));
+}
+#else
 // Eq 53: the bucket of cell b in [0, hash_size), as a float integer.
 float sp_hash_cell(vec3 b, float hash_size)
 {
@@ -59,6 +83,7 @@ float sp_hash_cell(vec3 b, float hash_size)
     m = clamp(m, 0.0, hash_size - 1.0);
     return m;
 }
+#endif
 
 // Eq 52 + 53: the bucket of point x.
 float sp_hash(vec3 x, float cell, float offset, float hash_size)

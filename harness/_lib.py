@@ -98,6 +98,7 @@ class HashDesc(C.Structure):
         ("radius", C.c_float),
         ("texture_width", C.c_int),
         ("max_texture_size", C.c_int),
+        ("hash_function", C.c_int),
     ]
 
 
@@ -139,6 +140,7 @@ class SurfaceDesc(C.Structure):
         ("seed", C.c_uint32),
         ("trap_steps", C.c_int),
         ("trap_residual", C.c_float),
+        ("hash_function", C.c_int),
     ]
 
 
@@ -295,6 +297,7 @@ _SIGNATURES = {
     "sp_hash_get_textures": (_R, [_P, c_float_p, c_float_p, c_float_p]),
     "sp_hash_query": (_R, [_P, c_float_p, c_int32_p, C.c_int, C.POINTER(C.c_int)]),
     "sp_hash_indices": (_R, [c_float_p, C.c_int, C.c_float, C.c_float, C.c_int, c_float_p]),
+    "sp_hash_buckets": (_R, [C.POINTER(HashDesc), c_float_p, C.c_int, c_float_p]),
     # surface
     "sp_surface_desc_defaults": (None, [C.POINTER(SurfaceDesc)]),
     "sp_surface_create": (_R, [_P, C.POINTER(SurfaceDesc), C.POINTER(_P)]),

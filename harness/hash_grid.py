@@ -9,6 +9,11 @@
 glsl/hash.glsl); `hash_indices_exact` is an independent reference in exact
 integer arithmetic, and `hash_indices_float32` re-does the float pipeline
 in NumPy float32 operation by operation.
+
+hash_function="uint32" (SpatialHash, Surface, `hash_buckets`) selects the
+modern option beside the thesis' float Eq 53: the bucket in 32-bit unsigned
+arithmetic (DEVIATIONS N-HASH-UINT); `hash_from_cells_uint32` is its
+reference in NumPy int64 arithmetic reduced mod 2^32.
 """
 import ctypes as C
 
@@ -19,6 +24,18 @@ from . import _lib, errors
 METHODS = {"a": 0, "a_culled": 1, "b": 2}
 P1, P2, P3 = 11113, 12979, 13513
 FLOAT_EXACT_INT = 1 << 24
+HASH_FUNCTIONS = {"float": 0, "uint32": 1}
+
+
+def hash_function_code(name):
+    """"float" (the thesis' Eq 53, default) or "uint32" -> sp_hash_function."""
+    if name is None:
+        return 0
+    try:
+        return HASH_FUNCTIONS[str(name).lower()]
+    except KeyError:
+        raise errors.InvalidArgumentError(
+            f"hash_function = {name!r}: must be one of {list(HASH_FUNCTIONS)}") from None
 
 
 def _method(m):
@@ -47,7 +64,7 @@ class SpatialHash(_lib.Owned):
     DESTROY = "sp_hash_destroy"
 
     def __init__(self, method="A", hash_size=None, cell_size=None, offset=0.0, radius=3.0,
-                 texture_width=None, max_texture_size=None):
+                 texture_width=None, max_texture_size=None, hash_function="float"):
         self._handle = None
         if hash_size is not None and int(hash_size) == 0:
             # 0 in the C desc means "default"; an explicit 0 here is a mistake
@@ -65,11 +82,13 @@ class SpatialHash(_lib.Owned):
         d.radius = float(radius or 0.0)
         d.texture_width = int(texture_width or 0)
         d.max_texture_size = int(max_texture_size or 0)
+        d.hash_function = hash_function_code(hash_function)
         h = C.c_void_p()
         _lib.call("sp_hash_create", C.byref(d), C.byref(h))
         self._handle = h
         _lib.fn("sp_hash_desc_defaults")(C.byref(d))
         self.desc = _lib.struct_dict(d)
+        self.hash_function = str(hash_function).lower()
         self.stats = None
 
 
@@ -121,6 +140,35 @@ def hash_indices(points, cell_size, offset, hash_size):
     _lib.call("sp_hash_indices", _lib.fptr(p), len(p), float(cell_size), float(offset),
               int(hash_size), _lib.fptr(out))
     return out
+
+
+def hash_buckets(points, cell_size, offset, hash_size, hash_function="float"):
+    """Eq 52-53 with the library's arithmetic of `hash_function` ("float":
+    as hash_indices; "uint32": the integer option): float32 (N,)."""
+    p = _points(points)
+    d = _lib.HashDesc()
+    d.hash_size = int(hash_size)
+    d.cell_size = float(cell_size)
+    d.offset = float(offset)
+    d.hash_function = hash_function_code(hash_function)
+    if d.hash_size == 0 or d.cell_size == 0.0:   # 0 would select the C default
+        raise errors.OutOfRangeError(
+            f"SP_ERR_OUT_OF_RANGE: hash_size = {hash_size}, cell_size = {cell_size}: must be > 0",
+            code=2, name="SP_ERR_OUT_OF_RANGE")
+    out = np.zeros(len(p), np.float32)
+    _lib.call("sp_hash_buckets", C.byref(d), _lib.fptr(p), len(p), _lib.fptr(out))
+    return out
+
+
+def hash_from_cells_uint32(cells, hash_size):
+    """The uint32 option's Eq 53, independently in NumPy int64: each cell
+    clamped to +-2^24, taken mod 2^32 (two's complement), the sum of the
+    products mod 2^32, then mod h. int64 (N,)."""
+    b = np.clip(np.asarray(cells, dtype=np.float64).reshape(-1, 3), -FLOAT_EXACT_INT,
+                FLOAT_EXACT_INT)
+    b = np.where(np.isnan(b), 0.0, b).astype(np.int64) % (1 << 32)
+    s = (b[:, 0] * P1 + b[:, 1] * P2 + b[:, 2] * P3) % (1 << 32)   # < 2^32 * 4e4: fits int64
+    return s % np.int64(hash_size)
 
 
 def cells_exact(points, cell_size, offset):

@@ -89,7 +89,8 @@ class Pipeline:
         radius = scene.surface["radius"]
         cell = hs.get("cell_size") or (2 * radius if hs["method"] == "B" else 1.5)
         self.hash = SpatialHash(method=hs["method"], hash_size=hs["hash_size"], cell_size=cell,
-                                offset=hs.get("offset", 0.0), radius=radius)
+                                offset=hs.get("offset", 0.0), radius=radius,
+                                hash_function=hs.get("function", "float"))
 
         # -- surface particles
         sp = scene.surface
@@ -101,7 +102,7 @@ class Pipeline:
                                collision_filter=sp.get("collision_filter", True),
                                reseed_lost=sp.get("reseed_lost", False), seed=self.seed,
                                use_environment=fx.get("constraint", {}).get("environment", True),
-                               timing=timing, **params)
+                               timing=timing, hash_function=hs.get("function", "float"), **params)
         self.dt = self.surface.params()["dt"]
         if "monopole" in fx:   # issue 8: the Adaptive Monopole Approximation (3.8.4), hash method B
             from . import approx

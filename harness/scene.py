@@ -379,6 +379,8 @@ SCHEMA = {
         "hash_size": Int(6067, 1, MAX_COUNT),
         "cell_size": OptFloat(None, **_POS, doc="default 1.5; method B: 2 * surface.radius"),
         "offset": Float(0.0),
+        "function": Choice("float", ("float", "uint32"),
+                           doc="Eq 53's arithmetic: float (the thesis') or uint32 (DEVIATIONS N-HASH-UINT)"),
     },
     "surface": {
         "particle_count": Int(65536, 1, MAX_COUNT),

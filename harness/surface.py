@@ -79,13 +79,16 @@ class Surface:
     around each pass (timings in stats()); reseed_lost: a particle out of
     reach of every atom is placed inside a random atom's sphere (seeded GPU
     draws), and so is one off the surface for trap_steps steps in a row
-    (trapped in a pocket where F stays above T). Other keywords: radius (h), scale
+    (trapped in a pocket where F stays above T); hash_function: "float" (Eq 53
+    in float arithmetic, the thesis') or "uint32" (the integer option,
+    DEVIATIONS N-HASH-UINT), as the uploaded SpatialHash was built with.
+    Other keywords: radius (h), scale
     (c), threshold (T), feedback (phi), dt, max_step, eps_grad.
     """
 
     def __init__(self, ctx, particle_count=65536, hash_method="A", kernel="poly6",
                  use_environment=True, collision_filter=True, fmt="rgba32f", timing=False,
-                 reseed_lost=False, seed=1, trap_steps=None, **params):
+                 reseed_lost=False, seed=1, trap_steps=None, hash_function="float", **params):
         from .errors import InvalidArgumentError
         unknown = set(params) - set(PARAMS)
         if unknown:
@@ -98,6 +101,8 @@ class Surface:
         d.particle_count = int(particle_count)
         d.kernel = KERNELS[kernel]
         d.hash_method = HASH_METHODS[hash_method]
+        from .hash_grid import hash_function_code
+        d.hash_function = hash_function_code(hash_function)
         d.no_environment = int(not use_environment)
         d.no_collision_filter = int(not collision_filter)
         d.format = {"rgba32f": 0, "rgba16f": 1}[fmt]

@@ -109,18 +109,27 @@ def test_tables_report(tmp_path):
 @pytest.mark.slow
 def test_accuracy_report(tmp_path):
     _run(accuracy, tmp_path)
-    text = _check(tmp_path, ["accuracy.csv", "marching_cubes.csv"],
+    text = _check(tmp_path, ["accuracy.csv", "marching_cubes.csv", "hash_function.csv"],
                   [f"accuracy_{k}.png" for k in ("particle_count", "position_image", "hash",
                                                   "re-seeding", "state_format", "collision_filter",
+                                                  "hash_function", "approximation_issue_8",
                                                   "steps_per_frame", "time_step")],
-                  ["integer hash: not built", "Marching cubes"])
+                  ["uint32 option", "Marching cubes", "float / uint32 pairs"])
     rows = _rows(tmp_path / "accuracy.csv")
     knobs = {r["knob"] for r in rows}
     assert knobs == {"particle count", "position image", "hash", "re-seeding", "state format",
-                     "collision filter", "steps per frame", "time step"}
+                     "collision filter", "hash function", "approximation (issue 8)",
+                     "steps per frame", "time step"}
     for r in rows:
         assert _num(r["residual_mean"]) >= 0 and 0 <= _num(r["coverage"]) <= 1
         assert _num(r["frame_ms"]) > 0
+    assert {r["label"] for r in rows if r["knob"] == "approximation (issue 8)"} == {"exact", "ama",
+                                                                                   "ama_lens"}
+    hf = _rows(tmp_path / "hash_function.csv")
+    assert [r["float_contract"] for r in hf] == ["inside", "inside", "beyond"]   # --quick: 0, 0, 20000
+    for r in hf:
+        assert _num(r["float_step_ms"]) > 0 and _num(r["uint32_step_ms"]) > 0
+        assert int(r["uint32_nonempty_buckets"]) > 0
     mc = _rows(tmp_path / "marching_cubes.csv")
     assert all(_num(r["vertex_residual_mean"]) > 0 for r in mc)
     assert "Target (particles >= 10x" in text

@@ -386,8 +386,16 @@ def test_glsl_files_define_the_contract():
     """glsl/hash.glsl defines sp_cell and sp_hash with the documented
     signatures, in float only (no int, %, bit operators), with the same
     operation sequence as csrc/hash.c; glsl/addressing.glsl defines
-    sp_texel_uv."""
-    hs = (ROOT / "glsl" / "hash.glsl").read_text()
+    sp_texel_uv. The uint32 option (N-HASH-UINT) is the one block under
+    `#if SP_HASH_FUNCTION == 1`, and SP_HASH_FUNCTION defaults to 0: what
+    compiles by default is float only."""
+    full = (ROOT / "glsl" / "hash.glsl").read_text()
+    assert "#ifndef SP_HASH_FUNCTION\n#define SP_HASH_FUNCTION 0\n#endif" in full
+    assert full.count("#if SP_HASH_FUNCTION == 1") == 1 and full.count("#if SP_HASH_FUNCTION") == 1
+    head, rest = full.split("#if SP_HASH_FUNCTION == 1")
+    option, tail = rest.split("#else", 1)
+    assert "uint" in option and "#if" not in option
+    hs = head + tail
     ad = (ROOT / "glsl" / "addressing.glsl").read_text()
     assert "float sp_hash(vec3 x, float cell, float offset, float hash_size)" in hs
     assert "vec3 sp_cell(vec3 x, float cell, float offset)" in hs

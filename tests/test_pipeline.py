@@ -165,3 +165,24 @@ def test_malformed_ply_exits_2(tmp_path):
     r = _cli("run", str(p), "--out", str(tmp_path / "o"), "--quiet")
     assert r.returncode == 2, r.stderr
     assert "bad.ply" in r.stderr
+
+
+def test_scene_selects_the_uint32_hash(ctx):
+    """`[hash] function = "uint32"` builds the hash and compiles the shader
+    with the integer Eq 53 (N-HASH-UINT); the surface it holds is the float
+    hash's (the same atoms are read, summed in another order): mean
+    residuals within 1e-4 of each other."""
+    from harness import measures
+    res = {}
+    for fn in ("float", "uint32"):
+        scene = small(_lib.ROOT / "scenes" / "default.toml", **{"hash.function": fn})
+        with Pipeline(ctx, scene) as pipe:
+            assert pipe.hash.desc["hash_function"] == {"float": 0, "uint32": 1}[fn]
+            assert pipe.surface.desc["hash_function"] == pipe.hash.desc["hash_function"]
+            pipe.settle()
+            assert_no_nan(pipe)
+            res[fn] = measures.surface_residual(pipe.surface.positions(),
+                                                pipe.atom_positions.astype(np.float64))["mean"]
+    assert abs(res["float"] - res["uint32"]) < 1e-4, res
+    with pytest.raises(Exception, match='hash.function.*"float", "uint32"'):
+        small(_lib.ROOT / "scenes" / "default.toml", **{"hash.function": "int"})

@@ -135,7 +135,8 @@ def test_minimal_scene_defaults():
     sc = parse_scene("[atoms]\n[effects.constraint]\n", path="scenes/min.toml")
     assert sc.name == "min" and sc.seed == 1 and sc.frames == 1
     assert sc.atoms["shape"] == "rest_blob" and sc.atoms["count"] == 100
-    assert sc.hash == {"method": "A", "hash_size": 6067, "cell_size": 1.5, "offset": 0.0}
+    assert sc.hash == {"method": "A", "hash_size": 6067, "cell_size": 1.5, "offset": 0.0,
+                       "function": "float"}
     assert sc.surface["kernel"] == "poly6" and sc.surface["collision_filter"] is True
     assert sc.camera["eye"] == [0.0, 0.0, 60.0] and sc.camera["auto_frame"] is True
     assert sc.effects == {"constraint": {"enabled": True, "environment": True}}

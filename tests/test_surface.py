@@ -11,8 +11,9 @@ from harness.surface import Surface
 METHODS = [("A", 1.5, 6067), ("A_culled", 1.5, 6067), ("B", 6.0, 2029)]
 
 
-def make_hash(method, cell, size, atoms, vel=None, radius=3.0):
-    h = SpatialHash(method=method, hash_size=size, cell_size=cell, radius=radius)
+def make_hash(method, cell, size, atoms, vel=None, radius=3.0, hash_function="float"):
+    h = SpatialHash(method=method, hash_size=size, cell_size=cell, radius=radius,
+                    hash_function=hash_function)
     h.build(atoms, vel)
     return h
 
@@ -46,16 +47,18 @@ def random_scene(seed=0, m=40, n=3000, speed=2.0):
     return atoms, vel, p, prep
 
 
+@pytest.mark.parametrize("hash_function", ["float", "uint32"])
 @pytest.mark.parametrize("method,cell,size", METHODS)
-def test_one_step_matches_float64_reference(ctx, method, cell, size):
+def test_one_step_matches_float64_reference(ctx, method, cell, size, hash_function):
     """One GPU step of Eq 36 (with Eq 37-38, 41, 50-51) equals the float64
-    brute-force step within a relative 1e-4, for each hash method. The
+    brute-force step within a relative 1e-4, for each hash method, with the
+    float Eq 53 and with the uint32 option (N-HASH-UINT). The
     relative error is taken against the magnitudes of the terms Eq 36
     combines (|v|, |P| and phi max(F, T) / |F^x|): near F = T the result is a
     difference of nearly equal terms."""
     atoms, vel, p, prep = random_scene()
-    with make_hash(method, cell, size, atoms, vel) as h:
-        surf = Surface(ctx, particle_count=len(p), hash_method=method)
+    with make_hash(method, cell, size, atoms, vel, hash_function=hash_function) as h:
+        surf = Surface(ctx, particle_count=len(p), hash_method=method, hash_function=hash_function)
         surf.set_hash(h)
         surf.write(p, prep)
         surf.step(1)

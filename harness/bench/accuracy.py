@@ -9,6 +9,11 @@ milliseconds per frame over the knobs of the method:
   state textures        RGBA32F vs RGBA16F
   collision filter      on vs off (off: the thesis' lookup, colliding atoms
                         counted), at hash 689 and 6067
+  hash function         Eq 53 in float (the thesis') vs the uint32 option
+                        (DEVIATIONS N-HASH-UINT), methods A and B; plus the
+                        constraint pass and the hash build timed round-robin
+  approximation         the exact method B against the AMA and its lens
+                        kernel (3.8, issue 8: bench approx's points)
   steps per frame       1, 2, 4 } atoms translating at SPEED units/s, each
   time step             0.025, 0.05, 0.1 } frame covering steps x dt seconds:
                         the atoms move and the hash is sent once per frame
@@ -28,6 +33,7 @@ vertices reach the particles' mean residual; its time (grid + marching
 cubes, CPU) against one constraint step of 65536 particles.
 """
 import math
+import re
 import time
 
 import numpy as np
@@ -40,14 +46,20 @@ from .pipeline import density_cv, search_quality
 from .timing import markdown_table, write_csv
 
 BASE = dict(count=65536, method="A", hash_size=6067, cell=1.5, fmt="rgba32f", filter=True,
-            dt=0.05, k=1, res=None, sprite=C.SPRITE, reseed=False)
+            dt=0.05, k=1, res=None, sprite=C.SPRITE, reseed=False, hash_function="float", shift=0.0)
 SETTLE_TIME = 7.5            # seconds of settling (150 steps at dt 0.05, the default scene)
 SPEED = 4.0                  # units per second, the moving-atom knobs
 MOVE_TIME = 2.0              # seconds of motion before the errors are read
 TABLE2 = {0.75: 39019, 1.0: 16061, 1.5: 6067, 2.0: 4049, 3.0: 1523, 6.0: 631}
 MC_TARGET_RATIO = 10.0
-INTEGER_HASH = ("integer hash: not built (the float hash is exact in its documented range; "
-                "see DEVIATIONS N-HASH-*)")
+# method, cell, hash size, distance of the atoms from the origin (added to each coordinate):
+# far from the origin the float Eq 53 leaves its exact range (csrc/hash.c's contract)
+HASH_FUNCTION_CASES = (("A", 1.5, 6067, 0.0), ("B", 6.0, 2029, 0.0), ("A", 1.5, 6067, 2000.0),
+                       ("A", 1.5, 6067, 20000.0))
+
+
+def hash_function_cases(quick):
+    return [c for c in HASH_FUNCTION_CASES if not (quick and c[3] == 2000.0)]
 
 
 def _label(c):
@@ -95,7 +107,7 @@ class Runner:
     def _surface(self, c, atoms, steps):
         return C.settled(self.ctx, atoms, c["count"], c["method"], c["hash_size"], c["cell"],
                          steps=steps, fmt=c["fmt"], collision_filter=c["filter"], dt=c["dt"],
-                         reseed_lost=c["reseed"])
+                         reseed_lost=c["reseed"], hash_function=c["hash_function"])
 
     # ---------------------------------------------------------- static atoms
     def static(self, knob, label, **cfg):
@@ -108,6 +120,8 @@ class Runner:
     def _static(self, c):
         from ..distribution import Neighbours
         x, ctx = self.x, self.ctx
+        if c["shift"]:
+            x = (x.astype(np.float64) + c["shift"]).astype(np.float32)
         settle = round((1.0 if self.quick else SETTLE_TIME) / c["dt"])
         surf, h = self._surface(c, x, 0 if c["res"] else settle)
         nb, extra = None, {}
@@ -122,7 +136,8 @@ class Runner:
             recall, _, _, stored = search_quality(nb, surf)
             extra = {"recall": recall, "stored_fraction": stored,
                      "splat_point_size_px": nb.stats()["point_size"]}
-        err = self._errors(surf, x, c["sprite"])
+        err = self._errors(surf, x, c["sprite"], shift=c["shift"] or None)
+        err.update({k: h.stats[k] for k in ("nonempty_buckets", "avg_elts_nonempty_hash")})
         cam = C.camera_for(x, sprite_radius=c["sprite"])
         parts = {"build": lambda: h.build(x), "upload": lambda: surf.set_hash(h)}
         if nb is not None:
@@ -297,6 +312,11 @@ def _knobs(R, quick):
         for f in (True, False):
             rows.append(R.static("collision filter", f"{'on' if f else 'off'} {hs}", filter=f,
                                  hash_size=hs, **small))
+    for m, cell, hs, shift in hash_function_cases(quick):
+        for fn in ("float", "uint32"):
+            rows.append(R.static("hash function", f"{fn} {m}" + (f" +{shift:g}" if shift else ""),
+                                 method=m, cell=cell, hash_size=hs, hash_function=fn, shift=shift,
+                                 **small))
     for k in ((1, 2) if quick else (1, 2, 4)):
         rows.append(R.moving("steps per frame", f"{k}", k=k, **small))
     for dt in ((0.05, 0.1) if quick else (0.025, 0.05, 0.1)):
@@ -304,8 +324,58 @@ def _knobs(R, quick):
     return rows
 
 
+def hash_function_timing(ctx, x, count, reps, quick):
+    """Float against uint32 Eq 53, side by side: the constraint pass (several
+    steps per sample) and the CPU hash build, each configuration timed
+    round-robin (C.time_interleaved) so that the ratios hold on a loaded
+    machine. The settled states differ only in the order the atoms are
+    summed in, so the passes do the same work but for the hash arithmetic."""
+    steps = 2 if quick else 5
+    from .. import hash_grid as hg
+    objs, fns, stats = [], {}, {}
+    fn_names = ("float", "uint32")
+    for case in hash_function_cases(quick):
+        m, cell, hs, shift = case
+        xs = (x.astype(np.float64) + shift).astype(np.float32)
+        for fn in fn_names:
+            s, h = C.settled(ctx, xs, count, m, hs, cell, steps=10 if quick else 40, hash_function=fn)
+            objs += [s, h]
+            stats[(case, fn)] = h.stats
+            fns[(case, fn, "constraint")] = lambda s=s: s.step(steps)
+            fns[(case, fn, "build")] = lambda h=h, xs=xs: h.build(xs)
+    t = C.time_interleaved(ctx, fns, reps, warmup=1)
+    rows = []
+    for case in hash_function_cases(quick):
+        m, cell, hs, shift = case
+        xs = (x.astype(np.float64) + shift).astype(np.float32)
+        lo = hg.cells_exact(xs - np.float32(C.RADIUS), cell, 0.0)
+        hi = hg.cells_exact(xs + np.float32(C.RADIUS), cell, 0.0)
+        margin = max(hg.exact_range_margin(lo, hs).max(), hg.exact_range_margin(hi, hs).max())
+        r = {"method": m, "cell": cell, "hash_size": hs, "shift": shift, "count": count,
+             "float_contract": "inside" if margin <= hg.FLOAT_EXACT_INT else "beyond",
+             "steps_per_sample": steps, "repeats": reps}
+        for fn in fn_names:
+            c, b = t[(case, fn, "constraint")], t[(case, fn, "build")]
+            r.update({f"{fn}_step_ms": c.median / steps, f"{fn}_step_q1_ms": c.q1 / steps,
+                      f"{fn}_step_q3_ms": c.q3 / steps, f"{fn}_build_ms": b.median,
+                      f"{fn}_nonempty_buckets": stats[(case, fn)]["nonempty_buckets"],
+                      f"{fn}_elts_per_bucket": stats[(case, fn)]["avg_elts_nonempty_hash"]})
+        r["step_ratio_uint32_over_float"] = r["uint32_step_ms"] / r["float_step_ms"]
+        r["build_ratio_uint32_over_float"] = r["uint32_build_ms"] / r["float_build_ms"]
+        rows.append(r)
+    for o in objs:
+        o.release()
+    return rows
+
+
 ERRORS = [("residual_mean", "mean |F-T|/T", True), ("residual_p99", "p99 |F-T|/T", True),
           ("uncovered", "1 - coverage", True), ("density_cv", "density cv", False)]
+
+
+def plot_name(knob):
+    """The file-name part of a knob's plot: "approximation (issue 8)" ->
+    "approximation_issue_8"."""
+    return re.sub(r"[^\w-]+", "_", knob).strip("_")
 
 
 def _plots(out, rows):
@@ -327,7 +397,7 @@ def _plots(out, rows):
             ax.set_title(name, fontsize=9)
         fig.suptitle(f"{knob}: error against time", fontsize=10)
         fig.tight_layout()
-        fig.savefig(out / f"accuracy_{knob.replace(' ', '_')}.png", dpi=100)
+        fig.savefig(out / f"accuracy_{plot_name(knob)}.png", dpi=100)
         plt.close(fig)
 
 
@@ -338,6 +408,12 @@ def run(out, backend=None, quick=False, repeats=None):
     with C.open_context(backend) as ctx:
         R = Runner(ctx, x, quick, reps)
         rows = _knobs(R, quick)
+        base_n = 4096 if quick else 65536
+        sprite = round(C.SPRITE * math.sqrt(65536 / base_n), 4)
+        # issue 8's approximations (bench approx's accuracy points) on the same measures
+        from . import approx as AP
+        rows += AP.accuracy_points(ctx, quick, reps, count=base_n, errors=R._errors, sprite=sprite)
+        hf = hash_function_timing(ctx, x, base_n, reps, quick)
         L = C.header(ctx, "Accuracy against time",
                      f"100 rest atoms (seed 0); base: {'4096' if quick else '65536'} particles, "
                      "method A, cell 1.5, hash 6067, RGBA32F, collision filter on, dt 0.05, 1 step "
@@ -358,6 +434,7 @@ def run(out, backend=None, quick=False, repeats=None):
                   1 if quick else 3)
     write_csv(out / "accuracy.csv", rows)
     write_csv(out / "marching_cubes.csv", mc)
+    write_csv(out / "hash_function.csv", hf)
 
     keys = ["label", "frame_ms", "build_ms", "upload_ms", "constraint_ms", "render_ms",
             "residual_mean", "residual_p99", "frac_below_1e-3", "lost_frac", "coverage",
@@ -395,8 +472,15 @@ def run(out, backend=None, quick=False, repeats=None):
                   "while the feedback pulls them back to the old surface. "
                   "ms_per_simulated_second = frame_ms / (steps x dt); "
                   "residual_mean_after_20_frames_at_rest: from a fresh seed, static atoms.", ""]
+        if knob == "hash function":
+            L += _hash_function_text(rr, hf)
+        if knob == "approximation (issue 8)":
+            L += ["Method B at cell 6, hash 2029 (3.8 needs each atom in one cell): the exact "
+                  "walk against the Adaptive Monopole Approximation (3.8.4) with the thesis' "
+                  "kernel and with the lens kernel, each settled from the seeds by itself "
+                  "(harness.bench.approx.accuracy_points); the frame builds the cell records "
+                  "too. `bench approx` has the per-density errors and lookup counts.", ""]
         L += _finding(knob, rr)
-    L += ["### integer vs float hash", "", f"{INTEGER_HASH}.", ""]
 
     L += ["## Marching cubes at the particles' surface error", "",
           "Marching cubes (skimage.measure.marching_cubes) on F (Eq 43) evaluated with NumPy in "
@@ -444,6 +528,53 @@ def run(out, backend=None, quick=False, repeats=None):
     (out / "report.md").write_text("\n".join(L))
     _plots(out, rows)
     return 0
+
+
+def _hash_function_text(rr, hf):
+    L = ["The thesis' Eq 53 in float arithmetic (the Shader Model 3.0 way; exact inside the "
+         "contract of csrc/hash.c, |Bx| p1 + |By| p2 + |Bz| p3 + h <= 2^24) against the uint32 "
+         "option (DEVIATIONS N-HASH-UINT: (Bx p1 + By p2 + Bz p3) mod 2^32 mod h in GLSL 3.30 uint "
+         "arithmetic, exact for every cell). They are different hash functions: the same cells land "
+         "in other buckets. Within a cell the atoms keep their order and the collision filter "
+         "(N-HASH-FILTER) keeps only the queried cell's atoms, so both read the same atoms in the "
+         "same order: the surface, and every error measure, is the same. The rows `+D` move the "
+         "atoms D units from the origin on each axis. Beyond the contract the float sum rounds, "
+         "so nearby cells fall into fewer buckets (nonempty_buckets). Each query then walks longer "
+         "buckets and skips more foreign atoms. The cost of the float hash therefore grows with "
+         "the distance from the origin, while the uint32 hash's cost stays flat.", "",
+         _pair_accuracy(rr), "",
+         "Side by side, round-robin (constraint pass per step, hash build on the CPU):", "",
+         markdown_table(hf, ["method", "shift", "float_contract", "count", "float_step_ms",
+                             "uint32_step_ms", "step_ratio_uint32_over_float", "float_step_q1_ms",
+                             "float_step_q3_ms", "uint32_step_q1_ms", "uint32_step_q3_ms",
+                             "float_nonempty_buckets", "uint32_nonempty_buckets",
+                             "float_elts_per_bucket", "uint32_elts_per_bucket", "float_build_ms",
+                             "uint32_build_ms", "build_ratio_uint32_over_float", "repeats"]), ""]
+    for r in hf:
+        L.append(f"Method {r['method']}, atoms +{r['shift']:g} ({r['float_contract']} the float "
+                 f"contract): the uint32 step takes {r['step_ratio_uint32_over_float']:.3f}x the "
+                 f"float one ({r['uint32_step_ms']:.3f} against {r['float_step_ms']:.3f} ms; buckets "
+                 f"in use {r['uint32_nonempty_buckets']} against {r['float_nonempty_buckets']}); "
+                 f"the build {r['build_ratio_uint32_over_float']:.3f}x.")
+    return L + [""]
+
+
+def _pair_accuracy(rr):
+    """Whether each float row and its uint32 twin reached the same errors."""
+    by = {r["label"]: r for r in rr}
+    same, diff = [], []
+    for lab, r in by.items():
+        if not lab.startswith("float"):
+            continue
+        u = by.get("uint32" + lab[len("float"):])
+        if u is None:
+            continue
+        d = max(abs(r[k] - u[k]) for k in ("residual_mean", "residual_p99", "coverage", "density_cv"))
+        (same if d == 0 else diff).append((lab[len("float "):], d))
+    s = f"Measured: {len(same)} of {len(same) + len(diff)} float / uint32 pairs reach identical errors"
+    if diff:
+        s += "; they differ in " + ", ".join(f"{lab} (largest difference {d:.3g})" for lab, d in diff)
+    return s + "."
 
 
 def _finding(knob, rr):

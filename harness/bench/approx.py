@@ -374,14 +374,17 @@ def stay_table(ctx, sets, quick, log):
     return rows
 
 
-def accuracy_points(ctx, quick, reps):
+def accuracy_points(ctx, quick, reps, count=None, errors=None, sprite=None):
     """The accuracy-against-time report's points (bench accuracy's columns): the
     default rest atoms, settled by each method of the poly6 family, and its frame
-    (hash + records build, upload, one step, 512x512 render), parts fenced."""
+    (hash + records build, upload, one step, 512x512 render), parts fenced.
+    bench accuracy passes its particle count, sprite radius and its error
+    measures (`errors(surface, atoms, sprite)`: coverage and density evenness
+    besides the residual) so that these points sit on its plots."""
     x = C.rest_atoms()
     prm = ref.SurfaceParams()
-    n = 16384 if quick else 65536
-    cam = C.camera_for(x)
+    n = count or (16384 if quick else 65536)
+    cam = C.camera_for(x) if sprite is None else C.camera_for(x, sprite_radius=sprite)
     out, objs, parts = [], [], {}
     for label in STAY_METHODS:
         m = next(mm for mm in METHODS if mm[0] == label)
@@ -396,9 +399,12 @@ def accuracy_points(ctx, quick, reps):
                         ("constraint", lambda s=s: s.step(1)),
                         ("render", lambda s=s: s.render_texture(cam, 512, 512))):
             parts[(label, part)] = f
-        out.append({"knob": "approximation (issue 8)", "label": label, "method": "B", "hash_size": HASH,
-                    "cell": CELL, "count": n, "residual_mean": r["mean"], "residual_p99": r["p99"],
-                    "lost_frac": r["lost_frac"], "frac_below_1e-3": r["frac_below"]})
+        row = {"knob": "approximation (issue 8)", "label": label, "method": "B", "hash_size": HASH,
+               "cell": CELL, "count": n, "residual_mean": r["mean"], "residual_p99": r["p99"],
+               "lost_frac": r["lost_frac"], "frac_below_1e-3": r["frac_below"]}
+        if errors is not None:
+            row.update(errors(s, x, sprite))
+        out.append(row)
     t = C.time_interleaved(ctx, parts, reps, warmup=1)     # methods and parts round-robin
     for row in out:
         ms = {part: t[(row["label"], part)].median for part in ("build", "upload", "constraint", "render")}

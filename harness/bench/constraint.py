@@ -60,19 +60,21 @@ def camera_for(atoms, sprite_radius=SPRITE, radius=RADIUS, fov=40.0, view=(0.0, 
                   sprite_radius=sprite_radius)
 
 
-def make_hash(method="A", hash_size=6067, cell=1.5):
+def make_hash(method="A", hash_size=6067, cell=1.5, hash_function="float"):
     from ..hash_grid import SpatialHash
-    return SpatialHash(method=method, hash_size=int(hash_size), cell_size=float(cell), radius=RADIUS)
+    return SpatialHash(method=method, hash_size=int(hash_size), cell_size=float(cell), radius=RADIUS,
+                       hash_function=hash_function)
 
 
 def settled(ctx, atoms, count=65536, method="A", hash_size=6067, cell=1.5, steps=SETTLE, seed=1,
-            **surface_kw):
+            hash_function="float", **surface_kw):
     """(surface, hash): a surface seeded on the atoms and stepped `steps`
     times with the hash built once (static atoms)."""
     from ..surface import Surface
-    h = make_hash(method, hash_size, cell)
+    h = make_hash(method, hash_size, cell, hash_function)
     h.build(atoms)
-    s = Surface(ctx, particle_count=count, hash_method=method, seed=seed, **surface_kw)
+    s = Surface(ctx, particle_count=count, hash_method=method, seed=seed, hash_function=hash_function,
+                **surface_kw)
     s.set_hash(h)
     s.seed(atoms, seed=seed)
     if steps:
