@@ -126,7 +126,7 @@ def test_accuracy_report(tmp_path):
     assert {r["label"] for r in rows if r["knob"] == "approximation (issue 8)"} == {"exact", "ama",
                                                                                    "ama_lens"}
     hf = _rows(tmp_path / "hash_function.csv")
-    assert [r["float_contract"] for r in hf] == ["inside", "inside", "beyond"]   # --quick: 0, 0, 20000
+    assert [r["float_contract"] for r in hf] == ["inside", "inside", "beyond"]   # --quick: 0, 0, 1e6
     for r in hf:
         assert _num(r["float_step_ms"]) > 0 and _num(r["uint32_step_ms"]) > 0
         assert int(r["uint32_nonempty_buckets"]) > 0

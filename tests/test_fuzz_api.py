@@ -220,10 +220,11 @@ def test_texture_create_any_size(ctx, w, h, fmt, fill):
 
 # ---------------------------------------------------------------- surface
 
-def _small_hash(method, radius, atoms, vel=None):
+def _small_hash(method, radius, atoms, vel=None, hash_function=0):
     """A hash for `atoms` whose cells an atom's box spans at most 3 per axis."""
     d = _lib.HashDesc()
     d.method = method
+    d.hash_function = hash_function
     d.hash_size = 1021
     d.radius = f32(radius)
     d.cell_size = f32(max(2.0 * radius if method == 2 else radius, 1.5))
@@ -263,12 +264,14 @@ surface_fields = mostly_valid(
      "no_environment": st.sampled_from([0, 1]), "format": st.sampled_from([0, 0, 1]),
      "no_collision_filter": st.sampled_from([0, 1]), "hash_method": st.sampled_from([0, 1, 2]),
      "reseed_lost": st.sampled_from([0, 1]), "seed": st.integers(0, 2 ** 32 - 1),
-     "trap_steps": st.sampled_from([0, 1, 40, 4096]), "trap_residual": st.sampled_from([0.0, 0.01, 0.5])},
+     "trap_steps": st.sampled_from([0, 1, 40, 4096]), "trap_residual": st.sampled_from([0.0, 0.01, 0.5]),
+     "hash_function": st.sampled_from([0, 0, 1])},
     {"particle_count": st.sampled_from([-1, TWO24, I32_MAX, -(2 ** 31)]),
      "radius": wild_float(), "scale": wild_float(), "threshold": wild_float(), "feedback": wild_float(),
      "dt": wild_float(), "max_step": wild_float(), "eps_grad": wild_float(),
      "kernel": st.sampled_from([2, -1, I32_MAX]), "format": st.sampled_from([2, -3]),
      "hash_method": st.sampled_from([3, -1]), "trap_steps": st.sampled_from([-1, 4097, I32_MAX]),
+     "hash_function": st.sampled_from([2, -1, I32_MAX]),
      "trap_residual": wild_float()})
 
 MUST_BE_POSITIVE = ("radius", "scale", "threshold", "dt", "max_step", "eps_grad", "trap_residual")
@@ -292,7 +295,7 @@ def test_surface_desc(ctx, f, n_atoms, spread, atom_speed, seed, steps):
                    or not math.isfinite(r["feedback"]) or r["feedback"] < 0
                    or r["particle_count"] < 1 or r["particle_count"] >= TWO24
                    or r["kernel"] not in (0, 1) or r["format"] not in (0, 1)
-                   or r["hash_method"] not in (0, 1, 2))
+                   or r["hash_method"] not in (0, 1, 2) or r["hash_function"] not in (0, 1))
     out = C.c_void_p()
     rc = _lib.fn("sp_surface_create")(ctx.handle, C.byref(d), C.byref(out))
     if rc:
@@ -314,7 +317,7 @@ def test_surface_desc(ctx, f, n_atoms, spread, atom_speed, seed, steps):
         if not np.isfinite(atoms).all():
             atoms = np.zeros((n_atoms, 3), np.float32)
         vel = (rng.normal(size=(n_atoms, 3)) * atom_speed).astype(np.float32)
-        hs = _small_hash(desc["hash_method"], desc["radius"], atoms, vel)
+        hs = _small_hash(desc["hash_method"], desc["radius"], atoms, vel, desc["hash_function"])
         if hs is None:
             return
         try:
@@ -338,11 +341,13 @@ hash_fields = mostly_valid(
     {"method": st.sampled_from([0, 1, 2]),
      "hash_size": st.one_of(st.sampled_from([0, 1, 2, 689, 6067, 99817, 1 << 20]), st.integers(1, 1 << 16)),
      "cell_size": _pos(0.5, 20.0), "offset": _pos(-10.0, 10.0), "radius": _pos(0.3, 5.0),
-     "texture_width": st.sampled_from([0, 1, 7, 64, 4096]), "max_texture_size": st.sampled_from([0, 4096, 16384])},
+     "texture_width": st.sampled_from([0, 1, 7, 64, 4096]), "max_texture_size": st.sampled_from([0, 4096, 16384]),
+     "hash_function": st.sampled_from([0, 0, 1])},
     {"method": st.sampled_from([3, -1]), "hash_size": st.sampled_from([-1, TWO24, I32_MAX, -(2 ** 31)]),
      "cell_size": wild_float(), "offset": wild_float(), "radius": wild_float(),
      "texture_width": st.sampled_from([-1, 16384, 16385, I32_MAX]),
-     "max_texture_size": st.sampled_from([-1, 1, 8, I32_MAX])})
+     "max_texture_size": st.sampled_from([-1, 1, 8, I32_MAX]),
+     "hash_function": st.sampled_from([2, -1, I32_MAX])})
 
 
 def atom_array(n, scale, specials, rng):
@@ -393,7 +398,7 @@ def test_hash_desc_and_build(f, n, scale, specials, with_vel, big_count, seed):
     COUNTS["hash.created"] += 1
     try:
         assert finite_pos(r["cell_size"]) and finite_pos(r["radius"]) and math.isfinite(r["offset"])
-        assert 1 <= r["hash_size"] < TWO24 and r["method"] in (0, 1, 2)
+        assert 1 <= r["hash_size"] < TWO24 and r["method"] in (0, 1, 2) and r["hash_function"] in (0, 1)
         rng = np.random.default_rng(seed)
         x = atom_array(n, scale, specials, rng)
         v = atom_array(n, 1.0, specials[:1], rng) if with_vel else None

@@ -55,11 +55,11 @@ MC_TARGET_RATIO = 10.0
 # method, cell, hash size, distance of the atoms from the origin (added to each coordinate):
 # far from the origin the float Eq 53 leaves its exact range (csrc/hash.c's contract)
 HASH_FUNCTION_CASES = (("A", 1.5, 6067, 0.0), ("B", 6.0, 2029, 0.0), ("A", 1.5, 6067, 2000.0),
-                       ("A", 1.5, 6067, 20000.0))
+                       ("A", 1.5, 6067, 20000.0), ("A", 1.5, 6067, 1e6))
 
 
 def hash_function_cases(quick):
-    return [c for c in HASH_FUNCTION_CASES if not (quick and c[3] == 2000.0)]
+    return [c for c in HASH_FUNCTION_CASES if not (quick and c[3] in (2000.0, 20000.0))]
 
 
 def _label(c):
@@ -455,6 +455,8 @@ def run(out, backend=None, quick=False, repeats=None):
         if knob == "position image":
             k[1:1] = ["count", "search_ms"]
             k += ["recall", "stored_fraction", "splat_point_size_px"]
+        if knob == "hash function":
+            k += ["nonempty_buckets", "avg_elts_nonempty_hash"]
         if knob in ("steps per frame", "time step"):
             k += ["ms_per_simulated_second", "residual_mean_vs_frame_atoms",
                   "residual_mean_after_20_frames_at_rest"]
@@ -536,12 +538,17 @@ def _hash_function_text(rr, hf):
          "option (DEVIATIONS N-HASH-UINT: (Bx p1 + By p2 + Bz p3) mod 2^32 mod h in GLSL 3.30 uint "
          "arithmetic, exact for every cell). They are different hash functions: the same cells land "
          "in other buckets. Within a cell the atoms keep their order and the collision filter "
-         "(N-HASH-FILTER) keeps only the queried cell's atoms, so both read the same atoms in the "
-         "same order: the surface, and every error measure, is the same. The rows `+D` move the "
+         "(N-HASH-FILTER) keeps only the queried cell's atoms. As long as the float keys of "
+         "nearby cells stay apart, both hashes therefore read the same atoms in the same order, "
+         "and the surface and every error measure are the same. The rows `+D` move the "
          "atoms D units from the origin on each axis. Beyond the contract the float sum rounds, "
          "so nearby cells fall into fewer buckets (nonempty_buckets). Each query then walks longer "
          "buckets and skips more foreign atoms. The cost of the float hash therefore grows with "
-         "the distance from the origin, while the uint32 hash's cost stays flat.", "",
+         "the distance from the origin, while the uint32 hash's cost stays flat. Farther out "
+         "(+1e6) the rounding also gives several cells of one atom's box the same bucket and the "
+         "same key, and the float hash counts that atom once per cell (F too large: "
+         "tests/hard_cases/test_hash_edges.py). There the float32 spacing of the positions "
+         "(0.06 units) limits both hashes.", "",
          _pair_accuracy(rr), "",
          "Side by side, round-robin (constraint pass per step, hash build on the CPU):", "",
          markdown_table(hf, ["method", "shift", "float_contract", "count", "float_step_ms",

@@ -14,10 +14,11 @@ __all__ = ["make_hash", "Run", "run_steps", "lone_atom_radius", "read_state", "s
 CELLS = {"A": (1.5, 6067), "A_culled": (1.5, 6067), "B": (6.0, 2029)}
 
 
-def make_hash(atoms, vel=None, method="A", cell=None, size=None, radius=3.0, offset=0.0):
+def make_hash(atoms, vel=None, method="A", cell=None, size=None, radius=3.0, offset=0.0,
+              hash_function="float"):
     c0, s0 = CELLS[method]
     h = SpatialHash(method=method, hash_size=size or s0, cell_size=cell or c0, radius=radius,
-                    offset=offset)
+                    offset=offset, hash_function=hash_function)
     h.build(np.asarray(atoms, np.float32).reshape(-1, 3),
             None if vel is None else np.asarray(vel, np.float32).reshape(-1, 3))
     return h
@@ -39,7 +40,8 @@ class Run:
         self.params = surface_params(self.surface)
         self.method, self.cell, self.size = method, cell, size
         self.hash_radius = hash_radius or self.params.h
-        self.hash = make_hash(self.atoms, self.vel, method, cell, size, radius=self.hash_radius)
+        self.hash = make_hash(self.atoms, self.vel, method, cell, size, radius=self.hash_radius,
+                              hash_function=surface_kw.get("hash_function", "float"))
         self.surface.set_hash(self.hash)
         if particles is None:
             self.surface.seed(self.atoms, seed=seed)

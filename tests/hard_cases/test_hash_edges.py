@@ -121,6 +121,27 @@ def test_beyond_the_exact_range_stays_finite(ctx, rest_atoms, offset):
     assert np.percentile(res, 50) < 1e-3 + 10 * spacing
 
 
+@pytest.mark.parametrize("offset", [2e4, 1e6, 4e6])
+def test_uint32_hash_finds_every_atom_beyond_the_float_range(ctx, rest_atoms, offset):
+    """The uint32 option (N-HASH-UINT) is exact for every cell the build
+    accepts, so far beyond the float hash's range each particle's F still
+    equals the float64 reference at its float32 position (1e-4), and no
+    particle is lost for a bucket the CPU and the GPU disagree on. The float
+    hash's count is printed beside it (measured on llvmpipe, 3000 particles:
+    0 at 2e4, 2772 at 1e6, 2990 at 4e6 differ: there the float sum of Eq 53
+    rounds by more than the gaps between the keys of one atom's box cells,
+    which then share bucket and key, and the atom counts once per cell: F is
+    3x the reference (median of the differing) at 1e6, 7x at 4e6)."""
+    a = rest_atoms[:30] - rest_atoms[:30].mean(0)
+    atoms = (a + np.float32([offset, offset / 3, -offset / 7])).astype(np.float32)
+    p = _shell(atoms, 3000, seed=2)
+    bad, F_gpu, F_ref = _f_matches(ctx, atoms, p, hash_function="uint32")
+    assert not bad.any(), f"{bad.sum()} particles: gpu {F_gpu[bad][:5]} ref {F_ref[bad][:5]}"
+    bad_float, _, _ = _f_matches(ctx, atoms, p)
+    print(f"[hash edges] offset {offset:g}: F differs from float64 for {int(bad_float.sum())} of "
+          f"{len(p)} particles with the float hash, 0 with uint32")
+
+
 def test_cells_beyond_2_24_are_rejected_naming_the_atom(ctx):
     """An atom whose cells lie beyond +-2^24 (|x| >= 2^24 cell sizes, e.g.
     1e30 or 2.6e7 at cell 1.5) cannot be hashed in float: sp_hash_build
