@@ -160,6 +160,12 @@ static sp_result sp__finish_setup(sp_context *ctx)
     snprintf(in->glsl_version, sizeof in->glsl_version, "%s",
              (const char *)gl->GetString(GL_SHADING_LANGUAGE_VERSION));
     snprintf(in->glsl_dir, sizeof in->glsl_dir, "%s", ctx->glsl_dir);
+    /* gallivm (llvmpipe, softpipe's JIT) ends every loop of an invocation
+     * after LP_MAX_TGSI_LOOP_ITERATIONS = 65535 iterations in all, silently:
+     * measured in tests/hard_cases/test_counts.py (F = 0.655 F_ref for a
+     * bucket of 10^5 entries). */
+    if (strstr(in->gl_renderer, "llvmpipe") || strstr(in->gl_renderer, "softpipe"))
+        in->loop_budget = SP_GALLIVM_LOOP_LIMIT;
 
     gl->GenVertexArrays(1, &ctx->vao);
     gl->BindVertexArray(ctx->vao);

@@ -454,13 +454,14 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
     /* the table, and the statistics of Tables 1-4 */
     int tw = hs->stats.table_width, th = hs->stats.table_height;
     memset(hs->table, 0, (size_t)tw * th * 4 * sizeof(float));
-    int64_t nonempty = 0, unique = 0;
+    int64_t nonempty = 0, unique = 0, largest = 0;
     for (int b = 0; b < nb; ++b) {
         int off = start[b], cnt = start[b + 1] - start[b];
         hs->table[4 * (size_t)b] = (float)off;
         hs->table[4 * (size_t)b + 1] = (float)cnt;
         if (cnt == 0) continue;
         ++nonempty;
+        if (cnt > largest) largest = cnt;
         /* equal cells always share a bucket: count the distinct cells of each */
         float *cells = hs->sorted_cells + 3 * (size_t)off;
         qsort(cells, (size_t)cnt, 3 * sizeof(float), cmp_cell);
@@ -478,6 +479,7 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
     st->pool_height = (int)pool_h;
     st->bytes = ((int64_t)tw * th + 2 * (int64_t)W * (int64_t)pool_h) * 4 * (int64_t)sizeof(float);
     st->atom_count = count;
+    st->max_bucket_elements = largest;
     hs->built = 1;
     st->build_ms = sp__now_ms() - t0;
     return SP_OK;

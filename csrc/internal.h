@@ -42,6 +42,8 @@ int sp__all_finite(const float *v, size_t n);
 /* Floats represent every integer below 2^24 exactly: the bound for counts
  * and indices that the shaders address in float arithmetic (3.6.2). */
 #define SP_FLOAT_EXACT_INT 16777216
+/* gallivm's LP_MAX_TGSI_LOOP_ITERATIONS (Mesa src/gallium/auxiliary/gallivm). */
+#define SP_GALLIVM_LOOP_LIMIT 65535
 
 /* The resolved descriptor a hash was created with (hash.c). */
 sp_result sp__hash_desc(sp_hash *hash, sp_hash_desc *out);

@@ -215,6 +215,33 @@ static sp_result sp__upload_sized(sp_surface *s, sp_texture **tex, int w, int h,
     return SP_OK;
 }
 
+/* HARD_CASES BUG-LOOP-LIMIT: a renderer with a loop budget (gallivm: 65535
+ * iterations per invocation, all loops together, silently cut) would sum
+ * a long bucket in part. A particle walks at most 8 buckets (method B's
+ * corners; the approximations add a record search per bucket, at most as
+ * long), and a SIMD group runs each loop as long as its longest lane, so
+ * corners x walks x the largest bucket + a margin for the fixed loops
+ * bounds what one invocation can need. Refuse beyond the budget. */
+#define SP_LOOP_MARGIN 64
+static sp_result sp__check_loop_budget(const sp_surface *s, const sp_approx_desc *approx, int64_t largest)
+{
+    int budget = s->ctx->info.loop_budget;
+    if (budget <= 0) return SP_OK;
+    int64_t corners = s->desc.hash_method == SP_HASH_B ? 8 : 1;
+    int64_t walks = approx->mode != SP_APPROX_EXACT ? 2 : 1;
+    int64_t need = corners * walks * largest + SP_LOOP_MARGIN;
+    if (need <= budget) return SP_OK;
+    int64_t most = (budget - SP_LOOP_MARGIN) / (corners * walks);
+    return sp__fail(SP_ERR_LIMIT,
+                    "max_bucket_elements = %lld: a particle's lookups (hash method %d: %lld bucket(s)%s) can "
+                    "need %lld loop iterations, but the renderer (%s) ends one shader invocation's loops "
+                    "after %d in all, so F would be summed in part; spread the atoms over more cells "
+                    "(a smaller cell_size) or buckets (a larger hash_size): at most %lld elements per bucket",
+                    (long long)largest, s->desc.hash_method, (long long)corners,
+                    walks > 1 ? ", each walked twice by the approximation" : "", (long long)need,
+                    s->ctx->info.gl_renderer, budget, (long long)most);
+}
+
 sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
 {
     SP_CHECK_PTR(s);
@@ -233,6 +260,7 @@ sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
         return sp__fail(SP_ERR_INVALID_ARGUMENT,
                         "hash hash_function = %d, but the surface was created for hash_function = %d (its shader "
                         "computes Eq 53 one way)", hd.hash_function, s->desc.hash_function);
+    SP_TRY(sp__check_loop_budget(s, &s->approx, st.max_bucket_elements));
     size_t tn = (size_t)st.table_width * st.table_height * 4u;
     size_t pn = (size_t)st.pool_width * st.pool_height * 4u;
     /* issue 8: an approximation needs the hash's cell records */
@@ -271,6 +299,7 @@ sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
     s->hash_size = (float)hd.hash_size;
     s->query_radius = hd.radius;
     s->pool_count = (float)st.added_elements;
+    s->max_bucket = st.max_bucket_elements;
     s->have_hash = 1;
     s->stats.hash_uploads++;
     if (s->desc.timing) s->ctx->gl.Finish();
@@ -384,6 +413,7 @@ sp_result sp_surface_set_approx(sp_surface *s, const sp_approx_desc *desc)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "approx.min_distance = %g: must be finite and >= 0 (0: 1e-3 radius)",
                         (double)a.min_distance);
     SP_TRY(sp__bind(s->ctx));
+    if (s->have_hash) SP_TRY(sp__check_loop_budget(s, &a, s->max_bucket));
     sp_approx_desc old = s->approx;
     s->approx = a;
     char defines[512];

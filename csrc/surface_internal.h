@@ -17,6 +17,7 @@ struct sp_surface {
     sp_texture *table, *pool_pos, *pool_vel;
     int have_hash;
     float cell_size, offset, hash_size, query_radius, pool_count;
+    int64_t max_bucket;     /* of the hash last uploaded (the loop budget check) */
     sp_program *constraint;
     sp_program *sprite;
     sp_surface_stats stats;

@@ -122,6 +122,10 @@ typedef struct sp_context_info {
     char gl_vendor[128];
     char glsl_version[64];
     char glsl_dir[512];
+    int loop_budget;           /* loop iterations one shader invocation may run in all, 0 when
+                                  no limit is known: 65535 on llvmpipe and softpipe (gallivm's
+                                  loop limiter); sp_surface_set_hash refuses a hash whose
+                                  buckets could need more (HARD_CASES BUG-LOOP-LIMIT) */
 } sp_context_info;
 
 /* Live GL objects created through this library in one context (leak checks). */
@@ -319,6 +323,7 @@ typedef struct sp_hash_stats {
     int table_width, table_height;   /* texels */
     int pool_width, pool_height;     /* texels */
     int atom_count;
+    int64_t max_bucket_elements;     /* the largest bucket: the longest loop of a lookup */
 } sp_hash_stats;
 
 typedef struct sp_hash sp_hash;
@@ -434,7 +439,10 @@ SP_API void sp_surface_destroy(sp_surface *s);
 SP_API sp_result sp_surface_get_desc(sp_surface *s, sp_surface_desc *out);
 /* Uploads the hash cell table and both attribute pools (3.6.3). Call it
  * when the atoms changed; textures are reused while their size fits. The
- * hash's method must equal desc.hash_method. */
+ * hash's method and hash_function must equal the desc's. SP_ERR_LIMIT when
+ * the renderer has a loop budget (sp_context_info.loop_budget) and the
+ * largest bucket could need more: (8 for method B, else 1) x (2 with an
+ * approximation, else 1) x max_bucket_elements + 64 > loop_budget. */
 SP_API sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash);
 /* Places every particle at a random point inside a random atom's sphere of
  * radius h (seeded xorshift, reproducible), P_repulsion = 0. */

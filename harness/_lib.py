@@ -48,6 +48,7 @@ class ContextInfo(C.Structure):
         ("gl_vendor", C.c_char * 128),
         ("glsl_version", C.c_char * 64),
         ("glsl_dir", C.c_char * 512),
+        ("loop_budget", C.c_int),
     ]
 
 
@@ -117,6 +118,7 @@ class HashStats(C.Structure):
         ("pool_width", C.c_int),
         ("pool_height", C.c_int),
         ("atom_count", C.c_int),
+        ("max_bucket_elements", C.c_int64),
     ]
 
 

@@ -712,6 +712,23 @@ def _lattice(shape, size, spacing):
     return g
 
 
+def _lattice_size(shape, size, spacing):
+    """len(_lattice(shape, size, spacing)) without building it: the cube's
+    n^3; for the ball, the same test as _lattice ((x^2 + y^2) + z^2 <= r^2
+    in float64, summed in that order) one x-plane at a time (n^2 values
+    in memory, not 3 n^3)."""
+    if shape == "cube":
+        return len(_cube_axis(size, spacing)) ** 3
+    ax = _sphere_axis(size, spacing)
+    r = size / 2 * (1 + 1e-9)
+    rr = r * r
+    a2 = ax * ax
+    n = 0
+    for x2 in a2:
+        n += int(np.count_nonzero((x2 + a2[:, None]) + a2[None, :] <= rr))
+    return n
+
+
 def _lattice_count(ctx, atoms):
     shape, size, spacing = atoms["shape"], atoms["size"], atoms["spacing"]
     n_axis = (len(_cube_axis(size, spacing)) if shape == "cube" else len(_sphere_axis(size, spacing))) \
@@ -719,7 +736,8 @@ def _lattice_count(ctx, atoms):
     if n_axis is None or n_axis ** 3 > 8 * MAX_COUNT:
         raise ctx.error("atoms.spacing", f"atoms.size = {_fmt(size)} with atoms.spacing = {_fmt(spacing)}: "
                                          f"the lattice would hold more than {MAX_COUNT} atoms")
-    n = len(_lattice(shape, size, spacing))
+    # counted before anything is built (was SLOW-LATTICE: 1.3 GB and 10 s to reject 1.8e7 points)
+    n = _lattice_size(shape, size, spacing)
     if n > MAX_COUNT:
         raise ctx.error("atoms.spacing", f"atoms.size = {_fmt(size)} with atoms.spacing = {_fmt(spacing)}: "
                                          f"{n} atoms, at most {MAX_COUNT}")

@@ -90,10 +90,10 @@ def _report_counts():
 # ---------------------------------------------------------------- scenes
 
 def lattice_too_costly(raw):
-    """KNOWN-SLOW (harness/scene.py _lattice_count): a cube / sphere lattice
-    of 1.7e7 to 1.3e8 points is built in full (seconds, GBs) before it is
-    rejected or accepted; the fuzzer leaves such inputs out
-    (test_huge_lattice_is_rejected_without_building_it)."""
+    """Lattices of more than 60 points a side: rejected fast since
+    SLOW-LATTICE was fixed, but an accepted one up to 2^24 - 1 points is
+    still built (seconds, GBs); the fuzzer leaves such inputs out to keep
+    its examples fast."""
     a = raw.get("atoms") if isinstance(raw, dict) else None
     if not isinstance(a, dict):
         return False
@@ -502,15 +502,30 @@ def test_read_points_structured(tmp_path_factory, kind, data):
 
 # ---------------------------------------------------------------- findings
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="BUG (harness/scene.py _lattice_count): a cube lattice of "
-                   "size / spacing = 260 (1.8e7 > 2^24 - 1 points) is built in full before it is "
-                   "rejected: seconds and GBs per parse; count it from the axis lengths first")
-def test_huge_lattice_is_rejected_without_building_it():
+# Fixed (SLOW-LATTICE): the lattice is counted from its axes before anything is built.
+@pytest.mark.parametrize("shape,size", [("cube", 260.0), ("sphere", 330.0), ("sphere", 500.0)])
+def test_huge_lattice_is_rejected_without_building_it(shape, size):
+    """1.8e7 (cube 260), 1.9e7 and 6.5e7 (balls of 330, 500) points: over
+    2^24 - 1, rejected in well under a second (it took 10 s and 1.3 GB to
+    build the cube before)."""
     t = time.perf_counter()
     with pytest.raises(SceneError, match="at most 16777215"):
-        parse_scene('[atoms]\nshape = "cube"\nsize = 260.0\nspacing = 1.0\n')
+        parse_scene(f'[atoms]\nshape = "{shape}"\nsize = {size}\nspacing = 1.0\n')
     assert time.perf_counter() - t < 1.0
+
+
+def test_lattice_count_equals_the_built_lattice():
+    """The count made without building (scene._lattice_size) is the length
+    of the lattice _lattice builds, for random sizes and spacings, exact
+    multiples (points on the ball's surface) included."""
+    from harness.scene import _lattice, _lattice_size
+    rng = np.random.default_rng(0)
+    for i in range(200):
+        size = float(rng.uniform(0.1, 40.0))
+        spacing = size / int(rng.integers(1, 30)) if i % 3 == 0 else float(rng.uniform(0.3, 5.0))
+        for shape in ("cube", "sphere"):
+            assert _lattice_size(shape, size, spacing) == len(_lattice(shape, size, spacing)), \
+                (shape, size, spacing)
 
 
 def _npy_header(text):

@@ -7,7 +7,7 @@ counts 1 to 2^20 of particles are tests/test_surface.py::test_any_particle_count
 import numpy as np
 import pytest
 
-from harness import reference as ref
+from harness import errors, reference as ref
 
 from .helpers import Run, lone_atom_radius
 
@@ -66,24 +66,56 @@ def test_60000_atoms_in_one_cell(ctx):
     assert np.allclose(F_gpu, F_ref, rtol=1e-3, atol=1e-6 * F_ref.max())
 
 
-LOOP_LIMIT_BUG = ("BUG: llvmpipe ends the loops of a shader invocation after 65535 iterations in "
-                  "all (gallivm's loop limiter, shared by every loop of the constraint pass and "
-                  "counted per SIMD group), so atom_lookup.glsl sums a bucket of more than 65535 "
-                  "entries only in part: F = 0.655 F_ref for 10^5 atoms in one cell (method A), "
-                  "0 to 0.18 F_ref for method B, whose 8 corner loops share the limit (already "
-                  "at 30000 atoms); particles within reach are reported lost. sp_surface_set_hash "
-                  "could refuse (SP_ERR_LIMIT) a bucket beyond the renderer's budget")
+# Fixed (BUG-LOOP-LIMIT): llvmpipe ends the loops of a shader invocation
+# after 65535 iterations in all (gallivm's loop limiter, shared by every
+# loop of the pass and counted per SIMD group), so atom_lookup.glsl summed a
+# bucket of more than 65535 entries only in part (F = 0.655 F_ref for 10^5
+# atoms in one cell, method A; 0 to 0.18 F_ref for method B, whose 8 corner
+# loops share the limit, already at 30000 atoms). sp_surface_set_hash now
+# refuses (SP_ERR_LIMIT) a hash whose largest bucket could need more than
+# the renderer's budget (sp_context_info.loop_budget; 0 on a GPU: no limit).
+MARGIN = 64     # csrc/surface.c SP_LOOP_MARGIN
 
 
-@pytest.mark.xfail(strict=True, reason=LOOP_LIMIT_BUG)
+def _largest_accepted(budget, method):
+    return (budget - MARGIN) // (8 if method == "B" else 1)
+
+
 @pytest.mark.parametrize("method,cell,n", [("A", 8.0, 100_000), ("B", 6.0, 100_000), ("B", 6.0, 30_000)])
 def test_1e5_atoms_in_one_cell(ctx, method, cell, n):
-    """10^5 atoms inside one grid cell: F equals the float64 reference
-    within 1e-3 and no particle within reach is lost."""
+    """10^5 atoms inside one grid cell: on a renderer with a loop budget
+    the hash is refused by name (LimitError naming max_bucket_elements,
+    the budget and the largest bucket allowed), never summed in part; on
+    one without, F equals the float64 reference within 1e-3."""
     atoms = _cell_atoms(n, 1.0, 2.5)
     p = _probe(n)
+    budget = ctx.info()["loop_budget"]
+    if budget:
+        most = _largest_accepted(budget, method)
+        with pytest.raises(errors.LimitError, match=rf"max_bucket_elements = {n}: .* after {budget} in all"
+                                                    rf".* at most {most} elements per bucket"):
+            _f_after_one_step(ctx, atoms, p, method, cell)
+        return
     F_gpu, F_ref, r = _f_after_one_step(ctx, atoms, p, method, cell)
     assert np.allclose(F_gpu, F_ref, rtol=1e-3, atol=1e-6 * F_ref.max())
+
+
+@pytest.mark.parametrize("method,cell", [("A", 8.0), ("B", 6.0)])
+def test_largest_bucket_within_the_loop_budget(ctx, method, cell):
+    """At the edge of the budget (65471 entries for method A, 8183 for B on
+    llvmpipe): accepted, and every particle's F equals the float64
+    reference within 1e-3: the bound is not cut by the renderer. One more
+    atom is refused."""
+    budget = ctx.info()["loop_budget"]
+    if not budget:
+        pytest.skip("this renderer reports no loop budget")
+    n = _largest_accepted(budget, method)
+    atoms = _cell_atoms(n + 1, 1.0, 2.5)
+    p = _probe(n)
+    F_gpu, F_ref, r = _f_after_one_step(ctx, atoms[:n], p, method, cell)
+    assert np.allclose(F_gpu, F_ref, rtol=1e-3, atol=1e-6 * F_ref.max())
+    with pytest.raises(errors.LimitError, match=f"max_bucket_elements = {n + 1}:"):
+        _f_after_one_step(ctx, atoms, p, method, cell)
 
 
 def test_coincident_atoms_far_more_than_one(ctx):
