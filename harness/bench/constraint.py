@@ -10,6 +10,7 @@ The first half of this module holds the set-up the other reports share
 (context, camera, settled surface, the frame timer, report header).
 """
 import datetime
+import dataclasses
 import math
 import platform
 import time
@@ -220,6 +221,9 @@ def run(out, backend=None, quick=False, repeats=None):
     with open_context(backend) as ctx:
         surf, h = settled(ctx, x, count=n, steps=40 if quick else SETTLE)
         cam, tiny = camera_for(x), camera_for(x, sprite_radius=0.01)
+        # the same eye looking the other way: every point is shaded, then clipped
+        # (the vertex stage alone, no point set-up or fill)
+        away = dataclasses.replace(cam, target=tuple(2 * np.asarray(cam.eye) - np.asarray(cam.target)))
         one, _ = settled(ctx, x, count=1, steps=1)
         render = lambda c, s=surf: s.render_texture(c, 512, 512)
         fns = {"constraint": lambda: surf.step(1),
@@ -227,11 +231,14 @@ def run(out, backend=None, quick=False, repeats=None):
                "both": lambda: (surf.step(1), render(cam)),
                "thesis_frame": lambda: (h.build(x), surf.set_hash(h), surf.step(1), render(cam)),
                "render_tiny": lambda: render(tiny),
+               "render_away": lambda: render(away),
                "render_one": lambda: render(cam, one)}
         labels = {"constraint": "constraint pass", "render": "render 512x512",
                   "both": "constraint + render",
                   "thesis_frame": "hash build + upload + constraint + render",
-                  "render_tiny": "render, sprite radius 0.01", "render_one": "render, 1 particle"}
+                  "render_tiny": "render, sprite radius 0.01",
+                  "render_away": "render, camera turned away (all clipped)",
+                  "render_one": "render, 1 particle"}
         rows = time_interleaved(ctx, fns, reps)
         for k, v in rows.items():
             v.label = labels[k]
@@ -254,6 +261,8 @@ def run(out, backend=None, quick=False, repeats=None):
 
     fixed = t["render_one"]
     per_point = max(t["render_tiny"] - fixed, 0.0)
+    vertex = max(t["render_away"] - fixed, 0.0)
+    setup = max(t["render_tiny"] - t["render_away"], 0.0)
     fill = max(t["render"] - t["render_tiny"], 0.0)
     both = t["both"]
     L += ["## Milliseconds per frame", "",
@@ -270,20 +279,27 @@ def run(out, backend=None, quick=False, repeats=None):
           f"- render: {t['render']:.2f} ms ({100 * t['render'] / both:.0f} %), of which",
           f"  - fixed per frame (clear, draw call, one particle): {fixed:.2f} ms",
           f"  - per point, independent of sprite size ({n} sprites of radius 0.01 minus the fixed "
-          f"part): {per_point:.2f} ms = {1e6 * per_point / n:.0f} ns per point",
+          f"part): {per_point:.2f} ms = {1e6 * per_point / n:.0f} ns per point, of which",
+          f"    - the vertex stage (three vertex texture fetches, the projection; camera turned "
+          f"away so that every point is clipped, minus the fixed part): {vertex:.2f} ms = "
+          f"{1e6 * vertex / n:.0f} ns per point",
+          f"    - point set-up and binning (radius 0.01 minus camera turned away): {setup:.2f} ms = "
+          f"{1e6 * setup / n:.0f} ns per point",
           f"  - fill (radius {SPRITE} minus radius 0.01): {fill:.2f} ms",
           f"- hash build + upload (the thesis' per-frame CPU work, 3.7.2): "
           f"{t['thesis_frame'] - both:.2f} ms (difference of the two frames)", "",
           f"Particle status after settling: {np.bincount(st, minlength=4).tolist()} "
           "(ok, lost, degenerate, clipped).", "",
-          "On llvmpipe the GPU is two CPU cores: the vertex stage of the sprite pass runs per "
-          "point on the CPU, which is the per-point cost above; the constraint pass is a "
-          "fragment shader over a 256x256 state texture.", ""]
+          "On llvmpipe the GPU is two CPU cores. The per-point cost is mostly the set-up of each "
+          "point sprite, which llvmpipe does on the CPU, not the vertex shader (see DEVIATIONS "
+          "N-RENDER-1 for quads instead of points). The constraint pass is a fragment shader "
+          "over a 256x256 state texture.", ""]
     (out / "report.md").write_text("\n".join(L))
 
     p = plt()
     fig, ax = p.subplots(figsize=(6, 3.5))
-    parts = [("constraint", t["constraint"]), ("render fixed", fixed), ("render per point", per_point),
+    parts = [("constraint", t["constraint"]), ("render fixed", fixed), ("render vertex stage", vertex),
+             ("render point set-up", setup),
              ("render fill", fill), ("hash build+upload", max(t["thesis_frame"] - both, 0.0))]
     left = 0.0
     for name, v in parts:
