@@ -5,7 +5,6 @@ against NumPy is a correctness check and is asserted."""
 import csv
 import math
 import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -13,6 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import backend_name
+import subproc
 from harness.bench import lookups, scaling
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -120,9 +120,8 @@ def test_lookups_quick_run(ctx, tmp_path):
 
 def test_scaling_quick_run_via_cli(ctx, tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.run([sys.executable, "-m", "harness", "bench", "scaling", "--out", str(tmp_path), "--quick",
-                        "--backend", backend_name()], cwd=ROOT, env=env, capture_output=True, text=True,
-                       timeout=120)
+    p = subproc.run([sys.executable, "-m", "harness", "bench", "scaling", "--out", str(tmp_path), "--quick",
+                     "--backend", backend_name()], cwd=ROOT, env=env, timeout=120)
     assert p.returncode == 0, p.stderr
     for name in ("scaling.csv", "exponents.csv", "report.md", "scaling.png", "scaling_cpu.png"):
         assert (tmp_path / name).is_file(), name

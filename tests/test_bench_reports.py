@@ -5,13 +5,13 @@ asserts a timing."""
 import csv
 import math
 import os
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
 from conftest import backend_name
+import subproc
 from harness.bench import accuracy, constraint, effects, pipeline, tables
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -151,9 +151,8 @@ def test_field_grid_matches_reference():
 
 def test_bench_cli_constraint(tmp_path):
     env = dict(os.environ, SURFPART_BACKEND=backend_name())
-    p = subprocess.run([sys.executable, "-m", "harness", "bench", "constraint", "--out",
-                        str(tmp_path), "--quick", "--repeats", "2"], cwd=ROOT, env=env,
-                       capture_output=True, text=True, timeout=120)
+    p = subproc.run([sys.executable, "-m", "harness", "bench", "constraint", "--out",
+                     str(tmp_path), "--quick", "--repeats", "2"], cwd=ROOT, env=env, timeout=120)
     if p.returncode == 1 and "backend unavailable" in p.stderr:
         pytest.skip(p.stderr.strip())
     assert p.returncode == 0, p.stderr

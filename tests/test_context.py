@@ -1,11 +1,11 @@
 """Foundation: contexts on both backends, the info command, errors with
 messages, object lifetimes (issue 2, items 4, 6, 7, 9)."""
 import json
-import subprocess
 import sys
 
 import pytest
 
+import subproc
 from harness import errors, _lib
 from harness.gl import Context
 from conftest import backend_name
@@ -82,8 +82,8 @@ def test_objects_counted_and_freed(fresh_ctx):
 
 def test_info_command_prints_json():
     """`python -m harness info --backend B` prints one JSON object."""
-    out = subprocess.run([sys.executable, "-m", "harness", "info", "--backend", backend_name()],
-                         capture_output=True, text=True, cwd=_lib.ROOT, timeout=120)
+    out = subproc.run([sys.executable, "-m", "harness", "info", "--backend", backend_name()],
+                      cwd=_lib.ROOT, timeout=120)
     if out.returncode != 0 and "unavailable" in out.stderr:
         pytest.skip(out.stderr)
     assert out.returncode == 0, out.stderr
@@ -94,7 +94,7 @@ def test_info_command_prints_json():
 
 
 def test_info_command_bad_backend_exit_code():
-    out = subprocess.run([sys.executable, "-m", "harness", "info", "--backend", "metal"],
-                         capture_output=True, text=True, cwd=_lib.ROOT, timeout=120)
+    out = subproc.run([sys.executable, "-m", "harness", "info", "--backend", "metal"],
+                      cwd=_lib.ROOT, timeout=120)
     assert out.returncode == 2
     assert "backend" in out.stderr and "Traceback" not in out.stderr

@@ -504,14 +504,17 @@ def test_read_points_structured(tmp_path_factory, kind, data):
 
 # Fixed (SLOW-LATTICE): the lattice is counted from its axes before anything is built.
 @pytest.mark.parametrize("shape,size", [("cube", 260.0), ("sphere", 330.0), ("sphere", 500.0)])
-def test_huge_lattice_is_rejected_without_building_it(shape, size):
+def test_huge_lattice_is_rejected_without_building_it(shape, size, monkeypatch):
     """1.8e7 (cube 260), 1.9e7 and 6.5e7 (balls of 330, 500) points: over
-    2^24 - 1, rejected in well under a second (it took 10 s and 1.3 GB to
-    build the cube before)."""
-    t = time.perf_counter()
+    2^24 - 1, rejected without the lattice being built (building the cube
+    took 10 s and 1.3 GB before): scene._lattice is made to fail if called."""
+    from harness import scene as S
+
+    def no_build(*a, **k):
+        raise AssertionError("the lattice was built before it was counted")
+    monkeypatch.setattr(S, "_lattice", no_build)
     with pytest.raises(SceneError, match="at most 16777215"):
         parse_scene(f'[atoms]\nshape = "{shape}"\nsize = {size}\nspacing = 1.0\n')
-    assert time.perf_counter() - t < 1.0
 
 
 def test_lattice_count_equals_the_built_lattice():

@@ -3,13 +3,13 @@
 removes its passes, uploads and objects (read from the run report); the
 command line's exit codes; file-loaded atoms give the inline hash."""
 import json
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import subproc
 from harness import _lib
 from harness.pipeline import Pipeline
 from harness.scene import load_scene, parse_scene
@@ -124,8 +124,7 @@ def test_file_loaded_atoms_give_the_inline_hash_statistics(ctx, tmp_path, rest_a
 
 
 def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "harness", *args], capture_output=True, text=True,
-                          cwd=cwd or _lib.ROOT, timeout=600)
+    return subproc.run([sys.executable, "-m", "harness", *args], cwd=cwd or _lib.ROOT, timeout=600)
 
 
 def test_run_command_writes_frames_and_stats(tmp_path):

@@ -109,9 +109,8 @@ def run_child(code, timeout=120):
     under make test-asan the child is sanitized too) and returns
     (returncode, stdout, stderr). For bugs that crash or hit undefined
     behaviour in C: the sanitizers abort the process they run in."""
-    import subprocess
     import sys
+    import subproc
     from harness import _lib
-    r = subprocess.run([sys.executable, "-c", code], cwd=_lib.ROOT, capture_output=True, text=True,
-                       timeout=timeout)
+    r = subproc.run([sys.executable, "-c", code], cwd=_lib.ROOT, timeout=timeout)
     return r.returncode, r.stdout, r.stderr

@@ -7,10 +7,10 @@ ASan the process crashes some of the time, later. sp_program_create passed
 such pairs on to GL (BUG-MESA-LINK); it now refuses a stage file whose
 suffix is not the stage's. The check runs in a child process, since a
 regression would corrupt the process it happens in."""
-import subprocess
 import sys
 import textwrap
 
+import subproc
 from harness import _lib
 
 CHILD = textwrap.dedent("""
@@ -37,6 +37,5 @@ CHILD = textwrap.dedent("""
 
 # Fixed: sp_program_create refuses a stage file with the other stage's suffix.
 def test_swapped_stages_are_refused_before_gl(ctx):
-    r = subprocess.run([sys.executable, "-c", CHILD], cwd=_lib.ROOT, capture_output=True, text=True,
-                       timeout=120)
+    r = subproc.run([sys.executable, "-c", CHILD], cwd=_lib.ROOT, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == "ok", (r.returncode, r.stdout, r.stderr[-2000:])
