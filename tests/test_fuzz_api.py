@@ -412,13 +412,18 @@ def test_hash_desc_and_build(f, n, scale, specials, with_vel, big_count, seed):
         if rc:
             COUNTS["hash.build_rejected"] += 1
             exc = rejected(rc)
-            m = re.search(r"positions\[(\d+)\]", str(exc))
+            m = re.search(r"(positions|velocities)\[(\d+)\]", str(exc))
             if count == n and bad_x:
-                # atoms are checked in order: the message names the first bad
-                # one, the non-finite one or an earlier atom out of range
+                # atoms are checked in order, position then velocity: the
+                # message names the first bad one, the non-finite one, an
+                # earlier atom out of range, or an earlier (or the same)
+                # atom's non-finite velocity
                 assert m, exc
-                i = int(m.group(1))
-                assert i < bad_x[0] or (i == bad_x[0] and isinstance(exc, errors.InvalidArgumentError)), exc
+                i = int(m.group(2))
+                if m.group(1) == "velocities":
+                    assert v is not None and i <= bad_x[0] and not np.isfinite(v[i]).all(), exc
+                else:
+                    assert i < bad_x[0] or (i == bad_x[0] and isinstance(exc, errors.InvalidArgumentError)), exc
             return
         COUNTS["hash.built"] += 1
         assert count == n and 0 <= count < TWO24, f"count {count} accepted"

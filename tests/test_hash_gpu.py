@@ -64,14 +64,15 @@ FLT_MIN = np.float32(2.0 ** -126)
 W = 256                  # texture width of the inputs
 
 
-def _run(ctx, data, mode, cell=1.0, offset=0.0, h=6067):
-    """glsl/test_hash.frag on the (N, 3) float32 inputs: (N, 4) float32."""
+def _run(ctx, data, mode, cell=1.0, offset=0.0, h=6067, defines=None):
+    """glsl/test_hash.frag on the (N, 3) float32 inputs: (N, 4) float32.
+    defines: compile-time switches of glsl/hash.glsl (SP_HASH_FUNCTION)."""
     data = np.ascontiguousarray(data, dtype=np.float32)
     n = len(data)
     rows = max(1, -(-n // W))
     buf = np.zeros((rows * W, 4), np.float32)
     buf[:n, :3] = data
-    prog = ctx.program("fullscreen.vert", "test_hash.frag")
+    prog = ctx.program("fullscreen.vert", "test_hash.frag", defines=defines)
     src = ctx.texture(W, rows, data=buf.reshape(rows, W, 4))
     dst = ctx.texture(W, rows)
     try:

@@ -22,10 +22,10 @@ import pytest
 from harness import errors, hash_grid as hg
 from harness.hash_grid import SpatialHash
 from harness.surface import Surface
+from test_hash_gpu import _run
 
 LIM = 1 << 24
 HASH_SIZES = [1, 689, 6067, 99817, 16777213]
-W = 256
 
 
 def _f32_cells(points, cell, offset):
@@ -165,27 +165,9 @@ def test_query_is_the_brute_force_bucket(method, cell):
 # ---------------------------------------------------------------- GPU
 
 
-def _gpu(ctx, data, mode, cell=1.0, offset=0.0, h=6067, fn=1):
-    """glsl/test_hash.frag compiled with SP_HASH_FUNCTION fn."""
-    data = np.ascontiguousarray(data, dtype=np.float32)
-    n = len(data)
-    rows = max(1, -(-n // W))
-    buf = np.zeros((rows * W, 4), np.float32)
-    buf[:n, :3] = data
-    prog = ctx.program("fullscreen.vert", "test_hash.frag", defines={"SP_HASH_FUNCTION": fn})
-    src = ctx.texture(W, rows, data=buf.reshape(rows, W, 4))
-    dst = ctx.texture(W, rows)
-    try:
-        prog["points"] = src
-        prog["mode"] = int(mode)
-        prog["cell_size"] = float(cell)
-        prog["offset"] = float(offset)
-        prog["hash_size"] = float(h)
-        ctx.draw(prog, dst)
-        return dst.read().reshape(-1, 4)[:n].copy()
-    finally:
-        for o in (prog, src, dst):
-            o.release()
+def _gpu(ctx, data, mode, cell=1.0, offset=0.0, h=6067):
+    """glsl/test_hash.frag compiled with SP_HASH_FUNCTION 1."""
+    return _run(ctx, data, mode, cell, offset, h, defines={"SP_HASH_FUNCTION": 1})
 
 
 @pytest.mark.parametrize("h", HASH_SIZES)
