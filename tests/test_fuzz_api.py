@@ -32,69 +32,29 @@ lot (a 16384^2 texture is 4 GiB): such draws are skipped (`assume`), the
 rejected extremes (2^24, 2^31 - 1, GL_MAX_TEXTURE_SIZE + 1) are kept.
 """
 import ctypes as C
-import json
 import math
-import os
 import re
-import time
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, note, settings, strategies as st
+from hypothesis import assume, given, note, strategies as st
 
+from fuzzing import counts_reporter, fuzz_decorator, hypothesis_settings
 from harness import _lib, errors
 from harness._lib import fptr
 from harness.longrun import check_invariants, surface_params
 
-FUZZ_SECONDS = float(os.environ.get("SURFPART_FUZZ_SECONDS") or 0)
 N_FUZZ_TESTS = 7                     # the @fuzz tests below share the budget
 COUNTS = Counter()                   # examples executed, per test and outcome
 TWO24 = 1 << 24
 I32_MAX = 2 ** 31 - 1
 
-if FUZZ_SECONDS:
-    _SETTINGS = settings(max_examples=200, deadline=None, derandomize=False, database=None,
-                         suppress_health_check=list(HealthCheck), print_blob=True)
-else:
-    _SETTINGS = settings(max_examples=12, deadline=None, derandomize=True, database=None,
-                         suppress_health_check=list(HealthCheck))
+_SETTINGS = hypothesis_settings(200, 12, print_blob=True)
 
 
-def fuzz(test):
-    """Runs a @given test once (normal suite) or again and again with fresh
-    random examples until its share of SURFPART_FUZZ_SECONDS is spent."""
-    inner = _SETTINGS(test)
-
-    def run(*args, **kwargs):
-        if not FUZZ_SECONDS:
-            return inner(*args, **kwargs)
-        end = time.monotonic() + FUZZ_SECONDS / N_FUZZ_TESTS
-        rounds = 0
-        while time.monotonic() < end:
-            inner(*args, **kwargs)
-            rounds += 1
-        COUNTS[f"{test.__name__}.rounds"] += rounds
-
-    run.__name__ = test.__name__
-    run.__doc__ = test.__doc__
-    # pytest must see the fixture parameters of `inner`, not of `run`
-    import inspect
-    run.__signature__ = inspect.signature(inner)
-    return run
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _report_counts():
-    yield
-    data = dict(sorted(COUNTS.items()))
-    print("\nfuzz execution counts (test_fuzz_api):", json.dumps(data, indent=1))
-    rep = os.environ.get("SURFPART_FUZZ_REPORT")
-    if rep:
-        Path(rep).mkdir(parents=True, exist_ok=True)
-        (Path(rep) / "test_fuzz_api.json").write_text(
-            json.dumps({"seconds": FUZZ_SECONDS, "counts": data}, indent=1))
+fuzz = fuzz_decorator(_SETTINGS, COUNTS, N_FUZZ_TESTS)
+_report_counts = counts_reporter("test_fuzz_api", COUNTS)
 
 
 # ---------------------------------------------------------------- strategies

@@ -25,7 +25,6 @@ import json
 import math
 import os
 import struct
-import time
 import tomllib
 import zipfile
 from collections import Counter
@@ -33,14 +32,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, note, settings, strategies as st
+from hypothesis import given, note, strategies as st
 
+from fuzzing import counts_reporter, fuzz_decorator, hypothesis_settings
 from harness import scene as sc
 from harness.io import AtomFileError, SUFFIXES, read_points
 from harness.scene import SceneError, parse_scene
 
 ROOT = Path(__file__).resolve().parent.parent
-FUZZ_SECONDS = float(os.environ.get("SURFPART_FUZZ_SECONDS") or 0)
 N_FUZZ_TESTS = 6
 COUNTS = Counter()
 # Under make test-asan every malloc goes through ASan, which aborts the
@@ -49,42 +48,11 @@ COUNTS = Counter()
 # .npy's header against the file size first): such headers are left out there.
 SANITIZED = "libasan" in os.environ.get("LD_PRELOAD", "")
 
-if FUZZ_SECONDS:
-    _SETTINGS = settings(max_examples=300, deadline=None, derandomize=False, database=None,
-                         suppress_health_check=list(HealthCheck))
-else:
-    _SETTINGS = settings(max_examples=25, deadline=None, derandomize=True, database=None,
-                         suppress_health_check=list(HealthCheck))
+_SETTINGS = hypothesis_settings(300, 25)
 
 
-def fuzz(test):
-    inner = _SETTINGS(test)
-
-    def run(*args, **kwargs):
-        if not FUZZ_SECONDS:
-            return inner(*args, **kwargs)
-        end = time.monotonic() + FUZZ_SECONDS / N_FUZZ_TESTS
-        while time.monotonic() < end:
-            inner(*args, **kwargs)
-            COUNTS[f"{test.__name__}.rounds"] += 1
-
-    import inspect
-    run.__name__ = test.__name__
-    run.__doc__ = test.__doc__
-    run.__signature__ = inspect.signature(inner)
-    return run
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _report_counts():
-    yield
-    data = dict(sorted(COUNTS.items()))
-    print("\nfuzz execution counts (test_fuzz_scene):", json.dumps(data, indent=1))
-    rep = os.environ.get("SURFPART_FUZZ_REPORT")
-    if rep:
-        Path(rep).mkdir(parents=True, exist_ok=True)
-        (Path(rep) / "test_fuzz_scene.json").write_text(
-            json.dumps({"seconds": FUZZ_SECONDS, "counts": data}, indent=1))
+fuzz = fuzz_decorator(_SETTINGS, COUNTS, N_FUZZ_TESTS)
+_report_counts = counts_reporter("test_fuzz_scene", COUNTS)
 
 
 # ---------------------------------------------------------------- scenes
