@@ -365,7 +365,17 @@ def fn(name):
     return f
 
 
-class Owned:
+class Releasable:
+    """A context manager over `release()`, which the subclass defines."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+
+
+class Owned(Releasable):
     """A Python owner of one C handle (self._handle, None once released):
     `release()` destroys it and is safe to call twice; a context manager;
     released on garbage collection too. Subclasses name the C destroy
@@ -379,12 +389,6 @@ class Owned:
         if self._handle is not None:
             fn(self.DESTROY)(self._handle)
             self._handle = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.release()
 
     def __del__(self):
         try:

@@ -24,7 +24,7 @@ def neighbours_defaults(**overrides):
     return _lib.struct_dict(d)
 
 
-class Neighbours:
+class Neighbours(_lib.Releasable):
     """resolution: the position image's side in pixels; radius: h';
     strength: c of Eq 45-46; damping: per second (Eq 47); tangential: keep
     only the tangential part of P_repulsion (False: Eq 47 as printed);
@@ -101,12 +101,6 @@ class Neighbours:
         if self._h:
             _lib.fn("sp_neighbours_destroy")(self._h)
             self._h = C.c_void_p()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.release()
 
 
 def project_pixels(positions, matrix, resolution):

@@ -145,7 +145,7 @@ class Program:
         return self._h
 
 
-class Context:
+class Context(_lib.Releasable):
     """A headless GL 3.3 core context on the EGL or OSMesa backend.
 
     backend: "egl", "osmesa", "auto" or None ($SURFPART_BACKEND, else auto).
@@ -175,12 +175,6 @@ class Context:
             self._objects.clear()
             _lib.fn("sp_context_destroy")(self._h)
             self._h = C.c_void_p()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.release()
 
     def __del__(self):
         try:

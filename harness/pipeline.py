@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 
+from . import _lib
 from .atoms import Atoms
 from .distribution import Neighbours
 from .hash_grid import SpatialHash
@@ -37,7 +38,7 @@ def _now():
     return time.perf_counter() * 1e3
 
 
-class Pipeline:
+class Pipeline(_lib.Releasable):
     """Runs one scene in one context. `scene` is a harness.scene.Scene."""
 
     def __init__(self, ctx, scene, seed=None, timing=True):
@@ -321,9 +322,3 @@ class Pipeline:
             if o is not None:
                 o.release()
         self.neighbours = self.surface = self.atoms = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.release()

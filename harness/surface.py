@@ -68,7 +68,7 @@ class Camera:
         return c
 
 
-class Surface:
+class Surface(_lib.Releasable):
     """Surface particles in RGBA32F textures of one context.
 
     particle_count: [1, 2^24); hash_method: "A", "A_culled" or "B" (the
@@ -227,9 +227,3 @@ class Surface:
         if self._h:
             _lib.fn("sp_surface_destroy")(self._h)
             self._h = C.c_void_p()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.release()
