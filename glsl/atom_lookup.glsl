@@ -49,55 +49,41 @@ void sp_visit_atom(vec3 p, vec3 a, vec3 v);
 vec4 g_lookups;
 #endif
 
-void sp_visit_cell(vec3 p, vec3 cell)
+// The atoms of the bucket whose table texel is `entry` = (first atom,
+// atoms, ...): each pool entry's velocity texel, then, unless `only_key` is on
+// and the entry belongs to another grid cell than `key`, its position texel.
+// `only_key` is a constant at every call, so the test folds away.
+void sp_visit_entry_atoms(vec3 p, float key, vec4 entry, bool only_key)
 {
-    float bucket = sp_hash_cell(cell, u_hash_size);
-    vec4 entry = texture(u_table, sp_texel_uv(bucket, u_table_size.x, 1.0 / u_table_size));
-    float key = sp_cell_key(cell);
-#if SP_COUNT_LOOKUPS
-    g_lookups.x += 1.0;
-#endif
     for (float k = 0.0; k < entry.y; k += 1.0) {
         vec2 uv = sp_texel_uv(entry.x + k, u_pool_size.x, 1.0 / u_pool_size);
         vec4 av = texture(u_atom_vel, uv);
 #if SP_COUNT_LOOKUPS
         g_lookups.y += 1.0;
 #endif
-#if SP_COLLISION_FILTER
-        if (av.w != key) continue;
-#endif
+        if (only_key && av.w != key) continue;
         vec4 ap = texture(u_atom_pos, uv);
 #if SP_COUNT_LOOKUPS
         g_lookups.y += 1.0;
 #endif
         sp_visit_atom(p, ap.xyz, av.xyz);
     }
+}
+
+void sp_visit_cell(vec3 p, vec3 cell)
+{
+    float bucket = sp_hash_cell(cell, u_hash_size);
+    vec4 entry = texture(u_table, sp_texel_uv(bucket, u_table_size.x, 1.0 / u_table_size));
+#if SP_COUNT_LOOKUPS
+    g_lookups.x += 1.0;
+#endif
+    sp_visit_entry_atoms(p, sp_cell_key(cell), entry, SP_COLLISION_FILTER != 0);
 }
 
 #if SP_APPROX == 1 || SP_APPROX == 2
 // Defined by ama.glsl / multipole.glsl: the neighbour cell `cell` whose
 // table texel is `entry` = (first atom, atoms, first record, records).
 void sp_visit_approx_cell(vec3 p, vec3 cell, float key, vec4 entry);
-
-// The atoms of the grid cell with this key in the bucket of `entry` (the
-// multipole's fallback where Figure 40's condition fails): the loop of
-// sp_visit_cell without a second table lookup.
-void sp_visit_entry_atoms(vec3 p, float key, vec4 entry)
-{
-    for (float k = 0.0; k < entry.y; k += 1.0) {
-        vec2 uv = sp_texel_uv(entry.x + k, u_pool_size.x, 1.0 / u_pool_size);
-        vec4 av = texture(u_atom_vel, uv);
-#if SP_COUNT_LOOKUPS
-        g_lookups.y += 1.0;
-#endif
-        if (av.w != key) continue;
-        vec4 ap = texture(u_atom_pos, uv);
-#if SP_COUNT_LOOKUPS
-        g_lookups.y += 1.0;
-#endif
-        sp_visit_atom(p, ap.xyz, av.xyz);
-    }
-}
 
 void sp_visit_neighbour(vec3 p, vec3 cell)
 {

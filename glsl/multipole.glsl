@@ -49,7 +49,7 @@ void sp_visit_approx_cell(vec3 p, vec3 cell, float key, vec4 entry)
 #if SP_COUNT_LOOKUPS
         g_lookups.w += 1.0;
 #endif
-        sp_visit_entry_atoms(p, key, entry);
+        sp_visit_entry_atoms(p, key, entry, true);   // the bucket's atoms of this cell only
         return;
     }
 #endif
