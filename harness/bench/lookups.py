@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .timing import Timing, markdown_table, machine_line, renderer_line, time_gpu, write_csv
+from .timing import Timing, load_average, markdown_table, machine_line, renderer_line, time_gpu, write_csv
 
 KiB = 1024
 MiB = 1024 * KiB
@@ -684,7 +684,7 @@ def run(out, backend=None, quick=False, repeats=None):
     lookups = LOOKUPS_QUICK if quick else LOOKUPS
     repeats = int(repeats or (3 if quick else 7))
     caches = data_caches()
-    load0 = _load()
+    load0 = load_average()
     rows, per_n, checks = [], [], []
     with Context(backend=backend) as ctx:
         renderer = renderer_line(ctx)
@@ -745,15 +745,10 @@ def run(out, backend=None, quick=False, repeats=None):
     (out / "constraint.json").write_text(json.dumps(rel, indent=1, default=str) + "\n")
     _plots(out, rows, per_n, caches, lookups, None)
     _plot_constraint(out, rel)
-    _report(out, rows, rel, caches, renderer, lookups, repeats, quick, checks, frags, (load0, _load()))
+    _report(out, rows, rel, caches, renderer, lookups, repeats, quick, checks, frags, (load0, load_average()))
     return 0
 
 
-def _load():
-    try:
-        return tuple(round(x, 2) for x in os.getloadavg())
-    except OSError:
-        return None
 
 
 def _report(out, rows, rel, caches, renderer, lookups, repeats, quick, checks, frags, loads=(None, None)):

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .timing import Timing, markdown_table, machine_line, renderer_line, time_cpu, time_gpu, write_csv
+from .timing import Timing, load_average, markdown_table, machine_line, renderer_line, time_cpu, time_gpu, write_csv
 
 PARTICLES = tuple(2 ** k for k in range(10, 21))
 PARTICLES_QUICK = tuple(2 ** k for k in range(10, 17, 2))
@@ -230,7 +230,7 @@ def run(out, backend=None, quick=False, repeats=None):
     search_max = SEARCH_MAX_PARTICLES_QUICK if quick else SEARCH_MAX_PARTICLES
     rows = []
     spacing = rest_spacing()
-    load0 = _load()
+    load0 = load_average()
     with Context(backend=backend) as ctx:
         renderer = renderer_line(ctx)
         base_atoms = default_rest_atoms(seed=0, count=100)
@@ -252,16 +252,10 @@ def run(out, backend=None, quick=False, repeats=None):
     write_csv(out / "scaling.csv", rows)
     write_csv(out / "exponents.csv", fits)
     _plots(out, rows, fits)
-    _report(out, rows, fits, renderer, repeats, quick, spacing, search_max, (load0, _load()))
+    _report(out, rows, fits, renderer, repeats, quick, spacing, search_max, (load0, load_average()))
     return 0
 
 
-def _load():
-    import os
-    try:
-        return tuple(round(x, 2) for x in os.getloadavg())
-    except OSError:
-        return None
 
 
 def _trow(t, c):
@@ -444,4 +438,3 @@ def _notes(rows, fits):
     L.append("- Timings come from a machine shared with other processes (load average in the header): medians "
              "damp that noise, exponents over 1-2 decades are robust to it, single points are not.\n")
     return L
-

@@ -115,6 +115,15 @@ def _fmt(v):
     return str(v)
 
 
+def load_average():
+    """The (1, 5, 15 min) load average, rounded, or None where the OS has none."""
+    import os
+    try:
+        return tuple(round(x, 2) for x in os.getloadavg())
+    except OSError:
+        return None
+
+
 def machine_line():
     import os
     import platform
