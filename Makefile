@@ -8,6 +8,7 @@ LDLIBS  = -Wl,--no-undefined -ldl -lm -lpthread
 SRC     = $(wildcard csrc/*.c)
 HDR     = $(wildcard csrc/*.h)
 PY      = .venv/bin/python
+SURFPART = .venv/bin/surfpart
 BACKENDS ?= egl osmesa
 
 .PHONY: all asan setup run test test-asan test-quick clean golden-update bench repro
@@ -29,19 +30,19 @@ asan: build-asan/libsurfpart.so
 # Installs what is missing (Debian packages, .venv from requirements.txt);
 # harmless to run twice.
 setup: .venv/.installed
-.venv/.installed: requirements.txt scripts/setup.sh
+.venv/.installed: requirements.txt pyproject.toml scripts/setup.sh
 	bash scripts/setup.sh
 	@touch $@
 
 run: setup all
-	$(PY) -m harness run scenes/default.toml --out out
+	$(SURFPART) run scenes/default.toml --out out
 
 # One pytest process per backend: EGL and OSMesa each load their own Mesa
 # dispatch, and a process keeps to one of them.
 test: setup all
 	@set -e; for b in $(BACKENDS); do \
 	    echo "=== pytest, backend $$b"; \
-	    SURFPART_BACKEND=$$b $(PY) -m pytest -q tests $(PYTEST_ARGS); \
+	    SURFPART_BACKEND=$$b $(PY) -m pytest -q tests --durations=15 $(PYTEST_ARGS); \
 	done
 
 test-quick: setup all
@@ -67,7 +68,7 @@ test-asan: setup asan
 	done
 
 golden-update: setup all
-	$(PY) -m harness golden update
+	$(SURFPART) golden update
 
 clean:
 	rm -rf build build-asan out

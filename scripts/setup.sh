@@ -22,4 +22,7 @@ if [ ! -x .venv/bin/python ]; then
     "$PYTHON" -m venv .venv
 fi
 .venv/bin/python -m pip install -q --disable-pip-version-check -r requirements.txt
+# the project itself, editable: `surfpart` on the PATH of .venv, and the
+# study commands registered as entry points (pyproject.toml)
+.venv/bin/python -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
 echo "setup: done"

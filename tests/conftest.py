@@ -6,8 +6,8 @@ import os
 
 import pytest
 
-from harness import errors
-from harness.gl import Context
+from surfpart import errors
+from surfpart.gl import Context
 
 
 def pytest_addoption(parser):
@@ -78,5 +78,5 @@ def pytest_sessionfinish(session, exitstatus):
 @pytest.fixture(scope="session")
 def rest_atoms():
     """The thesis' default fluid: 100 atoms relaxed to rest (3.7.1)."""
-    from harness.atoms import default_rest_atoms
+    from surfpart.atoms import default_rest_atoms
     return default_rest_atoms(seed=0, count=100)

@@ -1,6 +1,6 @@
 """The approximations of thesis 3.8 (issue 8): the Adaptive Monopole
 Approximation (3.8.4) and the multipole moments of Appendix A, against the
-float64 references of harness.approx.
+float64 references of surfpart_study.reference.approx.
 
 - the lens geometry (Eq 54 corrected, E-5) against Monte Carlo, and the
   shader's lens against it;
@@ -18,9 +18,12 @@ import math
 import numpy as np
 import pytest
 
-from harness import approx as A, errors, reference as ref
-from harness.hash_grid import SpatialHash
-from harness.surface import Surface
+from surfpart import approx as approx_gpu
+from surfpart_study.reference import approx as A
+from surfpart import errors
+from surfpart_study import reference as ref
+from surfpart.spatial_hash import SpatialHash
+from surfpart.surface import Surface
 
 CELL, R, H = 6.0, 3.0, 2029
 
@@ -41,7 +44,7 @@ def scene(seed=0, m=60, n=600, spread=7.0, speed=1.0):
 def make_hash(atoms, vel=None, hash_size=H, merge=False, cells=True, sphere=None):
     h = SpatialHash(method="B", hash_size=hash_size, cell_size=CELL, radius=R)
     if cells:
-        A.enable_cells(h, merge=merge, sphere_radius=sphere)
+        approx_gpu.enable_cells(h, merge=merge, sphere_radius=sphere)
     h.build(atoms, vel)
     return h
 
@@ -49,7 +52,7 @@ def make_hash(atoms, vel=None, hash_size=H, merge=False, cells=True, sphere=None
 def gpu_surface(ctx, n, mode, h, **kw):
     s = Surface(ctx, particle_count=n, hash_method="B")
     if mode != "exact" or kw:
-        A.set_approx(s, mode, **kw)
+        approx_gpu.set_approx(s, mode, **kw)
     s.set_hash(h)
     return s
 
@@ -205,8 +208,8 @@ def test_records_match_float64(merge, hash_size):
     one), moments (float rounding); the cell table points at each bucket's."""
     atoms, vel, _, _ = scene(4, m=200)
     with make_hash(atoms, vel, hash_size, merge) as h:
-        st = A.cell_stats(h)
-        table, rec = A.cell_textures(h)
+        st = approx_gpu.cell_stats(h)
+        table, rec = approx_gpu.cell_textures(h)
     cells = A.build_cells(atoms, vel, CELL, 0.0, hash_size, R, merge=merge)
     assert st["records"] == len(cells.records) == len(rec)
     assert st["sphere_radius"] == np.float32(CELL / 2)
@@ -237,8 +240,8 @@ def test_cells_leave_the_hash_unchanged(ctx):
             assert np.array_equal(t0[k], t1[k]), k
         a = gpu_surface(ctx, len(p), "exact", h0)
         b = Surface(ctx, particle_count=len(p), hash_method="B")
-        A.set_approx(b, "ama")
-        A.set_approx(b, "exact")
+        approx_gpu.set_approx(b, "ama")
+        approx_gpu.set_approx(b, "exact")
         b.set_hash(h1)
         for s in (a, b):
             s.write(p, prep)
@@ -330,7 +333,7 @@ def test_shader_truncation_falls_with_order(ctx):
     with make_hash(atoms) as h:
         for order in range(3):
             s = gpu_surface(ctx, len(p), "multipole", h, order=order)
-            F, _, _ = A.evaluate_gpu(s, p)
+            F, _, _ = approx_gpu.evaluate_gpu(s, p)
             s.release()
             Fe, _, _ = A.exact_inverse(p, cells, ref.SurfaceParams())
             errs.append(np.abs(F - Fe) / Fe)
@@ -362,7 +365,7 @@ def test_shader_inverse_exact_matches_direct_sum(ctx):
     cells = A.build_cells(atoms, vel, CELL, 0.0, H, R)
     with make_hash(atoms, vel, cells=False) as h:
         s = gpu_surface(ctx, len(p), "inverse_exact", h)
-        F, G, _ = A.evaluate_gpu(s, p)
+        F, G, _ = approx_gpu.evaluate_gpu(s, p)
         s.release()
     Fe, Ge, _ = A.exact_inverse(p, cells, ref.SurfaceParams())
     assert np.allclose(F, Fe, rtol=1e-5)
@@ -375,12 +378,12 @@ def test_shader_inverse_exact_matches_direct_sum(ctx):
     ("multipole", {"order": 1, "fallback": False}, True, 13), ("inverse_exact", {}, False, 13)])
 def test_lookup_counts(ctx, mode, kw, merge, hs):
     """The texels the shader reads per particle (SP_COUNT_LOOKUPS: table, atom
-    pool, records, fallback cells) are the ones harness.approx counts."""
+    pool, records, fallback cells) are the ones surfpart_study.reference.approx counts."""
     atoms, vel, p, prep = scene(10, n=300)
     cells = A.build_cells(atoms, vel, CELL, 0.0, hs, R, merge=merge)
     with make_hash(atoms, vel, hs, merge) as h:
         s = gpu_surface(ctx, len(p), mode, h, count_lookups=True, **kw)
-        _, _, st = A.evaluate_gpu(s, p)
+        _, _, st = approx_gpu.evaluate_gpu(s, p)
         s.release()
     t = A.approx_terms(p, cells, ref.SurfaceParams(), A.ApproxParams(mode=mode, **kw))
     want = np.stack([t["table"], t["atom_texels"], t["record_texels"], t["fallback"]], 1)
@@ -391,7 +394,7 @@ def test_lookup_counts(ctx, mode, kw, merge, hs):
 
 
 def test_vectorised_field_equals_loop():
-    """harness.approx.approx_field (the bench's) equals approx_terms' F and F^x."""
+    """surfpart_study.reference.approx.approx_field (the bench's) equals approx_terms' F and F^x."""
     atoms, vel, p, _ = scene(11, n=300)
     for merge, hs in ((False, H), (True, 13)):
         cells = A.build_cells(atoms, vel, CELL, 0.0, hs, R, merge=merge)
@@ -449,44 +452,44 @@ def test_errors(ctx):
     atoms, vel, p, _ = scene(13)
     with SpatialHash(method="A", hash_size=H, cell_size=1.5, radius=R) as ha:
         with pytest.raises(errors.InvalidArgumentError, match="method 2"):
-            A.enable_cells(ha)
+            approx_gpu.enable_cells(ha)
     sa = Surface(ctx, particle_count=16, hash_method="A")
     with pytest.raises(errors.InvalidArgumentError, match="hash_method = 2"):
-        A.set_approx(sa, "ama")
+        approx_gpu.set_approx(sa, "ama")
     sa.release()
     s = Surface(ctx, particle_count=len(p), hash_method="B")
     with pytest.raises(errors.OutOfRangeError, match="order"):
-        A.set_approx(s, "multipole", order=3)
+        approx_gpu.set_approx(s, "multipole", order=3)
     with make_hash(atoms, vel, cells=False) as h:
-        A.set_approx(s, "ama")
+        approx_gpu.set_approx(s, "ama")
         with pytest.raises(errors.StateError, match="cell records"):
             s.set_hash(h)
     with make_hash(atoms, vel, 13, merge=True) as h:
         with pytest.raises(errors.StateError, match="merge"):
             s.set_hash(h)
-        A.set_approx(s, "multipole")
+        approx_gpu.set_approx(s, "multipole")
         s.set_hash(h)
-        A.set_approx(s, "ama")          # merged records uploaded: AMA must not use them
+        approx_gpu.set_approx(s, "ama")          # merged records uploaded: AMA must not use them
         with pytest.raises(errors.StateError, match="no cell records"):
             s.step(1)
     with make_hash(atoms, vel) as h:
         s.set_hash(h)
         s.write(p, np.zeros_like(p))
         s.step(1)
-        assert A.get_approx(s)["mode"] == 1
+        assert approx_gpu.get_approx(s)["mode"] == 1
     s.release()
 
 
 def test_scene_option_switches_ama_on(ctx):
     """[effects.monopole] (hash method B) runs the AMA; without it, the exact path."""
-    from harness.pipeline import Pipeline
-    from harness.scene import parse_scene
+    from surfpart.pipeline import Pipeline
+    from surfpart.scene import parse_scene
     text = ("[atoms]\n[hash]\nmethod = \"B\"\nhash_size = 2029\n[surface]\nparticle_count = 512\n"
             "[camera]\nwidth = 32\nheight = 32\n[effects.constraint]\n")
     for on in (False, True):
         sc = parse_scene(text + ("[effects.monopole]\n" if on else ""))
         with Pipeline(ctx, sc, timing=False) as pipe:
-            assert A.get_approx(pipe.surface)["mode"] == (1 if on else 0)
+            assert approx_gpu.get_approx(pipe.surface)["mode"] == (1 if on else 0)
             pipe.settle(5)
             img, rec = pipe.frame()
             assert np.all(np.isfinite(pipe.surface.read()["position"]))
@@ -497,7 +500,7 @@ def test_bench_approx_quick(tmp_path):
     """`bench approx --quick` writes its CSVs, plots and report (no timing asserted)."""
     import csv
     from conftest import backend_name
-    from harness.bench import approx as bench
+    from surfpart_study.bench import approx as bench
     try:
         assert bench.run(out=tmp_path, backend=backend_name(), quick=True) == 0
     except errors.BackendUnavailableError as exc:

@@ -1,4 +1,4 @@
-"""SPH fluid atoms (csrc/atoms.c, harness/atoms.py) against independent
+"""SPH fluid atoms (csrc/atoms.c, surfpart/atoms.py) against independent
 float64 NumPy references of thesis section 2."""
 import math
 import time
@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from harness import atoms, errors
-from harness.atoms import Atoms
+from surfpart import atoms
+from surfpart_study import measures
+from surfpart import errors
+from surfpart.atoms import Atoms
 
 H = 7.0
 RHO0 = 0.05
@@ -376,7 +378,7 @@ def test_default_rest_atoms():
     assert x.dtype == np.float32 and x.shape == (100, 3)
     assert np.array_equal(x, atoms.default_rest_atoms(0))
     assert not np.array_equal(x, atoms.default_rest_atoms(1))
-    nn, within = atoms.neighbour_distances(x)
+    nn, within = measures.neighbour_distances(x)
     print(f"rest blob (seed 0, mass {atoms.resolved_desc(100)['mass']:g}): mean distance over "
           f"pairs < h {within:.3f}, mean nearest neighbour {nn:.3f}, "
           f"{atoms.rest_steps(0)} relaxation steps")

@@ -1,4 +1,4 @@
-"""Smoke tests of the lookup and scaling benchmarks (harness/bench/lookups.py,
+"""Smoke tests of the lookup and scaling benchmarks (surfpart_study/bench/lookups.py,
 scaling.py): the quick runs write well-formed files and say which renderer
 made them. No test asserts a timing; the lookup shader's read-back check
 against NumPy is a correctness check and is asserted."""
@@ -13,7 +13,7 @@ import pytest
 
 from conftest import backend_name
 import subproc
-from harness.bench import lookups, scaling
+from surfpart_study.bench import lookups, scaling
 
 ROOT = Path(__file__).resolve().parent.parent
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -120,7 +120,7 @@ def test_lookups_quick_run(ctx, tmp_path):
 
 def test_scaling_quick_run_via_cli(ctx, tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subproc.run([sys.executable, "-m", "harness", "bench", "scaling", "--out", str(tmp_path), "--quick",
+    p = subproc.run([sys.executable, "-m", "surfpart", "bench", "scaling", "--out", str(tmp_path), "--quick",
                      "--backend", backend_name()], cwd=ROOT, env=env, timeout=120)
     assert p.returncode == 0, p.stderr
     for name in ("scaling.csv", "exponents.csv", "report.md", "scaling.png", "scaling_cpu.png"):

@@ -1,4 +1,4 @@
-"""Smoke tests of the benchmark reports (harness/bench/constraint.py,
+"""Smoke tests of the benchmark reports (surfpart_study/bench/constraint.py,
 pipeline.py, effects.py, tables.py, accuracy.py): each quick run writes
 its CSVs, report.md and plots, well-formed, naming the renderer. No test
 asserts a timing."""
@@ -12,7 +12,7 @@ import pytest
 
 from conftest import backend_name
 import subproc
-from harness.bench import accuracy, constraint, effects, pipeline, tables
+from surfpart_study.bench import accuracy, constraint, effects, pipeline, tables
 
 ROOT = Path(__file__).resolve().parent.parent
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -47,7 +47,7 @@ def _run(mod, out):
     try:
         assert mod.run(out=out, backend=backend_name(), quick=True) == 0
     except Exception as exc:  # a missing backend skips, as the GL tests do
-        from harness import errors
+        from surfpart import errors
         if isinstance(exc, errors.BackendUnavailableError):
             pytest.skip(f"backend {backend_name()} unavailable: {exc}")
         raise
@@ -136,9 +136,9 @@ def test_accuracy_report(tmp_path):
 
 
 def test_field_grid_matches_reference():
-    """The marching-cubes peer's grid evaluation is Eq 43 of harness.reference."""
+    """The marching-cubes peer's grid evaluation is Eq 43 of surfpart_study.reference."""
     import numpy as np
-    from harness import reference as ref
+    from surfpart_study import reference as ref
     rng = np.random.default_rng(3)
     atoms = rng.uniform(-4, 4, (12, 3))
     lo, sp = np.array([-8.0, -8.0, -8.0]), 0.43
@@ -151,7 +151,7 @@ def test_field_grid_matches_reference():
 
 def test_bench_cli_constraint(tmp_path):
     env = dict(os.environ, SURFPART_BACKEND=backend_name())
-    p = subproc.run([sys.executable, "-m", "harness", "bench", "constraint", "--out",
+    p = subproc.run([sys.executable, "-m", "surfpart", "bench", "constraint", "--out",
                      str(tmp_path), "--quick", "--repeats", "2"], cwd=ROOT, env=env, timeout=120)
     if p.returncode == 1 and "backend unavailable" in p.stderr:
         pytest.skip(p.stderr.strip())

@@ -1,10 +1,10 @@
-"""harness.compare: PNG I/O, exact/fuzzy/float compares, failure images. No GL."""
+"""surfpart_study.compare: PNG I/O, exact/fuzzy/float compares, failure images. No GL."""
 import math
 
 import numpy as np
 import pytest
 
-from harness import compare as C
+from surfpart_study import compare as C
 
 
 def _image(h=32, w=48, c=4, seed=1):

@@ -6,8 +6,9 @@ import sys
 import pytest
 
 import subproc
-from harness import errors, _lib
-from harness.gl import Context
+from surfpart import errors
+from surfpart import _lib
+from surfpart.gl import Context
 from conftest import backend_name
 
 
@@ -81,8 +82,8 @@ def test_objects_counted_and_freed(fresh_ctx):
 
 
 def test_info_command_prints_json():
-    """`python -m harness info --backend B` prints one JSON object."""
-    out = subproc.run([sys.executable, "-m", "harness", "info", "--backend", backend_name()],
+    """`surfpart info --backend B` prints one JSON object."""
+    out = subproc.run([sys.executable, "-m", "surfpart", "info", "--backend", backend_name()],
                       cwd=_lib.ROOT, timeout=120)
     if out.returncode != 0 and "unavailable" in out.stderr:
         pytest.skip(out.stderr)
@@ -94,7 +95,7 @@ def test_info_command_prints_json():
 
 
 def test_info_command_bad_backend_exit_code():
-    out = subproc.run([sys.executable, "-m", "harness", "info", "--backend", "metal"],
+    out = subproc.run([sys.executable, "-m", "surfpart", "info", "--backend", "metal"],
                       cwd=_lib.ROOT, timeout=120)
     assert out.returncode == 2
     assert "backend" in out.stderr and "Traceback" not in out.stderr

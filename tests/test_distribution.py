@@ -4,10 +4,12 @@ dispersion (Eq 48) against repulsion alone, and the hard cases."""
 import numpy as np
 import pytest
 
-from harness import errors, measures, reference as ref
-from harness.distribution import Neighbours, project_pixels
-from harness.hash_grid import SpatialHash
-from harness.surface import Surface
+from surfpart import errors
+from surfpart_study import measures
+from surfpart_study import reference as ref
+from surfpart.neighbours import Neighbours, project_pixels
+from surfpart.spatial_hash import SpatialHash
+from surfpart.surface import Surface
 
 H_P = 0.7
 

@@ -1,7 +1,7 @@
 """The figures command (issues 5 and 6) in its quick size: images are
 written and the report puts each beside the thesis' caption. The images of
 the figures are guarded by the scene goldens (tests/test_render.py)."""
-from harness.figures import repro_figures
+from surfpart_study.repro.figures import repro_figures
 
 
 def test_figures_quick(tmp_path, ctx):

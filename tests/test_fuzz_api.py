@@ -6,13 +6,13 @@ names and defines.
 
 Properties, for every example:
   * the library does not crash (a crash ends the pytest process);
-  * a rejected input raises a harness.errors.SurfpartError subclass whose
+  * a rejected input raises a surfpart.errors.SurfpartError subclass whose
     message is non-empty and is also what sp_last_error() says; a
     validation failure is never reported as SP_ERR_GL, and no GL error is
     left pending (ctx.check());
   * a NaN, an infinity or a negative value in a field that must be finite
     and positive is rejected;
-  * an accepted surface keeps the invariants of harness.longrun after its
+  * an accepted surface keeps the invariants of surfpart_study.longrun after its
     steps (finite state, the Eq 36 speed bound); accepted atoms stay finite;
     an accepted hash returns atom indices in range.
 
@@ -37,13 +37,14 @@ import re
 from collections import Counter
 
 import numpy as np
-import pytest
 from hypothesis import assume, given, note, strategies as st
 
 from fuzzing import counts_reporter, fuzz_decorator, hypothesis_settings
-from harness import _lib, errors
-from harness._lib import fptr
-from harness.longrun import check_invariants, surface_params
+from surfpart_study.reference import hash as hr
+from surfpart import _lib
+from surfpart import errors
+from surfpart._lib import fptr
+from surfpart_study.longrun import check_invariants, surface_params
 
 N_FUZZ_TESTS = 7                     # the @fuzz tests below share the budget
 COUNTS = Counter()                   # examples executed, per test and outcome
@@ -99,7 +100,7 @@ def mostly_valid(draw, valid, wild, max_wild=3):
 
 
 def rejected(rc):
-    """The exception harness._lib raises for rc, with the properties every
+    """The exception surfpart._lib raises for rc, with the properties every
     rejection must have."""
     assert rc in _lib.RESULT_NAMES and rc != 0, f"unknown result code {rc}"
     msg = (_lib.lib().sp_last_error() or b"").decode()
@@ -204,7 +205,7 @@ def _small_hash(method, radius, atoms, vel=None, hash_function=0):
 
 
 class _SurfaceView:
-    """What harness.longrun.check_invariants needs of a Surface."""
+    """What surfpart_study.longrun.check_invariants needs of a Surface."""
 
     def __init__(self, handle, desc):
         self.handle = handle
@@ -420,7 +421,6 @@ def test_hash_indices(n, scale, cell, offset, h, specials, seed):
     """sp_hash_indices (Eq 52-53 in float): rejected for a non-finite point
     (naming its index), a bad cell size or hash size; otherwise every bucket
     is an integer in [0, h) equal to the NumPy float32 re-computation."""
-    from harness import hash_grid as hg
     rng = np.random.default_rng(seed)
     with np.errstate(over="ignore", invalid="ignore"):
         p = atom_array(n, scale, specials, rng)
@@ -437,7 +437,7 @@ def test_hash_indices(n, scale, cell, offset, h, specials, seed):
     assert not bad and 1 <= h < TWO24 and finite_pos(f32(cell)) and math.isfinite(f32(offset))
     got = out[:n]
     assert np.all((got >= 0) & (got < h) & (got == np.floor(got)))
-    want = hg.hash_indices_float32(p, f32(cell), f32(offset), h)
+    want = hr.hash_indices_float32(p, f32(cell), f32(offset), h)
     assert np.array_equal(got, want)
 
 

@@ -1,5 +1,5 @@
 """Property tests (Hypothesis) of the two parsers in Python: scene files
-(harness.scene.parse_scene) and atom files (harness.io.read_points).
+(surfpart.scene.parse_scene) and atom files (surfpart.io.read_points).
 
 Property: whatever the input, the only exceptions are SceneError and
 AtomFileError (both ValueError subclasses) with a non-empty message; an
@@ -7,7 +7,7 @@ accepted scene is JSON-ready (to_dict) and an accepted atom file gives
 finite float32 (N, 3) arrays.
 
 Inputs: random text; TOML built from the schema (every section and key of
-harness.scene.SCHEMA / EFFECTS, values of the right type, the wrong type,
+surfpart.scene.SCHEMA / EFFECTS, values of the right type, the wrong type,
 NaN / inf, out of range, wrong array lengths, unknown keys); the shipped
 scenes with random edits; random overrides; random bytes under every atom
 file suffix; PLY / VTK / NPY / NPZ files with random headers, counts, types
@@ -35,9 +35,9 @@ import pytest
 from hypothesis import given, note, strategies as st
 
 from fuzzing import counts_reporter, fuzz_decorator, hypothesis_settings
-from harness import scene as sc
-from harness.io import AtomFileError, SUFFIXES, read_points
-from harness.scene import SceneError, parse_scene
+from surfpart import scene as sc
+from surfpart.io import AtomFileError, SUFFIXES, read_points
+from surfpart.scene import SceneError, parse_scene
 
 ROOT = Path(__file__).resolve().parent.parent
 N_FUZZ_TESTS = 6
@@ -290,7 +290,7 @@ def test_parse_scene_mutated_shipped(which, edits):
     ["scene.frames=2", "scene.frames=", "=3", "a.b.c=[1,", "surface.radius=nan", "x", "effects.sph=true",
      "effects.sph.enabled=false", "camera.eye=[0, 0, 90]"])), max_size=4))
 def test_parse_overrides(items):
-    """harness.scene.parse_overrides on command-line strings, then a scene
+    """surfpart.scene.parse_overrides on command-line strings, then a scene
     with them: only SceneError."""
     try:
         ov = sc.parse_overrides(items)
@@ -476,7 +476,7 @@ def test_huge_lattice_is_rejected_without_building_it(shape, size, monkeypatch):
     """1.8e7 (cube 260), 1.9e7 and 6.5e7 (balls of 330, 500) points: over
     2^24 - 1, rejected without the lattice being built (building the cube
     took 10 s and 1.3 GB before): scene._lattice is made to fail if called."""
-    from harness import scene as S
+    from surfpart import scene as S
 
     def no_build(*a, **k):
         raise AssertionError("the lattice was built before it was counted")
@@ -489,7 +489,7 @@ def test_lattice_count_equals_the_built_lattice():
     """The count made without building (scene._lattice_size) is the length
     of the lattice _lattice builds, for random sizes and spacings, exact
     multiples (points on the ball's surface) included."""
-    from harness.scene import _lattice, _lattice_size
+    from surfpart.scene import _lattice, _lattice_size
     rng = np.random.default_rng(0)
     for i in range(200):
         size = float(rng.uniform(0.1, 40.0))

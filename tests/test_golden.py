@@ -1,16 +1,16 @@
-"""harness.golden: the golden store, registry, pytest helper and CLI, in a tmp
+"""surfpart_study.golden.store: the golden store, registry, pytest helper and CLI, in a tmp
 folder. No GL: the 'context' is a stand-in object."""
 import io
 import json
 import math
 import sys
-import textwrap
 
 import numpy as np
 import pytest
 
-from harness import compare as C
-from harness import golden as G
+from surfpart_study import compare as C
+from surfpart_study.golden import cli as golden_cli
+from surfpart_study.golden import store as G
 
 INFO = {"gl_renderer": "llvmpipe (LLVM 19.1.7, 256 bits)", "gl_version": "3.3 (Core Profile) Mesa 25.0.7",
         "backend": 2, "platform": "osmesa"}
@@ -23,8 +23,6 @@ def store(tmp_path, monkeypatch):
     monkeypatch.setattr(G, "GOLDEN_DIR", gdir)
     monkeypatch.setattr(G, "OUT_DIR", odir)
     monkeypatch.setattr(G, "_REGISTRY", {})
-    monkeypatch.setattr(G, "_LOAD_ERRORS", {})
-    monkeypatch.setattr(G, "PRODUCER_MODULES", ["no_such_golden_cases_module"])
     return gdir, odir
 
 
@@ -69,7 +67,7 @@ def test_missing_golden_raises_with_update_command(store):
         G.check("scene-a", _image(), INFO)
     msg = str(ei.value)
     assert isinstance(ei.value, AssertionError)
-    assert ".venv/bin/python -m harness golden update scene-a" in msg
+    assert ".venv/bin/surfpart golden update scene-a" in msg
     assert "never created" in msg
     assert not (gdir / "scene-a.png").exists() and not (gdir / "scene-a.json").exists()
     assert str(odir / "scene-a-actual.png") in msg
@@ -130,7 +128,7 @@ def test_failure_writes_images_and_prints_paths(store):
         assert p.is_file() and p.parent == odir
         assert str(p) in r.message
     assert "max_diff=3 max_pixels=5 from scene-b.json" in r.message
-    assert ".venv/bin/python -m harness golden update scene-b" in r.message
+    assert ".venv/bin/surfpart golden update scene-b" in r.message
     diff = C.read_png(r.files["diff"])
     red = (diff[..., 0] == 255) & (diff[..., 1] == 0) & (diff[..., 2] == 0)
     assert set(zip(*np.nonzero(red))) == {(y, x) for x, y in pts}
@@ -229,16 +227,13 @@ def _register_two():
 def test_register_and_update_all(store):
     gdir, _ = store
     _register_two()
-    assert set(G.producers(load=False)) == {"reg-a", "reg-b"}
-    with pytest.raises(G.ProducerModuleMissing, match="no_such_golden_cases_module"):
-        G.update_all(FakeCtx())
-    G.PRODUCER_MODULES = []  # monkeypatched by the fixture, restored after
+    assert set(G.producers()) == {"reg-a", "reg-b"}
     changes = G.update_all(FakeCtx())
     assert [c.name for c in changes] == ["reg-a", "reg-b"]
     assert all(c.status == "new" for c in changes)
     meta = json.loads((gdir / "reg-a.json").read_text())
     assert meta["tolerance"] == {"max_diff": 1, "max_pixels": 3}
-    assert meta["command"] == ".venv/bin/python -m harness golden update reg-a"
+    assert meta["command"] == ".venv/bin/surfpart golden update reg-a"
     assert meta["renderer"] == INFO["gl_renderer"]
     assert json.loads((gdir / "reg-b.json").read_text())["tolerance"] == {"max_diff": 0, "max_pixels": 0}
 
@@ -259,27 +254,7 @@ def test_duplicate_registration_rejected(store):
             return _image()
 
 
-def test_producer_module_is_imported_lazily(store, tmp_path, monkeypatch):
-    mod = tmp_path / "mods" / "fake_golden_cases_1.py"
-    mod.parent.mkdir()
-    mod.write_text(textwrap.dedent("""
-        import numpy as np
-        from harness.golden import register
-
-        @register("from-module", tolerance=(2, 2), description="module producer")
-        def make(ctx):
-            return np.full((4, 4, 3), 7, np.uint8)
-    """))
-    monkeypatch.syspath_prepend(str(mod.parent))
-    monkeypatch.delitem(sys.modules, "fake_golden_cases_1", raising=False)
-    monkeypatch.setattr(G, "PRODUCER_MODULES", ["fake_golden_cases_1"])
-    assert "from-module" not in G.producers(load=False)
-    assert G.producers()["from-module"].tolerance == {"max_diff": 2, "max_pixels": 2}
-    monkeypatch.delitem(sys.modules, "fake_golden_cases_1", raising=False)
-
-
 def test_producer_failure_is_reported_and_others_still_run(store):
-    G.PRODUCER_MODULES = []
 
     @G.register("ok-one", tolerance=(0, 0))
     def ok(ctx):
@@ -339,16 +314,13 @@ def test_assert_golden_check_and_update_modes(store):
 
 def _run(argv, **kw):
     out, err = io.StringIO(), io.StringIO()
-    rc = G.main_golden(argv, stdout=out, stderr=err, **kw)
+    rc = golden_cli.main(argv, stdout=out, stderr=err, **kw)
     return rc, out.getvalue(), err.getvalue()
 
 
 def test_cli_list_update_check(store):
     gdir, odir = store
     _register_two()
-    rc, out, err = _run(["update"], make_context=FakeCtx)
-    assert rc == 2 and "no_such_golden_cases_module" in err
-    G.PRODUCER_MODULES = []
     ctxs = []
 
     def make(seed=3):

@@ -4,7 +4,7 @@ shader includes and error reporting, and bad input that names its bound."""
 import numpy as np
 import pytest
 
-from harness import errors
+from surfpart import errors
 
 
 def test_constant_write_reads_back_exactly(ctx):

@@ -1,4 +1,4 @@
-"""The spatial hash (csrc/hash.c, harness/hash_grid.py, glsl/hash.glsl)
+"""The spatial hash (csrc/hash.c, surfpart/spatial_hash.py, glsl/hash.glsl)
 against exact integer references of thesis 3.6.2-3.6.3."""
 import math
 import re
@@ -7,9 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import atoms, errors
-from harness import hash_grid as hg
-from harness.hash_grid import SpatialHash
+from surfpart_study.reference import hash as hr
+from surfpart import atoms
+from surfpart import errors
+from surfpart import spatial_hash as hg
+from surfpart.spatial_hash import SpatialHash
 
 ROOT = Path(__file__).resolve().parent.parent
 P = np.array([hg.P1, hg.P2, hg.P3], dtype=np.int64)
@@ -18,7 +20,7 @@ HASH_SIZES = [1, 2, 689, 1019, 6067, 99817, 1 << 20, 12345677]
 
 
 def in_contract(cells, h):
-    return hg.exact_range_margin(cells, h) <= TWO24
+    return hr.exact_range_margin(cells, h) <= TWO24
 
 
 def points_in_cells(cells, cell, offset, rng):
@@ -49,9 +51,9 @@ def test_float_hash_equals_exact_in_range(h, cell, offset):
     ])
     cells = cells[in_contract(cells, h)]
     pts = points_in_cells(cells, cell, offset, rng)
-    assert np.array_equal(hg.cells_exact(pts, cell, offset), cells)
+    assert np.array_equal(hr.cells_exact(pts, cell, offset), cells)
     got = hg.hash_indices(pts, cell, offset, h)
-    want = hg.hash_indices_exact(pts, cell, offset, h)
+    want = hr.hash_indices_exact(pts, cell, offset, h)
     assert len(cells) > 10000
     assert np.array_equal(got.astype(np.int64), want)
 
@@ -66,11 +68,11 @@ def test_cell_boundaries_exact(cell, offset):
     pts64 = kk * cell - offset
     pts = pts64.astype(np.float32)
     assert np.array_equal(pts.astype(np.float64), pts64)  # exactly representable
-    assert np.array_equal(hg.cells_exact(pts, cell, offset), kk)
+    assert np.array_equal(hr.cells_exact(pts, cell, offset), kk)
     for h in (689, 6067, 99817):
         ok = in_contract(kk, h)
         got = hg.hash_indices(pts[ok], cell, offset, h).astype(np.int64)
-        assert np.array_equal(got, hg.hash_indices_exact(pts[ok], cell, offset, h))
+        assert np.array_equal(got, hr.hash_indices_exact(pts[ok], cell, offset, h))
 
 
 def test_float_pipeline_matches_numpy_float32_everywhere():
@@ -88,7 +90,7 @@ def test_float_pipeline_matches_numpy_float32_everywhere():
     for pts in (near, wide):
         for h in (689, 6067, 16777215):
             got = hg.hash_indices(pts, cell, off, h)
-            want = hg.hash_indices_float32(pts, cell, off, h)
+            want = hr.hash_indices_float32(pts, cell, off, h)
             assert np.array_equal(got, want)
 
 
@@ -111,8 +113,8 @@ def test_contract_needs_the_partial_sums():
     b = np.array([[-1001, -169, -256]])
     s = int((b @ P)[0])
     assert abs(s) < TWO24
-    assert hg.exact_range_margin(b, 99817)[0] > TWO24
-    f = hg.hash_cells_float32(b, 99817)
+    assert hr.exact_range_margin(b, 99817)[0] > TWO24
+    f = hr.hash_cells_float32(b, 99817)
     assert int(f[0]) != s % 99817
 
 
@@ -143,7 +145,7 @@ def _stats_reference(x, method, h, s, c, r):
                             continue
                     elements.append((i, int(bx), int(by), int(bz)))
     el = np.array(elements, dtype=np.int64)
-    buckets = hg.hash_from_cells_exact(el[:, 1:], h)
+    buckets = hr.hash_from_cells_exact(el[:, 1:], h)
     unique = len({tuple(e[1:]) for e in el})
     nonempty = len(set(buckets.tolist()))
     return el, buckets, unique, nonempty
@@ -281,7 +283,7 @@ def test_method_b_reads_eight_buckets():
 
 
 def test_bad_input_errors():
-    """Each bad argument raises its specific class from harness.errors, the
+    """Each bad argument raises its specific class from surfpart.errors, the
     message naming the parameter and its bound."""
     pts = np.zeros((4, 3), np.float32)
     with pytest.raises(errors.OutOfRangeError, match=r"hash_size = 0: must be in \[1, 16777216\)"):

@@ -52,7 +52,9 @@ points are measured, not asserted) and print the counts.
 import numpy as np
 import pytest
 
-from harness import hash_grid as hg
+from surfpart import paths
+from surfpart_study.reference import hash as hr
+from surfpart import spatial_hash as hg
 
 P = np.array([hg.P1, hg.P2, hg.P3], dtype=np.int64)
 LIM = 1 << 24
@@ -120,7 +122,7 @@ def _in_contract(cells, h):
     b = np.asarray(cells, dtype=np.float64)
     ok = np.isfinite(b).all(1) & (np.abs(b) < LIM).all(1)
     m = np.full(len(b), np.inf)
-    m[ok] = hg.exact_range_margin(b[ok].astype(np.int64), h)
+    m[ok] = hr.exact_range_margin(b[ok].astype(np.int64), h)
     return m <= LIM
 
 
@@ -150,7 +152,7 @@ def _contract_cells(rng, n, h):
             for sz in (1, -1):
                 ext.append(np.array([sx * d, sy * d, sz * d], np.int64))
     out = np.concatenate([out, np.array(ext)])
-    assert (hg.exact_range_margin(out, h) <= LIM).all()
+    assert (hr.exact_range_margin(out, h) <= LIM).all()
     return out
 
 
@@ -187,7 +189,7 @@ def test_cells_in_contract_bit_exact(ctx, h):
     b = cells.astype(np.float32)
     g = _run(ctx, b, 1, h=h)
     c = _c_cell_hash(b, h)
-    exact = hg.hash_from_cells_exact(cells, h).astype(np.float32)
+    exact = hr.hash_from_cells_exact(cells, h).astype(np.float32)
     assert np.array_equal(_bits(c), _bits(exact))
     assert np.array_equal(_bits(g[:, 0]), _bits(c))
     key = (cells @ P).astype(np.float32)  # exact: |key| < 2^24
@@ -266,7 +268,7 @@ def test_points_in_contract_off_faces_bit_exact(ctx, h, cell, offset):
     cb = _c_cells(x, cell, offset)
     assert np.array_equal(_bits(g[far, 0]), _bits(c[far]))
     assert np.array_equal(_bits(g[far, 1:]), _bits(cb[far]))
-    exact = hg.hash_from_cells_exact(cb[far].astype(np.int64), h).astype(np.float32)
+    exact = hr.hash_from_cells_exact(cb[far].astype(np.int64), h).astype(np.float32)
     assert np.array_equal(g[far, 0], exact)
     assert np.all((g[:, 0] >= 0) & (g[:, 0] < h))
     nd = int(((_bits(g[near, 0]) != _bits(c[near])) |
@@ -397,7 +399,7 @@ def test_exact_range_documented():
     extents for h = 6067 (445 cells per axis along a diagonal, 1509 along x
     alone), and the extreme cells of _contract_cells are tight: one cell
     further along their axis leaves the contract."""
-    src = hg.__file__.rsplit("/harness/", 1)[0] + "/csrc/hash.c"
+    src = paths.ROOT / "csrc" / "hash.c"
     with open(src) as f:
         text = " ".join(line.strip().lstrip("*").strip() for line in f)
     assert "|Bx| p1 + |By| p2 + |Bz| p3 + h <= 2^24" in text
@@ -409,6 +411,6 @@ def test_exact_range_documented():
             top = (LIM - h) // int(P[k])
             e = np.zeros((1, 3), np.int64)
             e[0, k] = top
-            assert hg.exact_range_margin(e, h)[0] <= LIM
+            assert hr.exact_range_margin(e, h)[0] <= LIM
             e[0, k] = top + 1
-            assert hg.exact_range_margin(e, h)[0] > LIM
+            assert hr.exact_range_margin(e, h)[0] > LIM

@@ -19,9 +19,11 @@ tests/test_surface.py (test_one_step_matches_float64_reference).
 import numpy as np
 import pytest
 
-from harness import errors, hash_grid as hg
-from harness.hash_grid import SpatialHash
-from harness.surface import Surface
+from surfpart_study.reference import hash as hr
+from surfpart import errors
+from surfpart import spatial_hash as hg
+from surfpart.spatial_hash import SpatialHash
+from surfpart.surface import Surface
 from test_hash_gpu import _run
 
 LIM = 1 << 24
@@ -52,7 +54,7 @@ def test_cells_equal_the_int64_reference(h):
     rng = np.random.default_rng(h)
     cells = _random_cells(rng, 50000)
     got = hg.hash_buckets(cells, 1.0, 0.0, h, "uint32")
-    ref = hg.hash_from_cells_uint32(cells, h)
+    ref = hr.hash_from_cells_uint32(cells, h)
     assert np.array_equal(got.astype(np.int64), ref)
     assert got.min() >= 0 and got.max() <= h - 1
 
@@ -68,7 +70,7 @@ def test_cells_beyond_the_build_range_are_clamped():
     clamped = np.clip(big.astype(np.float64), -LIM, LIM)
     for h in HASH_SIZES:
         got = hg.hash_buckets(big, 1.0, 0.0, h, "uint32")
-        assert np.array_equal(got.astype(np.int64), hg.hash_from_cells_uint32(clamped, h))
+        assert np.array_equal(got.astype(np.int64), hr.hash_from_cells_uint32(clamped, h))
         assert np.array_equal(got, hg.hash_buckets(clamped.astype(np.float32), 1.0, 0.0, h, "uint32"))
 
 
@@ -80,7 +82,7 @@ def test_points_equal_the_reference(cell, offset):
     p = rng.uniform(-5000, 5000, (40000, 3)).astype(np.float32)
     for h in (689, 6067):
         got = hg.hash_buckets(p, cell, offset, h, "uint32")
-        ref = hg.hash_from_cells_uint32(_f32_cells(p, cell, offset), h)
+        ref = hr.hash_from_cells_uint32(_f32_cells(p, cell, offset), h)
         assert np.array_equal(got.astype(np.int64), ref)
 
 
@@ -102,7 +104,7 @@ def test_bad_hash_function_is_named():
         hg.hash_buckets(np.zeros((1, 3)), 1.5, 0.0, 6067, "int64")
     # the C bound, below the Python names
     import ctypes as C
-    from harness import _lib
+    from surfpart import _lib
     d = _lib.HashDesc()
     d.hash_function = 7
     h = C.c_void_p()
@@ -140,7 +142,7 @@ def test_query_is_the_brute_force_bucket(method, cell):
                     return np.dot(e, e) <= r * r
                 cs = [b for b in cs if touches(b.astype(np.float64))]
         for b in cs:
-            elems.append((i, int(hg.hash_from_cells_uint32(np.array([b]), h)[0])))
+            elems.append((i, int(hr.hash_from_cells_uint32(np.array([b]), h)[0])))
     elems = np.array(elems)
     with SpatialHash(method=method, hash_size=h, cell_size=cell, radius=r,
                      hash_function="uint32") as sh:
@@ -153,7 +155,7 @@ def test_query_is_the_brute_force_bucket(method, cell):
                       for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)]
             else:
                 qs = [p]
-            buckets = hg.hash_from_cells_uint32(_f32_cells(np.array(qs), cell, 0.0), h)
+            buckets = hr.hash_from_cells_uint32(_f32_cells(np.array(qs), cell, 0.0), h)
             want = np.concatenate([elems[elems[:, 1] == b, 0] for b in buckets])
             got = sh.query(p)
             if method == "A_culled":  # the brute force's tolerance is tighter: a subset

@@ -1,4 +1,4 @@
-"""harness.io: the atom-file readers and writers (no GL)."""
+"""surfpart.io: the atom-file readers and writers (no GL)."""
 import os
 import struct
 from pathlib import Path
@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from harness.io import AtomFileError, read_points, write_ply, write_vtk
+from surfpart.io import AtomFileError, read_points, write_ply, write_vtk
 
 DATA = Path(__file__).parent / "data"
 X5 = np.load(DATA / "expected_positions.npy")

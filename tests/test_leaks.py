@@ -22,9 +22,9 @@ import os
 
 import pytest
 
-from harness.gl import Context
-from harness.pipeline import Pipeline
-from harness.scene import parse_scene
+from surfpart.gl import Context
+from surfpart.pipeline import Pipeline
+from surfpart.scene import parse_scene
 
 from conftest import backend_name
 
@@ -83,7 +83,7 @@ def _with_depth_buffer(base):
 
 
 def _context():
-    from harness import errors
+    from surfpart import errors
     try:
         return Context(backend=backend_name(), debug=True)
     except errors.BackendUnavailableError as exc:

@@ -1,17 +1,17 @@
-"""Long runs at a reduced size (harness/longrun.py QUICK: bullet and drop 500
+"""Long runs at a reduced size (surfpart_study/longrun.py QUICK: bullet and drop 500
 surface steps at 1024 particles, the default scene 600 steps at 512; about
 25 s on llvmpipe): the invariants hold at every check and stay flat.
 
 The full size (bullet and drop 10^4 steps, default 10^5) is
-`.venv/bin/python -m harness.longrun --full --out out/longrun`; its numbers
+`.venv/bin/python -m surfpart_study.longrun --full --out out/longrun`; its numbers
 are in docs/HARD_CASES.md."""
 import csv
 
 import numpy as np
 import pytest
 
-from harness import longrun
-from harness.longrun import QUICK, SERIES_COLUMNS, check_invariants, long_run
+from surfpart_study import longrun
+from surfpart_study.longrun import QUICK, SERIES_COLUMNS, check_invariants, long_run
 
 # Bounds for the frames after the settle steps, from the measured runs with
 # a margin: the bullet's checks fall on its dispersion events (every 20
@@ -104,7 +104,7 @@ class _Fake:
     handle = None
 
     def params(self):
-        from harness.surface import surface_defaults
+        from surfpart.surface import surface_defaults
         return surface_defaults()
 
 

@@ -1,11 +1,11 @@
-"""Tests of harness.measures (pure NumPy/SciPy; no GL, no C library)."""
+"""Tests of surfpart_study.measures (pure NumPy/SciPy; no GL, no C library)."""
 import math
 
 import numpy as np
 import pytest
 
-from harness import measures as M
-from harness import reference as R
+from surfpart_study import measures as M
+from surfpart_study import reference as R
 
 P0 = R.SurfaceParams()
 SURF_R = P0.h * math.sqrt(1.0 - P0.T ** (1.0 / 3.0))

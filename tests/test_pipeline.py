@@ -4,15 +4,14 @@ removes its passes, uploads and objects (read from the run report); the
 command line's exit codes; file-loaded atoms give the inline hash."""
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import subproc
-from harness import _lib
-from harness.pipeline import Pipeline
-from harness.scene import load_scene, parse_scene
+from surfpart import _lib
+from surfpart.pipeline import Pipeline
+from surfpart.scene import load_scene, parse_scene
 
 SCENES = sorted((_lib.ROOT / "scenes").glob("*.toml"))
 SMALL = {"surface.particle_count": 2048, "scene.settle_steps": 10, "camera.width": 128,
@@ -108,7 +107,7 @@ def test_run_report_counts_draw_calls_and_bytes(ctx):
 def test_file_loaded_atoms_give_the_inline_hash_statistics(ctx, tmp_path, rest_atoms):
     """The same positions from a .npy, a PLY and a VTK file and inline give
     the same hash statistics."""
-    from harness import io
+    from surfpart import io
     np.save(tmp_path / "atoms.npy", rest_atoms)
     io.write_ply(tmp_path / "atoms.ply", rest_atoms)
     io.write_vtk(tmp_path / "atoms.vtk", rest_atoms)
@@ -124,7 +123,7 @@ def test_file_loaded_atoms_give_the_inline_hash_statistics(ctx, tmp_path, rest_a
 
 
 def _cli(*args, cwd=None):
-    return subproc.run([sys.executable, "-m", "harness", *args], cwd=cwd or _lib.ROOT, timeout=600)
+    return subproc.run([sys.executable, "-m", "surfpart", *args], cwd=cwd or _lib.ROOT, timeout=600)
 
 
 def test_run_command_writes_frames_and_stats(tmp_path):
@@ -171,7 +170,7 @@ def test_scene_selects_the_uint32_hash(ctx):
     with the integer Eq 53 (N-HASH-UINT); the surface it holds is the float
     hash's (the same atoms are read, summed in another order): mean
     residuals within 1e-4 of each other."""
-    from harness import measures
+    from surfpart_study import measures
     res = {}
     for fn in ("float", "uint32"):
         scene = small(_lib.ROOT / "scenes" / "default.toml", **{"hash.function": fn})

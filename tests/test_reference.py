@@ -1,4 +1,4 @@
-"""Tests of harness.reference, the float64 reference the GPU shaders are tested against.
+"""Tests of surfpart_study.reference, the float64 reference the GPU shaders are tested against.
 
 Pure NumPy/SciPy: no GL, no C library. Each test names the thesis equation
 (van Kooten 2006) it checks.
@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy import integrate
 
-from harness import reference as R
+from surfpart_study import reference as R
 
 KERNEL_NAMES = ["poly6", "spiky", "potential", "viscosity"]
 P0 = R.SurfaceParams()

@@ -2,11 +2,12 @@
 regression guard, not a proof; correctness is shown by the reference tests.
 On failure the actual image and a diff image are written to
 test-output/golden/ and their paths printed. Update goldens only with
-`python -m harness golden update NAME` (or pytest --update-goldens), and say
+`surfpart golden update NAME` (or pytest --update-goldens), and say
 why in the commit message."""
 import numpy as np
 
-from harness import golden, golden_cases
+from surfpart_study.golden import store as golden
+from surfpart_study.golden import cases as golden_cases
 
 
 def test_testpattern_golden(ctx, request):

@@ -1,9 +1,10 @@
-"""harness/repro.py: Tables 1-4 of the thesis (3.7.2) beside ours."""
+"""surfpart_study/repro/tables.py: Tables 1-4 of the thesis (3.7.2) beside ours."""
 import csv
 
 import pytest
 
-from harness import repro
+from surfpart_study import thesis
+from surfpart_study.repro import tables as repro
 
 TABLES = ("table1", "table2", "table3", "table4")
 
@@ -20,14 +21,6 @@ def runs(tmp_path_factory):
     return (a, repro.repro_tables(a, seed=0)), (b, repro.repro_tables(b, seed=0))
 
 
-def test_reference_dir_found():
-    """The thesis' CSVs are found beside the repo (../shared/reference) or
-    through $SURFPART_SHARED."""
-    d = repro.reference_dir()
-    for fname, _ in repro.TABLES.values():
-        assert (d / fname).is_file()
-
-
 def test_files_well_formed(runs):
     """table1.csv .. table4.csv have one row per thesis row (3.7.2, Tables
     1-4), the configuration (method, hash size, cell size, radius 3, 100
@@ -36,11 +29,10 @@ def test_files_well_formed(runs):
     distance at rest beside 4.8 and an explanation line for each flagged
     difference."""
     (out, res), _ = runs
-    ref = repro.reference_dir()
     for name in TABLES:
         rows = _read(out / f"{name}.csv")
-        fname, method = repro.TABLES[name]
-        _, ref_rows = repro.read_reference(ref / fname)
+        method = thesis.TABLES[name][1]
+        _, ref_rows = thesis.table(name)
         assert len(rows) == len(ref_rows)
         for r, t in zip(rows, ref_rows):
             assert r["method"] == method

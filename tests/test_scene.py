@@ -1,4 +1,4 @@
-"""harness.scene: loading, validation, atoms of every shape (no GL; the
+"""surfpart.scene: loading, validation, atoms of every shape (no GL; the
 rest_blob shape needs build/libsurfpart.so for its SPH relaxation)."""
 import glob
 import json
@@ -7,10 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import scene as S
-from harness.io import write_ply, write_vtk
-from harness.scene import (EFFECTS, SceneError, atom_frame, initial_atoms, load_scene, parse_overrides,
-                           parse_scene, scripted_motion)
+from surfpart import scene as S
+from surfpart.io import write_ply, write_vtk
+from surfpart.scene import EFFECTS, SceneError, atom_frame, initial_atoms, load_scene, parse_overrides, parse_scene, scripted_motion
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).parent / "data"
@@ -21,7 +20,7 @@ SHIPPED = ["default", "bullet", "two_blobs", "two_blobs_dispersion", "drop", "me
 
 def _lib_available():
     try:
-        from harness import atoms
+        from surfpart import atoms
         atoms.resolved_desc(1)
         return True
     except Exception:
@@ -401,7 +400,7 @@ def test_inline_and_initial_velocity():
 
 @needs_lib
 def test_rest_blob_is_default_rest_atoms():
-    from harness.atoms import default_rest_atoms
+    from surfpart.atoms import default_rest_atoms
     sc = _scene("[atoms]\ncount = 100\n[scene]\nseed = 2\n")
     x, v = initial_atoms(sc)
     assert np.array_equal(x, default_rest_atoms(seed=2, count=100)) and not v.any()
@@ -573,8 +572,8 @@ def test_camera_kwargs_fit_surface_camera():
     assert kw["mode"] == "residual" and kw["background"] == (0.5, 0.5, 0.5) and kw["eye"] == (0.0, 0.0, 60.0)
     from dataclasses import fields
     try:
-        from harness.surface import Camera
+        from surfpart.surface import Camera
     except Exception:            # the ctypes layer is not importable without the library
-        pytest.skip("harness.surface not importable")
+        pytest.skip("surfpart.surface not importable")
     names = {f.name for f in fields(Camera)}
     assert set(kw) <= names, set(kw) - names

@@ -1,12 +1,13 @@
 """Surface particles on the GPU (issue 4): the constraint pass of Eq 36-38
-against the float64 brute-force reference (harness.reference), settling onto
+against the float64 brute-force reference (surfpart_study.reference), settling onto
 F = T, the scenario of Figures 11-12, the hard cases, and particle counts."""
 import numpy as np
 import pytest
 
-from harness import errors, reference as ref
-from harness.hash_grid import SpatialHash
-from harness.surface import Surface
+from surfpart import errors
+from surfpart_study import reference as ref
+from surfpart.spatial_hash import SpatialHash
+from surfpart.surface import Surface
 
 METHODS = [("A", 1.5, 6067), ("A_culled", 1.5, 6067), ("B", 6.0, 2029)]
 

@@ -2,4 +2,4 @@
 arithmetic runs out, and the defined behaviour for each. The catalogue is
 docs/HARD_CASES.md (name, what it stresses, thesis equation, defined
 behaviour, test); the invariants every state must keep are
-harness.longrun.check_invariants."""
+surfpart_study.longrun.check_invariants."""

@@ -1,12 +1,12 @@
 """Shared helpers of the hard-case tests: a surface over a hash of given
-atoms, stepped with the invariants of harness.longrun checked after every
+atoms, stepped with the invariants of surfpart_study.longrun checked after every
 step."""
 import numpy as np
 
-from harness import reference as ref
-from harness.hash_grid import SpatialHash
-from harness.longrun import assert_invariants, check_invariants, read_state, status_of, surface_params
-from harness.surface import Surface
+from surfpart_study import reference as ref
+from surfpart.spatial_hash import SpatialHash
+from surfpart_study.longrun import assert_invariants, check_invariants, read_state, status_of, surface_params
+from surfpart.surface import Surface
 
 __all__ = ["make_hash", "Run", "run_steps", "lone_atom_radius", "read_state", "status_of",
            "check_invariants", "assert_invariants", "surface_params", "run_child"]
@@ -111,6 +111,6 @@ def run_child(code, timeout=120):
     behaviour in C: the sanitizers abort the process they run in."""
     import sys
     import subproc
-    from harness import _lib
+    from surfpart import _lib
     r = subproc.run([sys.executable, "-c", code], cwd=_lib.ROOT, timeout=timeout)
     return r.returncode, r.stdout, r.stderr

@@ -7,7 +7,8 @@ counts 1 to 2^20 of particles are tests/test_surface.py::test_any_particle_count
 import numpy as np
 import pytest
 
-from harness import errors, reference as ref
+from surfpart import errors
+from surfpart_study import reference as ref
 
 from .helpers import Run, lone_atom_radius
 

@@ -4,13 +4,13 @@ All particles in one pixel, coincident particles and h' below one pixel are
 tests/test_distribution.py::test_all_particles_in_one_pixel,
 ::test_two_particles_at_the_same_position and ::test_radius_below_one_pixel
 (finiteness). Here: the same cases with the whole step (repulsion, the
-constraint, dispersion) under the invariants of harness.longrun, including
+constraint, dispersion) under the invariants of surfpart_study.longrun, including
 the repulsion limit, and the overflow cases."""
 import numpy as np
 import pytest
 
-from harness import errors
-from harness.distribution import Neighbours
+from surfpart import errors
+from surfpart.neighbours import Neighbours
 
 from .helpers import Run, lone_atom_radius, run_child
 
@@ -105,11 +105,11 @@ def test_huge_sprite_is_a_limit_error(radius, bound):
     which the sanitizer build (make test-asan) aborts on."""
     rc, out, err = run_child(f"""
 import numpy as np, pytest
-from harness import errors
-from harness.distribution import Neighbours
-from harness.gl import Context
-from harness.hash_grid import SpatialHash
-from harness.surface import Surface
+from surfpart import errors
+from surfpart.neighbours import Neighbours
+from surfpart.gl import Context
+from surfpart.spatial_hash import SpatialHash
+from surfpart.surface import Surface
 with Context() as ctx:
     h = SpatialHash()
     h.build(np.zeros((1, 3), np.float32))

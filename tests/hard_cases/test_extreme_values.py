@@ -12,12 +12,12 @@ tests/test_surface.py::test_bad_surface_parameters."""
 import numpy as np
 import pytest
 
-from harness import errors
-from harness.atoms import Atoms
-from harness.distribution import Neighbours
-from harness.hash_grid import SpatialHash
-from harness.longrun import check_invariants
-from harness.surface import Surface
+from surfpart import errors
+from surfpart.atoms import Atoms
+from surfpart.neighbours import Neighbours
+from surfpart.spatial_hash import SpatialHash
+from surfpart_study.longrun import check_invariants
+from surfpart.surface import Surface
 
 from .helpers import Run, run_child, run_steps
 
@@ -108,7 +108,7 @@ def test_huge_atom_coordinates_in_sph_stay_finite():
 OVERFLOW_CHILD = """
 import sys
 import numpy as np
-from harness.atoms import Atoms
+from surfpart.atoms import Atoms
 case = sys.argv[1] if len(sys.argv) > 1 else "{case}"
 if case == "wall-far-outside":
     # penalty acceleration 50 * 3e38 = 1.5e40, times dt: inf
@@ -137,7 +137,7 @@ def test_atoms_update_never_overflows(case):
 
 GRID_CHILD = """
 import numpy as np
-from harness.atoms import Atoms
+from surfpart.atoms import Atoms
 v = np.float32([[-1.5, -3.4, 3.3], [-2.0, -1.1, 1.27]])
 a = Atoms(np.float32([[0, 0, 0], [3.4e38, 0, 0]]), v, effects={"sph", "walls", "gravity"},
           box_min=(-12, -12, -12), box_max=(15, 15, 15), wall_stiffness=100.0, dt=0.01,
@@ -162,7 +162,7 @@ def test_extreme_sph_parameters_stay_finite(field, value):
     (BUG-GRID-NAN)."""
     rc, out, err = run_child(f"""
 import numpy as np
-from harness.atoms import Atoms
+from surfpart.atoms import Atoms
 with Atoms(np.float32([[0, 0, 0], [3.5, 0, 0]]), effects={{"sph"}}, {field}={value!r}) as a:
     a.step(3)
     assert np.isfinite(a.positions).all() and np.isfinite(a.velocities).all()

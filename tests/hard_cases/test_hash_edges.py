@@ -9,9 +9,11 @@ test_contract_needs_the_partial_sums, test_bad_input_errors)."""
 import numpy as np
 import pytest
 
-from harness import errors, reference as ref
-from harness import hash_grid as hg
-from harness.hash_grid import SpatialHash
+from surfpart_study.reference import hash as hr
+from surfpart import errors
+from surfpart_study import reference as ref
+from surfpart import spatial_hash as hg
+from surfpart.spatial_hash import SpatialHash
 
 from .helpers import Run
 
@@ -47,7 +49,7 @@ def test_atoms_exactly_on_cell_faces(ctx, method):
     k = np.arange(-2, 3)
     g = np.stack(np.meshgrid(k, k, k[:3], indexing="ij"), -1).reshape(-1, 3) * s
     atoms = g.astype(np.float32)
-    assert np.array_equal(hg.cells_exact(atoms, s, 0.0), (g / s).astype(np.int64))
+    assert np.array_equal(hr.cells_exact(atoms, s, 0.0), (g / s).astype(np.int64))
     p = _shell(atoms, 3000, seed=1)
     bad, F_gpu, F_ref = _f_matches(ctx, atoms, p, method, cell=s)
     assert not bad.any(), f"{bad.sum()} particles: gpu {F_gpu[bad][:5]} ref {F_ref[bad][:5]}"
@@ -58,8 +60,8 @@ def _margin(atoms, h=6067, cell=1.5, radius=3.0):
     atoms' boxes (the cells a particle within h of an atom reads)."""
     out = 0
     for d in np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3):
-        cells = hg.cells_exact(atoms + np.float32(radius) * d.astype(np.float32), cell, 0.0)
-        out = max(out, int(hg.exact_range_margin(cells, h).max()))
+        cells = hr.cells_exact(atoms + np.float32(radius) * d.astype(np.float32), cell, 0.0)
+        out = max(out, int(hr.exact_range_margin(cells, h).max()))
     return out
 
 
@@ -193,10 +195,10 @@ def test_prime_near_2_24_on_the_cpu():
     for h in (16777213, 16777215):
         lim = 1  # (2^24 - h) / (p1 + p2 + p3) < 1: only the origin's neighbours fit
         cells = rng.integers(-lim, lim + 1, size=(2000, 3))
-        cells = cells[hg.exact_range_margin(cells, h) <= TWO24]
+        cells = cells[hr.exact_range_margin(cells, h) <= TWO24]
         pts = ((cells + 0.5) * 1.5).astype(np.float32)
         got = hg.hash_indices(pts, 1.5, 0.0, h).astype(np.int64)
-        assert np.array_equal(got, hg.hash_indices_exact(pts, 1.5, 0.0, h))
+        assert np.array_equal(got, hr.hash_indices_exact(pts, 1.5, 0.0, h))
         far = rng.normal(size=(2000, 3)).astype(np.float32) * 1e4
         g = hg.hash_indices(far, 1.5, 0.0, h)
         assert np.all((g >= 0) & (g < h))

@@ -11,12 +11,13 @@ import sys
 import textwrap
 
 import subproc
-from harness import _lib
+from surfpart import _lib
 
 CHILD = textwrap.dedent("""
     import ctypes as C, sys
-    from harness import _lib, errors
-    from harness.gl import Context
+    from surfpart import _lib
+    from surfpart import errors
+    from surfpart.gl import Context
     ctx = Context()
     out = C.c_void_p()
     for _ in range(50):

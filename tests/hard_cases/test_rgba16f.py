@@ -12,9 +12,9 @@ implementation-dependent, so another driver may store Inf instead; RGBA32F
 (the default, the thesis' format) is exact."""
 import numpy as np
 
-from harness.gl import FORMATS
-from harness.scene import SCHEMA
-from harness.surface import surface_defaults
+from surfpart.gl import FORMATS
+from surfpart.scene import SCHEMA
+from surfpart.surface import surface_defaults
 
 from .helpers import Run
 

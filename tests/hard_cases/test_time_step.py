@@ -10,9 +10,10 @@ are tests/test_surface.py::test_very_fast_atoms_are_clipped_not_thrown."""
 import numpy as np
 import pytest
 
-from harness import atoms as atoms_mod, errors
-from harness.atoms import Atoms
-from harness.surface import Surface
+from surfpart import atoms as atoms_mod
+from surfpart import errors
+from surfpart.atoms import Atoms
+from surfpart.surface import Surface
 
 from .helpers import Run, lone_atom_radius
 

@@ -1,0 +1,113 @@
+"""Particle distribution (thesis 3.3.2-3.3.3, 3.6.4): the image-space
+neighbour search with local repulsion (Eq 45-47) and global dispersion
+(Eq 48), over a Surface's textures.
+
+    nb = Neighbours(surf, resolution=512, radius=0.7, strength=1.0)
+    nb.set_bounds(centre, radius)      # a sphere holding every particle
+    nb.step()                          # passes 1, 2 and Eq 47 into P_repulsion
+    surf.step()                        # the constraint uses P = P_env + P_rep (Eq 41)
+    nb.disperse()                      # every t seconds (3.3.3)
+"""
+import ctypes as C
+
+import numpy as np
+
+from . import _lib
+from ._lib import call, fptr
+from .errors import OutOfRangeError
+
+
+def neighbours_defaults(**overrides):
+    d = _lib.NeighboursDesc()
+    for k, v in overrides.items():
+        setattr(d, k, v)
+    _lib.fn("sp_neighbours_desc_defaults")(C.byref(d))
+    return _lib.struct_dict(d)
+
+
+class Neighbours(_lib.Releasable):
+    """resolution: the position image's side in pixels; radius: h';
+    strength: c of Eq 45-46; damping: per second (Eq 47); tangential: keep
+    only the tangential part of P_repulsion (False: Eq 47 as printed);
+    rotate_projection: a new projection direction each step (False: one
+    fixed direction, 3.6.4 as printed); dispersion_factor: Eq 48's threshold
+    in units of c W(0, h'); max_speed: the repulsion limit on |P_rep|
+    (default 0.25 h' / dt); seed: directions and dispersion draws."""
+
+    def __init__(self, surface, resolution=512, radius=0.7, strength=1.0, damping=1.0,
+                 tangential=True, rotate_projection=True, dispersion_factor=0.5, max_speed=None,
+                 seed=1):
+        for name, v in (("resolution", resolution), ("radius", radius), ("strength", strength),
+                        ("dispersion_factor", dispersion_factor)):
+            if v == 0:
+                raise OutOfRangeError(f"{name} = 0: must be > 0")
+        d = _lib.NeighboursDesc()
+        d.resolution = int(resolution)
+        d.radius = float(radius)
+        d.strength = float(strength)
+        # 0 means "default" in C; a requested damping of 0 is a tiny positive one
+        d.damping = float(damping) if damping != 0 else 1e-30
+        d.keep_normal = int(not tangential)
+        d.fixed_projection = int(not rotate_projection)
+        d.dispersion_factor = float(dispersion_factor)
+        d.max_speed = float(max_speed or 0.0)
+        d.seed = C.c_uint32(int(seed) & 0xFFFFFFFF).value or 1
+        self.surface = surface
+        self._h = C.c_void_p()
+        call("sp_neighbours_create", surface.handle, C.byref(d), C.byref(self._h))
+        out = _lib.NeighboursDesc()
+        call("sp_neighbours_get_desc", self._h, C.byref(out))
+        self.desc = _lib.struct_dict(out)
+        self.resolution = self.desc["resolution"]
+        surface.ctx._objects.append(self)
+
+    def set_bounds(self, centre, radius):
+        c = np.ascontiguousarray(centre, np.float32).reshape(3)
+        call("sp_neighbours_set_bounds", self._h, fptr(c), float(radius))
+
+    def set_bounds_from_atoms(self, atom_positions, margin):
+        """The atoms' bounding sphere grown by `margin` (the surface radius
+        plus a step): every particle with F > 0 lies inside."""
+        a = np.asarray(atom_positions, np.float64).reshape(-1, 3)
+        lo, hi = a.min(axis=0), a.max(axis=0)
+        centre = (lo + hi) / 2
+        radius = float(np.linalg.norm(hi - lo) / 2 + margin)
+        self.set_bounds(centre, max(radius, 1e-3))
+        return centre, radius
+
+    def step(self, n=1):
+        for _ in range(int(n)):
+            call("sp_neighbours_step", self._h)
+
+    def disperse(self):
+        call("sp_neighbours_disperse", self._h)
+
+    def read(self):
+        """dict(image (R,R,4): position and index or -1 per pixel, accum
+        (R,R,4): force and density sums, matrix (16,) column-major)."""
+        r = self.resolution
+        image = np.empty((r, r, 4), np.float32)
+        accum = np.empty((r, r, 4), np.float32)
+        m = np.empty(16, np.float32)
+        call("sp_neighbours_read", self._h, fptr(image), fptr(accum), fptr(m))
+        return {"image": image, "accum": accum, "matrix": m}
+
+    def stats(self):
+        s = _lib.NeighboursStats()
+        call("sp_neighbours_get_stats", self._h, C.byref(s))
+        return _lib.struct_dict(s)
+
+    def release(self):
+        if self._h:
+            _lib.fn("sp_neighbours_destroy")(self._h)
+            self._h = C.c_void_p()
+
+
+def project_pixels(positions, matrix, resolution):
+    """The pixel (x, y) each position maps to under a column-major
+    world-to-clip matrix (as the shaders compute it, in float64)."""
+    m = np.asarray(matrix, np.float64).reshape(4, 4).T  # row-major
+    p = np.c_[np.asarray(positions, np.float64), np.ones(len(positions))]
+    clip = p @ m.T
+    px = np.floor((clip[:, :2] * 0.5 + 0.5) * resolution).astype(np.int64)
+    return px, clip

@@ -1,0 +1,322 @@
+"""The pipeline of Figure 16, built from a scene: only the effects the scene
+names are simulated (the user's words: "simulate only the effects a scene
+calls for"). An effect that is off adds no pass, no force evaluation, no
+texture and no upload:
+
+    effect            CPU work per frame            GPU objects and passes
+    sph, gravity,     SPH step of the atoms         (none; atoms move, so the
+    walls, bullet     (csrc/atoms.c), only the      hash is rebuilt and
+                      forces switched on            uploaded each frame)
+    scripted_motion   atoms moved by a formula      (as above)
+    constraint        -                             constraint pass (Eq 36)
+    repulsion         -                             position image, accumulation
+                                                    image, passes 1-2, Eq 47
+    dispersion        -                             dispersion pass (Eq 48),
+                                                    compiled on first use
+Static atoms (none of the atom effects on) mean the hash is built and
+uploaded once.
+
+Every frame appends a record to `report`: the passes that ran, draw calls,
+bytes uploaded and read back, and milliseconds per stage (GPU stages timed
+with glFinish and a monotonic clock, the only honest clock on llvmpipe).
+"""
+import math
+import time
+
+import numpy as np
+
+from . import _lib, approx
+from .atoms import Atoms
+from .neighbours import Neighbours
+from .spatial_hash import SpatialHash
+from .scene import atom_frame, initial_atoms
+from .surface import Camera, Surface
+
+ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet")
+
+
+def _now():
+    return time.perf_counter() * 1e3
+
+
+class Pipeline(_lib.Releasable):
+    """Runs one scene in one context. `scene` is a surfpart.scene.Scene."""
+
+    def __init__(self, ctx, scene, seed=None, timing=True):
+        self.ctx = ctx
+        self.scene = scene
+        self.seed = scene.seed if seed is None else int(seed)
+        self.frame_index = 0
+        self.time = 0.0
+        self.report = []
+        self.totals = {}
+        fx = scene.effects
+        self.effects = sorted(fx)
+        pos, vel = initial_atoms(scene)
+        self.atom_positions = np.ascontiguousarray(pos, np.float32)
+        self.atom_velocities = np.ascontiguousarray(vel, np.float32)
+        self.atom_positions0 = self.atom_positions.copy()
+
+        # -- atoms: an SPH object only when an atom effect is on
+        self.atoms = None
+        on = [e for e in ATOM_EFFECTS if e in fx]
+        if on:
+            a = scene.atoms
+            kw = {k: a[k] for k in ("kernel_radius", "rest_density", "mass", "stiffness", "viscosity", "dt")
+                  if a.get(k)}
+            if a.get("integrator") == "semi_implicit":
+                kw["integrator"] = 1
+            if "gravity" in fx:
+                kw["gravity"] = fx["gravity"]["g"]
+            if "walls" in fx:
+                kw["box_min"] = fx["walls"]["box_min"]
+                kw["box_max"] = fx["walls"]["box_max"]
+                kw["wall_stiffness"] = fx["walls"]["stiffness"]
+            if "bullet" in fx:
+                b = fx["bullet"]
+                # start_frame: the C bullet's clock starts with the atoms, so a
+                # later start is the same flight begun further back
+                t0 = b.get("start_frame", 0) * scene.atom_dt * scene.atom_steps_per_frame
+                kw["bullet_position"] = [p - v * t0 for p, v in zip(b["position"], b["velocity"])]
+                kw["bullet_velocity"] = b["velocity"]
+                kw["bullet_radius"] = b["radius"]
+            self.atoms = Atoms(self.atom_positions, self.atom_velocities, effects=set(on), **kw)
+        self.scripted = fx.get("scripted_motion")
+        self.atoms_dynamic = bool(self.atoms is not None or self.scripted
+                                  or scene.atoms.get("sequence"))
+
+        # -- hash (always: the constraint and the bounds need the atoms)
+        hs = scene.hash
+        radius = scene.surface["radius"]
+        cell = hs.get("cell_size") or (2 * radius if hs["method"] == "B" else 1.5)
+        self.hash = SpatialHash(method=hs["method"], hash_size=hs["hash_size"], cell_size=cell,
+                                offset=hs.get("offset", 0.0), radius=radius,
+                                hash_function=hs.get("function", "float"))
+
+        # -- surface particles
+        sp = scene.surface
+        params = {k: sp[k] for k in ("radius", "threshold", "feedback", "dt", "max_step") if k in sp}
+        if params.get("feedback") == 0:
+            params["feedback"] = 1e-30   # 0 selects the C default; a requested 0 is no feedback
+        self.surface = Surface(ctx, particle_count=sp["particle_count"], hash_method=hs["method"],
+                               kernel=sp.get("kernel", "poly6"), fmt=sp.get("format", "rgba32f"),
+                               collision_filter=sp.get("collision_filter", True),
+                               reseed_lost=sp.get("reseed_lost", False), seed=self.seed,
+                               use_environment=fx.get("constraint", {}).get("environment", True),
+                               timing=timing, hash_function=hs.get("function", "float"), **params)
+        self.dt = self.surface.params()["dt"]
+        if "monopole" in fx:   # issue 8: the Adaptive Monopole Approximation (3.8.4), hash method B
+            approx.enable_cells(self.hash)
+            approx.set_approx(self.surface, "ama")
+
+        # -- distribution: objects exist only when the effect is on
+        self.neighbours = None
+        self.disperse_every = None
+        if "repulsion" in fx:
+            r = fx["repulsion"]
+            h_p = r.get("radius") or 2.0 * scene.camera["sprite_radius"]
+            disp = fx.get("dispersion", {})
+            self.neighbours = Neighbours(
+                self.surface, resolution=r["resolution"], radius=h_p, strength=r["strength"],
+                damping=r["damping"], tangential=r.get("tangential", True),
+                rotate_projection=r.get("rotate_projection", True),
+                dispersion_factor=disp.get("factor", 0.5), seed=self.seed)
+            if "dispersion" in fx:
+                self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
+        self.step_count = 0
+        self.settle_record = None
+
+        self._upload_atoms(force=True)
+        self.surface.seed(self.atom_positions, seed=self.seed)
+        self._last_stats = self._gpu_counters()
+
+    # ------------------------------------------------------------------ atoms
+
+    def _upload_atoms(self, force=False):
+        """Builds the hash of the atoms and uploads it (3.6.3): only when the
+        atoms changed, or on the first frame."""
+        if not (force or self.atoms_dynamic):
+            return False
+        self.hash_stats = self.hash.build(self.atom_positions, self.atom_velocities)
+        self.surface.set_hash(self.hash)
+        if self.neighbours is not None:
+            self.neighbours.set_bounds_from_atoms(
+                self.atom_positions, margin=self.scene.surface["radius"] + 1.0)
+        return True
+
+    def _move_atoms(self, n_steps):
+        s = self.scripted
+        if self.atoms is not None and n_steps > 0:
+            self.atoms.step(n_steps)
+            self.atom_positions = self.atoms.positions
+            self.atom_velocities = self.atoms.velocities
+            return True
+        if s and n_steps > 0:
+            dt = s.get("dt", self.dt) * n_steps
+            t = self.time
+            kind = s["kind"]
+            if kind == "velocity":
+                v = np.asarray(s["velocity"], np.float32)
+                self.atom_positions = self.atom_positions + v * dt
+                self.atom_velocities = np.broadcast_to(v, self.atom_positions.shape).copy()
+            elif kind == "orbit":
+                axis = np.asarray(s["axis"], np.float64)
+                axis /= np.linalg.norm(axis)
+                c = np.asarray(s["center"], np.float64)
+                w = float(s["angular_speed"])
+                ang = w * (t + dt)
+                x0 = self.atom_positions0.astype(np.float64) - c
+                # Rodrigues' rotation of the initial positions about the axis
+                cos, sin = math.cos(ang), math.sin(ang)
+                cr = np.cross(axis, x0)
+                x = x0 * cos + cr * sin + np.outer(x0 @ axis, axis) * (1 - cos)
+                self.atom_positions = (x + c).astype(np.float32)
+                self.atom_velocities = (w * np.cross(axis, x)).astype(np.float32)
+            elif kind == "keyframes":
+                kf = s["keyframes"]
+                times = np.array([k["time"] for k in kf])
+                offs = np.array([k["offset"] for k in kf], np.float64)
+                tt = t + dt
+                off = np.array([np.interp(tt, times, offs[:, i]) for i in range(3)])
+                i = int(np.clip(np.searchsorted(times, tt) - 1, 0, len(times) - 2)) if len(times) > 1 else 0
+                vel = ((offs[i + 1] - offs[i]) / (times[i + 1] - times[i])
+                       if len(times) > 1 and times[0] <= tt <= times[-1] else np.zeros(3))
+                self.atom_positions = (self.atom_positions0 + off).astype(np.float32)
+                self.atom_velocities = np.broadcast_to(vel, self.atom_positions.shape).astype(np.float32)
+            return True
+        return False
+
+    # ------------------------------------------------------------------ GPU
+
+    def _gpu_counters(self):
+        s = self.surface.stats()
+        n = self.neighbours.stats() if self.neighbours is not None else {}
+        return {"draw_calls": s["draw_calls"], "bytes_uploaded": s["bytes_uploaded"],
+                "bytes_read_back": s["bytes_read_back"] + self.surface.image_bytes_read,
+                "constraint_ms": s["constraint_ms"],
+                "render_ms": s["render_ms"], "upload_ms": s["upload_ms"],
+                "search_ms": n.get("search_ms", 0.0), "integrate_ms": n.get("integrate_ms", 0.0),
+                "dispersion_ms": n.get("dispersion_ms", 0.0)}
+
+    def step_particles(self, n):
+        """n surface steps: repulsion (passes 1-2, Eq 47), constraint (Eq 36)
+        and dispersion when due (Figure 14 with Figure 15's step 2)."""
+        passes = []
+        if "constraint" not in self.scene.effects:
+            return passes
+        for _ in range(int(n)):
+            if self.neighbours is not None:
+                self.neighbours.step()
+                passes += ["positions", "repulsion", "repulsion_integrate"]
+            self.surface.step(1)
+            passes.append("constraint")
+            self.step_count += 1
+            if self.disperse_every and self.step_count % self.disperse_every == 0:
+                self.neighbours.disperse()
+                passes.append("dispersion")
+        return passes
+
+    def settle(self, steps=None):
+        """Surface steps before frame 0 (the seeds find the surface); their
+        cost is kept apart from the frames' in summary()["settle"]."""
+        steps = self.scene.settle_steps if steps is None else int(steps)
+        t0 = _now()
+        self.step_particles(steps)
+        cur = self._gpu_counters()
+        self.settle_record = {"steps": steps, "wall_ms": _now() - t0,
+                              **{k: cur[k] - self._last_stats[k] for k in cur}}
+        self._last_stats = cur
+
+    def camera(self):
+        c = dict(self.scene.camera)
+        eye, target = c["eye"], c["target"]
+        if c.get("auto_frame", True):
+            a = self.atom_positions0.astype(np.float64)
+            lo, hi = a.min(axis=0), a.max(axis=0)
+            centre = (lo + hi) / 2
+            rad = np.linalg.norm(hi - lo) / 2 + self.scene.surface["radius"]
+            view = np.asarray(eye, np.float64) - np.asarray(target, np.float64)
+            view = view / (np.linalg.norm(view) or 1.0)
+            dist = rad / math.tan(math.radians(c["fov_y_degrees"]) / 2) * 1.05
+            eye, target = tuple(centre + view * dist), tuple(centre)
+        # an all-zero colour selects the C default (white): a requested black is 1e-6
+        bg = tuple(c["background"]) if any(c["background"]) else (1e-6, 1e-6, 1e-6)
+        return Camera(eye=tuple(eye), target=tuple(target), up=tuple(c["up"]),
+                      fov_y_degrees=c["fov_y_degrees"], sprite_radius=c["sprite_radius"],
+                      mode=c["mode"], background=bg, density_ref=c.get("density_ref") or 1.0)
+
+    def render(self):
+        c = self.scene.camera
+        return self.surface.render(self.camera(), c["width"], c["height"])
+
+    def frame(self, render=True):
+        """One frame: atoms, hash upload if they moved, the particle steps,
+        the render. Returns (image or None, record)."""
+        t0 = _now()
+        moved = self._move_atoms(self.scene.atom_steps_per_frame)
+        if self.scene.atoms.get("sequence") and self.frame_index > 0:
+            # one file per frame: the velocities the file gives, else the
+            # finite difference over one frame's time
+            nxt, vel = atom_frame(self.scene, self.frame_index, velocities=True)
+            if vel is None:
+                vel = (nxt - self.atom_positions) / (self.dt * self.scene.steps_per_frame)
+            self.atom_velocities = np.ascontiguousarray(vel, np.float32)
+            self.atom_positions = np.ascontiguousarray(nxt, np.float32)
+            moved = True
+        t1 = _now()
+        uploaded = self._upload_atoms() if moved else False
+        t2 = _now()
+        passes = (["hash_upload"] if uploaded else []) + self.step_particles(self.scene.steps_per_frame)
+        image = None
+        if render:
+            image = self.render()
+            passes.append("render")
+        t3 = _now()
+        cur = self._gpu_counters()
+        delta = {k: cur[k] - self._last_stats[k] for k in cur}
+        self._last_stats = cur
+        rec = {"frame": self.frame_index, "passes": passes,
+               "pass_counts": {p: passes.count(p) for p in dict.fromkeys(passes)},
+               "draw_calls": delta["draw_calls"], "bytes_uploaded": delta["bytes_uploaded"],
+               "bytes_read_back": delta["bytes_read_back"],
+               "ms": {"atoms_cpu": t1 - t0, "hash_build_and_upload": t2 - t1,
+                      "constraint": delta["constraint_ms"], "repulsion_search": delta["search_ms"],
+                      "repulsion_integrate": delta["integrate_ms"],
+                      "dispersion": delta["dispersion_ms"], "render": delta["render_ms"],
+                      "frame_total": t3 - t0}}
+        self.report.append(rec)
+        self.frame_index += 1
+        self.time += self.dt * self.scene.steps_per_frame
+        return image, rec
+
+    def summary(self):
+        """Totals over the frames run so far."""
+        tot = {"frames": len(self.report), "draw_calls": 0, "bytes_uploaded": 0, "bytes_read_back": 0,
+               "pass_counts": {}, "ms": {}}
+        for r in self.report:
+            for k in ("draw_calls", "bytes_uploaded", "bytes_read_back"):
+                tot[k] += r[k]
+            for p, c in r["pass_counts"].items():
+                tot["pass_counts"][p] = tot["pass_counts"].get(p, 0) + c
+            for k, v in r["ms"].items():
+                tot["ms"][k] = tot["ms"].get(k, 0.0) + v
+        tot["effects"] = self.effects
+        tot["objects"] = {"atoms_sph": self.atoms is not None, "neighbours": self.neighbours is not None,
+                          "dispersion_program": bool(self.neighbours is not None
+                                                     and self.neighbours.stats()["dispersion_events"])}
+        tot["hash"] = dict(self.hash_stats)
+        tot["settle"] = self.settle_record
+        return tot
+
+    def state(self):
+        """Particle and atom arrays (a readback: for --dump and measures)."""
+        st = self.surface.read()
+        st["atom_positions"] = self.atom_positions.copy()
+        st["atom_velocities"] = self.atom_velocities.copy()
+        return st
+
+    def release(self):
+        for o in (self.neighbours, self.surface, self.hash, self.atoms):
+            if o is not None:
+                o.release()
+        self.neighbours = self.surface = self.atoms = None

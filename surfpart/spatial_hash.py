@@ -1,0 +1,159 @@
+"""The spatial hash of the fluid atoms (thesis 3.6.2-3.6.3) on surfpart._lib.
+
+    with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as sh:
+        stats = sh.build(positions)
+        tex = sh.textures()          # table, position_pool, velocity_pool
+        idx = sh.query((0, 0, 0))    # atom indices a particle there reads
+
+`hash_indices` is the library's float Eq 52-53 (the same operations as
+glsl/hash.glsl); its independent references (exact integer arithmetic, and
+NumPy float32 operation by operation) are in surfpart_study.reference.hash.
+
+hash_function="uint32" (SpatialHash, Surface, `hash_buckets`) selects the
+modern option beside the thesis' float Eq 53: the bucket in 32-bit unsigned
+arithmetic (DEVIATIONS N-HASH-UINT).
+"""
+import ctypes as C
+
+import numpy as np
+
+from . import _lib
+from . import errors
+
+METHODS = {"a": 0, "a_culled": 1, "b": 2}
+P1, P2, P3 = 11113, 12979, 13513
+FLOAT_EXACT_INT = 1 << 24
+HASH_FUNCTIONS = {"float": 0, "uint32": 1}
+
+
+def hash_function_code(name):
+    """"float" (the thesis' Eq 53, default) or "uint32" -> sp_hash_function."""
+    if name is None:
+        return 0
+    try:
+        return HASH_FUNCTIONS[str(name).lower()]
+    except KeyError:
+        raise errors.InvalidArgumentError(
+            f"hash_function = {name!r}: must be one of {list(HASH_FUNCTIONS)}") from None
+
+
+def _method(m):
+    if isinstance(m, int):
+        return m
+    try:
+        return METHODS[str(m).lower()]
+    except KeyError:
+        raise ValueError(f"method: {m!r}, expected one of 'A', 'A_culled', 'B'") from None
+
+
+def points_array(points):
+    p = np.ascontiguousarray(points, dtype=np.float32)
+    if p.ndim == 1:
+        p = p.reshape(1, 3)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points: shape {p.shape}, expected (N, 3)")
+    return p
+
+
+class SpatialHash(_lib.Owned):
+    """sp_hash: build the cell table and attribute pools, read them back,
+    query them. Zero / None arguments take the library's defaults (hash size
+    6067, cell 1.5 or 2 radius for B, radius 3, width 4096)."""
+
+    DESTROY = "sp_hash_destroy"
+
+    def __init__(self, method="A", hash_size=None, cell_size=None, offset=0.0, radius=3.0,
+                 texture_width=None, max_texture_size=None, hash_function="float"):
+        self._handle = None
+        if hash_size is not None and int(hash_size) == 0:
+            # 0 in the C desc means "default"; an explicit 0 here is a mistake
+            raise errors.OutOfRangeError(
+                f"SP_ERR_OUT_OF_RANGE: hash_size = 0: must be in [1, {FLOAT_EXACT_INT})",
+                code=2, name="SP_ERR_OUT_OF_RANGE")
+        if cell_size is not None and float(cell_size) == 0.0:
+            raise errors.OutOfRangeError("SP_ERR_OUT_OF_RANGE: cell_size = 0: must be > 0",
+                                         code=2, name="SP_ERR_OUT_OF_RANGE")
+        d = _lib.HashDesc()
+        d.method = _method(method)
+        d.hash_size = int(hash_size or 0)
+        d.cell_size = float(cell_size or 0.0)
+        d.offset = float(offset)
+        d.radius = float(radius or 0.0)
+        d.texture_width = int(texture_width or 0)
+        d.max_texture_size = int(max_texture_size or 0)
+        d.hash_function = hash_function_code(hash_function)
+        h = C.c_void_p()
+        _lib.call("sp_hash_create", C.byref(d), C.byref(h))
+        self._handle = h
+        _lib.fn("sp_hash_desc_defaults")(C.byref(d))
+        self.desc = _lib.struct_dict(d)
+        self.hash_function = str(hash_function).lower()
+        self.stats = None
+
+
+    def build(self, positions, velocities=None):
+        """Builds the table and pools for the atoms; returns the stats dict
+        (sp_hash_stats: added_elements, unique_grid_cells, ...)."""
+        x = points_array(positions)
+        v = None
+        if velocities is not None:
+            v = points_array(velocities)
+            if v.shape != x.shape:
+                raise ValueError(f"velocities: shape {v.shape}, expected {x.shape}")
+        _lib.call("sp_hash_build", self._h(), _lib.fptr(x),
+                  None if v is None else _lib.fptr(v), len(x))
+        st = _lib.HashStats()
+        _lib.call("sp_hash_get_stats", self._h(), C.byref(st))
+        self.stats = _lib.struct_dict(st)
+        return dict(self.stats)
+
+    def textures(self):
+        """{"table", "position_pool", "velocity_pool"}: float32 (H, W, 4)
+        arrays, as uploaded (row 0 first)."""
+        if self.stats is None:
+            raise errors.StateError("SP_ERR_STATE: build() first", code=10, name="SP_ERR_STATE")
+        s = self.stats
+        table = np.zeros((s["table_height"], s["table_width"], 4), np.float32)
+        pp = np.zeros((s["pool_height"], s["pool_width"], 4), np.float32)
+        vp = np.zeros_like(pp)
+        _lib.call("sp_hash_get_textures", self._h(), _lib.fptr(table), _lib.fptr(pp),
+                  _lib.fptr(vp))
+        return {"table": table, "position_pool": pp, "velocity_pool": vp}
+
+    def query(self, point):
+        """The atom indices a surface particle at `point` reads: its bucket
+        (A, A_culled) or the 8 corner buckets (B), duplicates kept."""
+        p = np.ascontiguousarray(point, dtype=np.float32).reshape(3)
+        found = C.c_int()
+        _lib.call("sp_hash_query", self._h(), _lib.fptr(p), None, 0, C.byref(found))
+        out = np.zeros(max(found.value, 1), np.int32)
+        _lib.call("sp_hash_query", self._h(), _lib.fptr(p),
+                  out.ctypes.data_as(_lib.c_int32_p), len(out), C.byref(found))
+        return out[:found.value].copy()
+
+
+def hash_indices(points, cell_size, offset, hash_size):
+    """Eq 52-53 in the library's float arithmetic: float32 (N,)."""
+    p = points_array(points)
+    out = np.zeros(len(p), np.float32)
+    _lib.call("sp_hash_indices", _lib.fptr(p), len(p), float(cell_size), float(offset),
+              int(hash_size), _lib.fptr(out))
+    return out
+
+
+def hash_buckets(points, cell_size, offset, hash_size, hash_function="float"):
+    """Eq 52-53 with the library's arithmetic of `hash_function` ("float":
+    as hash_indices; "uint32": the integer option): float32 (N,)."""
+    p = points_array(points)
+    d = _lib.HashDesc()
+    d.hash_size = int(hash_size)
+    d.cell_size = float(cell_size)
+    d.offset = float(offset)
+    d.hash_function = hash_function_code(hash_function)
+    if d.hash_size == 0 or d.cell_size == 0.0:   # 0 would select the C default
+        raise errors.OutOfRangeError(
+            f"SP_ERR_OUT_OF_RANGE: hash_size = {hash_size}, cell_size = {cell_size}: must be > 0",
+            code=2, name="SP_ERR_OUT_OF_RANGE")
+    out = np.zeros(len(p), np.float32)
+    _lib.call("sp_hash_buckets", C.byref(d), _lib.fptr(p), len(p), _lib.fptr(out))
+    return out

@@ -1,0 +1,187 @@
+"""`bench pipeline`: milliseconds per pass of the full pipeline (Figure 16:
+constraint, passes 1+2 of the image-space search, Eq 47 integration,
+dispersion, render) at 16384 and 65536 particles and position images of
+256 and 512 pixels, with what the passes buy after a fixed number of
+steps: the recall of the image-space search against the brute-force pairs
+within h', and the evenness (cv) of the particle density sigma (Eq 45).
+
+Target: the full pipeline at 65536 particles at >= 24 fps (twice the
+thesis' 12 fps at the highest level of detail, Figure 33).
+"""
+import numpy as np
+
+from surfpart_study import reference as ref
+from . import constraint as C
+from .timing import markdown_table, write_csv
+from surfpart.pipeline import Pipeline
+from surfpart.scene import load_scene
+from surfpart import paths
+
+TARGET_FPS = 24.0
+THESIS_FPS = 12.0       # Figure 33: 65536 particles, repulsion on
+STAGES = ("constraint", "repulsion_search", "repulsion_integrate", "dispersion", "render",
+          "hash_build_and_upload", "atoms_cpu", "frame_total")
+
+
+def default_scene(**overrides):
+    return load_scene(paths.SCENES / "default.toml", overrides)
+
+
+def search_quality(nb, surf):
+    """(recall, density cv, lost fraction, stored fraction) of the current
+    state: pass 1 runs on the current positions; a directed pair (j
+    receives from i) of the brute-force pairs within h' is found when j is
+    stored in the position image (pass 2 splats every particle, a receiver
+    must be front-most in its pixel)."""
+    nb.step()
+    img = nb.read()["image"]
+    st = surf.read(("position",))
+    p, ok = st["position"].astype(np.float64), st["status"] != 1
+    idx = img[..., 3].ravel()
+    stored = np.zeros(len(p), bool)
+    stored[idx[idx >= 0].astype(np.int64)] = True
+    h_p = nb.desc["radius"]
+    keep = np.nonzero(ok)[0]
+    pairs = keep[ref.true_pairs(p[keep], h_p)]
+    recall = (stored[pairs[:, 0]].sum() + stored[pairs[:, 1]].sum()) / max(2 * len(pairs), 1)
+    return float(recall), density_cv(p[keep], h_p, nb.desc["strength"]), float(1 - ok.mean()), \
+        float(stored[keep].mean())
+
+
+def density_cv(p, h_p, strength=1.0):
+    _, sigma = ref.repulsion_density(p, h_p, strength)
+    return float(np.std(sigma) / np.mean(sigma))
+
+
+def _frames(pipe, reps, warmup=2):
+    for _ in range(warmup):
+        pipe.frame()
+    return summarise(pipe, [pipe.frame()[1] for _ in range(reps)])
+
+
+def summarise(pipe, recs):
+    """Medians per stage over Pipeline run-report records."""
+    ms = {k: np.array([r["ms"][k] for r in recs]) for k in STAGES}
+    row = {f"{k}_ms": float(np.median(v)) for k, v in ms.items()}
+    # dispersion runs every `interval`: its mean per frame, not the median (0)
+    row["dispersion_ms"] = float(ms["dispersion"].mean())
+    passes = sum(ms[k] for k in STAGES[:-1])
+    row["passes_ms"] = float(np.median(passes))
+    row["passes_q1_ms"], row["passes_q3_ms"] = np.percentile(passes, [25, 75]).tolist()
+    row["readback_ms"] = float(np.median(ms["frame_total"] - passes))
+    row["fps"] = 1e3 / row["passes_ms"]
+    row["fps_with_readback"] = 1e3 / row["frame_total_ms"]
+    if pipe.neighbours is not None:
+        s = pipe.neighbours.stats()
+        row["dispersion_ms_per_event"] = s["dispersion_ms"] / max(s["dispersion_events"], 1)
+        row["splat_point_size_px"] = s["point_size"]
+    row["draw_calls_per_frame"] = float(np.mean([r["draw_calls"] for r in recs]))
+    row["bytes_uploaded_per_frame"] = float(np.mean([r["bytes_uploaded"] for r in recs]))
+    row["passes_per_frame"] = " ".join(f"{k}x{v}" for k, v in recs[-1]["pass_counts"].items())
+    return row
+
+
+def run(out, backend=None, quick=False, repeats=None):
+    out = C.out_dir(out)
+    # 10 frames of 1 step: one dispersion event (every 10 steps) falls inside
+    reps = C.repeats_for(quick, repeats, full=10, fast=10)
+    counts = (4096, 16384) if quick else (16384, 65536)
+    resolutions = (256, 512)
+    steps = 20 if quick else 100      # 100 x 0.05 s = 5 s (the thesis: about 10 s to even out, 3.7.4)
+    rows = []
+    with C.open_context(backend) as ctx:
+        for n in counts:
+            base = default_scene(**{"surface.particle_count": n, "scene.settle_steps": steps})
+            with Pipeline(ctx, base) as pipe:        # distribution off: the reference evenness
+                pipe.settle()
+                st = pipe.surface.read(("position",))
+                cv_off = density_cv(st["position"][st["status"] != 1].astype(np.float64),
+                                    2 * base.camera["sprite_radius"])
+                r0 = _frames(pipe, reps)
+            rows.append({"particles": n, "resolution": "", "effects": "constraint", **r0,
+                         "density_cv": cv_off, "steps": steps})
+            for res in resolutions:
+                sc = base.with_overrides({"effects.repulsion.resolution": res,
+                                          "effects.dispersion": True})
+                with Pipeline(ctx, sc) as pipe:
+                    pipe.settle()
+                    recall, cv, lost, stored = search_quality(pipe.neighbours, pipe.surface)
+                    r = _frames(pipe, reps)
+                rows.append({"particles": n, "resolution": res,
+                             "effects": "constraint+repulsion+dispersion", **r, "recall": recall,
+                             "stored_fraction": stored, "density_cv": cv, "lost_fraction": lost,
+                             "steps": steps})
+                print(f"{n} particles, image {res}: {r['fps']:.2f} fps, recall {recall:.3f}, "
+                      f"cv {cv:.3f}", flush=True)
+        L = C.header(ctx, "The full pipeline per pass (Figure 16)",
+                     f"scenes/default.toml (100 rest atoms, method A, cell 1.5, hash 6067) with "
+                     f"[effects.repulsion] (strength 1, h' = 2 x sprite radius 0.35 = 0.7, damping "
+                     f"1) and [effects.dispersion] (every 0.5 s, factor 0.5) added, particle count "
+                     f"and position-image resolution as in each row; {steps} steps before the "
+                     f"quality readings; {reps} frames timed after 2 warm-up frames (Pipeline "
+                     "run report, passes fenced by glFinish in C); render 512x512")
+    write_csv(out / "pipeline.csv", rows)
+
+    keys = ["particles", "resolution", "effects", "constraint_ms", "repulsion_search_ms",
+            "repulsion_integrate_ms", "dispersion_ms", "render_ms", "hash_build_and_upload_ms",
+            "passes_ms", "fps", "readback_ms", "fps_with_readback", "recall", "stored_fraction",
+            "density_cv"]
+    L += ["## Milliseconds per pass (median over frames; dispersion: mean per frame)", "",
+          markdown_table(rows, keys), "",
+          "fps = 1000 / passes_ms, the sum of the passes (and the hash upload, none: static atoms) "
+          "as a display would run them; readback_ms is the rest of the Pipeline frame (reading "
+          "the 512x512 image back to 8-bit RGB for a PNG), fps_with_readback includes it.", "",
+          "recall: directed pairs (j receives from i) of the brute-force pairs within h' whose "
+          "receiver j is stored in the position image (pass 1), over all pairs; stored_fraction: "
+          "particles front-most in their pixel; density_cv: std / mean of sigma (Eq 45, "
+          "surfpart_study.reference.repulsion_density, spiky, all pairs within h') on the positions.", ""]
+    big = [r for r in rows if r["particles"] == max(counts) and r["resolution"] != ""]
+    L += ["## Target: full pipeline at 65536 particles >= 24 fps", ""]
+    for r in big:
+        ok = r["fps"] >= TARGET_FPS
+        gpu = {k: r[f"{k}_ms"] for k in ("constraint", "repulsion_search", "repulsion_integrate",
+                                         "dispersion", "render")}
+        worst = max(gpu, key=gpu.get)
+        L.append(f"- {r['particles']} particles, image {r['resolution']}: {r['fps']:.2f} fps "
+                 f"({r['passes_ms']:.1f} ms; {r['fps_with_readback']:.2f} fps with the image "
+                 f"readback): {'met' if ok else 'missed'} (target "
+                 f"{TARGET_FPS:g} fps = {1e3 / TARGET_FPS:.1f} ms; thesis {THESIS_FPS:g} fps). "
+                 f"Largest pass: {worst} {gpu[worst]:.1f} ms; " +
+                 ", ".join(f"{k} {v:.1f}" for k, v in gpu.items()) + " ms.")
+    for r in big:
+        if r["fps"] >= TARGET_FPS:
+            continue
+        parts = sorted(((k, r[f"{k}_ms"]) for k in ("repulsion_search", "render", "constraint",
+                                                     "repulsion_integrate", "dispersion")),
+                       key=lambda kv: -kv[1])
+        px = r.get("splat_point_size_px", 0)
+        L.append(f"- Why ({r['particles']}, image {r['resolution']}): " +
+                 ", ".join(f"{k} {100 * v / r['passes_ms']:.0f} %" for k, v in parts) +
+                 f". Pass 2 draws every particle as a {px}x{px}-pixel point (the disc of h' = "
+                 f"{r.get('h_p', 0.7):g} at this image resolution) with additive RGBA32F blending: "
+                 f"{r['particles'] * px * px / 1e6:.0f} M fragments per step "
+                 f"({1e6 * r['repulsion_search_ms'] / (r['particles'] * px * px):.1f} ns each, "
+                 "passes 1 and 2 together), shaded by llvmpipe on "
+                 "the same two CPU cores that run everything else; the render of the sprites adds a "
+                 "per-point vertex cost and the fill (bench constraint). Without the render: "
+                 f"{1e3 / (r['passes_ms'] - r['render_ms']):.1f} fps.")
+    L.append("")
+    (out / "report.md").write_text("\n".join(L))
+
+    plt = C.plt()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    lab = [f"{r['particles']}\n{r['resolution'] or 'off'}" for r in rows]
+    bottom = np.zeros(len(rows))
+    for k in ("constraint", "repulsion_search", "repulsion_integrate", "dispersion", "render",
+              "hash_build_and_upload"):
+        v = np.array([r[f"{k}_ms"] for r in rows])
+        ax.bar(lab, v, bottom=bottom, label=k)
+        bottom += v
+    ax.axhline(1e3 / TARGET_FPS, color="k", ls="--", label=f"target {TARGET_FPS:g} fps")
+    ax.set_ylabel("ms per frame")
+    ax.set_xlabel("particles / position image (off: distribution off)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "pipeline.png", dpi=100)
+    plt.close(fig)
+    return 0

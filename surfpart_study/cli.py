@@ -1,0 +1,54 @@
+"""The study's commands on the `surfpart` command line (entry points of the
+group "surfpart.commands", see pyproject.toml): repro, bench, longrun; the
+golden store's command is surfpart_study.golden.cli."""
+from surfpart.cli import add_backend, out_dir
+
+from . import longrun
+from .bench import accuracy, approx, constraint, effects, lookups, pipeline, scaling, tables
+from .repro import figures
+from .repro import tables as repro_tables
+
+REPORTS = {"constraint": constraint, "pipeline": pipeline, "effects": effects, "tables": tables,
+           "accuracy": accuracy, "lookups": lookups, "scaling": scaling, "approx": approx}
+
+
+def _repro(args):
+    out_dir(args.out)
+    if args.what == "tables":
+        repro_tables.repro_tables(args.out, seed=args.seed)
+    else:
+        figures.repro_figures(args.out, backend=args.backend, quick=args.quick)
+    print(f"wrote {args.out}/report.md")
+    return 0
+
+
+def register_repro(subparsers):
+    s = subparsers.add_parser("repro", help="reproduce the thesis' tables or figures")
+    s.add_argument("what", choices=["tables", "figures"])
+    s.add_argument("--out", required=True)
+    s.add_argument("--seed", type=int, default=0)
+    add_backend(s)
+    s.add_argument("--quick", action="store_true", help="small sizes (the test suite's smoke run)")
+    s.set_defaults(fn=_repro)
+
+
+def _bench(args):
+    out_dir(args.out)
+    return REPORTS[args.what].run(out=args.out, backend=args.backend, quick=args.quick,
+                                  repeats=args.repeats) or 0
+
+
+def register_bench(subparsers):
+    s = subparsers.add_parser("bench", help="benchmarks (timings live here, never in tests)")
+    s.add_argument("what", choices=list(REPORTS))
+    s.add_argument("--out", required=True)
+    add_backend(s)
+    s.add_argument("--quick", action="store_true", help="small sizes (the test suite's smoke run)")
+    s.add_argument("--repeats", type=int, default=None)
+    s.set_defaults(fn=_bench)
+
+
+def register_longrun(subparsers):
+    s = subparsers.add_parser("longrun", help="long runs of the hard-case catalogue, invariants checked")
+    longrun.add_arguments(s)
+    s.set_defaults(fn=longrun.main)
