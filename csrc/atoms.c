@@ -137,39 +137,13 @@ float sp_atoms_max_dt(const sp_atoms_desc *desc)
     return max_dt_resolved(&d);
 }
 
-static sp_result check_positive(const char *name, float v)
-{
-    if (!isfinite(v)) return sp__fail(SP_ERR_INVALID_ARGUMENT, "desc.%s = %g: must be finite", name, v);
-    if (!(v > 0.0f)) return sp__fail(SP_ERR_OUT_OF_RANGE, "desc.%s = %g: must be > 0", name, v);
-    return SP_OK;
-}
-
-static sp_result check_finite3(const char *name, const float *v)
-{
-    if (!sp__all_finite(v, 3))
-        return sp__fail(SP_ERR_INVALID_ARGUMENT, "desc.%s = (%g, %g, %g): must be finite", name,
-                        v[0], v[1], v[2]);
-    return SP_OK;
-}
-
 static sp_result validate_desc(const sp_atoms_desc *d)
 {
-    if (d->count < 1 || d->count >= SP_FLOAT_EXACT_INT)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "desc.count = %d: must be in [1, %d)", d->count,
-                        SP_FLOAT_EXACT_INT);
+    SP_TRY(sp__params_check("sp_atoms_desc", d));
     unsigned known = SP_ATOMS_SPH | SP_ATOMS_GRAVITY | SP_ATOMS_WALLS | SP_ATOMS_BULLET;
     if (d->effects & ~known)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "desc.effects = 0x%x: unknown bits 0x%x (known 0x%x)",
                         d->effects, d->effects & ~known, known);
-    SP_TRY(check_positive("kernel_radius", d->kernel_radius));
-    SP_TRY(check_positive("rest_density", d->rest_density));
-    SP_TRY(check_positive("mass", d->mass));
-    SP_TRY(check_positive("stiffness", d->stiffness));
-    SP_TRY(check_positive("viscosity", d->viscosity));
-    SP_TRY(check_positive("wall_stiffness", d->wall_stiffness));
-    SP_TRY(check_positive("bullet_radius", d->bullet_radius));
-    SP_TRY(check_positive("max_speed", d->max_speed));
-    SP_TRY(check_positive("dt", d->dt));
     float mdt = max_dt_resolved(d);
     if (d->dt > mdt)
         return sp__fail(SP_ERR_OUT_OF_RANGE,
@@ -178,11 +152,6 @@ static sp_result validate_desc(const sp_atoms_desc *d)
     if (d->integrator != SP_INTEGRATOR_EULER && d->integrator != SP_INTEGRATOR_SEMI_IMPLICIT)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "desc.integrator = %d: must be 0 (EULER) or 1 (SEMI_IMPLICIT)",
                         d->integrator);
-    SP_TRY(check_finite3("gravity", d->gravity));
-    SP_TRY(check_finite3("box_min", d->box_min));
-    SP_TRY(check_finite3("box_max", d->box_max));
-    SP_TRY(check_finite3("bullet_position", d->bullet_position));
-    SP_TRY(check_finite3("bullet_velocity", d->bullet_velocity));
     if (d->effects & SP_ATOMS_WALLS)
         for (int k = 0; k < 3; ++k)
             if (!(d->box_min[k] < d->box_max[k]))

@@ -182,20 +182,12 @@ void sp_hash_desc_defaults(sp_hash_desc *d)
                                : SP_HASH_DEFAULT_WIDTH;
 }
 
-static sp_result validate_hash_size(int h)
+/* The arguments of sp_hash_indices, against the sp_hash_desc rows. */
+static sp_result validate_cell(int hash_size, float s, float c)
 {
-    if (h < 1 || h >= SP_FLOAT_EXACT_INT)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "hash_size = %d: must be in [1, %d)", h, SP_FLOAT_EXACT_INT);
-    return SP_OK;
-}
-
-static sp_result validate_cell(float s, float c)
-{
-    if (isnan(s) || isinf(s))
-        return sp__fail(SP_ERR_INVALID_ARGUMENT, "cell_size = %g: must be finite and > 0", s);
-    if (!(s > 0.0f)) return sp__fail(SP_ERR_OUT_OF_RANGE, "cell_size = %g: must be > 0", s);
-    if (!isfinite(c)) return sp__fail(SP_ERR_INVALID_ARGUMENT, "offset = %g: must be finite", c);
-    return SP_OK;
+    SP_TRY(sp__param_check_value("sp_hash_desc", "hash_size", hash_size));
+    SP_TRY(sp__param_check_value("sp_hash_desc", "cell_size", s));
+    return sp__param_check_value("sp_hash_desc", "offset", c);
 }
 
 static sp_result validate_function(int fn)
@@ -210,20 +202,12 @@ static sp_result validate_desc(const sp_hash_desc *d)
     if (d->method != SP_HASH_A && d->method != SP_HASH_A_CULLED && d->method != SP_HASH_B)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "method = %d: must be 0 (A), 1 (A_CULLED) or 2 (B)",
                         d->method);
-    SP_TRY(validate_hash_size(d->hash_size));
-    SP_TRY(validate_cell(d->cell_size, d->offset));
     SP_TRY(validate_function(d->hash_function));
-    if (!isfinite(d->radius))
-        return sp__fail(SP_ERR_INVALID_ARGUMENT, "radius = %g: must be finite and > 0", d->radius);
-    if (!(d->radius > 0.0f)) return sp__fail(SP_ERR_OUT_OF_RANGE, "radius = %g: must be > 0", d->radius);
+    SP_TRY(sp__params_check("sp_hash_desc", d));
     if (d->method == SP_HASH_B && d->cell_size < 2.0f * d->radius)
         return sp__fail(SP_ERR_OUT_OF_RANGE,
                         "cell_size = %g: method B needs cell_size >= 2 radius = %g (8 corner queries)",
                         d->cell_size, 2.0f * d->radius);
-    if (d->max_texture_size < 1)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "max_texture_size = %d: must be >= 1", d->max_texture_size);
-    if (d->texture_width < 1)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "texture_width = %d: must be >= 1", d->texture_width);
     if (d->texture_width > d->max_texture_size)
         return sp__fail(SP_ERR_LIMIT, "texture_width = %d: must be <= max_texture_size = %d",
                         d->texture_width, d->max_texture_size);
@@ -550,8 +534,7 @@ static sp_result hash_points(int fn, const float *points, int count, float cell_
 {
     if (count < 0 || count >= SP_FLOAT_EXACT_INT)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "count = %d: must be in [0, %d)", count, SP_FLOAT_EXACT_INT);
-    SP_TRY(validate_hash_size(hash_size));
-    SP_TRY(validate_cell(cell_size, offset));
+    SP_TRY(validate_cell(hash_size, cell_size, offset));
     if (count == 0) return SP_OK;
     SP_CHECK_PTR(points);
     SP_CHECK_PTR(out);

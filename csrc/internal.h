@@ -10,9 +10,6 @@
 #define SP_PRINTF(a, b) __attribute__((format(printf, a, b)))
 #else
 #define SP_PRINTF(a, b)
-/* The resolved descriptor a hash was created with (hash.c). */
-sp_result sp__hash_desc(sp_hash *hash, sp_hash_desc *out);
-
 #endif
 
 /* The one error funnel (errors.c): formats the message into this thread's
@@ -47,5 +44,14 @@ int sp__all_finite(const float *v, size_t n);
 
 /* The resolved descriptor a hash was created with (hash.c). */
 sp_result sp__hash_desc(sp_hash *hash, sp_hash_desc *out);
+
+/* Checks every field of descriptor `s` (of struct `desc`, e.g.
+ * "sp_surface_desc") against the parameter table (params.c): NaN or inf
+ * SP_ERR_INVALID_ARGUMENT, out of bounds SP_ERR_OUT_OF_RANGE, the message
+ * naming the field, the value and the bound. */
+sp_result sp__params_check(const char *desc, const void *s);
+/* One value against the row `name` of struct `desc`, for arguments that are
+ * not in a descriptor (sp_hash_indices' hash size and cell size). */
+sp_result sp__param_check_value(const char *desc, const char *name, double v);
 
 #endif

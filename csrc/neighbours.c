@@ -23,7 +23,7 @@ void sp_neighbours_desc_defaults(sp_neighbours_desc *d)
     if (d->resolution == 0) d->resolution = 512;
     if (d->radius == 0) d->radius = 0.7f;
     if (d->strength == 0) d->strength = 1.0f;
-    if (d->damping == 0) d->damping = 1.0f;
+    if (d->damping == 0 && !(d->zero_is_value & SP_NEIGHBOURS_ZERO_DAMPING)) d->damping = 1.0f;
     if (d->dispersion_factor == 0) d->dispersion_factor = 0.5f;
     if (d->seed == 0) d->seed = 1;
 }
@@ -49,25 +49,14 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
     sp_neighbours_desc d = {0};
     if (desc) d = *desc;
     sp_neighbours_desc_defaults(&d);
+    /* The table's bounds keep Eq 45-46 finite in float: W_spiky(0, h') =
+     * 15 / (pi h'^6) is 4.8e18 at h' = 1e-3, and c W(0, h') summed over a
+     * pixel's worth of neighbours stays far below FLT_MAX for c <= 1e6. */
+    SP_TRY(sp__params_check("sp_neighbours_desc", &d));
     int max = ctx->info.max_texture_size;
-    if (d.resolution < 16 || d.resolution > max)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "resolution = %d: must be in [16, %d] (GL_MAX_TEXTURE_SIZE)",
+    if (d.resolution > max)
+        return sp__fail(SP_ERR_LIMIT, "resolution = %d: must be in [16, %d] (GL_MAX_TEXTURE_SIZE)",
                         d.resolution, max);
-    /* Bounds that keep Eq 45-46 finite in float: W_spiky(0, h') = 15 / (pi h'^6)
-     * is 4.8e18 at h' = 1e-3, and c W(0, h') summed over a pixel's worth of
-     * neighbours stays far below FLT_MAX for c <= 1e6. */
-    if (!isfinite(d.radius) || d.radius < 1e-3f || d.radius > 1e4f)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "radius = %g: h' must be in [1e-3, 1e4]", (double)d.radius);
-    if (!isfinite(d.strength) || d.strength <= 0 || d.strength > 1e6f)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "strength = %g: must be in (0, 1e6]", (double)d.strength);
-    if (!isfinite(d.damping) || d.damping < 0)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "damping = %g: must be finite and >= 0", (double)d.damping);
-    if (!isfinite(d.max_speed) || d.max_speed < 0)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "max_speed = %g: must be finite and >= 0 (0: 0.25 h' / dt)",
-                        (double)d.max_speed);
-    if (!isfinite(d.dispersion_factor) || d.dispersion_factor <= 0)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "dispersion_factor = %g: must be finite and > 0",
-                        (double)d.dispersion_factor);
     sp_neighbours *n = calloc(1, sizeof *n);
     if (!n) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_neighbours_create: out of memory");
     n->surface = surface;

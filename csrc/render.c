@@ -15,9 +15,10 @@ void sp_camera_defaults(sp_camera *c)
     if (c->near_plane == 0) c->near_plane = 0.1f;
     if (c->far_plane == 0) c->far_plane = 1000.0f;
     if (c->sprite_radius == 0) c->sprite_radius = 0.35f;
-    if (c->background[0] == 0 && c->background[1] == 0 && c->background[2] == 0)
+    if (c->background[0] == 0 && c->background[1] == 0 && c->background[2] == 0 &&
+        !(c->zero_is_value & SP_CAMERA_ZERO_BACKGROUND))
         c->background[0] = c->background[1] = c->background[2] = 1.0f;
-    if (c->colour[0] == 0 && c->colour[1] == 0 && c->colour[2] == 0) {
+    if (c->colour[0] == 0 && c->colour[1] == 0 && c->colour[2] == 0 && !(c->zero_is_value & SP_CAMERA_ZERO_COLOUR)) {
         c->colour[0] = 0.25f;
         c->colour[1] = 0.45f;
         c->colour[2] = 0.85f;
@@ -77,27 +78,16 @@ static void sp__projection_matrix(const sp_camera *c, double aspect, float m[16]
 
 static sp_result sp__check_camera(const sp_camera *c)
 {
-    const float *groups[] = {c->eye, c->target, c->up, c->background, c->colour, c->light_dir};
-    for (size_t i = 0; i < sizeof groups / sizeof *groups; ++i)
-        if (!sp__all_finite(groups[i], 3))
-            return sp__fail(SP_ERR_INVALID_ARGUMENT, "camera: a vector field is not finite");
-    const float scalars[] = {c->fov_y_degrees, c->near_plane, c->far_plane, c->sprite_radius};
-    if (!sp__all_finite(scalars, 4)) return sp__fail(SP_ERR_INVALID_ARGUMENT, "camera: a scalar field is not finite");
+    SP_TRY(sp__params_check("sp_camera", c));
     double dx = c->target[0] - c->eye[0], dy = c->target[1] - c->eye[1], dz = c->target[2] - c->eye[2];
     if (dx * dx + dy * dy + dz * dz <= 0)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "camera: eye and target coincide");
-    if (c->fov_y_degrees <= 0 || c->fov_y_degrees >= 180)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "camera.fov_y_degrees = %g: must be in (0, 180)", (double)c->fov_y_degrees);
-    if (c->near_plane <= 0 || c->far_plane <= c->near_plane)
+    if (c->far_plane <= c->near_plane)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "camera: near_plane = %g, far_plane = %g: need 0 < near < far",
                         (double)c->near_plane, (double)c->far_plane);
-    if (c->sprite_radius <= 0)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "camera.sprite_radius = %g: must be > 0", (double)c->sprite_radius);
     if (c->mode < 0 || c->mode > 2)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "camera.mode = %d: must be 0 (shaded), 1 (residual) or 2 (density)",
                         c->mode);
-    if (!isfinite(c->density_ref) || c->density_ref <= 0)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "camera.density_ref = %g: must be > 0", (double)c->density_ref);
     return SP_OK;
 }
 

@@ -24,7 +24,7 @@ void sp_surface_desc_defaults(sp_surface_desc *d)
         d->scale = (float)(1.0 / w0);
     }
     if (d->threshold == 0) d->threshold = 0.05f;
-    if (d->feedback == 0) d->feedback = 8.0f;
+    if (d->feedback == 0 && !(d->zero_is_value & SP_SURFACE_ZERO_FEEDBACK)) d->feedback = 8.0f;
     if (d->dt == 0) d->dt = 0.05f;
     if (d->max_step == 0) d->max_step = 0.5f;
     if (d->eps_grad == 0) d->eps_grad = 1e-6f;
@@ -33,48 +33,31 @@ void sp_surface_desc_defaults(sp_surface_desc *d)
     if (d->trap_residual == 0) d->trap_residual = 0.01f;
 }
 
-static sp_result sp__check_positive(const char *name, float v, float hi)
-{
-    if (!isfinite(v) || v <= 0.0f || v > hi)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "%s = %g: must be finite and in (0, %g]", name, (double)v,
-                        (double)hi);
-    return SP_OK;
-}
-
 static sp_result sp__validate(const sp_surface_desc *d, int max_tex)
 {
+    /* The table's bounds keep Eq 36 finite in float (tests/hard_cases): h^9
+     * in W_poly6 underflows below h ~ 6e-5; the peak of a lone atom's F,
+     * c W(0, h), and so |F^x|^2 must stay far from FLT_MAX. */
+    SP_TRY(sp__params_check("sp_surface_desc", d));
     long long cap = (long long)max_tex * max_tex;
     if (cap > SP_FLOAT_EXACT_INT) cap = SP_FLOAT_EXACT_INT - 1;
-    if (d->particle_count < 1 || d->particle_count > cap)
-        return sp__fail(SP_ERR_OUT_OF_RANGE,
+    if (d->particle_count > cap)
+        return sp__fail(SP_ERR_LIMIT,
                         "particle_count = %d: must be in [1, %lld] (float-exact indices, GL_MAX_TEXTURE_SIZE^2)",
                         d->particle_count, cap);
-    /* Bounds that keep Eq 36 finite in float (tests/hard_cases): h^9 in
-     * W_poly6 underflows below h ~ 6e-5; the peak of a lone atom's F,
-     * c W(0, h), and so |F^x|^2 must stay far from FLT_MAX. */
-    if (!isfinite(d->radius) || d->radius < 1e-3f || d->radius > 1e4f)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "radius = %g: must be in [1e-3, 1e4]", (double)d->radius);
     {
         double h3 = (double)d->radius * d->radius * d->radius;
         double w0 = d->kernel == SP_KERNEL_SPIKY ? 15.0 / (M_PI * h3) : 315.0 / (64.0 * M_PI * h3);
         double peak = (double)d->scale * w0;
-        if (!isfinite(d->scale) || !(peak >= 1e-6 && peak <= 1e6))
+        if (!(peak >= 1e-6 && peak <= 1e6))
             return sp__fail(SP_ERR_OUT_OF_RANGE,
                             "scale = %g: c W(0, h) (a lone atom's peak F) = %g must be in [1e-6, 1e6]",
                             (double)d->scale, peak);
     }
-    SP_TRY(sp__check_positive("threshold", d->threshold, 1e30f));
-    if (!isfinite(d->feedback) || d->feedback < 0.0f || d->feedback * d->dt >= 2.0f)
+    if (d->feedback * d->dt >= 2.0f)
         return sp__fail(SP_ERR_OUT_OF_RANGE,
                         "feedback = %g: must be >= 0 with feedback * dt < 2 (Euler stability of Eq 33), dt = %g",
                         (double)d->feedback, (double)d->dt);
-    SP_TRY(sp__check_positive("dt", d->dt, 10.0f));
-    SP_TRY(sp__check_positive("max_step", d->max_step, 1e6f));
-    if (!isfinite(d->eps_grad) || d->eps_grad < 1e-12f || d->eps_grad > 1.0f)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "eps_grad = %g: must be in [1e-12, 1]", (double)d->eps_grad);
-    if (d->trap_steps < 1 || d->trap_steps > 4096)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "trap_steps = %d: must be in [1, 4096]", d->trap_steps);
-    SP_TRY(sp__check_positive("trap_residual", d->trap_residual, 1e6f));
     if (d->kernel != SP_KERNEL_POLY6 && d->kernel != SP_KERNEL_SPIKY)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "kernel = %d: must be 0 (poly6) or 1 (spiky)", d->kernel);
     if (d->format != SP_FORMAT_RGBA32F && d->format != SP_FORMAT_RGBA16F)

@@ -29,7 +29,12 @@
  *            the context they were created in and must be destroyed before it.
  * STRUCTS    Descriptor structs follow the "all-zero means default" rule: a
  *            zero field takes the thesis' value listed beside it. Call
- *            sp_*_desc_defaults() to see the resolved values.
+ *            sp_*_desc_defaults() to see the resolved values. Where zero is
+ *            also a meaningful value (damping 0 is Eq 47 exactly), the
+ *            struct's `zero_is_value` bits say which fields hold a real 0.
+ * BOUNDS     Every number of a descriptor has its bounds in one table
+ *            (sp_param_*, csrc/params.c): the library checks against it
+ *            and the Python scene schema reads it, defaults included.
  * THREADS    A context is used from one thread at a time. The library keeps
  *            no global state beyond the per-thread error buffer and the
  *            dlopen'ed backend libraries (reference counted).
@@ -93,6 +98,38 @@ SP_API void sp_clear_error(void);
 /* (major << 16) | (minor << 8) | patch */
 SP_API uint32_t sp_version(void);
 SP_API const char *sp_version_string(void);
+
+/* ---------------------------------------------------------------- parameters */
+
+/* One row per number a descriptor holds (csrc/params.c). A set value must
+ * lie within [min, max] (an open end excludes the bound; +-HUGE_VAL: no
+ * bound); checks across fields and against the GL context are named in
+ * `doc`. default_value is what an all-zero descriptor resolves to. */
+typedef enum sp_param_type {
+    SP_PARAM_INT = 0,
+    SP_PARAM_FLOAT = 1,
+    SP_PARAM_UINT = 2,     /* uint32_t */
+    SP_PARAM_FLOAT3 = 3    /* float[3]; the bounds hold for each component */
+} sp_param_type;
+
+typedef struct sp_param_info {
+    const char *desc;          /* "sp_atoms_desc", "sp_hash_desc", "sp_surface_desc",
+                                  "sp_neighbours_desc" or "sp_camera" */
+    const char *name;          /* the field */
+    int type;                  /* sp_param_type */
+    double min, max;
+    int min_open, max_open;    /* 1: the bound itself is excluded */
+    double default_value[3];   /* [0] for scalars */
+    int derived;               /* 1: the default depends on other fields (see doc) */
+    unsigned zero_bit;         /* nonzero: the struct's zero_is_value bit that makes 0 a value */
+    const char *doc;           /* meaning, thesis reference, the checks beyond [min, max] */
+} sp_param_info;
+
+SP_API int sp_param_count(void);
+/* NULL outside [0, sp_param_count()). */
+SP_API const sp_param_info *sp_param_at(int index);
+/* NULL when the struct or field is unknown. */
+SP_API const sp_param_info *sp_param_find(const char *desc, const char *name);
 
 /* ---------------------------------------------------------------- context */
 
@@ -374,6 +411,9 @@ typedef enum sp_particle_status {
     SP_STATUS_CLIPPED = 3      /* the correction was shortened to max_step */
 } sp_particle_status;
 
+/* sp_surface_desc.zero_is_value bits */
+#define SP_SURFACE_ZERO_FEEDBACK (1u << 0)   /* feedback 0: no drift correction (Eq 33 off) */
+
 typedef struct sp_surface_desc {
     int particle_count;      /* [1, 2^24), default 65536 (3.7.2) */
     float radius;            /* h of Eq 43, default 3.0 (3.7.1, Figure 22), in [1e-3, 1e4] */
@@ -399,6 +439,7 @@ typedef struct sp_surface_desc {
     float trap_residual;     /* default 0.01 */
     int hash_function;       /* sp_hash_function the uploaded hash was built with (the
                                 constraint shader is compiled for one), default 0 (FLOAT) */
+    unsigned zero_is_value;  /* SP_SURFACE_ZERO_* bits: those fields hold a real 0 */
 } sp_surface_desc;
 
 typedef struct sp_surface_stats {
@@ -415,6 +456,10 @@ typedef struct sp_surface_stats {
     int state_width, state_height;
 } sp_surface_stats;
 
+/* sp_camera.zero_is_value bits */
+#define SP_CAMERA_ZERO_BACKGROUND (1u << 0)  /* background (0, 0, 0): black */
+#define SP_CAMERA_ZERO_COLOUR (1u << 1)      /* colour (0, 0, 0): black discs */
+
 typedef struct sp_camera {
     float eye[3];
     float target[3];
@@ -429,6 +474,7 @@ typedef struct sp_camera {
     float colour[3];         /* default (0.25, 0.45, 0.85) */
     float light_dir[3];      /* towards the light, default (0.4, 0.7, 0.6) */
     float density_ref;       /* mode 2: the density shown as red, default 1 */
+    unsigned zero_is_value;  /* SP_CAMERA_ZERO_* bits: those fields hold a real 0 */
 } sp_camera;
 
 typedef struct sp_surface sp_surface;
@@ -469,6 +515,9 @@ SP_API sp_texture *sp_surface_texture(sp_surface *s, int which);
 
 /* ---------------------------------------------------------------- particle distribution (3.3.2-3.3.3, 3.6.4) */
 
+/* sp_neighbours_desc.zero_is_value bits */
+#define SP_NEIGHBOURS_ZERO_DAMPING (1u << 0)  /* damping 0: Eq 47 exactly */
+
 typedef struct sp_neighbours_desc {
     int resolution;          /* the position image is resolution^2, [16, GL_MAX_TEXTURE_SIZE], default 512 */
     float radius;            /* h' of Eq 45-46, default 0.7 (2 x the default sprite radius) */
@@ -480,6 +529,7 @@ typedef struct sp_neighbours_desc {
     float max_speed;         /* |P_repulsion| is clamped to this, default 0.25 h' / dt: the
                                 repulsion limit (a particle moves at most h'/4 a step by repulsion) */
     uint32_t seed;           /* for the projection directions and the dispersion draws */
+    unsigned zero_is_value;  /* SP_NEIGHBOURS_ZERO_* bits: those fields hold a real 0 */
 } sp_neighbours_desc;
 
 typedef struct sp_neighbours_stats {

@@ -22,6 +22,7 @@ def _parse_results():
 
 RESULT_NAMES = _parse_results()
 
+
 # ------------------------------------------------------------------ structs
 
 c_float_p = C.POINTER(C.c_float)
@@ -140,6 +141,7 @@ class SurfaceDesc(C.Structure):
         ("trap_steps", C.c_int),
         ("trap_residual", C.c_float),
         ("hash_function", C.c_int),
+        ("zero_is_value", C.c_uint),
     ]
 
 
@@ -168,6 +170,7 @@ class Camera(C.Structure):
         ("colour", C.c_float * 3),
         ("light_dir", C.c_float * 3),
         ("density_ref", C.c_float),
+        ("zero_is_value", C.c_uint),
     ]
 
 
@@ -182,6 +185,7 @@ class NeighboursDesc(C.Structure):
         ("dispersion_factor", C.c_float),
         ("max_speed", C.c_float),
         ("seed", C.c_uint32),
+        ("zero_is_value", C.c_uint),
     ]
 
 
@@ -230,6 +234,22 @@ class ApproxDesc(C.Structure):
     ]
 
 
+class ParamInfo(C.Structure):
+    _fields_ = [
+        ("desc", C.c_char_p),
+        ("name", C.c_char_p),
+        ("type", C.c_int),
+        ("min", C.c_double),
+        ("max", C.c_double),
+        ("min_open", C.c_int),
+        ("max_open", C.c_int),
+        ("default_value", C.c_double * 3),
+        ("derived", C.c_int),
+        ("zero_bit", C.c_uint),
+        ("doc", C.c_char_p),
+    ]
+
+
 def struct_dict(s):
     """A ctypes Structure as a plain dict (arrays as lists, bytes as str)."""
     out = {}
@@ -256,6 +276,10 @@ _SIGNATURES = {
     "sp_clear_error": (None, []),
     "sp_version": (C.c_uint32, []),
     "sp_version_string": (C.c_char_p, []),
+    # parameters
+    "sp_param_count": (C.c_int, []),
+    "sp_param_at": (C.POINTER(ParamInfo), [C.c_int]),
+    "sp_param_find": (C.POINTER(ParamInfo), [C.c_char_p, C.c_char_p]),
     # context
     "sp_context_create": (_R, [C.POINTER(ContextDesc), C.POINTER(_P)]),
     "sp_context_destroy": (None, [_P]),

@@ -18,10 +18,11 @@ import functools
 import numpy as np
 
 from . import _lib
+from .params import set_field
 
 EFFECTS = {"sph": 1 << 0, "gravity": 1 << 1, "walls": 1 << 2, "bullet": 1 << 3}
 INTEGRATORS = {"euler": 0, "semi_implicit": 1}
-_VEC3 = ("gravity", "box_min", "box_max", "bullet_position", "bullet_velocity")
+_FIELDS = {n for n, _ in _lib.AtomsDesc._fields_} - {"count", "effects", "integrator"}
 
 
 def _effects_bits(effects):
@@ -41,19 +42,17 @@ def _effects_bits(effects):
 
 
 def make_desc(count, effects=None, **fields):
-    """An AtomsDesc from keyword fields (zero fields take the library's
-    defaults). effects: a set of names from EFFECTS (default {"sph"}), or
-    an int of sp_atom_effect bits."""
+    """An AtomsDesc from keyword fields (fields not given take the library's
+    defaults, surfpart.params). effects: a set of names from EFFECTS
+    (default {"sph"}), or an int of sp_atom_effect bits."""
     d = _lib.AtomsDesc()
     d.count = int(count)
     d.effects = _effects_bits(effects)
     for name, value in fields.items():
-        if name == "integrator" and isinstance(value, str):
-            value = INTEGRATORS[value]
-        if name in _VEC3:
-            setattr(d, name, (C.c_float * 3)(*[float(v) for v in value]))
-        elif name in dict(_lib.AtomsDesc._fields_):
-            setattr(d, name, value)
+        if name == "integrator":
+            d.integrator = INTEGRATORS[value] if isinstance(value, str) else int(value)
+        elif name in _FIELDS:
+            set_field(d, "sp_atoms_desc", name, value)
         else:
             raise TypeError(f"unknown atoms desc field {name!r}")
     return d

@@ -14,7 +14,8 @@ import numpy as np
 
 from . import _lib
 from ._lib import call, fptr
-from .errors import OutOfRangeError
+from .framing import bounding_sphere
+from .params import set_field
 
 
 def neighbours_defaults(**overrides):
@@ -26,31 +27,26 @@ def neighbours_defaults(**overrides):
 
 
 class Neighbours(_lib.Releasable):
-    """resolution: the position image's side in pixels; radius: h';
-    strength: c of Eq 45-46; damping: per second (Eq 47); tangential: keep
+    """Keywords left None take the library's defaults (surfpart.params).
+    resolution: the position image's side in pixels; radius: h';
+    strength: c of Eq 45-46; damping: per second (Eq 47; 0 is Eq 47
+    exactly); tangential: keep
     only the tangential part of P_repulsion (False: Eq 47 as printed);
     rotate_projection: a new projection direction each step (False: one
     fixed direction, 3.6.4 as printed); dispersion_factor: Eq 48's threshold
     in units of c W(0, h'); max_speed: the repulsion limit on |P_rep|
     (default 0.25 h' / dt); seed: directions and dispersion draws."""
 
-    def __init__(self, surface, resolution=512, radius=0.7, strength=1.0, damping=1.0,
-                 tangential=True, rotate_projection=True, dispersion_factor=0.5, max_speed=None,
-                 seed=1):
-        for name, v in (("resolution", resolution), ("radius", radius), ("strength", strength),
-                        ("dispersion_factor", dispersion_factor)):
-            if v == 0:
-                raise OutOfRangeError(f"{name} = 0: must be > 0")
+    def __init__(self, surface, resolution=None, radius=None, strength=None, damping=None, tangential=True,
+                 rotate_projection=True, dispersion_factor=None, max_speed=None, seed=1):
         d = _lib.NeighboursDesc()
-        d.resolution = int(resolution)
-        d.radius = float(radius)
-        d.strength = float(strength)
-        # 0 means "default" in C; a requested damping of 0 is a tiny positive one
-        d.damping = float(damping) if damping != 0 else 1e-30
+        for name, v in (("resolution", resolution), ("radius", radius), ("strength", strength),
+                        ("damping", damping), ("dispersion_factor", dispersion_factor),
+                        ("max_speed", max_speed)):
+            if v is not None:
+                set_field(d, "sp_neighbours_desc", name, v)
         d.keep_normal = int(not tangential)
         d.fixed_projection = int(not rotate_projection)
-        d.dispersion_factor = float(dispersion_factor)
-        d.max_speed = float(max_speed or 0.0)
         d.seed = C.c_uint32(int(seed) & 0xFFFFFFFF).value or 1
         self.surface = surface
         self._h = C.c_void_p()
@@ -68,10 +64,7 @@ class Neighbours(_lib.Releasable):
     def set_bounds_from_atoms(self, atom_positions, margin):
         """The atoms' bounding sphere grown by `margin` (the surface radius
         plus a step): every particle with F > 0 lies inside."""
-        a = np.asarray(atom_positions, np.float64).reshape(-1, 3)
-        lo, hi = a.min(axis=0), a.max(axis=0)
-        centre = (lo + hi) / 2
-        radius = float(np.linalg.norm(hi - lo) / 2 + margin)
+        centre, radius = bounding_sphere(atom_positions, margin)
         self.set_bounds(centre, max(radius, 1e-3))
         return centre, radius
 

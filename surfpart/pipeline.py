@@ -27,6 +27,7 @@ import numpy as np
 
 from . import _lib, approx
 from .atoms import Atoms
+from .framing import frame_camera
 from .neighbours import Neighbours
 from .spatial_hash import SpatialHash
 from .scene import atom_frame, initial_atoms
@@ -62,8 +63,7 @@ class Pipeline(_lib.Releasable):
         on = [e for e in ATOM_EFFECTS if e in fx]
         if on:
             a = scene.atoms
-            kw = {k: a[k] for k in ("kernel_radius", "rest_density", "mass", "stiffness", "viscosity", "dt")
-                  if a.get(k)}
+            kw = {k: a[k] for k in ("kernel_radius", "rest_density", "mass", "stiffness", "viscosity", "dt")}
             if a.get("integrator") == "semi_implicit":
                 kw["integrator"] = 1
             if "gravity" in fx:
@@ -88,16 +88,12 @@ class Pipeline(_lib.Releasable):
         # -- hash (always: the constraint and the bounds need the atoms)
         hs = scene.hash
         radius = scene.surface["radius"]
-        cell = hs.get("cell_size") or (2 * radius if hs["method"] == "B" else 1.5)
-        self.hash = SpatialHash(method=hs["method"], hash_size=hs["hash_size"], cell_size=cell,
-                                offset=hs.get("offset", 0.0), radius=radius,
-                                hash_function=hs.get("function", "float"))
+        self.hash = SpatialHash(method=hs["method"], hash_size=hs["hash_size"], cell_size=hs["cell_size"],
+                                offset=hs["offset"], radius=radius, hash_function=hs["function"])
 
         # -- surface particles
         sp = scene.surface
-        params = {k: sp[k] for k in ("radius", "threshold", "feedback", "dt", "max_step") if k in sp}
-        if params.get("feedback") == 0:
-            params["feedback"] = 1e-30   # 0 selects the C default; a requested 0 is no feedback
+        params = {k: sp[k] for k in ("radius", "threshold", "feedback", "dt", "max_step")}
         self.surface = Surface(ctx, particle_count=sp["particle_count"], hash_method=hs["method"],
                                kernel=sp.get("kernel", "poly6"), fmt=sp.get("format", "rgba32f"),
                                collision_filter=sp.get("collision_filter", True),
@@ -114,13 +110,11 @@ class Pipeline(_lib.Releasable):
         self.disperse_every = None
         if "repulsion" in fx:
             r = fx["repulsion"]
-            h_p = r.get("radius") or 2.0 * scene.camera["sprite_radius"]
             disp = fx.get("dispersion", {})
             self.neighbours = Neighbours(
-                self.surface, resolution=r["resolution"], radius=h_p, strength=r["strength"],
-                damping=r["damping"], tangential=r.get("tangential", True),
-                rotate_projection=r.get("rotate_projection", True),
-                dispersion_factor=disp.get("factor", 0.5), seed=self.seed)
+                self.surface, resolution=r["resolution"], radius=r["radius"], strength=r["strength"],
+                damping=r["damping"], tangential=r["tangential"], rotate_projection=r["rotate_projection"],
+                dispersion_factor=disp.get("factor"), seed=self.seed)
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
         self.step_count = 0
@@ -228,22 +222,14 @@ class Pipeline(_lib.Releasable):
         self._last_stats = cur
 
     def camera(self):
-        c = dict(self.scene.camera)
-        eye, target = c["eye"], c["target"]
-        if c.get("auto_frame", True):
-            a = self.atom_positions0.astype(np.float64)
-            lo, hi = a.min(axis=0), a.max(axis=0)
-            centre = (lo + hi) / 2
-            rad = np.linalg.norm(hi - lo) / 2 + self.scene.surface["radius"]
-            view = np.asarray(eye, np.float64) - np.asarray(target, np.float64)
-            view = view / (np.linalg.norm(view) or 1.0)
-            dist = rad / math.tan(math.radians(c["fov_y_degrees"]) / 2) * 1.05
-            eye, target = tuple(centre + view * dist), tuple(centre)
-        # an all-zero colour selects the C default (white): a requested black is 1e-6
-        bg = tuple(c["background"]) if any(c["background"]) else (1e-6, 1e-6, 1e-6)
-        return Camera(eye=tuple(eye), target=tuple(target), up=tuple(c["up"]),
-                      fov_y_degrees=c["fov_y_degrees"], sprite_radius=c["sprite_radius"],
-                      mode=c["mode"], background=bg, density_ref=c.get("density_ref") or 1.0)
+        c = self.scene.camera
+        look = dict(up=tuple(c["up"]), sprite_radius=c["sprite_radius"], mode=c["mode"],
+                    background=tuple(c["background"]), density_ref=c["density_ref"])
+        if c["auto_frame"]:
+            view = np.asarray(c["eye"], np.float64) - np.asarray(c["target"], np.float64)
+            return frame_camera(self.atom_positions0, self.scene.surface["radius"], view=view,
+                                fov_y_degrees=c["fov_y_degrees"], **look)
+        return Camera(eye=tuple(c["eye"]), target=tuple(c["target"]), fov_y_degrees=c["fov_y_degrees"], **look)
 
     def render(self):
         c = self.scene.camera

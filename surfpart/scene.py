@@ -12,7 +12,9 @@ effects a scene calls for. An effect is on when its table is present under
 
 Sections (all optional except [atoms]): [scene], [atoms], [hash], [surface],
 [camera], [effects.<name>] for name in EFFECTS. Every key has a default and
-a range (SCHEMA below is the single source of both). Validation is strict:
+a range (SCHEMA below; for every key the C library also takes, both come
+from the library's parameter table, surfpart.params, so the two cannot
+disagree). Validation is strict:
 an unknown key, a wrong type (a string or a boolean where a number goes, a
 non-integral float where an integer goes), NaN / inf, an array of the wrong
 length, a value out of range, or an inconsistent combination raises
@@ -30,8 +32,9 @@ rules): atoms.count is the number of atoms for every shape; atoms.path is
 the absolute atom file (or pattern) for shape "file", atoms.sequence whether
 it is one file per frame; hash.cell_size is 1.5 (A, A_culled) or
 2 * surface.radius (B) when not given; effects.repulsion.radius is
-2 * camera.sprite_radius when given as 0. Zero-means-library-default keys of
-[atoms] (mass, stiffness, viscosity, dt) stay 0.
+2 * camera.sprite_radius when given as 0. A 0 given for surface.feedback,
+effects.repulsion.damping or camera.background is that value (no feedback,
+Eq 47 undamped, black), not "the default".
 """
 import copy
 import datetime
@@ -46,8 +49,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import io
+from . import io, params
 from .atoms import default_rest_atoms
+from .atoms import max_dt as atom_max_dt
+from .spatial_hash import resolved_desc as hash_desc
 
 __all__ = ["SceneError", "Scene", "load_scene", "parse_scene", "initial_atoms", "atom_frame",
            "parse_overrides", "scripted_motion", "SCHEMA", "EFFECTS", "SHAPES", "camera_kwargs"]
@@ -57,8 +62,6 @@ MAX_SEED = (1 << 32) - 1           # sp_surface_seed / sp_neighbours_desc take a
 JITTER = 0.01                      # lattice jitter, in units of atoms.spacing
 REST_BLOB_SLOW = 5000              # rest_blob relaxes with SPH: slow beyond this many atoms
 
-# Library defaults the checks below mirror (csrc/atoms.c sp_atoms_desc_defaults).
-SPH_DEFAULTS = {"stiffness": 20.0, "viscosity": 0.5, "dt": 0.05}
 
 
 class SceneError(ValueError):
@@ -227,6 +230,45 @@ class OptFloat(Float):
     """A Float whose default None means "resolved from other keys"."""
 
 
+class _FromC:
+    """A spec whose default and bounds are a row of the library's parameter
+    table (surfpart.params, csrc/params.c): the library checks the same
+    bounds, so the scene and the library cannot disagree. The row is read on
+    first use, so importing this module does not load the library."""
+
+    def __init__(self, c_desc, c_name, doc=""):
+        self.c_desc, self.c_name, self.doc = c_desc, c_name, doc
+
+    def _row(self):
+        return params.param(self.c_desc, self.c_name)
+
+    @property
+    def default(self):
+        return self._row().default
+
+
+def _finite_or_none(x):
+    return x if math.isfinite(x) else None
+
+
+class CFloat(_FromC, Float):
+    sanity_hi = False
+    lo = property(lambda s: _finite_or_none(s._row().min))
+    hi = property(lambda s: _finite_or_none(s._row().max))
+    lo_open = property(lambda s: s._row().min_open)
+    hi_open = property(lambda s: s._row().max_open)
+
+
+class COptFloat(CFloat):
+    """A CFloat whose default None means "resolved from other keys"."""
+    default = None
+
+
+class CInt(_FromC, Int):
+    lo = property(lambda s: int(s._row().min))
+    hi = property(lambda s: int(s._row().max))
+
+
 class Bool(Spec):
     def check(self, ctx, key, v):
         if not isinstance(v, bool):
@@ -295,6 +337,25 @@ class Vec3(Spec):
         if self.nonzero and not any(out):
             raise ctx.bad(key, v, "must not be the zero vector")
         return out
+
+
+class CVec3(_FromC, Vec3):
+    """A Vec3 whose default and component bounds are the library's."""
+
+    def __init__(self, c_desc, c_name, nonzero=False, doc=""):
+        super().__init__(c_desc, c_name, doc)
+        self.nonzero = nonzero
+
+    @property
+    def default(self):
+        return list(self._row().default)
+
+    @property
+    def comp(self):
+        r = self._row()
+        if not (math.isfinite(r.min) or math.isfinite(r.max)):
+            return None
+        return Float(0.0, _finite_or_none(r.min), _finite_or_none(r.max), lo_open=r.min_open, hi_open=r.max_open)
 
 
 class Points(Spec):
@@ -369,29 +430,29 @@ SCHEMA = {
         "positions": Points(None),
         "velocities": Points(None),
         "initial_velocity": Vec3([0.0, 0.0, 0.0], doc="velocity of atoms that come without one"),
-        "kernel_radius": Float(7.0, 0.0, 1e4, lo_open=True, doc="SPH h (3.7.1)"),
-        "rest_density": Float(0.05, 0.0, 1e6, lo_open=True, doc="rho0 (3.7.1)"),
-        "mass": Float(0.0, 0.0, doc="0: library default (csrc/atoms.c SP_ATOMS_DEFAULT_MASS)"),
-        "stiffness": Float(0.0, 0.0, doc="k of Eq 4; 0: library default (20)"),
-        "viscosity": Float(0.0, 0.0, doc="mu of Eq 17; 0: library default (0.5)"),
-        "dt": Float(0.0, 0.0, doc="SPH step; 0: library default (0.05)"),
+        "kernel_radius": CFloat("sp_atoms_desc", "kernel_radius", doc="SPH h (3.7.1)"),
+        "rest_density": CFloat("sp_atoms_desc", "rest_density", doc="rho0 (3.7.1)"),
+        "mass": CFloat("sp_atoms_desc", "mass", doc="per atom (DEVIATIONS N-ATOMS-1)"),
+        "stiffness": CFloat("sp_atoms_desc", "stiffness", doc="k of Eq 4"),
+        "viscosity": CFloat("sp_atoms_desc", "viscosity", doc="mu of Eq 17"),
+        "dt": CFloat("sp_atoms_desc", "dt", doc="SPH step; <= min(0.4 h / sqrt(k), 0.125 h^2 rho0 / mu)"),
         "integrator": Choice("euler", ("euler", "semi_implicit")),
     },
     "hash": {
         "method": Choice("A", ("A", "A_culled", "B")),
-        "hash_size": Int(6067, 1, MAX_COUNT),
-        "cell_size": OptFloat(None, **_POS, doc="default 1.5; method B: 2 * surface.radius"),
-        "offset": Float(0.0),
+        "hash_size": CInt("sp_hash_desc", "hash_size", doc="buckets of Eq 53 (Table 1)"),
+        "cell_size": COptFloat("sp_hash_desc", "cell_size", doc="default 1.5; method B: 2 * surface.radius"),
+        "offset": CFloat("sp_hash_desc", "offset", doc="c of Eq 52"),
         "function": Choice("float", ("float", "uint32"),
                            doc="Eq 53's arithmetic: float (the thesis') or uint32 (DEVIATIONS N-HASH-UINT)"),
     },
     "surface": {
-        "particle_count": Int(65536, 1, MAX_COUNT),
-        "radius": Float(3.0, 0.0, 1e6, lo_open=True, sanity_hi=True, doc="h of Eq 43 (3.7.1, Figure 22)"),
-        "threshold": Float(0.05, 0.0, 1e30, lo_open=True, sanity_hi=True, doc="T"),
-        "feedback": Float(8.0, 0.0, doc="phi of Eq 36; phi * dt < 2"),
-        "dt": Float(0.05, 0.0, 10.0, lo_open=True, sanity_hi=True),
-        "max_step": Float(0.5, 0.0, 1e6, lo_open=True, sanity_hi=True),
+        "particle_count": CInt("sp_surface_desc", "particle_count"),
+        "radius": CFloat("sp_surface_desc", "radius", doc="h of Eq 43 (3.7.1, Figure 22)"),
+        "threshold": CFloat("sp_surface_desc", "threshold", doc="T of Eq 24"),
+        "feedback": CFloat("sp_surface_desc", "feedback", doc="phi of Eq 36; phi * dt < 2; 0: no feedback"),
+        "dt": CFloat("sp_surface_desc", "dt"),
+        "max_step": CFloat("sp_surface_desc", "max_step", doc="DEVIATIONS N-REF-4"),
         "kernel": Choice("poly6", ("poly6", "spiky")),
         "format": Choice("rgba32f", ("rgba32f", "rgba16f")),
         "collision_filter": Bool(True),
@@ -401,14 +462,14 @@ SCHEMA = {
         "eye": Vec3([0.0, 0.0, 60.0]),
         "target": Vec3([0.0, 0.0, 0.0]),
         "up": Vec3([0.0, 1.0, 0.0], nonzero=True),
-        "fov_y_degrees": Float(40.0, 0.0, 180.0, lo_open=True, hi_open=True),
+        "fov_y_degrees": CFloat("sp_camera", "fov_y_degrees"),
         "width": Int(512, 1, 16384),
         "height": Int(512, 1, 16384),
-        "sprite_radius": Float(0.35, **_POS),
+        "sprite_radius": CFloat("sp_camera", "sprite_radius"),
         "mode": Choice("shaded", ("shaded", "residual", "density"),
                        doc="density: the repulsion density sigma (Eq 45, Figure 36); needs effects.repulsion"),
-        "density_ref": Float(1.0, **_POS, doc="mode density: the sigma drawn red"),
-        "background": Vec3([1.0, 1.0, 1.0], comp=Float(0.0, 0.0, 1.0)),
+        "density_ref": CFloat("sp_camera", "density_ref", doc="mode density: the sigma drawn red"),
+        "background": CVec3("sp_camera", "background", doc="RGB; [0, 0, 0] is black"),
         "auto_frame": Bool(True, doc="point the camera at the atoms' bounding sphere"),
     },
 }
@@ -416,21 +477,24 @@ SCHEMA = {
 _ON = {"enabled": Bool(True)}
 EFFECTS = {
     "sph": dict(_ON),
-    "gravity": {**_ON, "g": Vec3([0.0, -9.8, 0.0], nonzero=True)},
+    "gravity": {**_ON, "g": CVec3("sp_atoms_desc", "gravity", nonzero=True)},
     "walls": {**_ON, "box_min": Vec3([-20.0, -20.0, -20.0]), "box_max": Vec3([20.0, 20.0, 20.0]),
-              "stiffness": Float(50.0, **_POS)},
+              "stiffness": CFloat("sp_atoms_desc", "wall_stiffness")},
     "bullet": {**_ON, "position": Vec3([-40.0, 0.0, 0.0]), "velocity": Vec3([40.0, 0.0, 0.0]),
-               "radius": Float(2.0, **_POS),
+               "radius": CFloat("sp_atoms_desc", "bullet_radius"),
                "start_frame": Int(0, 0, doc="the frame at whose start the bullet is at `position`")},
     "scripted_motion": {**_ON, "kind": Choice("velocity", ("velocity", "orbit", "keyframes")),
                         "velocity": Vec3([0.0, 0.0, 0.0]), "axis": Vec3([0.0, 1.0, 0.0], nonzero=True),
                         "center": Vec3([0.0, 0.0, 0.0]), "angular_speed": Float(0.5),
                         "keyframes": Tables(KEYFRAME), "dt": Float(0.05, **_POS)},
     "constraint": {**_ON, "environment": Bool(True, doc="P_env of Eq 37 (off: P = P_repulsion, Figure 12)")},
-    "repulsion": {**_ON, "strength": Float(1.0, **_POS), "radius": Float(0.0, 0.0),
-                  "damping": Float(1.0, 0.0), "resolution": Int(512, 16, 16384),
+    "repulsion": {**_ON, "strength": CFloat("sp_neighbours_desc", "strength", doc="c of Eq 45-46"),
+                  "radius": Float(0.0, 0.0, doc="h' of Eq 45-46; 0: 2 * camera.sprite_radius"),
+                  "damping": CFloat("sp_neighbours_desc", "damping", doc="per second (N-REF-5); 0: Eq 47 exactly"),
+                  "resolution": CInt("sp_neighbours_desc", "resolution"),
                   "tangential": Bool(True), "rotate_projection": Bool(True)},
-    "dispersion": {**_ON, "interval": Float(0.5, **_POS), "factor": Float(0.5, **_POS)},
+    "dispersion": {**_ON, "interval": Float(0.5, **_POS),
+                   "factor": CFloat("sp_neighbours_desc", "dispersion_factor", doc="Eq 48 (Figure 36)")},
     "monopole": dict(_ON),
 }
 # effects that move the atoms (they need atom steps)
@@ -499,11 +563,11 @@ class Scene:
 
     @property
     def atom_dt(self):
-        """The time of one atom step: atoms.dt (library default 0.05 for 0),
-        or scripted_motion.dt for scripted atoms without SPH."""
+        """The time of one atom step: atoms.dt, or scripted_motion.dt for
+        scripted atoms without SPH."""
         if "scripted_motion" in self.effects and "sph" not in self.effects:
             return self.effects["scripted_motion"]["dt"]
-        return self.atoms["dt"] or SPH_DEFAULTS["dt"]
+        return self.atoms["dt"]
 
 
 def load_scene(path, overrides=None):
@@ -964,9 +1028,9 @@ def camera_kwargs(scene):
 def _cross_checks(ctx, res, given, effects, effects_given, warnings):
     sc, a, h, s, cam = res["scene"], res["atoms"], res["hash"], res["surface"], res["camera"]
 
-    # hash: the cell size default depends on the method (csrc/hash.c)
+    # hash: the cell size default depends on the method (the library's rule)
     if h["cell_size"] is None:
-        h["cell_size"] = 2.0 * s["radius"] if h["method"] == "B" else 1.5
+        h["cell_size"] = hash_desc(h["method"], radius=s["radius"])["cell_size"]
     elif h["method"] == "B" and h["cell_size"] < 2.0 * s["radius"]:
         raise ctx.bad("hash.cell_size", h["cell_size"],
                       f"must be >= 2 * surface.radius = {_bnum(2.0 * s['radius'])} for hash.method = \"B\" "
@@ -1065,16 +1129,13 @@ def _cross_checks(ctx, res, given, effects, effects_given, warnings):
                             f"the atoms (no sph, gravity, walls, bullet or scripted_motion, no velocity): "
                             f"set it to 0 to skip the atom steps")
         # the SPH time-step bound (csrc/atoms.c sp_atoms_max_dt)
-        k = a["stiffness"] or SPH_DEFAULTS["stiffness"]
-        mu = a["viscosity"] or SPH_DEFAULTS["viscosity"]
-        dt = a["dt"] or SPH_DEFAULTS["dt"]
-        hk = a["kernel_radius"]
-        max_dt = min(0.4 * hk / math.sqrt(k), 0.125 * hk * hk * a["rest_density"] / mu)
+        k, mu, dt, hk = a["stiffness"], a["viscosity"], a["dt"], a["kernel_radius"]
+        max_dt = atom_max_dt(count=1, kernel_radius=hk, rest_density=a["rest_density"], mass=a["mass"],
+                             stiffness=k, viscosity=mu, dt=dt)   # the library's bound (csrc/atoms.c)
         if dt > max_dt * (1 + 1e-6):
-            raise ctx.bad("atoms.dt", a["dt"] if a["dt"] else dt,
-                          f"{'(the default) ' if not a['dt'] else ''}must be <= {max_dt:.6g} = "
-                          f"min(0.4 h / sqrt(k), 0.125 h^2 rho0 / mu) for h = {_bnum(hk)}, k = {_bnum(k)}, "
-                          f"rho0 = {_bnum(a['rest_density'])}, mu = {_bnum(mu)}")
+            raise ctx.bad("atoms.dt", dt, f"{'(the default) ' if 'dt' not in given['atoms'] else ''}must be "
+                          f"<= {max_dt:.6g} = min(0.4 h / sqrt(k), 0.125 h^2 rho0 / mu) for h = {_bnum(hk)}, "
+                          f"k = {_bnum(k)}, rho0 = {_bnum(a['rest_density'])}, mu = {_bnum(mu)}")
         if moving:
             atom_dt = effects["scripted_motion"]["dt"] if ("scripted_motion" in effects and
                                                            "sph" not in effects) else dt

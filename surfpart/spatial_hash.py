@@ -19,6 +19,7 @@ import numpy as np
 
 from . import _lib
 from . import errors
+from .params import set_field
 
 METHODS = {"a": 0, "a_culled": 1, "b": 2}
 P1, P2, P3 = 11113, 12979, 13513
@@ -55,32 +56,36 @@ def points_array(points):
     return p
 
 
+def resolved_desc(method="A", **fields):
+    """The hash desc with the library's defaults filled in (sp_hash_desc_defaults),
+    as a dict: e.g. the cell size a method takes by default."""
+    d = _lib.HashDesc()
+    d.method = _method(method)
+    for name, v in fields.items():
+        if v is not None:
+            set_field(d, "sp_hash_desc", name, v)
+    _lib.fn("sp_hash_desc_defaults")(C.byref(d))
+    return _lib.struct_dict(d)
+
+
 class SpatialHash(_lib.Owned):
     """sp_hash: build the cell table and attribute pools, read them back,
-    query them. Zero / None arguments take the library's defaults (hash size
-    6067, cell 1.5 or 2 radius for B, radius 3, width 4096)."""
+    query them. Arguments left None take the library's defaults
+    (surfpart.params: hash size 6067, cell 1.5 or 2 radius for B, radius 3,
+    width 4096); a 0 that would select a default is refused by name."""
 
     DESTROY = "sp_hash_destroy"
 
-    def __init__(self, method="A", hash_size=None, cell_size=None, offset=0.0, radius=3.0,
+    def __init__(self, method="A", hash_size=None, cell_size=None, offset=None, radius=None,
                  texture_width=None, max_texture_size=None, hash_function="float"):
         self._handle = None
-        if hash_size is not None and int(hash_size) == 0:
-            # 0 in the C desc means "default"; an explicit 0 here is a mistake
-            raise errors.OutOfRangeError(
-                f"SP_ERR_OUT_OF_RANGE: hash_size = 0: must be in [1, {FLOAT_EXACT_INT})",
-                code=2, name="SP_ERR_OUT_OF_RANGE")
-        if cell_size is not None and float(cell_size) == 0.0:
-            raise errors.OutOfRangeError("SP_ERR_OUT_OF_RANGE: cell_size = 0: must be > 0",
-                                         code=2, name="SP_ERR_OUT_OF_RANGE")
         d = _lib.HashDesc()
         d.method = _method(method)
-        d.hash_size = int(hash_size or 0)
-        d.cell_size = float(cell_size or 0.0)
-        d.offset = float(offset)
-        d.radius = float(radius or 0.0)
-        d.texture_width = int(texture_width or 0)
-        d.max_texture_size = int(max_texture_size or 0)
+        for name, v in (("hash_size", hash_size), ("cell_size", cell_size), ("offset", offset),
+                        ("radius", radius), ("texture_width", texture_width),
+                        ("max_texture_size", max_texture_size)):
+            if v is not None:
+                set_field(d, "sp_hash_desc", name, v)
         d.hash_function = hash_function_code(hash_function)
         h = C.c_void_p()
         _lib.call("sp_hash_create", C.byref(d), C.byref(h))
@@ -89,7 +94,6 @@ class SpatialHash(_lib.Owned):
         self.desc = _lib.struct_dict(d)
         self.hash_function = str(hash_function).lower()
         self.stats = None
-
 
     def build(self, positions, velocities=None):
         """Builds the table and pools for the atoms; returns the stats dict
@@ -146,14 +150,9 @@ def hash_buckets(points, cell_size, offset, hash_size, hash_function="float"):
     as hash_indices; "uint32": the integer option): float32 (N,)."""
     p = points_array(points)
     d = _lib.HashDesc()
-    d.hash_size = int(hash_size)
-    d.cell_size = float(cell_size)
-    d.offset = float(offset)
+    for name, v in (("hash_size", hash_size), ("cell_size", cell_size), ("offset", offset)):
+        set_field(d, "sp_hash_desc", name, v)
     d.hash_function = hash_function_code(hash_function)
-    if d.hash_size == 0 or d.cell_size == 0.0:   # 0 would select the C default
-        raise errors.OutOfRangeError(
-            f"SP_ERR_OUT_OF_RANGE: hash_size = {hash_size}, cell_size = {cell_size}: must be > 0",
-            code=2, name="SP_ERR_OUT_OF_RANGE")
     out = np.zeros(len(p), np.float32)
     _lib.call("sp_hash_buckets", C.byref(d), _lib.fptr(p), len(p), _lib.fptr(out))
     return out

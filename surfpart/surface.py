@@ -20,6 +20,7 @@ from . import _lib
 from ._lib import call, fptr
 from .errors import InvalidArgumentError
 from .image import to_uint8
+from .params import param, set_field
 from .spatial_hash import hash_function_code
 
 HASH_METHODS = {"A": 0, "A_culled": 1, "B": 2}
@@ -38,31 +39,38 @@ def surface_defaults(**overrides):
     return _lib.struct_dict(d)
 
 
+# sp_camera fields a Camera holds; None takes the library's default (sp_camera_defaults)
+_CAMERA_FIELDS = ("eye", "target", "up", "fov_y_degrees", "near_plane", "far_plane", "sprite_radius",
+                  "background", "colour", "light_dir", "density_ref")
+
+
 @dataclass
 class Camera:
-    """A perspective camera and the look of the sprites (sp_camera)."""
+    """A perspective camera and the look of the sprites (sp_camera). A field
+    left None takes the library's default (surfpart.params); a colour of
+    (0, 0, 0) is black, not "default"."""
     eye: tuple = (0.0, 0.0, 50.0)
     target: tuple = (0.0, 0.0, 0.0)
-    up: tuple = (0.0, 1.0, 0.0)
-    fov_y_degrees: float = 40.0
-    near_plane: float = 0.1
-    far_plane: float = 1000.0
-    sprite_radius: float = 0.35
+    up: tuple = None
+    fov_y_degrees: float = None
+    near_plane: float = None
+    far_plane: float = None
+    sprite_radius: float = None
     mode: str = "shaded"            # "residual" (|F - T| / T) or "density" (sigma, Figure 36)
-    background: tuple = (1.0, 1.0, 1.0)
-    colour: tuple = (0.25, 0.45, 0.85)
-    light_dir: tuple = (0.4, 0.7, 0.6)
-    density_ref: float = 1.0
+    background: tuple = None
+    colour: tuple = None
+    light_dir: tuple = None
+    density_ref: float = None
+
+    def __post_init__(self):
+        for name in _CAMERA_FIELDS:
+            if getattr(self, name) is None:
+                setattr(self, name, param("sp_camera", name).default)
 
     def to_c(self):
         c = _lib.Camera()
-        for name in ("eye", "target", "up", "background", "colour", "light_dir"):
-            getattr(c, name)[:] = [float(x) for x in getattr(self, name)]
-        c.fov_y_degrees = self.fov_y_degrees
-        c.near_plane = self.near_plane
-        c.far_plane = self.far_plane
-        c.sprite_radius = self.sprite_radius
-        c.density_ref = self.density_ref
+        for name in _CAMERA_FIELDS:
+            set_field(c, "sp_camera", name, getattr(self, name))
         modes = {"shaded": 0, "residual": 1, "density": 2}
         if self.mode not in modes:
             raise InvalidArgumentError(f"camera.mode = {self.mode!r}: must be 'shaded', 'residual' or 'density'")
@@ -111,10 +119,8 @@ class Surface(_lib.Releasable):
         d.trap_steps = int(trap_steps or 0)
         d.seed = C.c_uint32(int(seed) & 0xFFFFFFFF).value or 1
         for k, v in params.items():
-            v = float(v)
-            if v == 0.0:
-                raise InvalidArgumentError(f"{k} = 0: zero selects the default in C; pass None to mean the default")
-            setattr(d, k, v)
+            if v is not None:
+                set_field(d, "sp_surface_desc", k, v)
         self.ctx = ctx
         self._h = C.c_void_p()
         call("sp_surface_create", ctx.handle, C.byref(d), C.byref(self._h))

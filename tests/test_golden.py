@@ -3,7 +3,6 @@ folder. No GL: the 'context' is a stand-in object."""
 import io
 import json
 import math
-import sys
 
 import numpy as np
 import pytest

@@ -286,7 +286,7 @@ def test_bad_input_errors():
     """Each bad argument raises its specific class from surfpart.errors, the
     message naming the parameter and its bound."""
     pts = np.zeros((4, 3), np.float32)
-    with pytest.raises(errors.OutOfRangeError, match=r"hash_size = 0: must be in \[1, 16777216\)"):
+    with pytest.raises(errors.OutOfRangeError, match=r"hash_size = 0: must be in \[1, 16777215\]"):
         hg.hash_indices(pts, 1.5, 0.0, 0)
     with pytest.raises(errors.OutOfRangeError, match="hash_size = 0"):
         SpatialHash(hash_size=0)

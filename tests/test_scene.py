@@ -228,11 +228,11 @@ def test_warnings():
     ("[atoms]\nshape = \"blobs\"\nblobs = [{center = [0, 0, 0], count = 5, radus = 2.0}]\n",
      "unknown key 'atoms.blobs[0].radus' (did you mean 'atoms.blobs[0].radius'?)"),
     # ranges, naming key and bound
-    ("[atoms]\n[surface]\nradius = -1.0\n", "scenes/x.toml: surface.radius = -1.0: must be > 0"),
+    ("[atoms]\n[surface]\nradius = -1.0\n", "scenes/x.toml: surface.radius = -1.0: must be in [0.001, 10000]"),
     ("[atoms]\n[scene]\nframes = 0\n", "scene.frames = 0: must be in [1, 100000]"),
     ("[atoms]\n[scene]\nseed = -1\n", "scene.seed = -1: must be in [0, 4294967295]"),
     ("[atoms]\ncount = 16777216\n", "atoms.count = 16777216: must be in [1, 16777215]"),
-    ("[atoms]\nkernel_radius = 0.0\n", "atoms.kernel_radius = 0.0: must be in (0, 10000]"),
+    ("[atoms]\nkernel_radius = 0.0\n", "atoms.kernel_radius = 0.0: must be > 0"),
     ("[atoms]\n[camera]\nfov_y_degrees = 180\n", "camera.fov_y_degrees = 180.0: must be in (0, 180)"),
     ("[atoms]\n[camera]\nbackground = [0.0, 1.5, 0.0]\n", "camera.background[1] = 1.5: must be in [0, 1]"),
     ("[atoms]\n[effects.repulsion]\nresolution = 8\n", "effects.repulsion.resolution = 8: must be in [16, 16384]"),
@@ -311,7 +311,7 @@ def test_toml_syntax_error_names_file_and_line():
 
 def test_override_errors_say_so():
     msg = err("[atoms]\n", overrides={"surface.radius": 0})
-    assert "surface.radius = 0.0: must be > 0 (set by an override)" in msg
+    assert "surface.radius = 0.0: must be in [0.001, 10000] (set by an override)" in msg
     msg = err("[atoms]\n", overrides={"surface.raduis": 1.0})
     assert "unknown key 'surface.raduis' (did you mean 'surface.radius'?)" in msg
     msg = err("[atoms]\n[scene]\nframes = 2\n", overrides={"scene.frames.x": 1})
@@ -320,7 +320,7 @@ def test_override_errors_say_so():
 
 def test_invalid_disabled_effect_is_still_an_error():
     # enabled = false does not make a bad value acceptable
-    assert "effects.repulsion.strength = -1.0: must be > 0" in err(
+    assert "effects.repulsion.strength = -1.0: must be in (0, 1000000]" in err(
         "[atoms]\n[effects.repulsion]\nenabled = false\nstrength = -1.0\n")
 
 
@@ -335,7 +335,7 @@ def test_scene_file_errors(tmp_path):
     p.write_text("[atoms]\n[surface]\nradius = -2\n")
     with pytest.raises(SceneError) as ei:
         load_scene(p)
-    assert str(ei.value) == f"{p}: surface.radius = -2.0: must be > 0"
+    assert str(ei.value) == f"{p}: surface.radius = -2.0: must be in [0.001, 10000]"
     assert ei.value.key == "surface.radius" and ei.value.path == str(p)
     assert isinstance(ei.value, ValueError)
 

@@ -42,9 +42,9 @@ from scipy.spatial import cKDTree
 from surfpart_study.reference import hash as hr
 from surfpart_study import measures
 from surfpart_study import reference as ref
-from . import constraint as C
+from . import common as C
 from .pipeline import density_cv, search_quality
-from .timing import markdown_table, write_csv
+from .common import markdown_table, write_csv
 from . import approx as AP
 from surfpart import spatial_hash as hg
 from skimage.measure import marching_cubes

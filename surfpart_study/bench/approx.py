@@ -63,8 +63,8 @@ from surfpart import approx as approx_gpu
 from surfpart_study.reference import approx as A
 from surfpart_study import measures
 from surfpart_study import reference as ref
-from . import constraint as C
-from .timing import Timing, markdown_table, write_csv
+from . import common as C
+from .common import Timing, markdown_table, write_csv
 from surfpart.surface import Surface
 from surfpart.spatial_hash import SpatialHash
 

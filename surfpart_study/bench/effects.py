@@ -7,9 +7,9 @@ from the Pipeline run report.
 """
 import numpy as np
 
-from . import constraint as C
+from . import common as C
 from .pipeline import default_scene, summarise
-from .timing import markdown_table, write_csv
+from .common import markdown_table, write_csv
 from surfpart.pipeline import Pipeline
 
 VARIANTS = [

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .timing import Timing, load_average, markdown_table, machine_line, renderer_line, time_gpu, write_csv
+from .common import Timing, load_average, markdown_table, machine_line, renderer_line, time_gpu, write_csv
 from surfpart.gl import Context
 from surfpart_study import plots
 from surfpart.surface import Surface

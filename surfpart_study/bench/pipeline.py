@@ -11,8 +11,8 @@ thesis' 12 fps at the highest level of detail, Figure 33).
 import numpy as np
 
 from surfpart_study import reference as ref
-from . import constraint as C
-from .timing import markdown_table, write_csv
+from . import common as C
+from .common import markdown_table, write_csv
 from surfpart.pipeline import Pipeline
 from surfpart.scene import load_scene
 from surfpart import paths

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .timing import Timing, load_average, markdown_table, machine_line, renderer_line, time_cpu, time_gpu, write_csv
+from .common import Timing, load_average, markdown_table, machine_line, renderer_line, time_cpu, time_gpu, write_csv
 from surfpart_study import plots
 from surfpart.gl import Context
 from surfpart.atoms import default_rest_atoms

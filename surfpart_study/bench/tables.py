@@ -16,8 +16,8 @@ import numpy as np
 
 from surfpart_study import thesis
 from surfpart_study.repro import tables as repro
-from . import constraint as C
-from .timing import markdown_table, write_csv
+from . import common as C
+from .common import markdown_table, write_csv
 from surfpart.surface import Surface
 
 CONTROL_FPS = {6.0: thesis.fact("fps_no_lookups_cell_6"),      # 3.7.2, "eliminating the atom

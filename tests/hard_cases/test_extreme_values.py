@@ -232,7 +232,7 @@ def test_tiny_surface_radius_is_rejected(ctx):
     """Fixed: h^9 underflowed float below h ~ 6e-5 (F = inf, NaN positions);
     radius is now bounded to [1e-3, 1e4] and h = 1e-5 is rejected, naming
     the bound, while h = 1e-3 runs finite."""
-    with pytest.raises(errors.OutOfRangeError, match=r"radius = 1e-05: must be in \[1e-3, 1e4\]"):
+    with pytest.raises(errors.OutOfRangeError, match=r"radius = 1e-05: must be in \[0.001, 10000\]"):
         Surface(ctx, particle_count=3, radius=1e-5)
     r_ = 1e-3
     atoms = np.float32([[0, 0, 0]])
