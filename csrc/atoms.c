@@ -100,6 +100,7 @@ struct sp_atoms {
     double *rho_s, *p_s, *v_s; /* n, n, 3n: the same in the grid's sorted order */
     sp__kernels k;
     sp__grid grid;
+    sp_atoms_stats stats;
 };
 
 /* ---------------------------------------------------------------- desc */
@@ -235,22 +236,31 @@ static void evaluate_density(sp_atoms *a)
     const sp__grid *g = &a->grid;
     sp__grid_build(&a->grid, a->x, a->d.kernel_radius);
     int r[54];
+    int64_t tested = 0, within = 0;
+    double hh = (double)a->d.kernel_radius * a->d.kernel_radius;
     for (int k = 0; k < a->n; ++k) {
         const double *xk = g->pos + 3 * (size_t)k;
         double sum = 0.0;
         int nr = sp__grid_ranges(g, k, r);
-        for (int q = 0; q < nr; ++q)
+        for (int q = 0; q < nr; ++q) {
+            tested += r[2 * q + 1] - r[2 * q];
             for (int s = r[2 * q]; s < r[2 * q + 1]; ++s) {
                 const double *xs = g->pos + 3 * (size_t)s;
                 double d0 = xk[0] - xs[0], d1 = xk[1] - xs[1], d2 = xk[2] - xs[2];
-                sum += w_poly6(&a->k, d0 * d0 + d1 * d1 + d2 * d2); /* 0 beyond h */
+                double rr = d0 * d0 + d1 * d1 + d2 * d2;
+                within += rr < hh;
+                sum += w_poly6(&a->k, rr); /* 0 beyond h */
             }
+        }
         double rho = a->d.mass * sum;
         a->rho_s[k] = rho;
         a->p_s[k] = a->d.stiffness * (rho - a->d.rest_density); /* Eq 4 */
         a->rho[g->order[k]] = rho < FLT_MAX ? (float)rho : FLT_MAX; /* stays finite */
         a->p[g->order[k]] = (float)a->p_s[k];
     }
+    a->stats.density_evaluations++;
+    a->stats.pairs_tested += tested;
+    a->stats.pairs_within_h += within;
 }
 
 /* Steps (0) and (1) of Figure 10: densities, pressures and the SPH force
@@ -396,6 +406,14 @@ sp_result sp_atoms_step(sp_atoms *a, int steps)
     SP_CHECK_PTR(a);
     if (steps < 0) return sp__fail(SP_ERR_OUT_OF_RANGE, "steps = %d: must be >= 0", steps);
     for (int s = 0; s < steps; ++s) step_once(a);
+    return SP_OK;
+}
+
+sp_result sp_atoms_get_stats(sp_atoms *a, sp_atoms_stats *out)
+{
+    SP_CHECK_PTR(a);
+    SP_CHECK_PTR(out);
+    *out = a->stats;
     return SP_OK;
 }
 

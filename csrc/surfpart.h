@@ -307,6 +307,18 @@ SP_API sp_result sp_atoms_sph_forces(sp_atoms *atoms, float *forces);
  * Eq 4 and the explicit viscous limit; 0.6125 with the defaults. */
 SP_API float sp_atoms_max_dt(const sp_atoms_desc *desc);
 
+/* The work of the uniform-grid neighbour search (csrc/atoms_grid.c), summed
+ * over every evaluation of Eq 14 (each step, and each sp_atoms_get of the
+ * densities): the search is linear in the atoms when pairs_tested per atom
+ * stays constant at a fixed density. */
+typedef struct sp_atoms_stats {
+    int64_t density_evaluations;
+    int64_t pairs_tested;      /* candidate pairs the grid handed out, self included */
+    int64_t pairs_within_h;    /* of those, closer than the kernel radius */
+} sp_atoms_stats;
+
+SP_API sp_result sp_atoms_get_stats(sp_atoms *atoms, sp_atoms_stats *out);
+
 /* ---------------------------------------------------------------- spatial hash (3.6.2-3.6.3) */
 
 typedef enum sp_hash_method {

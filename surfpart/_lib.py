@@ -88,6 +88,11 @@ class AtomsDesc(C.Structure):
     ]
 
 
+class AtomsStats(C.Structure):
+    _fields_ = [("density_evaluations", C.c_int64), ("pairs_tested", C.c_int64),
+                ("pairs_within_h", C.c_int64)]
+
+
 class HashDesc(C.Structure):
     _fields_ = [
         ("method", C.c_int),
@@ -311,6 +316,7 @@ _SIGNATURES = {
     "sp_atoms_set": (_R, [_P, c_float_p, c_float_p]),
     "sp_atoms_sph_forces": (_R, [_P, c_float_p]),
     "sp_atoms_max_dt": (C.c_float, [C.POINTER(AtomsDesc)]),
+    "sp_atoms_get_stats": (_R, [_P, C.POINTER(AtomsStats)]),
     # hash
     "sp_hash_desc_defaults": (None, [C.POINTER(HashDesc)]),
     "sp_hash_create": (_R, [C.POINTER(HashDesc), C.POINTER(_P)]),

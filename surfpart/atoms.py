@@ -131,6 +131,13 @@ class Atoms(_lib.Owned):
         _lib.call("sp_atoms_set", self._h(), None if x is None else _lib.fptr(x),
                   None if v is None else _lib.fptr(v))
 
+    def stats(self):
+        """The neighbour search's work (sp_atoms_stats): density_evaluations,
+        pairs_tested, pairs_within_h."""
+        s = _lib.AtomsStats()
+        _lib.call("sp_atoms_get_stats", self._h(), C.byref(s))
+        return _lib.struct_dict(s)
+
     def sph_forces(self):
         """The SPH force density (Eq 16 + 17) on every atom, (N, 3)."""
         out = np.empty((self.count, 3), dtype=np.float32)

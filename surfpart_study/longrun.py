@@ -51,7 +51,6 @@ writes series.csv, plot.png and report.md.
 """
 from __future__ import annotations
 
-import csv
 import json
 import math
 import sys
@@ -66,10 +65,10 @@ from surfpart.cli import out_dir, positive_int
 from surfpart.errors import UsageError
 from surfpart.gl import Context
 from surfpart_study import plots
+from surfpart_study.tabular import write_csv
 from surfpart.pipeline import Pipeline
 from surfpart.scene import load_scene
-from surfpart_study.measures import density_evenness
-from scipy.spatial import cKDTree
+from surfpart_study.measures import density_cv
 plt = plots.plt
 
 SPEED_RTOL = 1e-5          # float rounding of the GPU's |v| against the float64 bound
@@ -256,25 +255,9 @@ def assert_invariants(*args, **kwargs):
 # ---------------------------------------------------------------- evenness
 
 def evenness(positions, h_p=0.7, c_rep=1.0, sample=2000, seed=0, status=None):
-    """cv of the particle density sigma (Eq 45, reference.repulsion_density_pairs
-    with the exact pair search) over a seeded subsample of `sample` particles,
-    each summed against all particles; lost particles (status 1) are left out.
-    Returns (cv, n_used)."""
-    p = np.asarray(positions, np.float64).reshape(-1, 3)
-    if status is not None:
-        p = p[np.asarray(status) != 1]
-    p = p[np.isfinite(p).all(axis=1)]
-    n = len(p)
-    if n < 2:
-        return float("nan"), n
-    rng = np.random.default_rng(seed)
-    S = np.arange(n) if n <= sample else np.sort(rng.choice(n, int(sample), replace=False))
-    tree = cKDTree(p)
-    lists = tree.query_ball_point(p[S], float(h_p) * (1 + 1e-9))
-    rows = [np.c_[np.full(len(js), i), js] for i, js in zip(S, lists) if len(js)]
-    pairs = np.vstack(rows).astype(np.int64) if rows else np.zeros((0, 2), np.int64)
-    _, sigma = ref.repulsion_density_pairs(p, h_p, c_rep, pairs, directed=True)
-    return float(density_evenness(sigma[S])["cv"]), len(S)
+    """(cv of sigma, n_used) over a subsample of `sample` particles
+    (measures.density_cv)."""
+    return density_cv(positions, h_p, c_rep, sample=sample, seed=seed, status=status)
 
 
 # ---------------------------------------------------------------- long runs
@@ -450,11 +433,8 @@ def write_outputs(res, out):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     s = res["series"]
-    with open(out / "series.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(SERIES_COLUMNS)
-        for i in range(len(s["step"])):
-            w.writerow([s[c][i] for c in SERIES_COLUMNS])
+    write_csv(out / "series.csv", [{c: s[c][i] for c in SERIES_COLUMNS} for i in range(len(s["step"]))],
+              columns=SERIES_COLUMNS)
     plot(res, out / "plot.png")
     (out / "summary.json").write_text(json.dumps(
         {k: v for k, v in res.items() if k != "series"}, indent=2, default=float))
@@ -492,9 +472,7 @@ def plot(res, path):
         a.set_xlabel("surface step")
     fig.suptitle(f"{res['scene']}: {res['steps_run']} steps, {res['particle_count']} particles "
                  f"({res['renderer']})")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    plots.save(fig, path, dpi=90)
 
 
 def _g(x, fmt=".3g"):

@@ -80,6 +80,29 @@ def density_evenness(sigma):
     return dict(cv=cv, E_norm=E_norm, mean=mean, std=std, n=n)
 
 
+def density_cv(positions, h_p, strength=1.0, sample=None, seed=0, status=None):
+    """cv of the particle density sigma (Eq 45, float64, exact pair search)
+    of `positions`: over all particles, or over a seeded subsample of
+    `sample` of them, each summed against all particles. Lost particles
+    (status 1) and non-finite positions are left out. Returns (cv, n_used)."""
+    p = np.asarray(positions, np.float64).reshape(-1, 3)
+    if status is not None:
+        p = p[np.asarray(status) != 1]
+    p = p[np.isfinite(p).all(axis=1)]
+    n = len(p)
+    if n < 2:
+        return float("nan"), n
+    if sample is None or n <= sample:
+        _, sigma = ref.repulsion_density(p, h_p, strength)
+        return float(density_evenness(sigma)["cv"]), n
+    S = np.sort(np.random.default_rng(seed).choice(n, int(sample), replace=False))
+    lists = cKDTree(p).query_ball_point(p[S], float(h_p) * (1 + 1e-9))
+    rows = [np.c_[np.full(len(js), i), js] for i, js in zip(S, lists) if len(js)]
+    pairs = np.vstack(rows).astype(np.int64) if rows else np.zeros((0, 2), np.int64)
+    _, sigma = ref.repulsion_density_pairs(p, h_p, strength, pairs, directed=True)
+    return float(density_evenness(sigma[S])["cv"]), len(S)
+
+
 # =========================================================================== 3.6.4
 
 def _pair_keys(pairs, base):

@@ -6,4 +6,13 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 
-__all__ = ["plt"]
+
+
+def save(fig, path, dpi=110):
+    """Lays the figure out, writes it and frees it."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+__all__ = ["plt", "save"]

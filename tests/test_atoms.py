@@ -1,11 +1,11 @@
 """SPH fluid atoms (csrc/atoms.c, surfpart/atoms.py) against independent
 float64 NumPy references of thesis section 2."""
 import math
-import time
 
 import numpy as np
 import pytest
 from scipy import integrate
+from scipy.spatial import cKDTree
 
 from surfpart import atoms
 from surfpart_study import measures
@@ -403,16 +403,22 @@ def test_default_rest_atoms():
 
 
 @pytest.mark.slow
-def test_step_time_1e5_atoms():
-    """The uniform grid keeps a step linear in the atom count: 10^5 atoms at
-    rest density of the default mass 1.75 (about 41 atoms within h of each)
-    step well under a second (measured ~190 ms at -O2, ~70 ms at the former
-    default 8.3 with 9 within h; bound 1 s for slow machines; marked slow so
-    the sanitizer run skips it)."""
-    x = random_atoms(100000, 12, side=(100000 * DEFAULT_MASS / RHO0) ** (1 / 3))
-    with Atoms(x) as a:
-        a.step(1)
-        t = time.perf_counter()
-        a.step(2)
-        dt = (time.perf_counter() - t) / 2
-    assert dt < 1.0
+def test_neighbour_search_work_is_linear_in_the_atoms():
+    """The uniform grid keeps a step linear in the atom count: at one density
+    the candidate pairs per atom stay the same from 10^4 to 10^5 atoms
+    (counted by the library, sp_atoms_stats), and the pairs it finds within
+    h are exactly the pairs a k-d tree finds (an independent search): the
+    grid hands out about 27 / (4 pi / 3) = 6.4 candidates per true neighbour
+    (27 cells of side h around a ball of radius h), never fewer."""
+    per_atom = {}
+    for n in (10000, 100000):
+        x = random_atoms(n, 12, side=(n * DEFAULT_MASS / RHO0) ** (1 / 3))
+        with Atoms(x) as a:
+            a.step(1)
+            st = a.stats()
+            assert st["density_evaluations"] == 1
+            within = cKDTree(x.astype(np.float64)).count_neighbors(cKDTree(x.astype(np.float64)), 7.0)
+            assert st["pairs_within_h"] == pytest.approx(within, rel=1e-4)   # float vs double at the rim
+            per_atom[n] = st["pairs_tested"] / n
+            assert 1.0 < st["pairs_tested"] / st["pairs_within_h"] < 8.0
+    assert per_atom[100000] == pytest.approx(per_atom[10000], rel=0.15)

@@ -1,7 +1,9 @@
 """Smoke tests of the benchmark reports (surfpart_study/bench/constraint.py,
 pipeline.py, effects.py, tables.py, accuracy.py): each quick run writes
-its CSVs, report.md and plots, well-formed, naming the renderer. No test
-asserts a timing."""
+its CSVs, report.md and plots, well formed, finite, naming the renderer,
+and the counts and measures in them hold what the method says (passes that
+ran, recall growing with the image, repulsion evening the density). No test
+asserts a timing or the report's own wording."""
 import csv
 import math
 import os
@@ -12,6 +14,7 @@ import pytest
 
 from conftest import backend_name
 import subproc
+from surfpart import errors
 from surfpart_study.bench import accuracy, constraint, effects, pipeline, tables
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -23,17 +26,25 @@ def _rows(path):
         return list(csv.DictReader(f))
 
 
-def _check(out, csvs, pngs, must=()):
+def _check(ctx, out, csvs, pngs):
+    """The files are there and well formed, every number in them is finite
+    (no NaN leaks into a report), and the report names the renderer that
+    made the numbers (read here from a context of our own)."""
     for name in csvs:
         rows = _rows(out / name)
         assert rows, f"{name}: no rows"
         assert all(len(r) == len(rows[0]) for r in rows)
+        for r in rows:
+            for k, v in r.items():
+                try:
+                    x = float(v)
+                except (TypeError, ValueError):
+                    continue
+                assert math.isfinite(x) or k.endswith("_printed"), (name, k, v)
     for name in pngs:
         assert (out / name).read_bytes()[:8] == PNG, name
     text = (out / "report.md").read_text()
-    assert "Renderer:" in text and "Timing method:" in text and "Machine:" in text
-    for m in must:
-        assert m in text, m
+    assert ctx.renderer in text
     return text
 
 
@@ -47,58 +58,66 @@ def _run(mod, out):
     try:
         assert mod.run(out=out, backend=backend_name(), quick=True) == 0
     except Exception as exc:  # a missing backend skips, as the GL tests do
-        from surfpart import errors
         if isinstance(exc, errors.BackendUnavailableError):
             pytest.skip(f"backend {backend_name()} unavailable: {exc}")
         raise
 
 
-def test_constraint_report(tmp_path):
+def test_constraint_report(ctx, tmp_path):
     _run(constraint, tmp_path)
-    text = _check(tmp_path, ["constraint.csv"], ["constraint.png"], ["46.38", "fixed per frame"])
+    _check(ctx, tmp_path, ["constraint.csv"], ["constraint.png"])
     rows = {r["key"]: r for r in _rows(tmp_path / "constraint.csv")}
     assert {"constraint", "render", "both", "render_tiny", "render_one"} <= set(rows)
-    assert all(_num(r["median_ms"]) > 0 for r in rows.values())
-    assert "llvmpipe" in text or "Renderer: " in text
 
 
-def test_pipeline_report(tmp_path):
+def test_pipeline_report(ctx, tmp_path):
+    """Per particle count: the distribution rows ran the search passes, a
+    larger position image stores more particles and finds more pairs (fewer
+    pixel collisions, 3.6.4), and repulsion leaves the density far more even
+    than the constraint alone (Eq 45's cv, float64 reference)."""
     _run(pipeline, tmp_path)
-    _check(tmp_path, ["pipeline.csv"], ["pipeline.png"], ["24 fps"])
+    _check(ctx, tmp_path, ["pipeline.csv"], ["pipeline.png"])
     rows = _rows(tmp_path / "pipeline.csv")
-    dist = [r for r in rows if r["resolution"]]
-    assert {r["resolution"] for r in dist} == {"256", "512"}
-    for r in dist:
-        assert 0.0 <= _num(r["recall"]) <= 1.0
-        assert _num(r["density_cv"]) >= 0.0
-        assert _num(r["repulsion_search_ms"]) > 0.0
+    by_n = {}
+    for r in rows:
+        by_n.setdefault(r["particles"], {})[r["resolution"]] = r
+    for n, rs in by_n.items():
+        assert set(rs) == {"", "256", "512"}, n
+        assert "repulsion" not in rs[""]["passes_per_frame"]
+        for res in ("256", "512"):
+            assert "positions" in rs[res]["passes_per_frame"] and "repulsion" in rs[res]["passes_per_frame"]
+            assert 0.0 <= _num(rs[res]["recall"]) <= 1.0
+            assert _num(rs[res]["density_cv"]) < 0.5 * _num(rs[""]["density_cv"])
+        assert _num(rs["512"]["stored_fraction"]) > _num(rs["256"]["stored_fraction"])
+        assert _num(rs["512"]["recall"]) > _num(rs["256"]["recall"])
 
 
-def test_effects_report(tmp_path):
+def test_effects_report(ctx, tmp_path):
+    """The effects switch on one at a time: each row adds its passes and GPU
+    objects, and only moving atoms upload the hash every frame (counts, not
+    timings)."""
     _run(effects, tmp_path)
-    _check(tmp_path, ["effects.csv"], ["effects.png"])
+    _check(ctx, tmp_path, ["effects.csv"], ["effects.png"])
     rows = _rows(tmp_path / "effects.csv")
     assert [r["variant"] for r in rows] == [v for v, _ in effects.VARIANTS]
-    # the effects switch passes on, one at a time (counts, not timings)
-    assert _num(rows[0]["repulsion_search_ms"]) == 0.0
-    assert _num(rows[1]["repulsion_search_ms"]) > 0.0
-    assert _num(rows[2]["dispersion_ms_per_event"]) > 0.0
+    assert "repulsion" not in rows[0]["passes_per_frame"] and rows[0]["objects"] == "-"
+    assert "repulsion" in rows[1]["passes_per_frame"] and rows[1]["objects"] == "neighbours"
+    assert "dispersion_program" in rows[2]["objects"] and "dispersion_program" not in rows[1]["objects"]
     assert _num(rows[2]["bytes_uploaded_per_frame"]) == 0.0
-    assert _num(rows[3]["bytes_uploaded_per_frame"]) > 0.0
+    assert _num(rows[3]["bytes_uploaded_per_frame"]) > 0.0 and "hash_upload" in rows[3]["passes_per_frame"]
 
 
 @pytest.mark.slow
-def test_tables_report(tmp_path):
+def test_tables_report(ctx, tmp_path):
     _run(tables, tmp_path)
-    text = _check(tmp_path, ["table1.csv", "table2.csv", "table3.csv", "table4.csv", "frames.csv",
-                             "controls.csv"],
-                  ["figure23.png", "figure24.png", "figure25.png", "parts.png"],
-                  ["93.55", "11.13", "## The shape"])
-    assert "filled by bench tables) |" not in text
+    text = _check(ctx, tmp_path, ["table1.csv", "table2.csv", "table3.csv", "table4.csv", "frames.csv",
+                                  "controls.csv"],
+                  ["figure23.png", "figure24.png", "figure25.png", "parts.png"])
+    assert "filled by bench tables) |" not in text     # every fps column measured
     for name, n in (("table1", 10), ("table2", 6), ("table3", 6), ("table4", 1)):
         rows = _rows(tmp_path / f"{name}.csv")
         assert len(rows) == n
-        assert all(_num(r["avg_fps_ours"]) > 0 and _num(r["avg_fps_thesis"]) > 0 for r in rows)
+        assert all(r["avg_fps_ours"] != "" for r in rows)
         assert "unique_grid_cells_ours" in rows[0]   # repro's structural columns stay
     ctl = _rows(tmp_path / "controls.csv")
     removed = [r for r in ctl if r["control"] == "atom lookups removed"]
@@ -107,14 +126,13 @@ def test_tables_report(tmp_path):
 
 
 @pytest.mark.slow
-def test_accuracy_report(tmp_path):
+def test_accuracy_report(ctx, tmp_path):
     _run(accuracy, tmp_path)
-    text = _check(tmp_path, ["accuracy.csv", "marching_cubes.csv", "hash_function.csv"],
-                  [f"accuracy_{k}.png" for k in ("particle_count", "position_image", "hash",
-                                                  "re-seeding", "state_format", "collision_filter",
-                                                  "hash_function", "approximation_issue_8",
-                                                  "steps_per_frame", "time_step")],
-                  ["uint32 option", "Marching cubes", "float / uint32 pairs"])
+    _check(ctx, tmp_path, ["accuracy.csv", "marching_cubes.csv", "hash_function.csv"],
+           [f"accuracy_{k}.png" for k in ("particle_count", "position_image", "hash",
+                                           "re-seeding", "state_format", "collision_filter",
+                                           "hash_function", "approximation_issue_8",
+                                           "steps_per_frame", "time_step")])
     rows = _rows(tmp_path / "accuracy.csv")
     knobs = {r["knob"] for r in rows}
     assert knobs == {"particle count", "position image", "hash", "re-seeding", "state format",
@@ -122,17 +140,19 @@ def test_accuracy_report(tmp_path):
                      "steps per frame", "time step"}
     for r in rows:
         assert _num(r["residual_mean"]) >= 0 and 0 <= _num(r["coverage"]) <= 1
-        assert _num(r["frame_ms"]) > 0
     assert {r["label"] for r in rows if r["knob"] == "approximation (issue 8)"} == {"exact", "ama",
                                                                                    "ama_lens"}
+    # the AMA is the approximation: its residual is far above the exact method's (3.8.4)
+    approx = {r["label"]: r for r in rows if r["knob"] == "approximation (issue 8)"}
+    assert _num(approx["ama"]["residual_mean"]) > 10 * _num(approx["exact"]["residual_mean"])
     hf = _rows(tmp_path / "hash_function.csv")
     assert [r["float_contract"] for r in hf] == ["inside", "inside", "beyond"]   # --quick: 0, 0, 1e6
     for r in hf:
-        assert _num(r["float_step_ms"]) > 0 and _num(r["uint32_step_ms"]) > 0
         assert int(r["uint32_nonempty_buckets"]) > 0
+    # far beyond the float contract the float hash collapses into few buckets (DEVIATIONS N-HASH-UINT)
+    assert int(hf[2]["float_nonempty_buckets"]) < int(hf[2]["uint32_nonempty_buckets"])
     mc = _rows(tmp_path / "marching_cubes.csv")
     assert all(_num(r["vertex_residual_mean"]) > 0 for r in mc)
-    assert "Target (particles >= 10x" in text
 
 
 def test_field_grid_matches_reference():
@@ -156,4 +176,4 @@ def test_bench_cli_constraint(tmp_path):
     if p.returncode == 1 and "backend unavailable" in p.stderr:
         pytest.skip(p.stderr.strip())
     assert p.returncode == 0, p.stderr
-    assert _rows(tmp_path / "constraint.csv")
+    assert {r["key"] for r in _rows(tmp_path / "constraint.csv")} >= {"constraint", "render", "both"}

@@ -341,7 +341,6 @@ def test_defaults_and_width():
         st = sh.build(atoms.default_rest_atoms(0))
         assert (st["table_width"], st["table_height"]) == (4096, 2)
         assert (st["pool_width"], st["pool_height"]) == (4096, math.ceil(12500 / 4096))
-        assert st["build_ms"] >= 0
     with SpatialHash(max_texture_size=1024) as sh:
         assert sh.desc["texture_width"] == 1024
 

@@ -4,10 +4,14 @@ On failure the actual image and a diff image are written to
 test-output/golden/ and their paths printed. Update goldens only with
 `surfpart golden update NAME` (or pytest --update-goldens), and say
 why in the commit message."""
-import numpy as np
+import itertools
 
-from surfpart_study.golden import store as golden
+import numpy as np
+import pytest
+
+from surfpart_study import compare
 from surfpart_study.golden import cases as golden_cases
+from surfpart_study.golden import store as golden
 
 
 def test_testpattern_golden(ctx, request):
@@ -30,11 +34,22 @@ def test_same_scene_same_image(ctx):
     assert np.array_equal(a, b)
 
 
-import pytest  # noqa: E402
-
 
 @pytest.mark.parametrize("stem", sorted(golden_cases.SCENE_PRODUCERS))
 def test_shipped_scene_golden(ctx, request, stem):
     """One frame of each shipped scene against its golden (issue 6)."""
     img = golden_cases.SCENE_PRODUCERS[stem](ctx)
     golden.assert_golden(f"scene_{stem}", img, ctx.info(), request)
+
+
+def test_each_golden_tells_its_case_from_the_others():
+    """No golden would pass for another case: every pair of same-sized
+    goldens differs by more than either one's stored tolerance (the three LOD
+    levels were one image before)."""
+    stored = {g["name"]: golden.load(g["name"]) for g in golden.list_goldens()}
+    assert {f"scene_{s}" for s in golden_cases.SCENE_PRODUCERS} <= set(stored)
+    for (a, (ia, ma)), (b, (ib, mb)) in itertools.combinations(sorted(stored.items()), 2):
+        if ia.shape != ib.shape:
+            continue
+        for tol in (ma["tolerance"], mb["tolerance"]):
+            assert not compare.compare_fuzzy(ia, ib, **tol).passed, (a, b)

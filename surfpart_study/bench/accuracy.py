@@ -39,11 +39,12 @@ import time
 import numpy as np
 from scipy.spatial import cKDTree
 
+from surfpart_study import plots
 from surfpart_study.reference import hash as hr
 from surfpart_study import measures
 from surfpart_study import reference as ref
 from . import common as C
-from .pipeline import density_cv, search_quality
+from .pipeline import search_quality
 from .common import markdown_table, write_csv
 from . import approx as AP
 from surfpart import spatial_hash as hg
@@ -107,7 +108,7 @@ class Runner:
         d, _ = cKDTree(p[ok]).query(s, k=1)
         return {"residual_mean": r["mean"], "residual_p99": r["p99"], "lost_frac": r["lost_frac"],
                 "frac_below_1e-3": r["frac_below"], "coverage": float(np.mean(d <= sprite)),
-                "density_cv": density_cv(p[ok], 2 * sprite)}
+                "density_cv": measures.density_cv(p[ok], 2 * sprite)[0]}
 
     def _surface(self, c, atoms, steps):
         return C.settled(self.ctx, atoms, c["count"], c["method"], c["hash_size"], c["cell"],
@@ -398,9 +399,7 @@ def _plots(out, rows):
             ax.set_xlabel("ms per frame")
             ax.set_title(name, fontsize=9)
         fig.suptitle(f"{knob}: error against time", fontsize=10)
-        fig.tight_layout()
-        fig.savefig(out / f"accuracy_{plot_name(knob)}.png", dpi=100)
-        plt.close(fig)
+        plots.save(fig, out / f"accuracy_{plot_name(knob)}.png", dpi=100)
 
 
 def run(out, backend=None, quick=False, repeats=None):

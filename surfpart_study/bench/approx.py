@@ -59,6 +59,7 @@ import time
 
 import numpy as np
 
+from surfpart_study import plots
 from surfpart import approx as approx_gpu
 from surfpart_study.reference import approx as A
 from surfpart_study import measures
@@ -459,9 +460,7 @@ def _plots(out, err, tim, stay, tr, pyplot):
     ax.set_ylabel("mean |dF| / F at surface points")
     ax.set_yscale("log")
     ax.set_title("approximations of 3.8: error against time (o poly6, s 1/r; colour: data set)")
-    fig.tight_layout()
-    fig.savefig(out / "approx_error_vs_time.png", dpi=120)
-    pyplot.close(fig)
+    plots.save(fig, out / "approx_error_vs_time.png", dpi=120)
     # by density class
     fig, axes = pyplot.subplots(2, 2, figsize=(11, 8))
     meths = [m[0] for m in METHODS if m[0] not in ("exact", "inverse_exact", "inverse_exact_h13")] + \
@@ -480,9 +479,7 @@ def _plots(out, err, tim, stay, tr, pyplot):
             ax.set_yscale("log")
             ax.set_title(f"rest atoms, {where} points: {key}", fontsize=9)
             ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "approx_density.png", dpi=120)
-    pyplot.close(fig)
+    plots.save(fig, out / "approx_density.png", dpi=120)
     # staying on the surface
     fig, axes = pyplot.subplots(1, 2, figsize=(11, 4))
     for ax, motion in zip(axes, ("static", "turning")):
@@ -496,9 +493,7 @@ def _plots(out, err, tim, stay, tr, pyplot):
         ax.set_ylabel("mean |F_exact - T| / T")
         ax.set_title(f"atoms {motion}")
         ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(out / "approx_surface.png", dpi=120)
-    pyplot.close(fig)
+    plots.save(fig, out / "approx_surface.png", dpi=120)
     # truncation
     fig, ax = pyplot.subplots(figsize=(5, 4))
     for order in range(3):
@@ -507,9 +502,7 @@ def _plots(out, err, tim, stay, tr, pyplot):
     ax.set_ylabel("max relative truncation error")
     ax.set_yscale("log")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "approx_truncation.png", dpi=120)
-    pyplot.close(fig)
+    plots.save(fig, out / "approx_truncation.png", dpi=120)
 
 
 def run(out, backend=None, quick=False, repeats=None):

@@ -15,7 +15,6 @@ Timing rules:
 - Several repetitions after a warm-up; median and spread (IQR) are reported.
   Configurations are compared side by side in one run, as ratios.
 """
-import csv
 import datetime
 import os
 import platform
@@ -32,6 +31,7 @@ from surfpart.gl import Context
 from surfpart.spatial_hash import SpatialHash
 from surfpart.surface import Surface
 from surfpart_study import plots
+from surfpart_study.tabular import markdown_table, write_csv  # noqa: F401 (the reports' writers)
 
 
 @dataclass
@@ -101,36 +101,6 @@ def time_cpu(fn, label, repeats=7, warmup=1):
 def renderer_line(ctx):
     i = ctx.info()
     return f"{i['gl_renderer']} ({i['backend']}, {i['gl_version']})"
-
-
-def write_csv(path, rows):
-    rows = list(rows)
-    if not rows:
-        path.write_text("")
-        return
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        for r in rows:
-            w.writerow(r)
-
-
-def markdown_table(rows, keys=None):
-    rows = list(rows)
-    if not rows:
-        return "(no rows)\n"
-    keys = keys or list(dict.fromkeys(k for r in rows for k in r))
-    out = ["| " + " | ".join(keys) + " |", "| " + " | ".join("---" for _ in keys) + " |"]
-    for r in rows:
-        out.append("| " + " | ".join(_fmt(r.get(k, "")) for k in keys) + " |")
-    return "\n".join(out) + "\n"
-
-
-def _fmt(v):
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
 
 
 def load_average():

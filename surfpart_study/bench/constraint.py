@@ -10,6 +10,7 @@ import dataclasses
 
 import numpy as np
 
+from surfpart_study import plots
 from .common import (SETTLE, SPRITE, camera_for, header, markdown_table, open_context, out_dir, plt, renderer_line,
                      repeats_for, rest_atoms, settled, time_interleaved, write_csv)
 
@@ -111,7 +112,5 @@ def run(out, backend=None, quick=False, repeats=None):
     ax.set_xlabel("ms per frame")
     ax.set_title(f"{n} particles, 512x512, {renderer.split(' (')[0]}")
     ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    fig.savefig(out / "constraint.png", dpi=100)
-    p.close(fig)
+    plots.save(fig, out / "constraint.png", dpi=100)
     return 0

@@ -7,6 +7,7 @@ from the Pipeline run report.
 """
 import numpy as np
 
+from surfpart_study import plots
 from . import common as C
 from .pipeline import default_scene, summarise
 from .common import markdown_table, write_csv
@@ -96,7 +97,5 @@ def run(out, backend=None, quick=False, repeats=None):
     ax.set_ylabel("ms per frame")
     ax.set_title(f"Effects added one at a time ({n} particles)")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "effects.png", dpi=100)
-    plt.close(fig)
+    plots.save(fig, out / "effects.png", dpi=100)
     return 0

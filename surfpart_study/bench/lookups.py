@@ -536,9 +536,7 @@ def _plots(out, rows, per_n, caches, lookups, footprints_by_fmt):
                 ax.set_xlabel("pool footprint (bytes)")
     axes[0][0].legend(fontsize=8)
     fig.suptitle("Texture lookup cost against pool footprint (LLC marked)")
-    fig.tight_layout()
-    fig.savefig(out / "ns_per_lookup_vs_footprint.png", dpi=110)
-    plt.close(fig)
+    plots.save(fig, out / "ns_per_lookup_vs_footprint.png", dpi=110)
 
     # time per fragment against lookups per fragment, smallest and largest footprint
     fps = sorted({r["footprint_bytes"] for r in per_n if r["format"] == "rgba32f"})
@@ -564,9 +562,7 @@ def _plots(out, rows, per_n, caches, lookups, footprints_by_fmt):
         ax.set_title(f"rgba32f pool, footprint {_fmt_bytes(fp)}")
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "time_vs_lookups.png", dpi=110)
-    plt.close(fig)
+    plots.save(fig, out / "time_vs_lookups.png", dpi=110)
 
 
 def _plot_constraint(out, rel):
@@ -588,9 +584,7 @@ def _plot_constraint(out, rel):
     ax.set_title(f"Constraint step at {rel['particles']} particles, method {rel['method']}, "
                  f"cell {rel['cell_size']}, hash {rel['hash_size']}")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "constraint_vs_floor.png", dpi=110)
-    plt.close(fig)
+    plots.save(fig, out / "constraint_vs_floor.png", dpi=110)
 
 
 # ------------------------------------------------------------------ the report

@@ -10,7 +10,9 @@ thesis' 12 fps at the highest level of detail, Figure 33).
 """
 import numpy as np
 
+from surfpart_study import plots
 from surfpart_study import reference as ref
+from surfpart_study.measures import density_cv
 from . import common as C
 from .common import markdown_table, write_csv
 from surfpart.pipeline import Pipeline
@@ -44,13 +46,8 @@ def search_quality(nb, surf):
     keep = np.nonzero(ok)[0]
     pairs = keep[ref.true_pairs(p[keep], h_p)]
     recall = (stored[pairs[:, 0]].sum() + stored[pairs[:, 1]].sum()) / max(2 * len(pairs), 1)
-    return float(recall), density_cv(p[keep], h_p, nb.desc["strength"]), float(1 - ok.mean()), \
+    return float(recall), density_cv(p[keep], h_p, nb.desc["strength"])[0], float(1 - ok.mean()), \
         float(stored[keep].mean())
-
-
-def density_cv(p, h_p, strength=1.0):
-    _, sigma = ref.repulsion_density(p, h_p, strength)
-    return float(np.std(sigma) / np.mean(sigma))
 
 
 def _frames(pipe, reps, warmup=2):
@@ -95,8 +92,7 @@ def run(out, backend=None, quick=False, repeats=None):
             with Pipeline(ctx, base) as pipe:        # distribution off: the reference evenness
                 pipe.settle()
                 st = pipe.surface.read(("position",))
-                cv_off = density_cv(st["position"][st["status"] != 1].astype(np.float64),
-                                    2 * base.camera["sprite_radius"])
+                cv_off, _ = density_cv(st["position"], 2 * base.camera["sprite_radius"], status=st["status"])
                 r0 = _frames(pipe, reps)
             rows.append({"particles": n, "resolution": "", "effects": "constraint", **r0,
                          "density_cv": cv_off, "steps": steps})
@@ -181,7 +177,5 @@ def run(out, backend=None, quick=False, repeats=None):
     ax.set_ylabel("ms per frame")
     ax.set_xlabel("particles / position image (off: distribution off)")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "pipeline.png", dpi=100)
-    plt.close(fig)
+    plots.save(fig, out / "pipeline.png", dpi=100)
     return 0

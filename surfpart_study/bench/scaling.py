@@ -317,9 +317,7 @@ def _plot(path, rows, fits, med, q1, q3, expkey, ylabel):
                                           else f" ({ATOM_SWEEP_PARTICLES} particles, hash 6067 n/100)"))
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    plots.save(fig, path, dpi=110)
 
 
 def _report(out, rows, fits, renderer, repeats, quick, spacing, search_max, loads=(None, None)):

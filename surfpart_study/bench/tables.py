@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from surfpart_study import plots
 from surfpart_study import thesis
 from surfpart_study.repro import tables as repro
 from . import common as C
@@ -301,9 +302,7 @@ def _plots(out, T):
     ax2.set_ylabel("collision %")
     _legend(ax, ax2)
     ax.set_title("Figure 23 again: fps and collisions vs hash size (cell 1.5)")
-    fig.tight_layout()
-    fig.savefig(out / "figure23.png", dpi=100)
-    plt.close(fig)
+    plots.save(fig, out / "figure23.png", dpi=100)
 
     for fig_no, name in ((24, "table2"), (25, "table3")):
         rr = T[name]
@@ -322,9 +321,7 @@ def _plots(out, T):
         ax2.set_ylabel("elements per cell, fps")
         _legend(ax, ax2)
         ax.set_title(f"Figure {fig_no} again: cell size{' with culling' if name == 'table3' else ''}")
-        fig.tight_layout()
-        fig.savefig(out / f"figure{fig_no}.png", dpi=100)
-        plt.close(fig)
+        plots.save(fig, out / f"figure{fig_no}.png", dpi=100)
 
     # where the time goes per row
     fig, axs = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
@@ -340,9 +337,7 @@ def _plots(out, T):
         ax.set_xlabel("cell size")
     axs[0].set_ylabel("ms per frame")
     axs[0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "parts.png", dpi=100)
-    plt.close(fig)
+    plots.save(fig, out / "parts.png", dpi=100)
 
 
 def _legend(ax, ax2):

@@ -60,24 +60,37 @@ def default_scene(ctx):
 
 
 # One frame of every shipped scene (issue 6), at a small size so the suite
-# stays fast: 2048 particles, 128 x 128, 10 settle steps, the 3rd frame; the
-# sprites grow as the particles get fewer (radius x sqrt(n / 2048), the rule
-# of Figures 33-35), so the small image still shows the surface.
-SMALL_SCENE = {"surface.particle_count": 2048, "scene.settle_steps": 10, "camera.width": 128,
-               "camera.height": 128}
+# stays fast: 1/32 of the scene's particles (at least 64), 128 x 128, 10
+# settle steps, the 3rd frame. The sprites grow as the particles get fewer
+# (radius x sqrt(32), the rule of Figures 33-35: the covered area count x
+# radius^2 stays the scene's), h' with them, and the position image shrinks
+# by the same factor (the same pixels per particle spacing), so the small
+# image still shows the surface and each scene keeps its own ratio (the
+# three LOD levels differ).
+SMALL_FACTOR = 32
+SMALL_SCENE = {"scene.settle_steps": 10, "camera.width": 128, "camera.height": 128}
 SMALL_TOLERANCE = {"max_diff": 255, "max_pixels": 160}   # 1 % of the pixels
+
+
+def small_overrides(full):
+    """The overrides that shrink scene `full` for its golden."""
+    n = max(full.surface["particle_count"] // SMALL_FACTOR, 64)
+    grow = (full.surface["particle_count"] / n) ** 0.5
+    ov = {**SMALL_SCENE, "surface.particle_count": n, "camera.sprite_radius": full.camera["sprite_radius"] * grow}
+    if "repulsion" in full.effects:   # the same pixels per particle spacing in the position image
+        r = full.effects["repulsion"]
+        ov["effects.repulsion.radius"] = r["radius"] * grow
+        ov["effects.repulsion.resolution"] = max(16, round(r["resolution"] / grow))
+    return ov
 
 
 def _register_scene(path):
     name = f"scene_{path.stem}"
 
     @register(name, tolerance=SMALL_TOLERANCE,
-              description=f"issue 6: scenes/{path.name}, frame 3 at 2048 particles, 128 x 128")
+              description=f"issue 6: scenes/{path.name}, frame 3 at 1/{SMALL_FACTOR} of its particles, 128 x 128")
     def producer(ctx):
-        full = load_scene(path)
-        grow = (full.surface["particle_count"] / SMALL_SCENE["surface.particle_count"]) ** 0.5
-        radius = min(full.camera["sprite_radius"] * max(grow, 1.0), 2.0)
-        return scene_frame(ctx, path.name, frames=3, **SMALL_SCENE, **{"camera.sprite_radius": radius})
+        return scene_frame(ctx, path.name, frames=3, **small_overrides(load_scene(path)))
     return producer
 
 

@@ -18,7 +18,6 @@ SPREAD_SEEDS relaxed blobs, each also in SPREAD_POSES random rigid poses
 (`ball_collision_pct`). The mass readings of 3.7.1's "4.8" (DEVIATIONS
 N-ATOMS-1) are compared in a table.
 """
-import csv
 import functools
 import math
 from pathlib import Path
@@ -29,6 +28,7 @@ from surfpart import atoms as atoms_mod
 from surfpart.spatial_hash import SpatialHash
 
 from .. import measures, thesis
+from ..tabular import write_csv
 
 RADIUS = 3.0
 THESIS_MEAN_DISTANCE = thesis.fact("atom_mean_distance")   # 3.7.1
@@ -233,16 +233,6 @@ def _table_rows(name, ref_rows, method, x, seed, blobs):
     return out
 
 
-def _write_csv(path, rows):
-    cols = list(rows[0].keys())
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(cols)
-        for r in rows:
-            w.writerow([_fmt(r[c], 4) if isinstance(r[c], float) else
-                        ("" if r[c] is None else r[c]) for c in cols])
-
-
 @functools.lru_cache(maxsize=len(MASSES) + 4)
 def _relaxed(seed, mass):
     """default_rest_atoms(seed) relaxed with `mass` (the default mass: the
@@ -419,7 +409,7 @@ def repro_tables(out_dir, seed=0):
         rows = _table_rows(name, ref_rows, method, x, seed, blobs)
         tables[name] = rows
         files[name] = out_dir / f"{name}.csv"
-        _write_csv(files[name], rows)
+        write_csv(files[name], rows)
     readings = mass_readings(seed)
     by_mass = {s["mass"]: s for s in readings}
     t1 = [r["unique_grid_cells_thesis"] for r in tables["table1"]]
