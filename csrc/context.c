@@ -169,6 +169,16 @@ static sp_result sp__finish_setup(sp_context *ctx)
 
     gl->GenVertexArrays(1, &ctx->vao);
     gl->BindVertexArray(ctx->vao);
+    /* Shader Model 3.0 has no gl_VertexID: the fullscreen pass reads its
+     * corners from a vertex buffer (one triangle over the target: (-1,-1),
+     * (3,-1), (-1,3)), points their index from a float attribute (draw.c). */
+    static const float corners[6] = {-1.0f, -1.0f, 3.0f, -1.0f, -1.0f, 3.0f};
+    gl->GenBuffers(1, &ctx->corner_vbo);
+    gl->BindBuffer(GL_ARRAY_BUFFER, ctx->corner_vbo);
+    gl->BufferData(GL_ARRAY_BUFFER, sizeof corners, corners, GL_STATIC_DRAW);
+    gl->VertexAttribPointer(SP_ATTRIB_CORNER, 2, GL_FLOAT, GL_FALSE, 0, NULL);
+    gl->GenBuffers(1, &ctx->index_vbo);
+    gl->BindBuffer(GL_ARRAY_BUFFER, 0);
     gl->GenFramebuffers(1, &ctx->fbo);
     gl->Enable(GL_PROGRAM_POINT_SIZE);
     /* Legacy-faithful: no sRGB, no dithering in float targets. */
@@ -258,6 +268,8 @@ void sp_context_destroy(sp_context *ctx)
         if (ctx->depth_rb) ctx->gl.DeleteRenderbuffers(1, &ctx->depth_rb);
         if (ctx->fbo) ctx->gl.DeleteFramebuffers(1, &ctx->fbo);
         if (ctx->vao) ctx->gl.DeleteVertexArrays(1, &ctx->vao);
+        if (ctx->corner_vbo) ctx->gl.DeleteBuffers(1, &ctx->corner_vbo);
+        if (ctx->index_vbo) ctx->gl.DeleteBuffers(1, &ctx->index_vbo);
         if (ctx->debug && ctx->has_khr_debug) ctx->gl.DebugMessageCallback(NULL, NULL);
         ctx->gl.Finish();
     }

@@ -5,6 +5,8 @@
  * (3.6.4 pass 1 keeps the front-most particle per pixel). */
 #include "gl.h"
 
+#include <stdlib.h>
+
 static const char *sp__fb_status_name(GLenum s)
 {
     switch (s) {
@@ -14,6 +16,29 @@ static const char *sp__fb_status_name(GLenum s)
     case GL_FRAMEBUFFER_INCOMPLETE_MULTISAMPLE: return "GL_FRAMEBUFFER_INCOMPLETE_MULTISAMPLE";
     default: return "incomplete framebuffer";
     }
+}
+
+/* The point index attribute holds 0, 1, ..., n - 1 as floats (exact below
+ * 2^24, the particle limit): grown when a larger count is drawn, doubling,
+ * so a frame loop never refills it. */
+static sp_result sp__index_buffer(sp_context *ctx, int count)
+{
+    if (count <= ctx->index_capacity) return SP_OK;
+    long long cap = (long long)ctx->index_capacity * 2;
+    if (cap < count) cap = count;
+    if (cap > SP_FLOAT_EXACT_INT) cap = SP_FLOAT_EXACT_INT;
+    float *idx = malloc((size_t)cap * sizeof *idx);
+    if (!idx) return sp__fail(SP_ERR_OUT_OF_MEMORY, "point index buffer of %lld floats", cap);
+    for (long long i = 0; i < cap; ++i) idx[i] = (float)i;
+    sp_gl *gl = &ctx->gl;
+    gl->BindBuffer(GL_ARRAY_BUFFER, ctx->index_vbo);
+    gl->BufferData(GL_ARRAY_BUFFER, (GLsizeiptr)(cap * (long long)sizeof *idx), idx, GL_STATIC_DRAW);
+    free(idx);
+    gl->BindVertexArray(ctx->vao);
+    gl->VertexAttribPointer(SP_ATTRIB_INDEX, 1, GL_FLOAT, GL_FALSE, 0, NULL);
+    gl->BindBuffer(GL_ARRAY_BUFFER, 0);
+    ctx->index_capacity = (int)cap;
+    return sp__gl_check(ctx, "point index buffer");
 }
 
 static sp_result sp__depth_buffer(sp_context *ctx, int w, int h)
@@ -46,8 +71,10 @@ sp_result sp_draw(sp_context *ctx, sp_program *prog, sp_texture **targets, int n
     if (desc->primitive != SP_PRIMITIVE_FULLSCREEN && desc->primitive != SP_PRIMITIVE_POINTS)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "primitive = %d: must be 0 (fullscreen) or 1 (points)",
                         desc->primitive);
-    if (desc->primitive == SP_PRIMITIVE_POINTS && desc->count < 0)
-        return sp__fail(SP_ERR_OUT_OF_RANGE, "count = %d: must be >= 0", desc->count);
+    if (desc->primitive == SP_PRIMITIVE_POINTS && (desc->count < 0 || desc->count > SP_FLOAT_EXACT_INT))
+        return sp__fail(SP_ERR_OUT_OF_RANGE,
+                        "count = %d: must be in [0, %d] (the float index attribute is exact below 2^24)",
+                        desc->count, SP_FLOAT_EXACT_INT);
     if (desc->blend != SP_BLEND_NONE && desc->blend != SP_BLEND_ADD)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "blend = %d: must be 0 (none) or 1 (add)", desc->blend);
     if (desc->clear && !sp__all_finite(desc->clear_color, 4))
@@ -69,6 +96,7 @@ sp_result sp_draw(sp_context *ctx, sp_program *prog, sp_texture **targets, int n
                                 "targets[%d] is also sampled on unit %d by %s: use a ping-pong pair", i, u,
                                 prog->name);
     }
+    if (desc->primitive == SP_PRIMITIVE_POINTS) SP_TRY(sp__index_buffer(ctx, desc->count));
     sp_gl *gl = &ctx->gl;
     gl->BindFramebuffer(GL_FRAMEBUFFER, ctx->fbo);
     GLenum bufs[SP_MAX_TARGETS];
@@ -112,10 +140,17 @@ sp_result sp_draw(sp_context *ctx, sp_program *prog, sp_texture **targets, int n
     }
     gl->ActiveTexture(GL_TEXTURE0);
     gl->BindVertexArray(ctx->vao);
-    if (desc->primitive == SP_PRIMITIVE_FULLSCREEN)
-        gl->DrawArrays(GL_TRIANGLES, 0, 3); /* one triangle covering the target, from gl_VertexID */
-    else if (desc->count > 0)
+    /* only the attribute the primitive has data for is enabled: the corner
+     * buffer holds 3 vertices, the index buffer index_capacity */
+    if (desc->primitive == SP_PRIMITIVE_FULLSCREEN) {
+        gl->EnableVertexAttribArray(SP_ATTRIB_CORNER);
+        gl->DisableVertexAttribArray(SP_ATTRIB_INDEX);
+        gl->DrawArrays(GL_TRIANGLES, 0, 3); /* one triangle covering the target */
+    } else if (desc->count > 0) {
+        gl->DisableVertexAttribArray(SP_ATTRIB_CORNER);
+        gl->EnableVertexAttribArray(SP_ATTRIB_INDEX);
         gl->DrawArrays(GL_POINTS, 0, desc->count);
+    }
     gl->Disable(GL_BLEND);
     gl->Disable(GL_DEPTH_TEST);
     gl->BindFramebuffer(GL_FRAMEBUFFER, 0);

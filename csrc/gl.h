@@ -32,6 +32,10 @@ extern const sp__backend sp__backend_egl;
 extern const sp__backend sp__backend_osmesa;
 
 #define SP_MAX_TEXTURE_UNITS 16
+/* Vertex attributes every program gets (bound by name before linking):
+ * the Shader Model 3.0 replacements for gl_VertexID (docs/SM3_PROFILE.md). */
+#define SP_ATTRIB_CORNER 0   /* in vec2 a_corner: fullscreen.vert */
+#define SP_ATTRIB_INDEX 1    /* in float a_index: the particle index of a point */
 #define SP_MAX_TARGETS 8
 
 struct sp_context {
@@ -45,7 +49,11 @@ struct sp_context {
     char glsl_dir[512];
     sp_context_info info;
     sp_object_counts counts;
-    GLuint vao;            /* the one empty VAO core profile requires */
+    GLuint vao;            /* the one VAO core profile requires: attribute 0 the
+                              fullscreen triangle, attribute 1 the point index */
+    GLuint corner_vbo;     /* 3 vec2 corners of the triangle covering the target */
+    GLuint index_vbo;      /* float 0, 1, ..., index_capacity - 1 (grown, never per draw) */
+    int index_capacity;
     GLuint fbo;            /* reused for every draw */
     GLuint depth_rb;
     int depth_w, depth_h;

@@ -73,6 +73,13 @@
     X(void, BindVertexArray, (GLuint a))                                                  \
     X(void, GenBuffers, (GLsizei n, GLuint * b))                                          \
     X(void, DeleteBuffers, (GLsizei n, const GLuint *b))                                  \
+    X(void, BindBuffer, (GLenum target, GLuint b))                                        \
+    X(void, BufferData, (GLenum target, GLsizeiptr size, const void *data, GLenum usage)) \
+    X(void, VertexAttribPointer, (GLuint i, GLint size, GLenum type, GLboolean norm,      \
+                                  GLsizei stride, const void *ptr))                       \
+    X(void, EnableVertexAttribArray, (GLuint i))                                          \
+    X(void, DisableVertexAttribArray, (GLuint i))                                         \
+    X(void, BindAttribLocation, (GLuint p, GLuint i, const GLchar *name))                 \
     X(void, DrawArrays, (GLenum mode, GLint first, GLsizei count))                        \
     X(void, GenQueries, (GLsizei n, GLuint * q))                                          \
     X(void, DeleteQueries, (GLsizei n, const GLuint *q))                                  \

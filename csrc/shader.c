@@ -211,6 +211,8 @@ sp_result sp_program_create(sp_context *ctx, const char *vert_file, const char *
     GLuint p = gl->CreateProgram();
     gl->AttachShader(p, vs);
     gl->AttachShader(p, fs);
+    gl->BindAttribLocation(p, SP_ATTRIB_CORNER, "a_corner");
+    gl->BindAttribLocation(p, SP_ATTRIB_INDEX, "a_index");
     gl->LinkProgram(p);
     gl->DeleteShader(vs);
     gl->DeleteShader(fs);

@@ -192,9 +192,12 @@ SP_API sp_result sp_program_set_texture(sp_program *prog, const char *name, int 
                                         sp_texture *tex);
 
 typedef enum sp_primitive {
-    SP_PRIMITIVE_FULLSCREEN = 0,  /* one quad over the whole target */
-    SP_PRIMITIVE_POINTS = 1       /* `count` points, no attributes: the vertex
-                                     shader reads gl_VertexID */
+    SP_PRIMITIVE_FULLSCREEN = 0,  /* one triangle over the whole target; the vertex
+                                     shader reads its corner from `in vec2 a_corner` */
+    SP_PRIMITIVE_POINTS = 1       /* `count` points (at most 2^24); the vertex shader reads
+                                     the point's number 0 .. count - 1 from `in float
+                                     a_index` (a buffer the context keeps: Shader Model
+                                     3.0 had no gl_VertexID, docs/SM3_PROFILE.md) */
 } sp_primitive;
 
 typedef enum sp_blend {

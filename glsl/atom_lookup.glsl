@@ -105,9 +105,11 @@ void sp_for_each_atom(vec3 p)
     vec3 own = sp_cell(p, u_cell, u_offset);
 #endif
     // The 8 corner cells; where lo == hi on an axis (cell larger than the
-    // box) the corner repeats, and is visited once.
-    for (int i = 0; i < 8; ++i) {
-        vec3 sel = vec3(float(i & 1), float((i >> 1) & 1), float((i >> 2) & 1));
+    // box) the corner repeats, and is visited once. Corner i selects hi on
+    // axis k where bit k of i is set, taken in float arithmetic (no bit
+    // operations in Shader Model 3.0): floor(i 2^-k) mod 2, exact for i < 8.
+    for (float i = 0.0; i < 8.0; i += 1.0) {
+        vec3 sel = mod(floor(vec3(i) * vec3(1.0, 0.5, 0.25)), 2.0);
         vec3 c = mix(lo, hi, sel);
         if ((sel.x > 0.5 && lo.x == hi.x) || (sel.y > 0.5 && lo.y == hi.y) ||
             (sel.z > 0.5 && lo.z == hi.z))

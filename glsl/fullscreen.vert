@@ -1,8 +1,9 @@
-// fullscreen.vert - one triangle that covers the whole target, made from
-// gl_VertexID (no vertex buffers): the "GPGPU by rendering" quad. Each
-// fragment then is one texel of the target.
+// fullscreen.vert - one triangle that covers the whole target, its corners
+// (-1,-1), (3,-1), (-1,3) read from a vertex buffer (csrc/context.c): the
+// "GPGPU by rendering" quad. Each fragment then is one texel of the target.
+// (No gl_VertexID: Shader Model 3.0 had none, docs/SM3_PROFILE.md.)
+in vec2 a_corner;
 void main()
 {
-    vec2 p = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));
-    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
+    gl_Position = vec4(a_corner, 0.0, 1.0);
 }

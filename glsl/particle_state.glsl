@@ -6,6 +6,7 @@
 // constraint.frag: particles trapped in a pocket of F > T).
 // Particle i lives at texel (i mod W, floor(i / W)) of every state texture;
 // texels at i >= count are unused and written as zeros.
+#include "addressing.glsl"
 uniform vec2 u_state_size;   // W, H of the particle textures
 uniform float u_count;       // particles in use
 
@@ -23,10 +24,11 @@ float sp_fragment_index(vec2 frag)
 
 vec2 sp_fragment_uv(vec2 frag) { return frag / u_state_size; }
 
-// The texel centre of particle `index` (float arithmetic, SM 3.0 style).
+// The texel centre of particle `index` (float arithmetic, SM 3.0 style),
+// exact for every index below 2^24 (addressing.glsl; the former
+// floor((index + 0.5) / W) gave column -1 at index 8392703 for W = 4096,
+// HARD_CASES BUG-ADDRESS-2^23).
 vec2 sp_particle_uv(float index)
 {
-    float row = floor((index + 0.5) / u_state_size.x);
-    float col = index - row * u_state_size.x;
-    return (vec2(col, row) + 0.5) / u_state_size;
+    return sp_texel_uv(index, u_state_size.x, 1.0 / u_state_size);
 }

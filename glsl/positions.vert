@@ -5,11 +5,12 @@
 #include "projection.glsl"
 
 uniform sampler2D u_position;
+in float a_index;      // the particle's number (csrc/draw.c: no gl_VertexID in SM 3.0)
 out vec4 v_particle;   // world position, particle index
 
 void main()
 {
-    float index = float(gl_VertexID);
+    float index = a_index;
     vec4 p = texture(u_position, sp_particle_uv(index));
     v_particle = vec4(p.xyz, index);
     gl_PointSize = 1.0;

@@ -24,8 +24,9 @@ vec2 sp_ortho_window(vec3 p)
 vec2 sp_find_own_pixel(sampler2D image, vec3 p, float index)
 {
     vec2 base = floor(sp_ortho_window(p) - 0.5);
-    for (int k = 0; k < 4; ++k) {
-        vec2 uv = (base + vec2(float(k & 1), float(k >> 1)) + 0.5) / u_image_size;
+    for (float k = 0.0; k < 4.0; k += 1.0) {
+        // pixel k of the 2 x 2 block: (k mod 2, floor(k / 2)), in float (SM 3.0)
+        vec2 uv = (base + vec2(mod(k, 2.0), floor(k * 0.5)) + 0.5) / u_image_size;
         if (texture(image, uv).w == index) return uv;
     }
     return vec2(-1.0);

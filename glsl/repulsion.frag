@@ -14,7 +14,7 @@ uniform float u_radius;          // h'
 uniform float u_strength;        // c of Eq 45-46
 
 in vec4 v_base;
-flat in vec2 v_disc;
+in vec2 v_disc;
 out vec4 o_accum;
 
 void main()

@@ -5,15 +5,17 @@
 #include "projection.glsl"
 
 uniform sampler2D u_position;
+in float a_index;      // the particle's number (csrc/draw.c: no gl_VertexID in SM 3.0)
 uniform float u_radius;          // h'
 uniform float u_pixels_per_unit; // of the position image
 
 out vec4 v_base;                 // base particle position, index
-flat out vec2 v_disc;            // (sprite size, disc radius) in pixels
+out vec2 v_disc;                 // (sprite size, disc radius) in pixels: one value per
+                                 // point, so interpolation keeps it (no `flat` in SM 3.0)
 
 void main()
 {
-    float index = float(gl_VertexID);
+    float index = a_index;
     vec4 p = texture(u_position, sp_particle_uv(index));
     v_base = vec4(p.xyz, index);
     gl_PointSize = 2.0 * ceil(u_radius * u_pixels_per_unit) + 2.0;

@@ -1,7 +1,8 @@
 // sprite.vert - one point sprite per surface particle for display. The
-// particle's texel is found from gl_VertexID and read with a vertex texture
-// fetch (float textures in the vertex stage: Shader Model 3.0). Lost
-// particles (status 1) are moved outside the clip volume.
+// particle's texel is found from its index attribute a_index (csrc/draw.c;
+// Shader Model 3.0 had no gl_VertexID) and read with a vertex texture fetch
+// (float textures in the vertex stage: Shader Model 3.0). Lost particles
+// (status 1) are moved outside the clip volume.
 #include "particle_state.glsl"
 
 uniform sampler2D u_position;
@@ -14,6 +15,7 @@ uniform mat4 u_projection;
 uniform float u_viewport_height;
 uniform float u_sprite_radius;   // world units
 uniform vec3 u_eye;
+in float a_index;
 
 out vec3 v_normal;
 out vec3 v_to_eye;
@@ -21,7 +23,7 @@ out float v_F;       // F (mode 1) or sigma (mode 2)
 
 void main()
 {
-    vec2 uv = sp_particle_uv(float(gl_VertexID));
+    vec2 uv = sp_particle_uv(a_index);
     vec4 p = texture(u_position, uv);
     v_normal = texture(u_normal, uv).xyz;
     v_F = u_mode > 1.5 ? texture(u_repulsion, uv).w : texture(u_velocity, uv).w;
