@@ -260,6 +260,19 @@ sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
         return sp__fail(SP_ERR_INVALID_ARGUMENT,
                         "hash hash_function = %d, but the surface was created for hash_function = %d (its shader "
                         "computes Eq 53 one way)", hd.hash_function, s->desc.hash_function);
+    /* Method A adds an atom to the cells within the hash's radius of it,
+     * method B queries the cells within that radius of the particle: a hash
+     * built for a smaller radius than the surface's h silently drops the
+     * atoms between the two from F (Eq 43). */
+    if (hd.radius < s->desc.radius)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT,
+                        "hash radius = %.9g is smaller than the surface radius = %.9g: the hash %s only the "
+                        "cells within %.9g of %s, so F (Eq 43) would miss the atoms between %.9g and %.9g; "
+                        "build the hash with radius >= %.9g",
+                        (double)hd.radius, (double)s->desc.radius,
+                        hd.method == SP_HASH_B ? "queries" : "adds an atom to", (double)hd.radius,
+                        hd.method == SP_HASH_B ? "a particle" : "it", (double)hd.radius,
+                        (double)s->desc.radius, (double)s->desc.radius);
     SP_TRY(sp__check_loop_budget(s, &s->approx, st.max_bucket_elements));
     size_t tn = (size_t)st.table_width * st.table_height * 4u;
     size_t pn = (size_t)st.pool_width * st.pool_height * 4u;

@@ -442,7 +442,9 @@ SP_API void sp_surface_destroy(sp_surface *s);
 SP_API sp_result sp_surface_get_desc(sp_surface *s, sp_surface_desc *out);
 /* Uploads the hash cell table and both attribute pools (3.6.3). Call it
  * when the atoms changed; textures are reused while their size fits. The
- * hash's method and hash_function must equal the desc's. SP_ERR_LIMIT when
+ * hash's method and hash_function must equal the desc's, and its radius be
+ * at least the surface radius h (SP_ERR_INVALID_ARGUMENT naming both: a
+ * smaller one would drop atoms from F). SP_ERR_LIMIT when
  * the renderer has a loop budget (sp_context_info.loop_budget) and the
  * largest bucket could need more: (8 for method B, else 1) x (2 with an
  * approximation, else 1) x max_bucket_elements + 64 > loop_budget. */

@@ -314,3 +314,73 @@ def test_step_uploads_nothing(ctx, rest_atoms):
     assert s["bytes_uploaded"] == 0 and s["bytes_read_back"] == 0
     assert s["draw_calls"] == 5 and s["program_builds"] == 0
     surf.release(); h.release()
+
+
+@pytest.mark.parametrize("method, cell, size", METHODS)
+def test_hash_built_for_a_smaller_radius_is_refused(ctx, method, cell, size):
+    """A hash built for a radius below the surface's h would drop the atoms
+    between the two radii from F (Eq 43) without a word: sp_surface_set_hash
+    refuses it and names both radii; a hash of exactly h is accepted, and a
+    larger one too (it reads more atoms, which the r < h test discards)."""
+    atoms = np.zeros((1, 3), np.float32)
+    surf = Surface(ctx, particle_count=16, hash_method=method, radius=3.0)
+    r_small = float(np.nextafter(np.float32(3.0), np.float32(0.0)))
+    with make_hash(method, max(cell, 2 * r_small) if method == "B" else cell, size, atoms,
+                   radius=r_small) as h:
+        with pytest.raises(errors.InvalidArgumentError,
+                           match=r"hash radius = 2.99999976 is smaller than the surface radius = 3: "
+                                 r".*radius >= 3$"):
+            surf.set_hash(h)
+    with make_hash(method, cell, size, atoms, radius=2.0) as h:
+        with pytest.raises(errors.InvalidArgumentError, match=r"hash radius = 2 .* surface radius = 3"):
+            surf.set_hash(h)
+    for r in (3.0, 3.5):
+        with make_hash(method, max(cell, 2 * r) if method == "B" else cell, size, atoms, radius=r) as h:
+            surf.set_hash(h)
+    surf.release()
+
+
+def _state_size(n):
+    """The particle texture csrc/surface.c lays out for n particles."""
+    w = int(np.ceil(np.sqrt(n)))
+    return w, (n + w - 1) // w
+
+
+@pytest.mark.parametrize("n", [(1 << 23), (1 << 23) + 1, (1 << 24) - 1])
+def test_particle_addressing_is_exact_up_to_two_to_the_24(ctx, n):
+    """HARD_CASES BUG-ADDRESS-2^23: particle_state.glsl finds particle i at
+    texel (i mod W, floor(i / W)) for every i < 2^24, and a fragment at texel
+    (x, y) computes index y W + x. A state of 2^24 - 1 particles (4096 x 4096
+    RGBA32F per texture) does not fit a test on llvmpipe, so the shader's
+    functions run on chosen indices (test_addressing.frag): around 2^23 - 1,
+    2^23 and 2^24 - 1, the row ends, the former formula's failure 8392703, and
+    2000 random ones. The former floor((i + 0.5) / W) is shown failing, so
+    the check can fail."""
+    w, h = _state_size(n)
+    rng = np.random.default_rng(n)
+    chosen = [0, 1, w - 1, w, n - 1, n - 2, (1 << 23) - 2, (1 << 23) - 1, 1 << 23, (1 << 23) + 1,
+              8392703, (1 << 24) - 2, (1 << 24) - 1]
+    chosen += [r * w + c for r in (h // 2, h - 2, h - 1) for c in (0, w - 1)]
+    idx = np.unique(np.r_[[i for i in chosen if 0 <= i < n], rng.integers(0, n, 2000)])
+    side = int(np.ceil(np.sqrt(len(idx))))
+    data = np.zeros((side * side, 4), np.float32)
+    data[:len(idx), 0] = idx
+    data[:len(idx), 1] = idx % w
+    data[:len(idx), 2] = idx // w
+    src = ctx.texture(side, side, data=data.reshape(side, side, 4))
+    out = ctx.texture(side, side)
+    prog = ctx.program("fullscreen.vert", "test_addressing.frag")
+    prog["points"] = src
+    prog["points_size"] = (float(side), float(side))
+    prog["u_state_size"] = (float(w), float(h))
+    ctx.draw(prog, out)
+    r = out.read().reshape(-1, 4)[:len(idx)].astype(np.float64)
+    col, row = np.floor(r[:, 0] * w).astype(np.int64), np.floor(r[:, 1] * h).astype(np.int64)
+    assert np.array_equal(col, idx % w) and np.array_equal(row, idx // w)
+    assert np.array_equal(r[:, 2].astype(np.int64), idx)
+    old_col = r[:, 3].astype(np.int64)
+    if n > 8392703:   # the former formula's first failure (W = 4096), caught by the same check
+        k = int(np.nonzero(idx == 8392703)[0][0])
+        assert old_col[k] == -1 != idx[k] % w
+    for t in (prog, src, out):
+        t.release()
