@@ -6,6 +6,11 @@
 
 #include <stdio.h>
 
+/* DEVIATIONS N-DISP-1: the inward tilt of the new place, in units of h' along
+ * -n_j before normalising (a free constant: with 0 the new place often has
+ * F = 0 and the particle is lost; 0.5 puts it about 0.45 h' inside) */
+#define SP_DISPERSION_TILT 0.5f
+
 sp_result sp_neighbours_disperse(sp_neighbours *n)
 {
     SP_CHECK_PTR(n);
@@ -28,6 +33,10 @@ sp_result sp_neighbours_disperse(sp_neighbours *n)
     sp_program_set_float(p, "u_factor", 1, &n->desc.dispersion_factor);
     sp_program_set_float(p, "u_event", 1, &event);
     sp_program_set_float(p, "u_seed", 1, &seed);
+    /* N-DISP-1: the offset from j tilted into the surface by this much of
+     * j's normal (0: Figure 37's tangent plane, as printed) */
+    float tilt = n->desc.tangent_plane_dispersion ? 0.0f : SP_DISPERSION_TILT;
+    sp_program_set_float(p, "u_tilt", 1, &tilt);
     sp_program_set_texture(p, "u_position", 0, s->position[s->cur]);
     sp_program_set_texture(p, "u_normal", 1, s->normal);
     sp_program_set_texture(p, "u_repulsion", 2, s->repulsion);

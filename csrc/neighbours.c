@@ -68,16 +68,29 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
     if (!isfinite(d.dispersion_factor) || d.dispersion_factor <= 0)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "dispersion_factor = %g: must be finite and > 0",
                         (double)d.dispersion_factor);
+    const struct { const char *name; int v; } flags[] = {
+        {"keep_normal", d.keep_normal}, {"fixed_projection", d.fixed_projection},
+        {"accumulate_fp32", d.accumulate_fp32}, {"no_speed_limit", d.no_speed_limit},
+        {"front_particle_reads", d.front_particle_reads},
+        {"tangent_plane_dispersion", d.tangent_plane_dispersion}};
+    for (size_t i = 0; i < sizeof flags / sizeof *flags; ++i)
+        if (flags[i].v != 0 && flags[i].v != 1)
+            return sp__fail(SP_ERR_INVALID_ARGUMENT, "%s = %d: must be 0 or 1", flags[i].name, flags[i].v);
     sp_neighbours *n = calloc(1, sizeof *n);
     if (!n) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_neighbours_create: out of memory");
     n->surface = surface;
     n->desc = d;
     n->rng = d.seed;
     if (n->desc.max_speed == 0) n->desc.max_speed = 0.25f * d.radius / surface->desc.dt;
-    char defines[128];
-    snprintf(defines, sizeof defines, "#define SP_TANGENTIAL %d\n", d.keep_normal ? 0 : 1);
+    char defines[256];
+    snprintf(defines, sizeof defines, "#define SP_TANGENTIAL %d\n#define SP_SPEED_LIMIT %d\n#define SP_OWN_PIXEL %d\n",
+             d.keep_normal ? 0 : 1, d.no_speed_limit ? 0 : 1, d.front_particle_reads ? 0 : 1);
+    /* Pass 1 renders into RGBA32F without blending (a GeForce 6 could); pass 2
+     * blends, which that hardware did in FP16 only: RGBA16F unless asked. */
     sp_result r = sp_texture_create(ctx, d.resolution, d.resolution, SP_FORMAT_RGBA32F, &n->image);
-    if (r == SP_OK) r = sp_texture_create(ctx, d.resolution, d.resolution, SP_FORMAT_RGBA32F, &n->accum);
+    if (r == SP_OK)
+        r = sp_texture_create(ctx, d.resolution, d.resolution,
+                              d.accumulate_fp32 ? SP_FORMAT_RGBA32F : SP_FORMAT_RGBA16F, &n->accum);
     if (r == SP_OK)
         r = sp_texture_create(ctx, surface->width, surface->height, surface->desc.format, &n->repulsion_alt);
     if (r == SP_OK) r = sp_program_create(ctx, "positions.vert", "positions.frag", defines, &n->positions);

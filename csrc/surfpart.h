@@ -478,13 +478,25 @@ typedef struct sp_neighbours_desc {
     int resolution;          /* the position image is resolution^2, [16, GL_MAX_TEXTURE_SIZE], default 512 */
     float radius;            /* h' of Eq 45-46, default 0.7 (2 x the default sprite radius) */
     float strength;          /* c of Eq 45-46, default 1 */
-    float damping;           /* per second, of Eq 47's P_repulsion, default 1; >= 0 */
-    int keep_normal;         /* 1: integrate the raw force (Eq 47 as printed); 0: tangential part only */
-    int fixed_projection;    /* 1: one projection direction (3.6.4 as printed); 0: a new one each step */
+    float damping;           /* per second, of Eq 47's P_repulsion, default 1 (N-REF-5); >= 0 */
+    int keep_normal;         /* 1: integrate the raw force (Eq 47 as printed); 0: tangential part
+                                only, the default (N-REF-6) */
+    int fixed_projection;    /* 1: one projection direction (3.6.4 as printed); 0: a new one each
+                                step, the default (N-NEIGH-2) */
     float dispersion_factor; /* Eq 48's threshold in units of c W(0, h'), default 0.5 (Figure 36) */
     float max_speed;         /* |P_repulsion| is clamped to this, default 0.25 h' / dt: the
                                 repulsion limit (a particle moves at most h'/4 a step by repulsion) */
     uint32_t seed;           /* for the projection directions and the dispersion draws */
+    /* Issue 15. Each flag 0 is the default; docs/DEVIATIONS.md names the entry. */
+    int accumulate_fp32;     /* 1: pass 2 blends into RGBA32F, a measured option outside the
+                                Shader Model 3.0 profile (the GeForce 6 blended FP16 targets
+                                only); 0: RGBA16F, the faithful default (N-SM3-BLEND) */
+    int no_speed_limit;      /* 1: |P_repulsion| unclamped, Eq 47 as printed; 0: clamped to
+                                max_speed (N-NEIGH-3) */
+    int front_particle_reads;/* 1: a particle reads the sums of the pixel it projects to, whoever
+                                pass 1 stored there (3.6.4 as printed); 0: only its own (N-NEIGH-1) */
+    int tangent_plane_dispersion; /* 1: a dispersed particle goes to j's tangent plane at h'
+                                (Figure 37 as printed); 0: tilted into the surface (N-DISP-1) */
 } sp_neighbours_desc;
 
 typedef struct sp_neighbours_stats {

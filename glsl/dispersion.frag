@@ -4,9 +4,10 @@
 // the thesis found to work, Figure 36), i moves to the influence boundary of
 // j rather than on top of it (Figure 37), its repulsion velocity reset.
 // The offset from j is a random tangent direction tilted into the surface
-// (-0.5 n_j), so the new place has F > 0 and the constraint pulls it back
-// onto the surface (DEVIATIONS E-FIG37). A particle whose density is
-// unknown (hidden in pass 1), or that draws itself, stays.
+// (-u_tilt n_j, 0.5 by default), so the new place has F > 0 and the
+// constraint pulls it back onto the surface (DEVIATIONS N-DISP-1); u_tilt 0
+// is Figure 37 as printed (j's tangent plane at h'). A particle whose
+// density is unknown (hidden in pass 1), or that draws itself, stays.
 // Random numbers: a float hash of (index, event, seed), the same on every
 // run on one renderer (determinism), no integer operations.
 #include "kernels.glsl"
@@ -20,6 +21,7 @@ uniform float u_strength;    // c
 uniform float u_factor;      // of c W(0, h')
 uniform float u_event;       // event counter
 uniform float u_seed;
+uniform float u_tilt;        // of -n_j in the offset direction (N-DISP-1)
 
 layout(location = 0) out vec4 o_position;
 layout(location = 1) out vec4 o_repulsion;
@@ -51,7 +53,7 @@ void main()
     vec3 a = abs(nj.x) < 0.9 ? vec3(1.0, 0.0, 0.0) : vec3(0.0, 1.0, 0.0);
     vec3 t1 = dot(nj, nj) > 0.0 ? normalize(cross(nj, a)) : vec3(1.0, 0.0, 0.0);
     vec3 t2 = cross(nj, t1);
-    vec3 dir = normalize(cos(phi) * t1 + sin(phi) * t2 - 0.5 * nj);
+    vec3 dir = normalize(cos(phi) * t1 + sin(phi) * t2 - u_tilt * nj);
     o_position = vec4(pj.xyz + u_radius * dir, 0.0);
     o_repulsion = vec4(0.0, 0.0, 0.0, -1.0);
 }

@@ -10,7 +10,9 @@
 // unknown (w = -1), so dispersion skips it (DEVIATIONS N-NEIGH-1).
 // |P_rep| is clamped to the repulsion limit u_max_speed (default h'/4 per
 // step), so repulsion cannot carry a particle off the surface faster than
-// the constraint's bounded correction brings it back (DEVIATIONS N-NEIGH-3).
+// the constraint's bounded correction brings it back (DEVIATIONS N-NEIGH-3;
+// SP_SPEED_LIMIT 0: unclamped, Eq 47 as printed). SP_OWN_PIXEL 0 reads the
+// sums of the projected pixel whoever is stored there (3.6.4 as printed).
 // The density includes the particle's own term c W(0, h') (Eq 48 needs it).
 #include "kernels.glsl"
 #include "particle_state.glsl"
@@ -29,6 +31,12 @@ uniform float u_max_speed;       // the repulsion limit: |P_rep| <= u_max_speed
 #ifndef SP_TANGENTIAL
 #define SP_TANGENTIAL 1
 #endif
+#ifndef SP_SPEED_LIMIT
+#define SP_SPEED_LIMIT 1
+#endif
+#ifndef SP_OWN_PIXEL
+#define SP_OWN_PIXEL 1
+#endif
 
 out vec4 o_repulsion;
 
@@ -42,7 +50,14 @@ void main()
     vec3 f = vec3(0.0);
     float sigma = -1.0;
     if (!sp_is_lost(p.w)) {
+#if SP_OWN_PIXEL
         vec2 iuv = sp_find_own_pixel(u_image, p.xyz, index);
+#else
+        // 3.6.4 as printed: the sums of the pixel the particle projects to,
+        // the front particle's where another hides it (SP_OWN_PIXEL 0)
+        vec2 iuv = (floor(sp_ortho_window(p.xyz)) + 0.5) / u_image_size;
+        if (any(lessThan(iuv, vec2(0.0))) || any(greaterThan(iuv, vec2(1.0)))) iuv = vec2(-1.0);
+#endif
         if (iuv.x >= 0.0) {
             vec4 acc = texture(u_accum, iuv);
             f = acc.xyz;
@@ -54,7 +69,9 @@ void main()
     vec3 n = texture(u_normal, uv).xyz;
     P -= dot(P, n) * n;
 #endif
+#if SP_SPEED_LIMIT
     float speed = length(P);
     if (speed > u_max_speed) P *= u_max_speed / speed;   // DEVIATIONS N-NEIGH-3
+#endif
     o_repulsion = vec4(P, sigma);
 }

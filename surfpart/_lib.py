@@ -182,6 +182,10 @@ class NeighboursDesc(C.Structure):
         ("dispersion_factor", C.c_float),
         ("max_speed", C.c_float),
         ("seed", C.c_uint32),
+        ("accumulate_fp32", C.c_int),
+        ("no_speed_limit", C.c_int),
+        ("front_particle_reads", C.c_int),
+        ("tangent_plane_dispersion", C.c_int),
     ]
 
 

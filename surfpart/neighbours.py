@@ -14,7 +14,7 @@ import numpy as np
 
 from . import _lib
 from ._lib import call, fptr
-from .errors import OutOfRangeError
+from .errors import InvalidArgumentError, OutOfRangeError
 
 
 def neighbours_defaults(**overrides):
@@ -32,26 +32,44 @@ class Neighbours(_lib.Releasable):
     rotate_projection: a new projection direction each step (False: one
     fixed direction, 3.6.4 as printed); dispersion_factor: Eq 48's threshold
     in units of c W(0, h'); max_speed: the repulsion limit on |P_rep|
-    (default 0.25 h' / dt); seed: directions and dispersion draws."""
+    (default 0.25 h' / dt); seed: directions and dispersion draws;
+    accumulate: "fp16" (pass 2 blends into RGBA16F, as a GeForce 6 could:
+    the faithful default) or "fp32" (an option outside the Shader Model 3.0
+    profile, docs/SM3_PROFILE.md); speed_limit: clamp |P_rep| to max_speed
+    (False: Eq 47 as printed); own_pixel: a particle reads only the pass-2
+    sums stored for itself (False: those of the pixel it projects to, the
+    front particle's where another hides it, 3.6.4 as printed);
+    dispersion_tangent_plane: a dispersed particle goes to j's tangent plane
+    (Figure 37 as printed) instead of a place tilted into the surface."""
+
+    ACCUMULATE = ("fp16", "fp32")
 
     def __init__(self, surface, resolution=512, radius=0.7, strength=1.0, damping=1.0,
                  tangential=True, rotate_projection=True, dispersion_factor=0.5, max_speed=None,
-                 seed=1):
+                 seed=1, accumulate="fp16", speed_limit=True, own_pixel=True,
+                 dispersion_tangent_plane=False):
         for name, v in (("resolution", resolution), ("radius", radius), ("strength", strength),
                         ("dispersion_factor", dispersion_factor)):
             if v == 0:
                 raise OutOfRangeError(f"{name} = 0: must be > 0")
+        if accumulate not in self.ACCUMULATE:
+            raise InvalidArgumentError(f"accumulate = {accumulate!r}: must be one of {self.ACCUMULATE}")
         d = _lib.NeighboursDesc()
         d.resolution = int(resolution)
         d.radius = float(radius)
         d.strength = float(strength)
         # 0 means "default" in C; a requested damping of 0 is a tiny positive one
+        # TODO(lead): explicit zero
         d.damping = float(damping) if damping != 0 else 1e-30
         d.keep_normal = int(not tangential)
         d.fixed_projection = int(not rotate_projection)
         d.dispersion_factor = float(dispersion_factor)
         d.max_speed = float(max_speed or 0.0)
         d.seed = C.c_uint32(int(seed) & 0xFFFFFFFF).value or 1
+        d.accumulate_fp32 = int(accumulate == "fp32")
+        d.no_speed_limit = int(not speed_limit)
+        d.front_particle_reads = int(not own_pixel)
+        d.tangent_plane_dispersion = int(bool(dispersion_tangent_plane))
         self.surface = surface
         self._h = C.c_void_p()
         call("sp_neighbours_create", surface.handle, C.byref(d), C.byref(self._h))

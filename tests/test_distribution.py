@@ -42,16 +42,20 @@ def assert_finite(surf):
     return st
 
 
-def test_two_passes_equal_brute_force_on_a_plane(ctx):
+@pytest.mark.parametrize("accumulate", ["fp32", "fp16"])
+def test_two_passes_equal_brute_force_on_a_plane(ctx, accumulate):
     """Particles on a plane facing the projection, no two in one pixel: the
     per-particle force (Eq 46) and density (Eq 45, with the self term) read
-    back through the stored projection equal the brute-force sums within a
-    relative 1e-4 (3.6.4, Figures 19-21)."""
+    back through the stored projection equal the brute-force sums (3.6.4,
+    Figures 19-21): within a relative 1e-4 when pass 2 blends into RGBA32F;
+    with the faithful RGBA16F target within 1e-4 plus the bound of the fp16
+    rounding, 2 k_i 2^-11 sum_j |term_ij| (ref.accumulation_bound), and
+    outside 1e-4 somewhere (the test sees the half precision)."""
     p = plane_particles()
     surf, h = _surface_with(ctx, p)
     dt = surf.params()["dt"]
     nb = Neighbours(surf, resolution=512, radius=H_P, strength=1.0, damping=0.0,
-                    tangential=False, rotate_projection=False)
+                    tangential=False, rotate_projection=False, accumulate=accumulate)
     nb.set_bounds((0, 0, 0), float(np.abs(p).max() * 1.8 + 1))
     nb.step()
     img = nb.read()
@@ -70,9 +74,16 @@ def test_two_passes_equal_brute_force_on_a_plane(ctx):
     force = st["repulsion"] / dt
     sigma = st["sigma"]
     fscale = np.linalg.norm(force_ref, axis=1).max()
-    assert np.allclose(sigma, sigma_ref, rtol=1e-4, atol=0)
-    assert np.all(np.linalg.norm(force - force_ref, axis=1) <= 1e-4 * np.maximum(
-        np.linalg.norm(force_ref, axis=1), 1e-3 * fscale))
+    f_tol = 1e-4 * np.maximum(np.linalg.norm(force_ref, axis=1), 1e-3 * fscale)
+    s_tol = 1e-4 * sigma_ref
+    if accumulate == "fp16":
+        f_bound, s_bound = ref.accumulation_bound(p, H_P, 1.0)
+        assert np.all(np.abs(force - force_ref) <= f_tol[:, None] + f_bound)
+        assert np.all(np.abs(sigma - sigma_ref) <= s_tol + s_bound)
+        assert np.any(np.abs(sigma - sigma_ref) > s_tol)
+    else:
+        assert np.all(np.abs(sigma - sigma_ref) <= s_tol)
+        assert np.all(np.linalg.norm(force - force_ref, axis=1) <= f_tol)
     nb.release(); surf.release(); h.release()
 
 
@@ -144,11 +155,16 @@ def _steps_to_cv(ctx, atoms, dispersion, target, max_steps=300, interval=5):
 def test_dispersion_reaches_evenness_sooner(ctx):
     """Two disconnected blobs of different size: repulsion cannot move
     particles between them, dispersion can (3.3.3). A target coefficient of
-    variation is reached in strictly fewer steps with dispersion on."""
+    variation below repulsion's plateau is reached with dispersion on and
+    not (or later) without. The target, 0.05, lies under the plateau that
+    repulsion alone settles at (cv 0.08-0.09 over seeds 5-7, fp16 and fp32
+    accumulation) and above dispersion's (0.03-0.04); the former 0.30 lay in
+    the settling transient, where which run got there first was noise (the
+    fp16 accumulation turned 50 < 60 steps into 50 against 50)."""
     atoms = two_blobs()
-    target = 0.30
-    with_d, cvs_d = _steps_to_cv(ctx, atoms, True, target)
-    without, cvs_r = _steps_to_cv(ctx, atoms, False, target)
+    target = 0.05
+    with_d, cvs_d = _steps_to_cv(ctx, atoms, True, target, max_steps=150)
+    without, cvs_r = _steps_to_cv(ctx, atoms, False, target, max_steps=150)
     print(f"steps to cv <= {target}: dispersion {with_d}, repulsion alone {without}; "
           f"cv series dispersion {np.round(cvs_d, 3)}, repulsion {np.round(cvs_r, 3)}")
     assert with_d is not None

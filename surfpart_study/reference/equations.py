@@ -46,7 +46,7 @@ __all__ = [
     "SurfaceParams", "default_c", "grad_threshold",
     "STATUS_OK", "STATUS_LOST", "STATUS_DEGENERATE", "STATUS_CLIPPED",
     "field", "constraint_terms", "constraint_step", "residual",
-    "repulsion_density", "repulsion_density_pairs", "true_pairs",
+    "repulsion_density", "repulsion_density_pairs", "true_pairs", "accumulation_bound", "FP16_UNIT",
     "repulsion_velocity_step", "tangential", "dispersion_moves",
 ]
 
@@ -613,6 +613,36 @@ def repulsion_density_pairs(p, h_p, c_rep, pairs, kernel="spiky", directed=False
         i = np.concatenate([pairs[:, 0], pairs[:, 1]])
         j = np.concatenate([pairs[:, 1], pairs[:, 0]])
     return _pair_sums(p, float(h_p), float(c_rep), i, j, kernel)
+
+
+FP16_UNIT = 2.0 ** -11    # unit roundoff of IEEE half precision (11-bit significand, round to nearest)
+
+
+def accumulation_bound(p, h_p, c_rep, unit=FP16_UNIT, kernel="spiky"):
+    """The worst-case error of Eq 45-46 summed by additive blending into a
+    target that rounds (3.6.4's pass 2; the faithful target is RGBA16F, the
+    only float format a GeForce 6 blended): each of particle i's k_i
+    contributions is rounded to the target format and added to the stored
+    sum, and the sum is rounded again, so to first order in `unit`
+
+        |error_i| <= 2 k_i unit sum_j |term_ij|
+
+    per force component and for the density without its self term (added in
+    fp32 after the read). A bound derived from the arithmetic, not fitted.
+    Returns (force (n, 3), sigma (n,))."""
+    p = _as_points(p, "p")
+    pr = true_pairs(p, h_p)
+    i = np.concatenate([pr[:, 0], pr[:, 1]])
+    j = np.concatenate([pr[:, 1], pr[:, 0]])
+    K = get_kernel(kernel)
+    n = p.shape[0]
+    d = p[i] - p[j]
+    r = np.sqrt(np.sum(d * d, axis=1))
+    k = np.bincount(i, minlength=n).astype(np.float64)
+    w = c_rep * np.bincount(i, weights=K.W(r, h_p), minlength=n)
+    g = np.abs(c_rep * K.grad(d, h_p))
+    f = np.stack([np.bincount(i, weights=g[:, c], minlength=n) for c in range(3)], axis=1)
+    return 2.0 * k[:, None] * unit * f, 2.0 * k * unit * w
 
 
 def repulsion_velocity_step(P_rep, force, dt, damping=0.0):
