@@ -275,6 +275,7 @@ void sp_context_destroy(sp_context *ctx)
     }
     ctx->backend->destroy(ctx);
     if (sp__current == ctx) sp__current = NULL;
+    free(ctx->records);
     free(ctx);
 }
 

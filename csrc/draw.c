@@ -154,5 +154,20 @@ sp_result sp_draw(sp_context *ctx, sp_program *prog, sp_texture **targets, int n
     gl->Disable(GL_BLEND);
     gl->Disable(GL_DEPTH_TEST);
     gl->BindFramebuffer(GL_FRAMEBUFFER, 0);
+    if (prog->record >= 0) { /* what the Shader Model 3.0 profile checks of the draw state */
+        sp_program_record *rec = &ctx->records[prog->record];
+        rec->draws++;
+        if (n > rec->max_targets) rec->max_targets = n;
+        for (int i = 0; i < n && desc->blend == SP_BLEND_ADD; ++i)
+            if (targets[i]->format == SP_FORMAT_RGBA32F) {
+                rec->blend_fp32++;
+                break;
+            }
+        for (int u = 0; u < SP_MAX_TEXTURE_UNITS && desc->primitive == SP_PRIMITIVE_POINTS; ++u)
+            if (prog->units[u] && prog->units[u]->format != SP_FORMAT_RGBA32F) {
+                rec->points_fp16_textures++;
+                break;
+            }
+    }
     return sp__gl_check(ctx, prog->name);
 }

@@ -57,6 +57,9 @@ struct sp_context {
     GLuint fbo;            /* reused for every draw */
     GLuint depth_rb;
     int depth_w, depth_h;
+    /* every distinct program built, with what its draws did (sp_context_get_programs) */
+    sp_program_record *records;
+    int nrecords, caprecords;
     /* KHR_debug: the first error since the last check */
     int debug_error;
     char debug_message[1024];
@@ -73,6 +76,7 @@ struct sp_program {
     GLuint id;
     char name[256];
     sp_texture *units[SP_MAX_TEXTURE_UNITS];
+    int record;            /* index into ctx->records, -1 if not recorded */
 };
 
 /* Makes ctx current if it is not (one context may be current per thread). */

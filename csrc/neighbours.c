@@ -86,7 +86,8 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
     snprintf(defines, sizeof defines, "#define SP_TANGENTIAL %d\n#define SP_SPEED_LIMIT %d\n#define SP_OWN_PIXEL %d\n",
              d.keep_normal ? 0 : 1, d.no_speed_limit ? 0 : 1, d.front_particle_reads ? 0 : 1);
     /* Pass 1 renders into RGBA32F without blending (a GeForce 6 could); pass 2
-     * blends, which that hardware did in FP16 only: RGBA16F unless asked. */
+     * blends, which that hardware did in FP16 only: RGBA16F unless asked
+     * (accumulate_fp32: outside the Shader Model 3.0 profile). */
     sp_result r = sp_texture_create(ctx, d.resolution, d.resolution, SP_FORMAT_RGBA32F, &n->image);
     if (r == SP_OK)
         r = sp_texture_create(ctx, d.resolution, d.resolution,

@@ -85,8 +85,10 @@ static sp_result sp__expand(sp_context *ctx, sp__src *s, const char *file, const
         return sp__fail(SP_ERR_IO, "shader file '%s' not found (or not a regular file under 1 MiB) in glsl_dir '%s'%s%s",
                         file, ctx->glsl_dir,
                         from ? " (included from " : "", from ? from : "");
-    char line[64];
-    int n = snprintf(line, sizeof line, "#line 1 %d\n", id);
+    /* the file's name after the source number (a comment: GLSL's #line takes
+     * a number), so a checker of the expanded text can name the file too */
+    char line[192];
+    int n = snprintf(line, sizeof line, "#line 1 %d // %s\n", id, file);
     if (!sp__append(s, line, (size_t)n)) goto oom;
     int lineno = 1;
     for (char *p = text; *p;) {
@@ -110,7 +112,7 @@ static sp_result sp__expand(sp_context *ctx, sp__src *s, const char *file, const
                 free(text);
                 return r;
             }
-            n = snprintf(line, sizeof line, "#line %d %d\n", lineno + 1, id);
+            n = snprintf(line, sizeof line, "#line %d %d // %s\n", lineno + 1, id, file);
             if (!sp__append(s, line, (size_t)n)) goto oom;
         } else {
             if (!sp__append(s, p, len) || !sp__append(s, "\n", 1)) goto oom;
@@ -148,22 +150,47 @@ static void sp__map_log(const sp__src *s, const char *log, char *out, size_t siz
     out[o < size ? o : size - 1] = '\0';
 }
 
+/* The one place a stage's text is put together: "#version 330 core", the
+ * defines, then the file with its includes expanded. On failure s->buf is
+ * freed. */
+static sp_result sp__source(sp_context *ctx, const char *file, const char *defines, sp__src *s)
+{
+    const char *head = "#version 330 core\n";
+    if (!sp__append(s, head, strlen(head)) ||
+        (defines && !sp__append(s, defines, strlen(defines))) || !sp__append(s, "\n", 1)) {
+        free(s->buf);
+        s->buf = NULL;
+        return sp__fail(SP_ERR_OUT_OF_MEMORY, "shader source: out of memory");
+    }
+    sp_result r = sp__expand(ctx, s, file, NULL, 0);
+    if (r != SP_OK) {
+        free(s->buf);
+        s->buf = NULL;
+    }
+    return r;
+}
+
+sp_result sp_shader_source(sp_context *ctx, const char *file, const char *defines, char *out, size_t size,
+                           size_t *length)
+{
+    SP_CHECK_PTR(ctx);
+    SP_CHECK_PTR(file);
+    if (!out && size > 0) return sp__fail(SP_ERR_INVALID_ARGUMENT, "out is NULL but size = %zu", size);
+    sp__src s = {0};
+    SP_TRY(sp__source(ctx, file, defines, &s));
+    if (length) *length = s.len;
+    sp_result r = SP_OK;
+    if (out && s.len + 1 <= size) memcpy(out, s.buf, s.len + 1);
+    else if (out) r = sp__fail(SP_ERR_LIMIT, "size = %zu: the source of %s needs %zu bytes", size, file, s.len + 1);
+    free(s.buf);
+    return r;
+}
+
 static sp_result sp__compile(sp_context *ctx, GLenum stage, const char *file, const char *defines,
                              GLuint *out)
 {
     sp__src s = {0};
-    sp_result r = SP_OK;
-    const char *head = "#version 330 core\n";
-    if (!sp__append(&s, head, strlen(head)) ||
-        (defines && !sp__append(&s, defines, strlen(defines))) || !sp__append(&s, "\n", 1)) {
-        free(s.buf);
-        return sp__fail(SP_ERR_OUT_OF_MEMORY, "shader source: out of memory");
-    }
-    r = sp__expand(ctx, &s, file, NULL, 0);
-    if (r != SP_OK) {
-        free(s.buf);
-        return r;
-    }
+    SP_TRY(sp__source(ctx, file, defines, &s));
     sp_gl *gl = &ctx->gl;
     GLuint sh = gl->CreateShader(stage);
     const GLchar *src = s.buf;
@@ -182,6 +209,45 @@ static sp_result sp__compile(sp_context *ctx, GLenum stage, const char *file, co
     }
     free(s.buf);
     *out = sh;
+    return SP_OK;
+}
+
+/* The context's record of (vert, frag, defines), added on first build. */
+static int sp__record(sp_context *ctx, const char *vert, const char *frag, const char *defines)
+{
+    const char *d = defines ? defines : "";
+    for (int i = 0; i < ctx->nrecords; ++i) {
+        sp_program_record *r = &ctx->records[i];
+        if (!strcmp(r->vert, vert) && !strcmp(r->frag, frag) && !strcmp(r->defines, d)) return i;
+    }
+    if (strlen(vert) >= sizeof ctx->records->vert || strlen(frag) >= sizeof ctx->records->frag ||
+        strlen(d) >= sizeof ctx->records->defines)
+        return -1; /* not recordable: the checker would see it missing */
+    if (ctx->nrecords == ctx->caprecords) {
+        int cap = ctx->caprecords ? 2 * ctx->caprecords : 16;
+        sp_program_record *b = realloc(ctx->records, (size_t)cap * sizeof *b);
+        if (!b) return -1;
+        ctx->records = b;
+        ctx->caprecords = cap;
+    }
+    sp_program_record *r = &ctx->records[ctx->nrecords];
+    memset(r, 0, sizeof *r);
+    snprintf(r->vert, sizeof r->vert, "%s", vert);
+    snprintf(r->frag, sizeof r->frag, "%s", frag);
+    snprintf(r->defines, sizeof r->defines, "%s", d);
+    return ctx->nrecords++;
+}
+
+sp_result sp_context_get_programs(sp_context *ctx, sp_program_record *out, int capacity, int *count)
+{
+    SP_CHECK_PTR(ctx);
+    SP_CHECK_PTR(count);
+    if (capacity < 0 || (capacity > 0 && !out))
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "capacity = %d: must be >= 0, with out non-NULL when > 0",
+                        capacity);
+    *count = ctx->nrecords;
+    int n = capacity < ctx->nrecords ? capacity : ctx->nrecords;
+    if (n > 0) memcpy(out, ctx->records, (size_t)n * sizeof *out);
     return SP_OK;
 }
 
@@ -231,6 +297,8 @@ sp_result sp_program_create(sp_context *ctx, const char *vert_file, const char *
     }
     prog->ctx = ctx;
     prog->id = p;
+    prog->record = sp__record(ctx, vert_file, frag_file, defines);
+    if (prog->record >= 0) ctx->records[prog->record].builds++;
     snprintf(prog->name, sizeof prog->name, "%s+%s", vert_file, frag_file);
     ctx->counts.programs++;
     r = sp__gl_check(ctx, prog->name);

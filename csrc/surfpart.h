@@ -153,7 +153,10 @@ SP_API sp_result sp_context_check(sp_context *ctx, const char *where);
 
 typedef enum sp_format {
     SP_FORMAT_RGBA32F = 0,  /* the thesis' format; exact float readback */
-    SP_FORMAT_RGBA16F = 1   /* a measured option, never the default */
+    SP_FORMAT_RGBA16F = 1   /* a measured option, never the default for state textures: those
+                               are read in the vertex stage too, and a GeForce 6 fetched 32-bit
+                               float textures only there (outside the Shader Model 3.0 profile);
+                               the default blend target of pass 2 (sp_neighbours_desc) */
 } sp_format;
 
 typedef struct sp_texture sp_texture;
@@ -183,6 +186,34 @@ SP_API sp_result sp_program_create(sp_context *ctx, const char *vert_file,
                                    const char *frag_file, const char *defines,
                                    sp_program **out);
 SP_API void sp_program_destroy(sp_program *prog);
+/* The exact text sp_program_create compiles for `file` with `defines` (the
+ * same for either stage): "#version 330 core", the defines, then the file
+ * with every #include expanded once; each file's text starts with
+ * "#line 1 N // name", so a compile log or a checker can name the file.
+ * length (may be NULL): the text's strlen. out may be NULL with size 0 to
+ * ask for the length; SP_ERR_LIMIT when size cannot hold it and the NUL. */
+SP_API sp_result sp_shader_source(sp_context *ctx, const char *file, const char *defines, char *out,
+                                  size_t size, size_t *length);
+
+/* What the context recorded of one distinct (vert, frag, defines) program
+ * and of its draws: the checker of docs/SM3_PROFILE.md reads the sources and
+ * the draw state of every program a run built. */
+typedef struct sp_program_record {
+    char vert[64];
+    char frag[64];
+    char defines[1024];
+    int builds;                /* sp_program_create calls with these three */
+    int draws;
+    int max_targets;           /* most render targets one draw wrote (SM 3.0: 4) */
+    int blend_fp32;            /* draws that blended into an RGBA32F target (SM 3.0 blended FP16) */
+    int points_fp16_textures;  /* points draws with a non-RGBA32F texture bound (GeForce 6 vertex
+                                  texture fetch read 32-bit float formats only) */
+} sp_program_record;
+
+/* Copies up to `capacity` records, in the order first built; *count gets
+ * how many there are. */
+SP_API sp_result sp_context_get_programs(sp_context *ctx, sp_program_record *out, int capacity,
+                                         int *count);
 /* Uniforms: a missing name (optimised away) is not an error. */
 SP_API sp_result sp_program_set_float(sp_program *prog, const char *name, int components,
                                       const float *values);

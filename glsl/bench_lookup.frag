@@ -15,6 +15,10 @@
 //                  centre from sp_texel_uv (addressing.glsl, float
 //                  arithmetic, nearest filtering: the Shader Model 3.0 way)
 //
+// This benchmark shader is outside the Shader Model 3.0 profile
+// (docs/SM3_PROFILE.md) whatever SP_FETCH says: its address generator works
+// in uint arithmetic; only the lookup itself is what SP_FETCH selects.
+//
 // Addresses. Lookup j of fragment i visits sequence element
 //     k = (u_base + i + j * F) mod count          (F fragments, count texels)
 // at texel A(k), where A is a bijection of [0, count) (count a power of 2):

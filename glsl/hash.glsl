@@ -54,8 +54,9 @@ float sp_cell_key(vec3 b)
 #if SP_HASH_FUNCTION == 1
 // SP_HASH_FUNCTION 1 (sp_hash_function UINT32, DEVIATIONS N-HASH-UINT): a
 // modern option beside the float Eq 53, for measuring what the Shader
-// Model 3.0 arithmetic costs. Not legacy-faithful (integer operations);
-// never compiled unless asked for. csrc/hash.c sp__cell_u32 and
+// Model 3.0 arithmetic costs. Not legacy-faithful, it is
+// outside the Shader Model 3.0 profile (integer operations,
+// docs/SM3_PROFILE.md); never compiled unless asked for. csrc/hash.c sp__cell_u32 and
 // sp__hash_cell_u32 do the same: each cell coordinate clamped to +-2^24,
 // converted through int (two's complement, the bit pattern kept by
 // uint(int)), then (Bx p1 + By p2 + Bz p3) mod 2^32 (uint wraps) mod h.

@@ -65,6 +65,19 @@ class DrawDesc(C.Structure):
     ]
 
 
+class ProgramRecord(C.Structure):
+    _fields_ = [
+        ("vert", C.c_char * 64),
+        ("frag", C.c_char * 64),
+        ("defines", C.c_char * 1024),
+        ("builds", C.c_int),
+        ("draws", C.c_int),
+        ("max_targets", C.c_int),
+        ("blend_fp32", C.c_int),
+        ("points_fp16_textures", C.c_int),
+    ]
+
+
 class AtomsDesc(C.Structure):
     _fields_ = [
         ("count", C.c_int),
@@ -282,6 +295,9 @@ _SIGNATURES = {
     "sp_program_set_mat4": (_R, [_P, C.c_char_p, c_float_p]),
     "sp_program_set_texture": (_R, [_P, C.c_char_p, C.c_int, _P]),
     "sp_draw": (_R, [_P, _P, C.POINTER(_P), C.c_int, C.POINTER(DrawDesc)]),
+    "sp_shader_source": (_R, [_P, C.c_char_p, C.c_char_p, C.c_char_p, C.c_size_t,
+                              C.POINTER(C.c_size_t)]),
+    "sp_context_get_programs": (_R, [_P, C.POINTER(ProgramRecord), C.c_int, C.POINTER(C.c_int)]),
     # atoms
     "sp_atoms_desc_defaults": (None, [C.POINTER(AtomsDesc)]),
     "sp_atoms_create": (_R, [C.POINTER(AtomsDesc), c_float_p, c_float_p, C.POINTER(_P)]),

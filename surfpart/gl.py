@@ -41,6 +41,15 @@ def _debug_default():
     return os.environ.get("SURFPART_DEBUG", "1") not in ("0", "", "false", "no")
 
 
+def _defines_text(defines):
+    """Defines as the C loader takes them: a dict {NAME: value} or text."""
+    if not defines:
+        return None
+    if isinstance(defines, dict):
+        return "".join(f"#define {k} {v}\n" for k, v in defines.items())
+    return str(defines)
+
+
 class Texture:
     """A 2D RGBA float texture (RGBA32F by default) in one context."""
 
@@ -95,12 +104,7 @@ class Program:
     def __init__(self, ctx, vert, frag, defines=None):
         self.ctx = ctx
         self._h = C.c_void_p()
-        text = None
-        if defines:
-            if isinstance(defines, dict):
-                text = "".join(f"#define {k} {v}\n" for k, v in defines.items())
-            else:
-                text = str(defines)
+        text = _defines_text(defines)
         call("sp_program_create", ctx._h, vert.encode(), frag.encode(),
              text.encode() if text else None, C.byref(self._h))
         self.name = f"{vert}+{frag}"
@@ -202,6 +206,29 @@ class Context(_lib.Releasable):
         c = _lib.ObjectCounts()
         call("sp_context_get_object_counts", self._h, C.byref(c))
         return _lib.struct_dict(c)
+
+    def shader_source(self, file, defines=None):
+        """The text sp_program_create compiles for `file` with `defines` (a
+        string or a dict), includes expanded; each file starts at a line
+        "#line 1 N // name"."""
+        text = _defines_text(defines)
+        arg = text.encode() if text else None
+        n = C.c_size_t()
+        call("sp_shader_source", self._h, file.encode(), arg, None, 0, C.byref(n))
+        buf = C.create_string_buffer(n.value + 1)
+        call("sp_shader_source", self._h, file.encode(), arg, buf, n.value + 1, None)
+        return buf.value.decode()
+
+    def programs(self):
+        """Every distinct (vert, frag, defines) program this context built,
+        with its builds, draws, most render targets, draws that blended into
+        RGBA32F and points draws that sampled a non-RGBA32F texture (what
+        the Shader Model 3.0 profile checks, docs/SM3_PROFILE.md)."""
+        n = C.c_int()
+        call("sp_context_get_programs", self._h, None, 0, C.byref(n))
+        arr = (_lib.ProgramRecord * max(n.value, 1))()
+        call("sp_context_get_programs", self._h, arr, n.value, C.byref(n))
+        return [_lib.struct_dict(arr[i]) for i in range(n.value)]
 
     def finish(self):
         call("sp_context_finish", self._h)

@@ -29,7 +29,7 @@ from . import _lib, approx
 from .atoms import Atoms
 from .neighbours import Neighbours
 from .spatial_hash import SpatialHash
-from .scene import atom_frame, initial_atoms
+from .scene import atom_frame, initial_atoms, sm3_departures
 from .surface import Camera, Surface
 
 ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet")
@@ -120,7 +120,10 @@ class Pipeline(_lib.Releasable):
                 self.surface, resolution=r["resolution"], radius=h_p, strength=r["strength"],
                 damping=r["damping"], tangential=r.get("tangential", True),
                 rotate_projection=r.get("rotate_projection", True),
-                dispersion_factor=disp.get("factor", 0.5), seed=self.seed)
+                dispersion_factor=disp.get("factor", 0.5), seed=self.seed,
+                accumulate=r.get("accumulate", "fp16"), speed_limit=r.get("speed_limit", True),
+                own_pixel=r.get("own_pixel", True),
+                dispersion_tangent_plane=not disp.get("tilt_inward", True))
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
         self.step_count = 0
@@ -305,6 +308,8 @@ class Pipeline(_lib.Releasable):
                           "dispersion_program": bool(self.neighbours is not None
                                                      and self.neighbours.stats()["dispersion_events"])}
         tot["hash"] = dict(self.hash_stats)
+        tot["variant"] = self.scene.variant
+        tot["sm3_profile_departures"] = sm3_departures(self.scene)   # docs/SM3_PROFILE.md
         tot["settle"] = self.settle_record
         return tot
 

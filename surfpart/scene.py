@@ -50,7 +50,8 @@ from . import io
 from .atoms import default_rest_atoms
 
 __all__ = ["SceneError", "Scene", "load_scene", "parse_scene", "initial_atoms", "atom_frame",
-           "parse_overrides", "scripted_motion", "SCHEMA", "EFFECTS", "SHAPES", "camera_kwargs"]
+           "parse_overrides", "scripted_motion", "SCHEMA", "EFFECTS", "SHAPES", "camera_kwargs",
+           "VARIANTS", "OUTSIDE_SM3_PROFILE", "sm3_departures"]
 
 MAX_COUNT = (1 << 24) - 1          # float-exact indices (csrc: SP_FLOAT_EXACT_INT - 1)
 MAX_SEED = (1 << 32) - 1           # sp_surface_seed / sp_neighbours_desc take a uint32
@@ -327,6 +328,82 @@ class Tables(Spec):
         return out
 
 
+# ---------------------------------------------------------------- the variant switch
+
+# [scene] variant: the corrected method (the default) or the thesis as
+# printed, where it runs as printed (docs/DEVIATIONS.md, column "thesis
+# variant"). The thesis variant sets its keys over the scene file's values
+# (the shipped scenes spell the corrected ones out), an override (--set)
+# still wins, and effect keys apply only to the effects the scene switches
+# on. What the printed text cannot run stays corrected in both: Eq 36's
+# feedback phi (F - T) (E-1) and Eq 37's velocities (E-2), the guards where
+# Eq 36 divides by zero (N-REF-3, lost particles), the corner cells of
+# method B read once (N-HASH-B). The printed constants (h = 3, the threshold
+# 0.5 c W(0, h'), h' = the drawn particle's diameter) are the defaults
+# already.
+VARIANTS = {
+    "corrected": {},
+    "thesis": {
+        "surface.collision_filter": False,              # N-HASH-FILTER: colliding cells read
+        "surface.max_step": 1e6,                         # N-REF-4: the correction unbounded
+        "effects.repulsion.damping": 0.0,                # N-REF-5: Eq 47 undamped
+        "effects.repulsion.tangential": False,           # N-REF-6: the raw force integrated
+        "effects.repulsion.speed_limit": False,          # N-NEIGH-3: |P_repulsion| unclamped
+        "effects.repulsion.rotate_projection": False,    # N-NEIGH-2: one projection direction
+        "effects.repulsion.own_pixel": False,            # N-NEIGH-1: the projected pixel's sums
+        "effects.dispersion.tilt_inward": False,         # N-DISP-1: Figure 37's tangent plane
+    },
+}
+
+# Scene values that leave the Shader Model 3.0 profile of the faithful path
+# (docs/SM3_PROFILE.md; surfpart_study.sm3_profile.OPTIONS checks them).
+OUTSIDE_SM3_PROFILE = {"hash.function": "uint32", "surface.format": "rgba16f",
+                       "effects.repulsion.accumulate": "fp32"}
+
+
+def _apply_variant(raw, overrides):
+    """Sets the chosen variant's values in `raw` (the file with the
+    overrides applied), except where an override sets the key. Returns the
+    variant and notes on the file values it replaced."""
+    sc = raw.get("scene")
+    variant = sc.get("variant", "corrected") if isinstance(sc, dict) else "corrected"
+    notes = []
+    for key, value in VARIANTS.get(variant, {}).items():
+        if key in overrides:
+            continue
+        parts = key.split(".")
+        if parts[0] == "effects":
+            fx = raw.get("effects")
+            t = fx.get(parts[1]) if isinstance(fx, dict) else None
+            if t is True:
+                t = fx[parts[1]] = {"enabled": True}
+            if not isinstance(t, dict) or t.get("enabled") is False:
+                continue                    # the effect is not on in the scene
+            d, leaf = t, parts[2]
+        else:
+            d, leaf = raw.setdefault(parts[0], {}), parts[1]
+        if not isinstance(d, dict):
+            continue                        # reported by the validation
+        if leaf in d and d[leaf] != value:
+            notes.append(f"scene.variant = \"{variant}\" sets {key} = {_fmt(value)} "
+                         f"(the file gives {_fmt(d[leaf])})")
+        d[leaf] = value
+    return variant, notes
+
+
+def sm3_departures(scene):
+    """The scene's values outside the Shader Model 3.0 profile, as
+    "key = value" (empty: the scene stays inside)."""
+    out = []
+    for key, value in OUTSIDE_SM3_PROFILE.items():
+        sec, _, k = key.rpartition(".")
+        table = scene.effects.get(sec.split(".")[1], {}) if sec.startswith("effects.") \
+            else getattr(scene, sec)
+        if table.get(k) == value:
+            out.append(f"{key} = {json.dumps(value)}")
+    return out
+
+
 # ---------------------------------------------------------------- the schema
 
 _POS = dict(lo=0.0, lo_open=True)
@@ -357,6 +434,9 @@ SCHEMA = {
         "steps_per_frame": Int(1, 1, 10000, doc="surface steps per frame"),
         "settle_steps": Int(0, 0, 100000, doc="surface steps before frame 0"),
         "atom_steps_per_frame": Int(1, 0, 10000, doc="SPH steps per frame (0: atoms static)"),
+        "variant": Choice("corrected", tuple(VARIANTS),
+                          doc="corrected (the default) or thesis: the printed method where it runs "
+                              "as printed (VARIANTS; docs/DEVIATIONS.md)"),
     },
     "atoms": {
         "shape": Choice("rest_blob", SHAPES),
@@ -383,7 +463,8 @@ SCHEMA = {
         "cell_size": OptFloat(None, **_POS, doc="default 1.5; method B: 2 * surface.radius"),
         "offset": Float(0.0),
         "function": Choice("float", ("float", "uint32"),
-                           doc="Eq 53's arithmetic: float (the thesis') or uint32 (DEVIATIONS N-HASH-UINT)"),
+                           doc="Eq 53's arithmetic: float (the thesis') or uint32 (DEVIATIONS N-HASH-UINT; "
+                               "outside the Shader Model 3.0 profile)"),
     },
     "surface": {
         "particle_count": Int(65536, 1, MAX_COUNT),
@@ -393,7 +474,9 @@ SCHEMA = {
         "dt": Float(0.05, 0.0, 10.0, lo_open=True, sanity_hi=True),
         "max_step": Float(0.5, 0.0, 1e6, lo_open=True, sanity_hi=True),
         "kernel": Choice("poly6", ("poly6", "spiky")),
-        "format": Choice("rgba32f", ("rgba32f", "rgba16f")),
+        "format": Choice("rgba32f", ("rgba32f", "rgba16f"),
+                         doc="state textures; rgba16f is outside the Shader Model 3.0 profile (the "
+                             "GeForce 6 fetched 32-bit float textures only in the vertex stage)"),
         "collision_filter": Bool(True),
         "reseed_lost": Bool(False),
     },
@@ -428,9 +511,19 @@ EFFECTS = {
                         "keyframes": Tables(KEYFRAME), "dt": Float(0.05, **_POS)},
     "constraint": {**_ON, "environment": Bool(True, doc="P_env of Eq 37 (off: P = P_repulsion, Figure 12)")},
     "repulsion": {**_ON, "strength": Float(1.0, **_POS), "radius": Float(0.0, 0.0),
-                  "damping": Float(1.0, 0.0), "resolution": Int(512, 16, 16384),
-                  "tangential": Bool(True), "rotate_projection": Bool(True)},
-    "dispersion": {**_ON, "interval": Float(0.5, **_POS), "factor": Float(0.5, **_POS)},
+                  "damping": Float(1.0, 0.0, doc="per second (N-REF-5); 0: Eq 47 undamped"),
+                  "resolution": Int(512, 16, 16384),
+                  "tangential": Bool(True, doc="only the tangential part of P_repulsion (N-REF-6)"),
+                  "rotate_projection": Bool(True, doc="a new projection direction each step (N-NEIGH-2)"),
+                  "speed_limit": Bool(True, doc="|P_repulsion| <= h'/4 per step (N-NEIGH-3)"),
+                  "own_pixel": Bool(True, doc="a particle reads only its own pass-2 sums (N-NEIGH-1); "
+                                              "false: its projected pixel's, 3.6.4 as printed"),
+                  "accumulate": Choice("fp16", ("fp16", "fp32"),
+                                       doc="pass 2's blend target: fp16 (RGBA16F, the faithful one) or "
+                                           "fp32 (outside the Shader Model 3.0 profile)")},
+    "dispersion": {**_ON, "interval": Float(0.5, **_POS), "factor": Float(0.5, **_POS),
+                   "tilt_inward": Bool(True, doc="the new place tilted into the surface (N-DISP-1); "
+                                                 "false: j's tangent plane, Figure 37 as printed")},
     "monopole": dict(_ON),
 }
 # effects that move the atoms (they need atom steps)
@@ -452,6 +545,7 @@ class Scene:
     path: str
     name: str
     description: str
+    variant: str
     seed: int
     frames: int
     steps_per_frame: int
@@ -478,7 +572,7 @@ class Scene:
         """Plain JSON-ready data (for stats.json)."""
         return {
             "path": self.path, "name": self.name, "description": self.description,
-            "seed": self.seed, "frames": self.frames, "steps_per_frame": self.steps_per_frame,
+            "variant": self.variant, "sm3_profile_departures": sm3_departures(self), "seed": self.seed, "frames": self.frames, "steps_per_frame": self.steps_per_frame,
             "settle_steps": self.settle_steps, "atom_steps_per_frame": self.atom_steps_per_frame,
             "atoms": copy.deepcopy(self.atoms), "hash": dict(self.hash), "surface": dict(self.surface),
             "camera": copy.deepcopy(self.camera), "effects": copy.deepcopy(self.effects),
@@ -630,6 +724,7 @@ def _build(raw, path, overrides, base_dir):
     raw = copy.deepcopy(raw)
     file_raw = copy.deepcopy(raw)
     _apply_overrides(ctx, raw, overrides)
+    variant, variant_notes = _apply_variant(raw, overrides)
 
     sections = list(SCHEMA) + ["effects"]
     for k, v in raw.items():
@@ -668,7 +763,7 @@ def _build(raw, path, overrides, base_dir):
     # canonical order, independent of the file's
     effects = {n: effects[n] for n in EFFECTS if n in effects}
 
-    warnings = []
+    warnings = list(variant_notes)
     sc = res["scene"]
     if sc["name"] is None:
         sc["name"] = os.path.splitext(os.path.basename(path))[0] if not path.startswith("<") else "scene"
@@ -676,7 +771,7 @@ def _build(raw, path, overrides, base_dir):
     _resolve_atoms(ctx, res, given["atoms"], effects, base_dir, warnings)
     _cross_checks(ctx, res, given, effects, effects_given, warnings)
 
-    return Scene(path=path, name=sc["name"], description=sc["description"], seed=sc["seed"],
+    return Scene(path=path, name=sc["name"], description=sc["description"], variant=variant, seed=sc["seed"],
                  frames=sc["frames"], steps_per_frame=sc["steps_per_frame"],
                  settle_steps=sc["settle_steps"], atom_steps_per_frame=sc["atom_steps_per_frame"],
                  atoms=res["atoms"], hash=res["hash"], surface=res["surface"], camera=res["camera"],

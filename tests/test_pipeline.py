@@ -184,3 +184,32 @@ def test_scene_selects_the_uint32_hash(ctx):
     assert abs(res["float"] - res["uint32"]) < 1e-4, res
     with pytest.raises(Exception, match='hash.function.*"float", "uint32"'):
         small(_lib.ROOT / "scenes" / "default.toml", **{"hash.function": "int"})
+
+
+THESIS_SCENES = [p for p in SCENES if "[effects.repulsion]" in p.read_text()]
+
+
+@pytest.mark.parametrize("path", THESIS_SCENES, ids=[p.stem for p in THESIS_SCENES])
+def test_shipped_scene_runs_as_the_thesis_variant(ctx, path):
+    """`scene.variant = "thesis"` (issue 15) on every shipped scene with
+    repulsion: the printed method's settings reach the C objects (collision
+    filter off, unbounded correction, Eq 47 undamped, raw force, no speed
+    limit, one projection, front-particle reads, Figure 37's placement) and
+    a few frames run without NaN however restless the printed method is."""
+    scene = small(path, **{"scene.variant": "thesis"})
+    with Pipeline(ctx, scene) as pipe:
+        s, n = pipe.surface.desc, pipe.neighbours.desc
+        assert s["no_collision_filter"] == 1 and s["max_step"] == 1e6
+        assert n["damping"] < 1e-20 and n["keep_normal"] == 1 and n["fixed_projection"] == 1
+        assert n["no_speed_limit"] == 1 and n["front_particle_reads"] == 1
+        assert n["tangent_plane_dispersion"] == int("dispersion" in scene.effects)
+        pipe.settle()
+        for _ in range(3):
+            pipe.frame(render=True)
+            assert_no_nan(pipe)
+        assert pipe.summary()["variant"] == "thesis"
+    with Pipeline(ctx, small(path)) as pipe:   # the corrected default
+        s, n = pipe.surface.desc, pipe.neighbours.desc
+        assert s["no_collision_filter"] == 0 and n["damping"] > 0 and n["keep_normal"] == 0
+        assert n["no_speed_limit"] == 0 and n["front_particle_reads"] == 0
+        assert n["tangent_plane_dispersion"] == 0

@@ -9,7 +9,7 @@ import pytest
 
 from surfpart import scene as S
 from surfpart.io import write_ply, write_vtk
-from surfpart.scene import EFFECTS, SceneError, atom_frame, initial_atoms, load_scene, parse_overrides, parse_scene, scripted_motion
+from surfpart.scene import EFFECTS, VARIANTS, SceneError, atom_frame, initial_atoms, load_scene, parse_overrides, parse_scene, scripted_motion
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).parent / "data"
@@ -150,7 +150,8 @@ def test_effect_defaults_filled_and_only_enabled_kept():
     assert list(sc.effects) == ["gravity", "constraint", "repulsion"]      # canonical order
     r = sc.effects["repulsion"]
     assert r == {"enabled": True, "strength": 2.0, "radius": 0.7, "damping": 1.0, "resolution": 512,
-                 "tangential": True, "rotate_projection": True}
+                 "tangential": True, "rotate_projection": True, "speed_limit": True, "own_pixel": True,
+                 "accumulate": "fp16"}
     assert sc.effects["gravity"]["g"] == [0.0, -9.8, 0.0]
     assert not sc.enabled("sph")
 
@@ -577,3 +578,33 @@ def test_camera_kwargs_fit_surface_camera():
         pytest.skip("surfpart.surface not importable")
     names = {f.name for f in fields(Camera)}
     assert set(kw) <= names, set(kw) - names
+
+
+def test_thesis_variant_sets_the_printed_method():
+    """[scene] variant = "thesis" (issue 15) sets every key of
+    scene.VARIANTS["thesis"] over the file's values (noted in the warnings),
+    only for the effects the scene switches on; an override still wins; the
+    default variant is "corrected" and changes nothing."""
+    text = ("[scene]\nvariant = \"thesis\"\n[atoms]\n[surface]\nmax_step = 0.5\n"
+            "[effects.constraint]\n[effects.repulsion]\ndamping = 1.0\n")
+    sc = parse_scene(text)
+    assert sc.variant == "thesis"
+    assert sc.surface["collision_filter"] is False and sc.surface["max_step"] == 1e6
+    r = sc.effects["repulsion"]
+    assert (r["damping"], r["tangential"], r["speed_limit"], r["rotate_projection"], r["own_pixel"]) == \
+        (0.0, False, False, False, False)
+    assert "dispersion" not in sc.effects               # not switched on by the variant
+    assert any("sets surface.max_step = 1000000.0 (the file gives 0.5)" in w for w in sc.warnings)
+    assert any("effects.repulsion.damping = 0.0 (the file gives 1.0)" in w for w in sc.warnings)
+    sc = parse_scene(text, overrides={"effects.repulsion.damping": 2.0, "effects.dispersion": True})
+    assert sc.effects["repulsion"]["damping"] == 2.0 and sc.effects["dispersion"]["tilt_inward"] is False
+    for key in VARIANTS["thesis"]:
+        sec, _, leaf = key.rpartition(".")
+        table = sc.effects[sec.split(".")[1]] if sec.startswith("effects.") else getattr(sc, sec)
+        assert table[leaf] == (2.0 if key == "effects.repulsion.damping" else VARIANTS["thesis"][key]), key
+    plain = parse_scene(text.replace('variant = "thesis"', ""))
+    assert plain.variant == "corrected" and plain.surface["max_step"] == 0.5
+    assert plain.effects["repulsion"]["damping"] == 1.0 and plain.surface["collision_filter"] is True
+    with pytest.raises(SceneError, match=r'scene.variant = "thesiss": must be one of "corrected", "thesis" '
+                                         r'\(did you mean "thesis"\?\)'):
+        parse_scene(text.replace('"thesis"', '"thesiss"'))
