@@ -59,7 +59,7 @@ static sp__kernels kernels_for(double h)
     sp__kernels k;
     k.h = h;
     k.h2 = h * h;
-    k.poly6 = 315.0 / (64.0 * SP_PI * pow(h, 9));   /* Eq 19 */
+    k.poly6 = sp__kernel_norm(SP_KERNEL_POLY6, h);  /* Eq 19 */
     k.spiky_grad = -45.0 / (SP_PI * pow(h, 6));     /* d/dr of Eq 20 */
     k.visc_lapl = 45.0 / (SP_PI * pow(h, 6));       /* Laplacian of Eq 21 */
     return k;

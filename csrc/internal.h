@@ -10,9 +10,6 @@
 #define SP_PRINTF(a, b) __attribute__((format(printf, a, b)))
 #else
 #define SP_PRINTF(a, b)
-/* The resolved descriptor a hash was created with (hash.c). */
-sp_result sp__hash_desc(sp_hash *hash, sp_hash_desc *out);
-
 #endif
 
 /* The one error funnel (errors.c): formats the message into this thread's
@@ -47,5 +44,31 @@ int sp__all_finite(const float *v, size_t n);
 
 /* The resolved descriptor a hash was created with (hash.c). */
 sp_result sp__hash_desc(sp_hash *hash, sp_hash_desc *out);
+
+/* The normalisation K of the smoothing kernels of 2.3, in one place:
+ * W_poly6(r, h) = K (h^2 - r^2)^3, K = 315 / (64 pi h^9) (Eq 19), and
+ * W_spiky(r, h) = K (h - r)^3, K = 15 / (pi h^6) (Example 1, Eq 20). */
+static inline double sp__kernel_norm(int kernel, double h)
+{
+    return kernel == SP_KERNEL_SPIKY ? 15.0 / (M_PI * pow(h, 6)) : 315.0 / (64.0 * M_PI * pow(h, 9));
+}
+
+/* W(0, h): K h^6 (poly6) or K h^3 (spiky), a lone atom's peak; the
+ * default c of Eq 43 is its inverse (DEVIATIONS N-REF-1). */
+static inline double sp__kernel_w0(int kernel, double h)
+{
+    return sp__kernel_norm(kernel, h) * (kernel == SP_KERNEL_SPIKY ? pow(h, 3) : pow(h, 6));
+}
+
+/* xorshift32 (Marsaglia 2003): tiny, seeded, the same on every machine;
+ * the library's one CPU random generator (seeding, projection directions). */
+static inline uint32_t sp__xorshift32(uint32_t *state)
+{
+    uint32_t x = *state;
+    x ^= x << 13;
+    x ^= x >> 17;
+    x ^= x << 5;
+    return *state = x;
+}
 
 #endif

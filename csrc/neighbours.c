@@ -30,15 +30,6 @@ void sp_neighbours_desc_defaults(sp_neighbours_desc *d)
 
 
 
-static uint32_t sp__nrand(uint32_t *s)
-{
-    uint32_t x = *s;
-    x ^= x << 13;
-    x ^= x >> 17;
-    x ^= x << 5;
-    return *s = x;
-}
-
 sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *desc, sp_neighbours **out)
 {
     SP_CHECK_PTR(out);
@@ -184,8 +175,8 @@ static void sp__next_direction(sp_neighbours *n, double dir[3])
         dir[0] = 0, dir[1] = 0, dir[2] = -1;
         return;
     }
-    double z = 2.0 * ((sp__nrand(&n->rng) >> 8) / 16777216.0) - 1.0;
-    double ph = 2.0 * M_PI * ((sp__nrand(&n->rng) >> 8) / 16777216.0);
+    double z = 2.0 * ((sp__xorshift32(&n->rng) >> 8) / 16777216.0) - 1.0;
+    double ph = 2.0 * M_PI * ((sp__xorshift32(&n->rng) >> 8) / 16777216.0);
     double r = sqrt(fmax(0.0, 1.0 - z * z));
     dir[0] = r * cos(ph), dir[1] = r * sin(ph), dir[2] = z;
 }

@@ -17,12 +17,7 @@ void sp_surface_desc_defaults(sp_surface_desc *d)
     if (!d) return;
     if (d->particle_count == 0) d->particle_count = 65536;
     if (d->radius == 0) d->radius = 3.0f;
-    if (d->scale == 0) {
-        /* c = 1 / W(0, h): poly6 W(0) = 315 / (64 pi h^3), spiky 15 / (pi h^3). */
-        double h3 = (double)d->radius * d->radius * d->radius;
-        double w0 = d->kernel == SP_KERNEL_SPIKY ? 15.0 / (M_PI * h3) : 315.0 / (64.0 * M_PI * h3);
-        d->scale = (float)(1.0 / w0);
-    }
+    if (d->scale == 0) d->scale = (float)(1.0 / sp__kernel_w0(d->kernel, d->radius)); /* c = 1 / W(0, h) */
     if (d->threshold == 0) d->threshold = 0.05f;
     if (d->feedback == 0) d->feedback = 8.0f;
     if (d->dt == 0) d->dt = 0.05f;
@@ -55,9 +50,7 @@ static sp_result sp__validate(const sp_surface_desc *d, int max_tex)
     if (!isfinite(d->radius) || d->radius < 1e-3f || d->radius > 1e4f)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "radius = %g: must be in [1e-3, 1e4]", (double)d->radius);
     {
-        double h3 = (double)d->radius * d->radius * d->radius;
-        double w0 = d->kernel == SP_KERNEL_SPIKY ? 15.0 / (M_PI * h3) : 315.0 / (64.0 * M_PI * h3);
-        double peak = (double)d->scale * w0;
+        double peak = (double)d->scale * sp__kernel_w0(d->kernel, d->radius);
         if (!isfinite(d->scale) || !(peak >= 1e-6 && peak <= 1e6))
             return sp__fail(SP_ERR_OUT_OF_RANGE,
                             "scale = %g: c W(0, h) (a lone atom's peak F) = %g must be in [1e-6, 1e6]",
@@ -320,17 +313,7 @@ sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
     return SP_OK;
 }
 
-/* xorshift32 (Marsaglia 2003): tiny, seeded, the same on every machine. */
-static uint32_t sp__xorshift(uint32_t *state)
-{
-    uint32_t x = *state;
-    x ^= x << 13;
-    x ^= x >> 17;
-    x ^= x << 5;
-    return *state = x;
-}
-
-static double sp__uniform01(uint32_t *state) { return (sp__xorshift(state) >> 8) * (1.0 / 16777216.0); }
+static double sp__uniform01(uint32_t *state) { return (sp__xorshift32(state) >> 8) * (1.0 / 16777216.0); }
 
 sp_result sp_surface_seed(sp_surface *s, const float *atoms, int atom_count, uint32_t seed)
 {
@@ -345,7 +328,7 @@ sp_result sp_surface_seed(sp_surface *s, const float *atoms, int atom_count, uin
     float *buf = s->staging;
     memset(buf, 0, n * sizeof *buf);
     uint32_t st = seed ? seed : 0x9E3779B9u;
-    for (int k = 0; k < 8; ++k) sp__xorshift(&st);
+    for (int k = 0; k < 8; ++k) sp__xorshift32(&st);
     double h = s->desc.radius * 0.999; /* strictly inside: F > 0 at every seed */
     for (int i = 0; i < s->desc.particle_count; ++i) {
         int a = (int)(sp__uniform01(&st) * atom_count);
@@ -480,9 +463,7 @@ sp_result sp_surface_step(sp_surface *s, int steps)
     }
     /* |F^x| below eps_grad c W(0, h) / h is degenerate (N-REF-3): the scale
      * of a lone atom's gradient, in double so the square cannot underflow */
-    double h3 = (double)d->radius * d->radius * d->radius;
-    double w0 = d->kernel == SP_KERNEL_SPIKY ? 15.0 / (M_PI * h3) : 315.0 / (64.0 * M_PI * h3);
-    double eps = (double)d->eps_grad * d->scale * w0 / d->radius;
+    double eps = (double)d->eps_grad * d->scale * sp__kernel_w0(d->kernel, d->radius) / d->radius;
     float eps2 = (float)fmax(eps * eps, (double)FLT_MIN);
     float use_env = d->no_environment ? 0.0f : 1.0f;
     sp_program_set_float(p, "u_radius", 1, &d->radius);

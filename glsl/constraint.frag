@@ -65,6 +65,20 @@ vec3 g_wv;
 float g_w;
 float g_inside;
 
+// One contributor to the sums: an atom (F = c W, g = c grad W) or an
+// approximated neighbour cell (ama.glsl, multipole.glsl). F^q.q' gets -g.v
+// (Eq 50-51) and Eq 37-38 the weight |g| with the velocity v.
+void sp_add_term(float F, vec3 g, vec3 v)
+{
+    g_F += F;
+    g_Fx += g;
+    g_Fq_qdot -= dot(g, v);
+    float w = length(g);   // Eq 38
+    g_wv += w * v;
+    g_w += w;
+    g_inside += 1.0;
+}
+
 #if SP_APPROX >= 2
 uniform float u_min_distance;   // 1/|x - a| is taken at max(|x - a|, this)
 
@@ -75,13 +89,7 @@ void sp_visit_atom(vec3 p, vec3 a, vec3 v)
     float r = length(d);
     float rr = max(r, u_min_distance);
     vec3 g = r < u_min_distance ? vec3(0.0) : (-u_scale / (rr * rr * rr)) * d;
-    g_F += u_scale / rr;
-    g_Fx += g;
-    g_Fq_qdot -= dot(g, v);
-    float w = length(g);
-    g_wv += w * v;
-    g_w += w;
-    g_inside += 1.0;
+    sp_add_term(u_scale / rr, g, v);
 }
 #else
 // Called by sp_for_each_atom (atom_lookup.glsl) for each atom the hash returns.
@@ -89,31 +97,10 @@ void sp_visit_atom(vec3 p, vec3 a, vec3 v)
 {
     vec3 d = p - a;
     if (dot(d, d) >= u_radius * u_radius) return;
-    vec3 g = u_scale * sp_surface_grad(d, u_radius);
-    g_F += u_scale * sp_surface_w(d, u_radius);
-    g_Fx += g;
-    g_Fq_qdot -= dot(g, v);
-    float w = length(g);   // Eq 38
-    g_wv += w * v;
-    g_w += w;
-    g_inside += 1.0;
+    sp_add_term(u_scale * sp_surface_w(d, u_radius), u_scale * sp_surface_grad(d, u_radius), v);
 }
 #endif
 
-#if SP_APPROX == 1 || SP_APPROX == 2
-// One approximated neighbour cell: its F, gradient g and velocity v enter as
-// one atom's would (F^q.q' gets -g.v, Eq 38 the weight |g|).
-void sp_add_term(float F, vec3 g, vec3 v)
-{
-    g_F += F;
-    g_Fx += g;
-    g_Fq_qdot -= dot(g, v);
-    float w = length(g);
-    g_wv += w * v;
-    g_w += w;
-    g_inside += 1.0;
-}
-#endif
 #include "cell_records.glsl"
 #include "ama.glsl"
 #include "multipole.glsl"
