@@ -306,3 +306,18 @@ def neighbour_distances(x, h=7.0):
     pairs = d[iu]
     pairs = pairs[pairs < h]
     return nn, float(pairs.mean()) if pairs.size else float("nan")
+
+
+def plane_particles(n_side=24, spacing=0.31, jitter=0.05, seed=0):
+    """Particles on the plane z = 0 (jittered grid, |z| < 0.02), spaced so
+    that none share a pixel of a 512-pixel position image facing the plane:
+    the configuration where the image-space search of 3.6.4 finds every pair
+    and is compared with the float64 brute force (Eq 45-46)."""
+    rng = np.random.default_rng(seed)
+    g = (np.arange(n_side) - n_side / 2) * spacing
+    x, y = np.meshgrid(g, g)
+    p = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
+    p[:, :2] += rng.uniform(-jitter, jitter, (len(p), 2))
+    p[:, 2] = rng.uniform(-0.02, 0.02, len(p))
+    return p.astype(np.float32)
+

@@ -109,17 +109,28 @@ def test_tables_report(tmp_path):
 @pytest.mark.slow
 def test_accuracy_report(tmp_path):
     _run(accuracy, tmp_path)
-    text = _check(tmp_path, ["accuracy.csv", "marching_cubes.csv", "hash_function.csv"],
+    text = _check(tmp_path, ["accuracy.csv", "marching_cubes.csv", "hash_function.csv",
+                             "accumulation_plane.csv", "accumulation_timing.csv", "pareto_front.csv"],
                   [f"accuracy_{k}.png" for k in ("particle_count", "position_image", "hash",
                                                   "re-seeding", "state_format", "collision_filter",
                                                   "hash_function", "approximation_issue_8",
-                                                  "steps_per_frame", "time_step")],
-                  ["uint32 option", "Marching cubes", "float / uint32 pairs"])
+                                                  "steps_per_frame", "time_step", "accumulation",
+                                                  "variant", "summary")],
+                  ["uint32 option", "Marching cubes", "float / uint32 pairs", "Pareto front",
+                   "Thesis against corrected", "fp32 / fp16 search time"])
     rows = _rows(tmp_path / "accuracy.csv")
     knobs = {r["knob"] for r in rows}
     assert knobs == {"particle count", "position image", "hash", "re-seeding", "state format",
                      "collision filter", "hash function", "approximation (issue 8)",
-                     "steps per frame", "time step"}
+                     "steps per frame", "time step", "accumulation", "variant"}
+    assert {r["label"] for r in rows if r["knob"] == "variant"} == {"corrected", "thesis"}
+    assert {r["label"] for r in rows if r["knob"] == "accumulation"} == {"fp16", "fp32"}
+    plane = {r["accumulate"]: r for r in _rows(tmp_path / "accumulation_plane.csv")}
+    # fp16 accumulation: within its derived bound, and visibly coarser than fp32
+    assert _num(plane["fp16"]["within_derived_bound"]) == 1.0
+    assert _num(plane["fp16"]["sigma_rel_err_max"]) > 10 * _num(plane["fp32"]["sigma_rel_err_max"])
+    front = _rows(tmp_path / "pareto_front.csv")
+    assert {r["measure"] for r in front} == {"residual_mean", "residual_p99", "density_cv", "uncovered"}
     for r in rows:
         assert _num(r["residual_mean"]) >= 0 and 0 <= _num(r["coverage"]) <= 1
         assert _num(r["frame_ms"]) > 0
@@ -133,6 +144,26 @@ def test_accuracy_report(tmp_path):
     mc = _rows(tmp_path / "marching_cubes.csv")
     assert all(_num(r["vertex_residual_mean"]) > 0 for r in mc)
     assert "Target (particles >= 10x" in text
+
+
+def test_pareto_front_is_the_brute_force_front():
+    """bench/pareto.pareto_front keeps exactly the points no other point
+    dominates (at least as fast and as accurate, better in one), compared
+    with an O(n^2) brute force on random and tied points."""
+    import numpy as np
+    from surfpart_study.bench import pareto
+    rng = np.random.default_rng(1)
+    for n in (1, 2, 7, 60):
+        pts = np.round(rng.uniform(0, 5, (n, 2)), 1)      # ties on both axes
+        want = set()
+        for i, p in enumerate(pts):
+            dominated = any(np.all(q <= p) and np.any(q < p) for q in pts)
+            first_copy = not any(np.all(pts[j] == p) for j in range(i))
+            if not dominated and first_copy:
+                want.add(i)
+        got = pareto.pareto_front(pts)
+        assert set(got) == want, (pts, got, want)
+        assert list(pts[got, 0]) == sorted(pts[got, 0])
 
 
 def test_field_grid_matches_reference():

@@ -6,23 +6,13 @@ import pytest
 
 from surfpart import errors
 from surfpart_study import measures
+from surfpart_study.measures import plane_particles
 from surfpart_study import reference as ref
 from surfpart.neighbours import Neighbours, project_pixels
 from surfpart.spatial_hash import SpatialHash
 from surfpart.surface import Surface
 
 H_P = 0.7
-
-
-def plane_particles(n_side=24, spacing=0.31, jitter=0.05, seed=0):
-    """Particles on the plane z = 0, spaced so that none share a pixel."""
-    rng = np.random.default_rng(seed)
-    g = (np.arange(n_side) - n_side / 2) * spacing
-    x, y = np.meshgrid(g, g)
-    p = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
-    p[:, :2] += rng.uniform(-jitter, jitter, (len(p), 2))
-    p[:, 2] = rng.uniform(-0.02, 0.02, len(p))
-    return p.astype(np.float32)
 
 
 def _surface_with(ctx, p, **kw):

@@ -14,6 +14,13 @@ milliseconds per frame over the knobs of the method:
                         constraint pass and the hash build timed round-robin
   approximation         the exact method B against the AMA and its lens
                         kernel (3.8, issue 8: bench approx's points)
+  accumulation          pass 2's blend target RGBA16F (the Shader Model 3.0
+                        setting) vs RGBA32F; plus the plane against the
+                        float64 brute force and the search timed round-robin
+                        (bench/variants.py)
+  variant               the thesis as printed vs the corrected default,
+                        repulsion and dispersion on; the full run adds each
+                        correction reverted alone (bench/variants.py)
   steps per frame       1, 2, 4 } atoms translating at SPEED units/s, each
   time step             0.025, 0.05, 0.1 } frame covering steps x dt seconds:
                         the atoms move and the hash is sent once per frame
@@ -31,6 +38,9 @@ The peer at equal accuracy: marching cubes (scikit-image) on a grid where F
 (Eq 43, float64) is evaluated with NumPy, at the grid spacing whose mesh
 vertices reach the particles' mean residual; its time (grid + marching
 cubes, CPU) against one constraint step of 65536 particles.
+
+The summary figure (accuracy_summary.png, bench/pareto.py) puts every row's
+errors against its frame time with the Pareto front marked and labelled.
 """
 import math
 import re
@@ -46,12 +56,15 @@ from . import constraint as C
 from .pipeline import density_cv, search_quality
 from .timing import markdown_table, write_csv
 from . import approx as AP
+from . import pareto
+from . import variants as V
 from surfpart import spatial_hash as hg
 from skimage.measure import marching_cubes
 from surfpart.neighbours import Neighbours
 
 BASE = dict(count=65536, method="A", hash_size=6067, cell=1.5, fmt="rgba32f", filter=True,
-            dt=0.05, k=1, res=None, sprite=C.SPRITE, reseed=False, hash_function="float", shift=0.0)
+            dt=0.05, k=1, res=None, sprite=C.SPRITE, reseed=False, hash_function="float", shift=0.0,
+            acc="fp16")
 SETTLE_TIME = 7.5            # seconds of settling (150 steps at dt 0.05, the default scene)
 SPEED = 4.0                  # units per second, the moving-atom knobs
 MOVE_TIME = 2.0              # seconds of motion before the errors are read
@@ -79,8 +92,11 @@ class Runner:
         self.cache = {}
 
     # ---------------------------------------------------------- timing
-    def _time(self, parts, budget_ms=6000.0):
-        """Fenced parts; as many repeats as fit the budget (3 .. reps)."""
+    def _time(self, parts, budget_ms=6000.0, weights=None):
+        """Fenced parts; as many repeats as fit the budget (3 .. reps).
+        weights: {part: share of a frame} for parts that run less often than
+        once a frame (dispersion)."""
+        weights = weights or {}
         for f in parts.values():
             f()
         self.ctx.finish()
@@ -91,7 +107,7 @@ class Runner:
         first = (time.perf_counter() - t0) * 1e3
         reps = int(np.clip(budget_ms / max(first, 1e-3), 3, self.reps))
         t = C.time_frame(self.ctx, parts, reps, warmup=0, whole=False)
-        row = {f"{k}_ms": v.median for k, v in t.items() if k != "sum"}
+        row = {f"{k}_ms": v.median * weights.get(k, 1.0) for k, v in t.items() if k != "sum"}
         # the sum of the parts' medians: steadier than the median of the sums on a shared machine
         frame = sum(row.values())
         row.update(frame_ms=frame, frame_q1_ms=t["sum"].q1, frame_q3_ms=t["sum"].q3,
@@ -131,10 +147,11 @@ class Runner:
         nb, extra = None, {}
         if c["res"]:
             # constraint-only settling, then repulsion steps at this image size
-            surf.step(20 if self.quick else 60)
-            nb = Neighbours(surf, resolution=c["res"], radius=2 * c["sprite"])
+            settle_steps, steps = V.distribution_steps(self.quick)
+            surf.step(settle_steps)
+            nb = Neighbours(surf, resolution=c["res"], radius=2 * c["sprite"], accumulate=c["acc"])
             nb.set_bounds_from_atoms(x, margin=C.RADIUS + 1.0)
-            for _ in range(10 if self.quick else 100):
+            for _ in range(steps):
                 nb.step()
                 surf.step(1)
             recall, _, _, stored = search_quality(nb, surf)
@@ -301,6 +318,9 @@ def _knobs(R, quick):
     for res in ((128, 256) if quick else (128, 256, 512, 1024)):
         rows.append(R.static("position image", f"{res}", res=res, count=base_n // 4,
                              sprite=C.SPRITE))
+    # issue 15: pass 2's blend target, the faithful RGBA16F against RGBA32F
+    for acc in V.ACCUMULATE:
+        rows.append(R.static("accumulation", acc, res=512, count=base_n // 4, sprite=C.SPRITE, acc=acc))
     hashes = [("A", 1.5), ("A", 3.0)] if quick else [("A", c) for c in sorted(TABLE2)]
     for m, cell in hashes:
         rows.append(R.static("hash", f"A {cell:g}/{TABLE2[cell]}", method=m, cell=cell,
@@ -415,6 +435,10 @@ def run(out, backend=None, quick=False, repeats=None):
         # issue 8's approximations (bench approx's accuracy points) on the same measures
         rows += AP.accuracy_points(ctx, quick, reps, count=base_n, errors=R._errors, sprite=sprite)
         hf = hash_function_timing(ctx, x, base_n, reps, quick)
+        # issue 15: the thesis-literal mode beside the corrected one, and the fp16 plane
+        rows += V.variant_rows(R, quick, base_n // 4)
+        acc_plane = V.accumulation_plane(ctx)
+        acc_time = V.accumulation_timing(ctx, base_n // 4, reps)
         L = C.header(ctx, "Accuracy against time",
                      f"100 rest atoms (seed 0); base: {'4096' if quick else '65536'} particles, "
                      "method A, cell 1.5, hash 6067, RGBA32F, collision filter on, dt 0.05, 1 step "
@@ -436,6 +460,10 @@ def run(out, backend=None, quick=False, repeats=None):
     write_csv(out / "accuracy.csv", rows)
     write_csv(out / "marching_cubes.csv", mc)
     write_csv(out / "hash_function.csv", hf)
+    write_csv(out / "accumulation_plane.csv", acc_plane)
+    write_csv(out / "accumulation_timing.csv", [acc_time])
+    front = pareto.front_table(rows)
+    write_csv(out / "pareto_front.csv", front)
 
     keys = ["label", "frame_ms", "build_ms", "upload_ms", "constraint_ms", "render_ms",
             "residual_mean", "residual_p99", "frac_below_1e-3", "lost_frac", "coverage",
@@ -453,9 +481,12 @@ def run(out, backend=None, quick=False, repeats=None):
     for knob in dict.fromkeys(r["knob"] for r in rows):
         rr = [r for r in rows if r["knob"] == knob]
         k = list(keys)
-        if knob == "position image":
+        if knob in ("position image", "accumulation"):
             k[1:1] = ["count", "search_ms"]
             k += ["recall", "stored_fraction", "splat_point_size_px"]
+        if knob == "variant":
+            k[1:1] = ["count", "search_ms", "dispersion_ms"]
+            k += ["recall", "overrides"]
         if knob == "hash function":
             k += ["nonempty_buckets", "avg_elts_nonempty_hash"]
         if knob in ("steps per frame", "time step"):
@@ -477,6 +508,10 @@ def run(out, backend=None, quick=False, repeats=None):
                   "residual_mean_after_20_frames_at_rest: from a fresh seed, static atoms.", ""]
         if knob == "hash function":
             L += _hash_function_text(rr, hf)
+        if knob == "accumulation":
+            L += _accumulation_text(acc_plane, acc_time)
+        if knob == "variant":
+            L += _variant_text(rr)
         if knob == "approximation (issue 8)":
             L += ["Method B at cell 6, hash 2029 (3.8 needs each atom in one cell): the exact "
                   "walk against the Adaptive Monopole Approximation (3.8.4) with the thesis' "
@@ -528,9 +563,69 @@ def run(out, backend=None, quick=False, repeats=None):
               f"({ratio:.3g}x).", ""]
     if base["count"] != 65536:
         L.append("(--quick: fewer particles; the target is stated for 65536.)\n")
+    L += ["## Summary: error against time, every configuration and both variants", "",
+          "Every row of the tables above (each knob, both variants) as a point of frame time "
+          "against each error measure; the black step line is the Pareto front: no configuration "
+          "is both faster and more accurate than a point on it. Rows differ in what a frame holds "
+          "(the distribution rows run a quarter of the particles with repulsion; see each table), "
+          "so the picture answers which settings are worth their time, not one scene's budget.", "",
+          "![summary](accuracy_summary.png)", "",
+          "The fronts (pareto_front.csv):", "",
+          markdown_table(front, ["measure", "knob", "label", "frame_ms", "error"]), ""]
     (out / "report.md").write_text("\n".join(L))
     _plots(out, rows)
+    pareto.summary_plot(out / "accuracy_summary.png", rows)
     return 0
+
+
+def _accumulation_text(plane, timing):
+    by = {r["accumulate"]: r for r in plane}
+    f16, f32 = by["fp16"], by["fp32"]
+    return ["Pass 2 sums the contributions of Eq 45-46 by additive blending (3.6.4). The GeForce 6 "
+            "of the thesis blended FP16 targets only, so RGBA16F is the faithful setting (the "
+            "default); RGBA32F is the option outside the Shader Model 3.0 profile "
+            "(docs/SM3_PROFILE.md). The rows above: the default blob, a quarter of the particles, "
+            "h' = 0.7, 512-pixel position image, as the position-image rows. On the plane of "
+            "tests/test_distribution.py (576 particles facing the projection, none sharing a "
+            "pixel, so the search finds every pair), against the float64 brute force "
+            "(ref.repulsion_density); within_derived_bound: the fraction of particles inside "
+            "ref.accumulation_bound (2 k 2^-11 sum |term| for fp16, 2^-24 for fp32) plus 1e-4:", "",
+            markdown_table(plane), "",
+            f"fp16 costs {f16['sigma_rel_err_max'] / max(f32['sigma_rel_err_max'], 1e-300):.3g}x "
+            f"fp32's largest density error ({f16['sigma_rel_err_max']:.3g} against "
+            f"{f32['sigma_rel_err_max']:.3g} relative) and stays within the derived bound for "
+            f"{100 * f16['within_derived_bound']:.1f} % of the particles.", "",
+            "The search (passes 1, 2 and Eq 47) with each target, timed round-robin on one settled "
+            "surface:", "", markdown_table([timing]), "",
+            f"fp32 / fp16 search time: {timing['ratio_fp32_over_fp16']:.3f} (llvmpipe blends both in "
+            "software; on the hardware of the thesis fp32 blending did not exist).", ""]
+
+
+def _variant_text(rr):
+    by = {r["label"]: r for r in rr}
+    t, c = by["thesis"], by["corrected"]
+    L = ["`scene.variant = \"thesis\"` against the corrected default (surfpart.scene.VARIANTS; "
+         "docs/DEVIATIONS.md lists each setting): the default scene with repulsion and dispersion "
+         "on at a quarter of the particles, settled by the constraint alone, then the distribution "
+         "steps with dispersion every 0.5 s. The thesis variant reads colliding cells' atoms "
+         "(N-HASH-FILTER), leaves the correction unbounded (N-REF-4), integrates the raw force "
+         "undamped and unclamped (N-REF-5, N-REF-6, N-NEIGH-3) through one fixed projection "
+         "(N-NEIGH-2) with the front particle's sums (N-NEIGH-1), and disperses onto the tangent "
+         "plane (N-DISP-1); both keep E-1 and E-2 (the printed forms cannot run).", "",
+         f"Thesis against corrected: mean residual {t['residual_mean']:.3g} against "
+         f"{c['residual_mean']:.3g}, p99 {t['residual_p99']:.3g} against {c['residual_p99']:.3g}, "
+         f"lost {t['lost_frac']:.3g} against {c['lost_frac']:.3g}, density cv "
+         f"{t['density_cv']:.3g} against {c['density_cv']:.3g}, coverage {t['coverage']:.3f} "
+         f"against {c['coverage']:.3f}; frame {t['frame_ms']:.1f} against {c['frame_ms']:.1f} ms."]
+    others = [r for r in rr if r["label"] not in ("thesis", "corrected")]
+    if others:
+        L += ["", "Each correction reverted alone (the corrected method with that one thesis "
+                  "setting): what the correction buys is the row's difference from `corrected`:", ""]
+        for r in others:
+            L.append(f"- {r['label']}: residual {r['residual_mean']:.3g} (p99 {r['residual_p99']:.3g}), "
+                     f"lost {r['lost_frac']:.3g}, cv {r['density_cv']:.3g}, coverage "
+                     f"{r['coverage']:.3f}, frame {r['frame_ms']:.1f} ms")
+    return L + [""]
 
 
 def _hash_function_text(rr, hf):
