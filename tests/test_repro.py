@@ -105,3 +105,28 @@ def test_deterministic(runs):
     (a, _), (b, _) = runs
     for f in [f"{n}.csv" for n in TABLES] + ["report.md"]:
         assert (a / f).read_bytes() == (b / f).read_bytes()
+
+
+def test_table3_printed_reduction_is_flagged_beside_its_own_columns(runs):
+    """Issue 15: Table 3's printed added-element reduction against the
+    thesis' own columns, 1 - added (Table 3) / added (Table 2) at one cell,
+    recomputed here from data/thesis independently of the report: table3.csv
+    carries the recomputed value, and the rows where it differs from the
+    printed one by a point or more (cells 6 and 3: 17 % against 12, 24 %
+    against 22) are the ones the report flags."""
+    (out, res), _ = runs
+    t2 = {r["cell_size"]: r["added_elements"] for r in thesis.table("table2")[1]}
+    rows = _read(out / "table3.csv")
+    bad = []
+    for r, t in zip(rows, thesis.table("table3")[1]):
+        want = 100.0 * (1.0 - t["added_elements"] / t2[t["cell_size"]])
+        assert float(r["added_reduction_pct_thesis_recomputed"]) == pytest.approx(want, abs=1e-3)
+        if abs(want - t["added_elements_reduction_pct"]) >= 1.0:
+            bad.append(t["cell_size"])
+    assert bad == [6, 3]
+    text = (out / "report.md").read_text()
+    for cell in bad:
+        assert f"% at cell {cell:g} (printed" in text
+    # the calibrated columns and those that test Eq 53 are marked in every table
+    assert text.count("| *what it tests* |") == 4
+    assert all(repro.ROLES[c] for c in ("unique_grid_cells", "nonempty_buckets", "collision_pct"))

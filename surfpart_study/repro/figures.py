@@ -14,6 +14,8 @@ import numpy as np
 
 from surfpart.gl import Context
 from surfpart.image import write_png
+from surfpart_study import measures
+from surfpart_study import reference as ref
 from surfpart_study.reference import W_spiky
 
 from .figure import Figure, pipe as _pipe, run_for as _run_for, scene as _scene
@@ -43,8 +45,25 @@ def _repulsion_scene(q, strength, **extra):
     ov.update(extra)
     sc = _scene("default.toml", **ov)
     # add the repulsion effect to the default scene
-    return _with_effects(sc, {"repulsion": {"strength": strength, "radius": 0.0, "damping": 1.0,
+    # damping stays the scene's (1/s corrected, 0 in the thesis variant)
+    return _with_effects(sc, {"repulsion": {"strength": strength, "radius": 0.0,
                                              "resolution": 256 if q else 512}})
+
+
+def _evenness(p):
+    """'cv of sigma x, lost y': the density evenness (Eq 45, float64 brute
+    force over the particles not lost) and the lost fraction, for labels."""
+    st = p.surface.read(("position",))
+    ok = st["status"] != 1
+    _, sigma = ref.repulsion_density(st["position"][ok], p.neighbours.desc["radius"], 1.0)
+    return f"cv of sigma {measures.density_evenness(sigma)['cv']:.3f}, lost {1 - ok.mean():.3f}"
+
+
+VARIANT_NOTE = ("Thesis variant (scene.variant = \"thesis\", docs/DEVIATIONS.md): the method as printed "
+                "where it runs as printed: Eq 47 undamped, raw and unclamped, one projection direction, the "
+                "front particle's sums, dispersion onto the tangent plane, colliding cells read, the "
+                "correction unbounded; E-1 and E-2 stay fixed. cv: std / mean of sigma over the particles "
+                "not lost (lower is more even).")
 
 
 def _with_effects(scene, add, drop=()):
@@ -99,16 +118,24 @@ def fig29_30(ctx, out, q):
             p.surface.write(p.surface.positions(), v)
             p.step_particles(10)
         write_png(out / "fig29_random.png", p.render())
+    with _pipe(ctx, _repulsion_scene(q, 1.0, **{"scene.variant": "thesis"})) as p:
+        p.settle()
+        _run_for(p, secs)
+        write_png(out / "fig29_repulsion_thesis.png", p.render())
+        thesis_label = f"thesis variant, {secs:g} s: {_evenness(p)}"
     with _pipe(ctx, sc) as p:
         p.settle()
         _run_for(p, secs)
         write_png(out / "fig29_repulsion.png", p.render())
+        corrected_label = f"repulsion, {secs:g} s: {_evenness(p)}"
         cam = p.camera()
         c = np.asarray(cam.target)
         cam.eye = tuple(c - (np.asarray(cam.eye) - c))
         cam.light_dir = tuple(-np.asarray(cam.light_dir))  # the light moves with the camera
         write_png(out / "fig30_back.png", p.surface.render(cam, p.scene.camera["width"], p.scene.camera["height"]))
-    f29.images = [("fig29_random.png", "random motion, 1 unit/s"), ("fig29_repulsion.png", f"repulsion, {secs:g} s")]
+    f29.images = [("fig29_random.png", "random motion, 1 unit/s"), ("fig29_repulsion.png", corrected_label),
+                  ("fig29_repulsion_thesis.png", thesis_label)]
+    f29.notes = VARIANT_NOTE
     f30.images = [("fig30_back.png", "from the back")]
     f29.config = f30.config = "default scene, reseeding on; left: P_repulsion random unit vectors re-drawn every 10 steps"
     return [f29, f30]
@@ -173,8 +200,9 @@ def fig36(ctx, out, q):
     f = Figure("36", "Density of the fluid after two seconds of distribution: global distribution off; "
                      "on with the threshold c W(0, h'); on with 0.5 c W(0, h').")
     ref_density = [None]
-    for label, factor in (("off", None), ("1.0", 1.0), ("0.5", 0.5)):
-        sc = _repulsion_scene(q, 1.0)
+    for label, factor, variant in (("off", None, "corrected"), ("1.0", 1.0, "corrected"),
+                                   ("0.5", 0.5, "corrected"), ("0.5_thesis", 0.5, "thesis")):
+        sc = _repulsion_scene(q, 1.0, **{"scene.variant": variant})
         if factor is not None:
             sc = _with_effects(sc, {"dispersion": {"interval": 0.25, "factor": factor}})
         with _pipe(ctx, sc) as p:
@@ -191,9 +219,13 @@ def fig36(ctx, out, q):
             cam.density_ref = ref_density[0]
             name = f"fig36_{label}.png"
             write_png(out / name, p.surface.render(cam, p.scene.camera["width"], p.scene.camera["height"]))
-        f.images.append((name, "dispersion off" if factor is None else f"threshold {factor} c W(0, h')"))
+            what = "dispersion off" if factor is None else f"threshold {factor} c W(0, h')"
+            f.images.append((name, f"{what}{', thesis variant' if variant == 'thesis' else ''}: "
+                                   f"{_evenness(p)}"))
     f.config = ("default scene + repulsion (+ dispersion every 0.25 s); colour: sigma from 0 (blue) to twice "
-                "the median sigma without dispersion (red); grey: hidden in pass 1 (density unknown)")
+                "the median sigma without dispersion (red); grey: hidden in pass 1 (density unknown); the "
+                "last panel is the thesis variant of the third")
+    f.notes = VARIANT_NOTE
     return f
 
 

@@ -42,6 +42,17 @@ FORMER_MASS = 8.3            # the nearest-neighbour reading of 4.8 (the former 
 MASSES = (1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 4.0, FORMER_MASS)
 NEAR_UNIFORM = 0.25          # "close to a uniform random hash": within 25 % of its value
 
+# What each compared column tests (issue 15), shown in every table: the atom
+# mass (1.75, DEVIATIONS N-ATOMS-1) is chosen so that the blob covers the
+# thesis' unique grid cells, so those columns, and the added elements and
+# their culling (set by the same blob), agree by calibration; the nonempty
+# buckets and the collision percentage test Eq 53 independently; the
+# averages are ratios of the columns before them.
+ROLES = {"added_reduction_pct": "calibrated (blob)", "added_elements": "calibrated (blob)",
+         "unique_grid_cells": "calibrated (atom mass)", "nonempty_buckets": "tests Eq 53",
+         "collision_pct": "tests Eq 53", "avg_elts_nonempty_grid": "ratio of calibrated",
+         "avg_elts_nonempty_hash": "ratio (uses Eq 53's buckets)"}
+
 # our metric name -> the column of the thesis CSVs (None: not in that table)
 METRICS = [
     ("added_elements", "added_elements"),
@@ -190,6 +201,21 @@ def _spread(blobs, method, hash_size, cell, unculled=False):
     return out
 
 
+def _role(name, column):
+    """What a column of table `name` tests (ROLES; method B's added elements
+    are one per atom by construction, Table 1's from the text's formula)."""
+    if column == "added_elements" and name == "table4":
+        return "fixed (one entry per atom)"
+    if column == "added_elements" and name == "table1":
+        return "the text's count (3.7.2)"
+    return ROLES[column]
+
+
+def _table2_added(cell):
+    """Table 2's (method A, no culling) added elements at `cell`, or None."""
+    return next((u["added_elements"] for u in thesis.table("table2")[1] if u["cell_size"] == cell), None)
+
+
 def _table_rows(name, ref_rows, method, x, seed, blobs):
     out = []
     for r in ref_rows:
@@ -213,6 +239,10 @@ def _table_rows(name, ref_rows, method, x, seed, blobs):
             row["added_reduction_pct_thesis"] = thesis
             row["added_reduction_pct_ours"] = ours
             row["added_reduction_pct_diff_pct"] = _diff_pct(ours, thesis)
+            # the thesis' own columns: 1 - Table 3's added elements / Table 2's at this cell
+            t2 = _table2_added(cell)
+            row["added_reduction_pct_thesis_recomputed"] = (
+                100.0 * (1.0 - r["added_elements"] / t2) if t2 else None)
         row["avg_fps_thesis"] = r.get("avg_fps")
         row["avg_fps_ours"] = None
         row["expected_collision_pct_uniform_ours"] = expected_collision_pct(
@@ -373,6 +403,7 @@ def _explain_other(name, r, c):
         lo, hi = r["added_reduction_pct_spread_min"], r["added_reduction_pct_spread_max"]
         cell = r["cell_size"]
         t = r["added_reduction_pct_thesis"]
+        rc = r.get("added_reduction_pct_thesis_recomputed")
         verdict = ("lies within that spread: the difference is where the measured blob sat "
                    "relative to the cell faces" if _in(t, lo, hi) else
                    "lies outside that spread: not explained by our atom configuration")
@@ -382,7 +413,10 @@ def _explain_other(name, r, c):
                 f"{r['seed']}: {r['added_reduction_pct_ours']:.2f} %; atoms spread uniformly: "
                 f"{_uniform_reduction(cell):.1f} %). With cells of {cell:g} the blob spans only "
                 f"a few cells per axis and its atoms, which pair up, sample few positions within "
-                f"a cell, so the value varies from blob to blob. The thesis' {_fmt(t)} % {verdict}.")
+                f"a cell, so the value varies from blob to blob. The thesis' {_fmt(t)} % {verdict}"
+                + (f"; its own columns give {rc:.1f} % (Table 3's added elements against Table 2's), "
+                   "the printed value contradicts them" if rc is not None and abs(rc - t) >= 1.0 else "")
+                + ".")
     return "follows from the atom configuration (see the columns above)."
 
 
@@ -435,7 +469,10 @@ def repro_tables(out_dir, seed=0):
              f"{atoms_mod.rest_steps(seed)} steps). Visualisation radius {RADIUS}. "
              "Frame-rate columns: thesis value beside an empty cell, "
              f"{FPS_NOTE}. The thesis gives no atom mass; ours is chosen so that the blob covers "
-             "the unique grid cells of Tables 1-4 (DEVIATIONS N-ATOMS-1).")
+             "the unique grid cells of Tables 1-4 (DEVIATIONS N-ATOMS-1). So the unique-cell "
+             "columns, and the added elements of the same blob, agree by calibration; only the "
+             "nonempty buckets and the collision percentage test Eq 53 independently: each table's "
+             "row *what it tests* says which.")
     L.append("")
     L.append("## Mean distance between atoms at rest (3.7.1)")
     L.append("")
@@ -504,17 +541,35 @@ def repro_tables(out_dir, seed=0):
             " | fps thesis / ours |"
         L.append(head)
         L.append("|" + " --- |" * (len(cols) + 3))
+        L.append("| *what it tests* | | " + " | ".join(f"*{_role(name, c)}*" for c in cols) + " | *timing* |")
         for r in rows:
             cells = []
             for c in cols:
                 t, o, d = r[f"{c}_thesis"], r[f"{c}_ours"], r[f"{c}_diff_pct"]
-                cells.append(f"{_fmt(t)} / {_fmt(o)} ({_fmt(d, 1) if d is not None else 'n/a'})")
+                cell_text = f"{_fmt(t)} / {_fmt(o)} ({_fmt(d, 1) if d is not None else 'n/a'})"
+                rc = r.get(f"{c}_thesis_recomputed")
+                if rc is not None and abs(rc - t) >= 1.0:
+                    cell_text = (f"{_fmt(t)} [printed; its own columns give {rc:.1f}] / {_fmt(o)} "
+                                 f"({_fmt(d, 1) if d is not None else 'n/a'})")
+                cells.append(cell_text)
                 if _flagged(d, t):
                     (flagged if c in ("unique_grid_cells", "collision_pct") else other).append(
                         (name, r, c))
             L.append(f"| {r['hash_size']} | {r['cell_size']:g} | " + " | ".join(cells) +
                      f" | {_fmt(r['avg_fps_thesis'])} / ({FPS_NOTE}) |")
         L.append("")
+        if name == "table3":
+            bad = [r for r in rows if r.get("added_reduction_pct_thesis_recomputed") is not None
+                   and abs(r["added_reduction_pct_thesis_recomputed"] - r["added_reduction_pct_thesis"]) >= 1.0]
+            if bad:
+                L.append("Table 3's printed \"added elements reduction\" contradicts its own columns: "
+                         "1 - (Table 3's added elements) / (Table 2's at the same cell) gives " +
+                         "; ".join(f"{r['added_reduction_pct_thesis_recomputed']:.1f} % at cell "
+                                   f"{r['cell_size']:g} (printed {_fmt(r['added_reduction_pct_thesis'])} %)"
+                                   for r in bad) +
+                         ". Our diff column compares with the printed value; "
+                         "table3.csv carries the recomputed one (added_reduction_pct_thesis_recomputed).")
+                L.append("")
 
     n_blobs = len(blobs)
     L.append("## Differences above 10 percent in unique grid cells or collision percentage")
