@@ -527,10 +527,15 @@ neighbour_fields = mostly_valid(
     {"resolution": st.sampled_from([0, 16, 17, 64, 200, 512]), "radius": _pos(0.05, 2.0),
      "strength": _pos(0.1, 5.0), "damping": _pos(0.0, 5.0), "keep_normal": st.sampled_from([0, 1]),
      "fixed_projection": st.sampled_from([0, 1]), "dispersion_factor": _pos(0.05, 2.0),
-     "max_speed": st.sampled_from([0.0, 1.0, 20.0]), "seed": st.integers(0, 2 ** 32 - 1)},
+     "max_speed": st.sampled_from([0.0, 1.0, 20.0]), "seed": st.integers(0, 2 ** 32 - 1),
+     "accumulate_fp32": st.sampled_from([0, 1]), "no_speed_limit": st.sampled_from([0, 1]),
+     "front_particle_reads": st.sampled_from([0, 1]), "tangent_plane_dispersion": st.sampled_from([0, 1])},
     {"resolution": st.sampled_from([-1, 8, 15, 16385, I32_MAX]), "radius": wild_float(),
      "strength": wild_float(), "damping": wild_float(), "dispersion_factor": wild_float(),
-     "max_speed": wild_float()})
+     "max_speed": wild_float(), "keep_normal": st.sampled_from([-1, 2, I32_MAX]),
+     "accumulate_fp32": st.sampled_from([-1, 2, I32_MAX]),
+     "no_speed_limit": st.sampled_from([-1, 2]), "front_particle_reads": st.sampled_from([-1, 2]),
+     "tangent_plane_dispersion": st.sampled_from([-1, 2])})
 
 
 @fuzz
@@ -592,7 +597,8 @@ def test_neighbours_desc(ctx, f, bound_c, bound_r, n, steps, disperse, seed):
             assert _lib.fn("sp_surface_step")(surf, 1) == 0
         COUNTS["neighbours.stepped"] += 1
         view = _SurfaceView(surf, _lib.struct_dict(_surface_desc(surf)))
-        inv = check_invariants(view, atoms, np.zeros_like(atoms), repulsion_limit=desc["max_speed"],
+        limit = None if desc["no_speed_limit"] else desc["max_speed"]   # unclamped: the largest stored
+        inv = check_invariants(view, atoms, np.zeros_like(atoms), repulsion_limit=limit,
                                residual=False)
         assert inv["ok"], f"{inv['violations']} for {desc}, bound {bound_r}"
     finally:
