@@ -322,7 +322,7 @@ def test_degenerate_gradient():
 
 
 def test_degenerate_threshold_is_eps_c_over_h():
-    """The degenerate test is |F^x| < eps_grad c / h (as the C side, N-REF-3): near a
+    """The degenerate test is |F^x| < eps_grad c W(0, h) / h (as the C side, N-REF-3): near a
     lone atom's centre |F^x| ~ 6 r / h^2 (c = 1/W(0,h)), so r at half the threshold
     radius is degenerate and at twice it is not."""
     a = np.zeros((1, 3))

@@ -115,7 +115,8 @@ def variant_row(R, label, overrides, count, quick):
     """One variant row: the default scene with repulsion and dispersion at
     `count` particles (sprite radius 0.35, h' = 0.7), settled by the
     constraint alone, then distribution steps with dispersion on its
-    schedule; the errors of Runner._errors and the search's recall; the frame
+    schedule (at least `steps`, ending half a dispersion interval after an
+    event); the errors of Runner._errors and the search's recall; the frame
     (hash build and upload, search, constraint, dispersion per frame, render)
     timed as the other rows."""
     settle, steps = distribution_steps(quick)
@@ -129,7 +130,12 @@ def variant_row(R, label, overrides, count, quick):
             raise RuntimeError("the variant rows' atoms differ from the other rows' (scene.seed 0)")
         surf, nb, h = pipe.surface, pipe.neighbours, pipe.hash
         surf.step(settle)
-        pipe.step_particles(steps)
+        # end half an interval after a dispersion event, not right after one
+        # (the particles it just moved sit off the surface until the
+        # constraint brings them back)
+        every = pipe.disperse_every
+        half = every // 2
+        pipe.step_particles(-(-(steps - half) // every) * every + half)
         recall, _, _, stored = search_quality(nb, surf)
         err = R._errors(surf, x, C.SPRITE)
         cam = C.camera_for(x, sprite_radius=C.SPRITE)

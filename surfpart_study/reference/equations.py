@@ -484,7 +484,7 @@ def constraint_step(p, P_rep, atoms_pos, atoms_vel, params: SurfaceParams = Surf
         P = P_env + P_rep                                        Eq 41 (P_env = 0 if
                                                                  not params.use_env)
         lost        (count == 0, F == 0):  v = 0, status 1
-        degenerate  (Fx.Fx < (eps_grad c / h)^2):  v = P, status 2
+        degenerate  (Fx.Fx < grad_threshold^2 = (eps_grad c W(0,h) / h)^2):  v = P, status 2
         otherwise:  lam  = (Fx.P + Fq_qdot + phi (F - T)) / (Fx.Fx)   Eq 36, phi (F - T)
                     corr = lam Fx;  if |corr| dt > max_step:
                                         corr *= max_step / (|corr| dt), status 3

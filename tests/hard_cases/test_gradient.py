@@ -53,7 +53,7 @@ def test_degenerate_particle_moves_with_p_env(ctx):
 def test_centre_of_hexagonal_ring(ctx):
     """Six atoms on a ring of radius 1 (cos / sin in float32): at the centre
     the gradient cancels up to rounding (|F^x| ~ 1e-7, below the threshold
-    eps_grad c / h = 5.7e-6): degenerate; if rounding left a gradient above
+    eps_grad c W(0, h) / h = 3.3e-7): degenerate; if rounding left a gradient above
     the threshold, the correction would still be bounded by max_step."""
     th = np.arange(6) * (np.pi / 3)
     centre = np.float32([0.2, 0.1, 0.3])

@@ -78,7 +78,7 @@ def test_atom_faster_than_a_cell_per_step(ctx, cells_per_step):
     they settle as around a resting atom: on its sphere (|r - r*| < 1e-3 r*),
     none lost, the speed bound (max atom speed + max_step / dt) held every
     step. The exception is the defined degenerate band at the support's edge:
-    for r in (2.9974, 3) |F^x| < eps_grad c / h, so a particle there has
+    for r in (2.9994, 3) |F^x| < eps_grad c W(0, h) / h, so a particle there has
     status 2, is never corrected and rides along with P = P_env."""
     dt = 0.05
     speed = cells_per_step * 1.5 / dt
