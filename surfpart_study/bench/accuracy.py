@@ -607,7 +607,8 @@ def _variant_text(rr):
     L = ["`scene.variant = \"thesis\"` against the corrected default (surfpart.scene.VARIANTS; "
          "docs/DEVIATIONS.md lists each setting): the default scene with repulsion and dispersion "
          "on at a quarter of the particles, settled by the constraint alone, then the distribution "
-         "steps with dispersion every 0.5 s. The thesis variant reads colliding cells' atoms "
+         "steps with dispersion every 0.5 s, measured half an interval after a dispersion event; "
+         "the variants' frames timed round-robin (dispersion_ms: its share of a frame). The thesis variant reads colliding cells' atoms "
          "(N-HASH-FILTER), leaves the correction unbounded (N-REF-4), integrates the raw force "
          "undamped and unclamped (N-REF-5, N-REF-6, N-NEIGH-3) through one fixed projection "
          "(N-NEIGH-2) with the front particle's sums (N-NEIGH-1), and disperses onto the tangent "
@@ -616,7 +617,8 @@ def _variant_text(rr):
          f"{c['residual_mean']:.3g}, p99 {t['residual_p99']:.3g} against {c['residual_p99']:.3g}, "
          f"lost {t['lost_frac']:.3g} against {c['lost_frac']:.3g}, density cv "
          f"{t['density_cv']:.3g} against {c['density_cv']:.3g}, coverage {t['coverage']:.3f} "
-         f"against {c['coverage']:.3f}; frame {t['frame_ms']:.1f} against {c['frame_ms']:.1f} ms."]
+         f"against {c['coverage']:.3f}; frame {t['frame_ms']:.1f} against {c['frame_ms']:.1f} ms "
+         f"(thesis / corrected {t['frame_ms'] / c['frame_ms']:.3f})."]
     others = [r for r in rr if r["label"] not in ("thesis", "corrected")]
     if others:
         L += ["", "Each correction reverted alone (the corrected method with that one thesis "

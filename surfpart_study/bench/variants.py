@@ -111,46 +111,60 @@ def variant_cases(quick):
     return cases
 
 
-def variant_row(R, label, overrides, count, quick):
-    """One variant row: the default scene with repulsion and dispersion at
-    `count` particles (sprite radius 0.35, h' = 0.7), settled by the
-    constraint alone, then distribution steps with dispersion on its
-    schedule (at least `steps`, ending half a dispersion interval after an
-    event); the errors of Runner._errors and the search's recall; the frame
-    (hash build and upload, search, constraint, dispersion per frame, render)
-    timed as the other rows."""
+def _variant_state(R, label, overrides, count, quick):
+    """Builds and runs one variant: the default scene with repulsion and
+    dispersion at `count` particles (sprite radius 0.35, h' = 0.7), settled
+    by the constraint alone, then at least `steps` distribution steps with
+    dispersion on its schedule, ending half a dispersion interval after an
+    event (right after one, the particles it just moved sit off the surface
+    until the constraint brings them back). Returns (pipeline, row of
+    errors, frame parts)."""
     settle, steps = distribution_steps(quick)
     scene = load_scene(paths.SCENES / "default.toml", {
         "scene.seed": 0, "surface.particle_count": count, "scene.settle_steps": 0,
         "camera.sprite_radius": C.SPRITE, "effects.repulsion.enabled": True,
         "effects.dispersion.enabled": True, **overrides})
-    with Pipeline(R.ctx, scene, timing=False) as pipe:
-        x = pipe.atom_positions
-        if not np.array_equal(x, R.x):
-            raise RuntimeError("the variant rows' atoms differ from the other rows' (scene.seed 0)")
-        surf, nb, h = pipe.surface, pipe.neighbours, pipe.hash
-        surf.step(settle)
-        # end half an interval after a dispersion event, not right after one
-        # (the particles it just moved sit off the surface until the
-        # constraint brings them back)
-        every = pipe.disperse_every
-        half = every // 2
-        pipe.step_particles(-(-(steps - half) // every) * every + half)
-        recall, _, _, stored = search_quality(nb, surf)
-        err = R._errors(surf, x, C.SPRITE)
-        cam = C.camera_for(x, sprite_radius=C.SPRITE)
-        parts = {"build": lambda: h.build(x), "upload": lambda: surf.set_hash(h), "search": nb.step,
-                 "constraint": lambda: surf.step(1), "dispersion": nb.disperse,
-                 "render": lambda: surf.render_texture(cam, 512, 512)}
-        # dispersion runs once every `interval`: its share of a frame
-        timing = R._time(parts, weights={"dispersion": 1.0 / pipe.disperse_every})
-        row = {"knob": "variant", "label": label, "count": count, "variant": scene.variant,
-               "overrides": " ".join(f"{k}={v}" for k, v in overrides.items()) or "-",
-               "res": scene.effects["repulsion"]["resolution"], "sprite": C.SPRITE,
-               **err, "recall": recall, "stored_fraction": stored,
-               "splat_point_size_px": nb.stats()["point_size"], **timing}
-    return row
+    pipe = Pipeline(R.ctx, scene, timing=False)
+    x = pipe.atom_positions
+    if not np.array_equal(x, R.x):
+        pipe.release()
+        raise RuntimeError("the variant rows' atoms differ from the other rows' (scene.seed 0)")
+    surf, nb, h = pipe.surface, pipe.neighbours, pipe.hash
+    surf.step(settle)
+    every = pipe.disperse_every
+    half = every // 2
+    pipe.step_particles(-(-(steps - half) // every) * every + half)
+    recall, _, _, stored = search_quality(nb, surf)
+    err = R._errors(surf, x, C.SPRITE)
+    cam = C.camera_for(x, sprite_radius=C.SPRITE)
+    parts = {"build": lambda: h.build(x), "upload": lambda: surf.set_hash(h), "search": nb.step,
+             "constraint": lambda: surf.step(1), "dispersion": nb.disperse,
+             "render": lambda: surf.render_texture(cam, 512, 512)}
+    row = {"knob": "variant", "label": label, "count": count, "variant": scene.variant,
+           "overrides": " ".join(f"{k}={v}" for k, v in overrides.items()) or "-",
+           "res": scene.effects["repulsion"]["resolution"], "sprite": C.SPRITE,
+           **err, "recall": recall, "stored_fraction": stored,
+           "splat_point_size_px": nb.stats()["point_size"], "dispersion_every_steps": every}
+    return pipe, row, parts
 
 
 def variant_rows(R, quick, count):
-    return [variant_row(R, label, ov, count, quick) for label, ov in variant_cases(quick)]
+    """The variant rows: each variant built, run and measured, then their
+    frames (hash build and upload, search, constraint, dispersion's share
+    of a frame, render) timed round-robin (C.time_frames_interleaved), so
+    that the ratios between variants hold on a loaded machine."""
+    states = [_variant_state(R, label, ov, count, quick) for label, ov in variant_cases(quick)]
+    try:
+        t = C.time_frames_interleaved(R.ctx, {i: parts for i, (_, _, parts) in enumerate(states)},
+                                      R.reps, warmup=1)
+        rows = []
+        for i, (_, row, parts) in enumerate(states):
+            w = {"dispersion": 1.0 / row["dispersion_every_steps"]}
+            ms = {f"{k}_ms": t[i][k].median * w.get(k, 1.0) for k in parts}
+            frame = sum(ms.values())
+            rows.append({**row, **ms, "frame_ms": frame, "fps": 1e3 / frame, "repeats": R.reps,
+                         "timing": "round-robin over the variant rows"})
+    finally:
+        for pipe, _, _ in states:
+            pipe.release()
+    return rows
