@@ -54,4 +54,30 @@ sp_result sp__params_check(const char *desc, const void *s);
  * not in a descriptor (sp_hash_indices' hash size and cell size). */
 sp_result sp__param_check_value(const char *desc, const char *name, double v);
 
+/* The normalisation K of the smoothing kernels of 2.3, in one place:
+ * W_poly6(r, h) = K (h^2 - r^2)^3, K = 315 / (64 pi h^9) (Eq 19), and
+ * W_spiky(r, h) = K (h - r)^3, K = 15 / (pi h^6) (Example 1, Eq 20). */
+static inline double sp__kernel_norm(int kernel, double h)
+{
+    return kernel == SP_KERNEL_SPIKY ? 15.0 / (M_PI * pow(h, 6)) : 315.0 / (64.0 * M_PI * pow(h, 9));
+}
+
+/* W(0, h): K h^6 (poly6) or K h^3 (spiky), a lone atom's peak; the
+ * default c of Eq 43 is its inverse (DEVIATIONS N-REF-1). */
+static inline double sp__kernel_w0(int kernel, double h)
+{
+    return sp__kernel_norm(kernel, h) * (kernel == SP_KERNEL_SPIKY ? pow(h, 3) : pow(h, 6));
+}
+
+/* xorshift32 (Marsaglia 2003): tiny, seeded, the same on every machine;
+ * the library's one CPU random generator (seeding, projection directions). */
+static inline uint32_t sp__xorshift32(uint32_t *state)
+{
+    uint32_t x = *state;
+    x ^= x << 13;
+    x ^= x >> 17;
+    x ^= x << 5;
+    return *state = x;
+}
+
 #endif

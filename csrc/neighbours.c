@@ -30,15 +30,6 @@ void sp_neighbours_desc_defaults(sp_neighbours_desc *d)
 
 
 
-static uint32_t sp__nrand(uint32_t *s)
-{
-    uint32_t x = *s;
-    x ^= x << 13;
-    x ^= x >> 17;
-    x ^= x << 5;
-    return *s = x;
-}
-
 sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *desc, sp_neighbours **out)
 {
     SP_CHECK_PTR(out);
@@ -57,16 +48,30 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
     if (d.resolution > max)
         return sp__fail(SP_ERR_LIMIT, "resolution = %d: must be in [16, %d] (GL_MAX_TEXTURE_SIZE)",
                         d.resolution, max);
+    const struct { const char *name; int v; } flags[] = {
+        {"keep_normal", d.keep_normal}, {"fixed_projection", d.fixed_projection},
+        {"accumulate_fp32", d.accumulate_fp32}, {"no_speed_limit", d.no_speed_limit},
+        {"front_particle_reads", d.front_particle_reads},
+        {"tangent_plane_dispersion", d.tangent_plane_dispersion}};
+    for (size_t i = 0; i < sizeof flags / sizeof *flags; ++i)
+        if (flags[i].v != 0 && flags[i].v != 1)
+            return sp__fail(SP_ERR_INVALID_ARGUMENT, "%s = %d: must be 0 or 1", flags[i].name, flags[i].v);
     sp_neighbours *n = calloc(1, sizeof *n);
     if (!n) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_neighbours_create: out of memory");
     n->surface = surface;
     n->desc = d;
     n->rng = d.seed;
     if (n->desc.max_speed == 0) n->desc.max_speed = 0.25f * d.radius / surface->desc.dt;
-    char defines[128];
-    snprintf(defines, sizeof defines, "#define SP_TANGENTIAL %d\n", d.keep_normal ? 0 : 1);
+    char defines[256];
+    snprintf(defines, sizeof defines, "#define SP_TANGENTIAL %d\n#define SP_SPEED_LIMIT %d\n#define SP_OWN_PIXEL %d\n",
+             d.keep_normal ? 0 : 1, d.no_speed_limit ? 0 : 1, d.front_particle_reads ? 0 : 1);
+    /* Pass 1 renders into RGBA32F without blending (a GeForce 6 could); pass 2
+     * blends, which that hardware did in FP16 only: RGBA16F unless asked
+     * (accumulate_fp32: outside the Shader Model 3.0 profile). */
     sp_result r = sp_texture_create(ctx, d.resolution, d.resolution, SP_FORMAT_RGBA32F, &n->image);
-    if (r == SP_OK) r = sp_texture_create(ctx, d.resolution, d.resolution, SP_FORMAT_RGBA32F, &n->accum);
+    if (r == SP_OK)
+        r = sp_texture_create(ctx, d.resolution, d.resolution,
+                              d.accumulate_fp32 ? SP_FORMAT_RGBA32F : SP_FORMAT_RGBA16F, &n->accum);
     if (r == SP_OK)
         r = sp_texture_create(ctx, surface->width, surface->height, surface->desc.format, &n->repulsion_alt);
     if (r == SP_OK) r = sp_program_create(ctx, "positions.vert", "positions.frag", defines, &n->positions);
@@ -159,8 +164,8 @@ static void sp__next_direction(sp_neighbours *n, double dir[3])
         dir[0] = 0, dir[1] = 0, dir[2] = -1;
         return;
     }
-    double z = 2.0 * ((sp__nrand(&n->rng) >> 8) / 16777216.0) - 1.0;
-    double ph = 2.0 * M_PI * ((sp__nrand(&n->rng) >> 8) / 16777216.0);
+    double z = 2.0 * ((sp__xorshift32(&n->rng) >> 8) / 16777216.0) - 1.0;
+    double ph = 2.0 * M_PI * ((sp__xorshift32(&n->rng) >> 8) / 16777216.0);
     double r = sqrt(fmax(0.0, 1.0 - z * z));
     dir[0] = r * cos(ph), dir[1] = r * sin(ph), dir[2] = z;
 }

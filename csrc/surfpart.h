@@ -190,7 +190,10 @@ SP_API sp_result sp_context_check(sp_context *ctx, const char *where);
 
 typedef enum sp_format {
     SP_FORMAT_RGBA32F = 0,  /* the thesis' format; exact float readback */
-    SP_FORMAT_RGBA16F = 1   /* a measured option, never the default */
+    SP_FORMAT_RGBA16F = 1   /* a measured option, never the default for state textures: those
+                               are read in the vertex stage too, and a GeForce 6 fetched 32-bit
+                               float textures only there (outside the Shader Model 3.0 profile);
+                               the default blend target of pass 2 (sp_neighbours_desc) */
 } sp_format;
 
 typedef struct sp_texture sp_texture;
@@ -220,6 +223,34 @@ SP_API sp_result sp_program_create(sp_context *ctx, const char *vert_file,
                                    const char *frag_file, const char *defines,
                                    sp_program **out);
 SP_API void sp_program_destroy(sp_program *prog);
+/* The exact text sp_program_create compiles for `file` with `defines` (the
+ * same for either stage): "#version 330 core", the defines, then the file
+ * with every #include expanded once; each file's text starts with
+ * "#line 1 N // name", so a compile log or a checker can name the file.
+ * length (may be NULL): the text's strlen. out may be NULL with size 0 to
+ * ask for the length; SP_ERR_LIMIT when size cannot hold it and the NUL. */
+SP_API sp_result sp_shader_source(sp_context *ctx, const char *file, const char *defines, char *out,
+                                  size_t size, size_t *length);
+
+/* What the context recorded of one distinct (vert, frag, defines) program
+ * and of its draws: the checker of docs/SM3_PROFILE.md reads the sources and
+ * the draw state of every program a run built. */
+typedef struct sp_program_record {
+    char vert[64];
+    char frag[64];
+    char defines[1024];
+    int builds;                /* sp_program_create calls with these three */
+    int draws;
+    int max_targets;           /* most render targets one draw wrote (SM 3.0: 4) */
+    int blend_fp32;            /* draws that blended into an RGBA32F target (SM 3.0 blended FP16) */
+    int points_fp16_textures;  /* points draws with a non-RGBA32F texture bound (GeForce 6 vertex
+                                  texture fetch read 32-bit float formats only) */
+} sp_program_record;
+
+/* Copies up to `capacity` records, in the order first built; *count gets
+ * how many there are. */
+SP_API sp_result sp_context_get_programs(sp_context *ctx, sp_program_record *out, int capacity,
+                                         int *count);
 /* Uniforms: a missing name (optimised away) is not an error. */
 SP_API sp_result sp_program_set_float(sp_program *prog, const char *name, int components,
                                       const float *values);
@@ -229,9 +260,12 @@ SP_API sp_result sp_program_set_texture(sp_program *prog, const char *name, int 
                                         sp_texture *tex);
 
 typedef enum sp_primitive {
-    SP_PRIMITIVE_FULLSCREEN = 0,  /* one quad over the whole target */
-    SP_PRIMITIVE_POINTS = 1       /* `count` points, no attributes: the vertex
-                                     shader reads gl_VertexID */
+    SP_PRIMITIVE_FULLSCREEN = 0,  /* one triangle over the whole target; the vertex
+                                     shader reads its corner from `in vec2 a_corner` */
+    SP_PRIMITIVE_POINTS = 1       /* `count` points (at most 2^24); the vertex shader reads
+                                     the point's number 0 .. count - 1 from `in float
+                                     a_index` (a buffer the context keeps: Shader Model
+                                     3.0 had no gl_VertexID, docs/SM3_PROFILE.md) */
 } sp_primitive;
 
 typedef enum sp_blend {
@@ -497,7 +531,9 @@ SP_API void sp_surface_destroy(sp_surface *s);
 SP_API sp_result sp_surface_get_desc(sp_surface *s, sp_surface_desc *out);
 /* Uploads the hash cell table and both attribute pools (3.6.3). Call it
  * when the atoms changed; textures are reused while their size fits. The
- * hash's method and hash_function must equal the desc's. SP_ERR_LIMIT when
+ * hash's method and hash_function must equal the desc's, and its radius be
+ * at least the surface radius h (SP_ERR_INVALID_ARGUMENT naming both: a
+ * smaller one would drop atoms from F). SP_ERR_LIMIT when
  * the renderer has a loop budget (sp_context_info.loop_budget) and the
  * largest bucket could need more: (8 for method B, else 1) x (2 with an
  * approximation, else 1) x max_bucket_elements + 64 > loop_budget. */
@@ -534,13 +570,25 @@ typedef struct sp_neighbours_desc {
     int resolution;          /* the position image is resolution^2, [16, GL_MAX_TEXTURE_SIZE], default 512 */
     float radius;            /* h' of Eq 45-46, default 0.7 (2 x the default sprite radius) */
     float strength;          /* c of Eq 45-46, default 1 */
-    float damping;           /* per second, of Eq 47's P_repulsion, default 1; >= 0 */
-    int keep_normal;         /* 1: integrate the raw force (Eq 47 as printed); 0: tangential part only */
-    int fixed_projection;    /* 1: one projection direction (3.6.4 as printed); 0: a new one each step */
+    float damping;           /* per second, of Eq 47's P_repulsion, default 1 (N-REF-5); >= 0 */
+    int keep_normal;         /* 1: integrate the raw force (Eq 47 as printed); 0: tangential part
+                                only, the default (N-REF-6) */
+    int fixed_projection;    /* 1: one projection direction (3.6.4 as printed); 0: a new one each
+                                step, the default (N-NEIGH-2) */
     float dispersion_factor; /* Eq 48's threshold in units of c W(0, h'), default 0.5 (Figure 36) */
     float max_speed;         /* |P_repulsion| is clamped to this, default 0.25 h' / dt: the
                                 repulsion limit (a particle moves at most h'/4 a step by repulsion) */
     uint32_t seed;           /* for the projection directions and the dispersion draws */
+    /* Issue 15. Each flag 0 is the default; docs/DEVIATIONS.md names the entry. */
+    int accumulate_fp32;     /* 1: pass 2 blends into RGBA32F, a measured option outside the
+                                Shader Model 3.0 profile (the GeForce 6 blended FP16 targets
+                                only); 0: RGBA16F, the faithful default (N-SM3-BLEND) */
+    int no_speed_limit;      /* 1: |P_repulsion| unclamped, Eq 47 as printed; 0: clamped to
+                                max_speed (N-NEIGH-3) */
+    int front_particle_reads;/* 1: a particle reads the sums of the pixel it projects to, whoever
+                                pass 1 stored there (3.6.4 as printed); 0: only its own (N-NEIGH-1) */
+    int tangent_plane_dispersion; /* 1: a dispersed particle goes to j's tangent plane at h'
+                                (Figure 37 as printed); 0: tilted into the surface (N-DISP-1) */
     unsigned zero_is_value;  /* SP_NEIGHBOURS_ZERO_* bits: those fields hold a real 0 */
 } sp_neighbours_desc;
 

@@ -30,7 +30,7 @@ from .atoms import Atoms
 from .framing import frame_camera
 from .neighbours import Neighbours
 from .spatial_hash import SpatialHash
-from .scene import atom_frame, initial_atoms
+from .scene import atom_frame, initial_atoms, sm3_departures
 from .surface import Camera, Surface
 
 ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet")
@@ -114,7 +114,9 @@ class Pipeline(_lib.Releasable):
             self.neighbours = Neighbours(
                 self.surface, resolution=r["resolution"], radius=r["radius"], strength=r["strength"],
                 damping=r["damping"], tangential=r["tangential"], rotate_projection=r["rotate_projection"],
-                dispersion_factor=disp.get("factor"), seed=self.seed)
+                dispersion_factor=disp.get("factor"), seed=self.seed, accumulate=r["accumulate"],
+                speed_limit=r["speed_limit"], own_pixel=r["own_pixel"],
+                dispersion_tangent_plane=not disp.get("tilt_inward", True))
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
         self.step_count = 0
@@ -291,6 +293,8 @@ class Pipeline(_lib.Releasable):
                           "dispersion_program": bool(self.neighbours is not None
                                                      and self.neighbours.stats()["dispersion_events"])}
         tot["hash"] = dict(self.hash_stats)
+        tot["variant"] = self.scene.variant
+        tot["sm3_profile_departures"] = sm3_departures(self.scene)   # docs/SM3_PROFILE.md
         tot["settle"] = self.settle_record
         return tot
 
