@@ -365,7 +365,7 @@ SCHEMA = {
         "size": Float(20.0, **_POS, doc="cube edge / sphere diameter"),
         "spacing": Float(4.8, **_POS, doc="lattice spacing for cube / sphere (4.8: 3.7.1)"),
         "blobs": Tables(BLOB),
-        "file": OptStr(None, doc=".npy .npz .ply .vtk, relative to the scene file; {frame} pattern: one per frame"),
+        "file": OptStr(None, doc=".npy .npz .ply .vtk .vtu .bgeo .xyz, relative to the scene file; {frame} pattern: one per frame"),
         "positions": Points(None),
         "velocities": Points(None),
         "initial_velocity": Vec3([0.0, 0.0, 0.0], doc="velocity of atoms that come without one"),
@@ -800,7 +800,7 @@ def _resolve_atoms(ctx, res, given, effects, base_dir, warnings):
         f = a["file"]
         if not f:
             raise ctx.error("atoms.file", "atoms.shape = \"file\" needs atoms.file = \"path.ply\" "
-                                          "(.npy .npz .ply .vtk; {frame} for one file per frame)")
+                                          "(.npy .npz .ply .vtk .vtu .bgeo .xyz; {frame} for one file per frame)")
         full = f if os.path.isabs(f) else os.path.normpath(os.path.join(base_dir, f))
         seq = _is_pattern(f)
         if seq:

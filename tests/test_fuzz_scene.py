@@ -10,7 +10,7 @@ Inputs: random text; TOML built from the schema (every section and key of
 surfpart.scene.SCHEMA / EFFECTS, values of the right type, the wrong type,
 NaN / inf, out of range, wrong array lengths, unknown keys); the shipped
 scenes with random edits; random overrides; random bytes under every atom
-file suffix; PLY / VTK / NPY / NPZ files with random headers, counts, types
+file suffix; PLY / VTK / NPY / NPZ / BGEO / VTU files with random headers, counts, types
 and truncated or overlong bodies.
 
 There is no parser in C (the library takes numbers and arrays only), so no
@@ -20,6 +20,7 @@ Normal suite: a few derandomized examples per test. SURFPART_FUZZ_SECONDS:
 run each test again and again for its share of the seconds; counts are
 printed (pytest -s) and written to $SURFPART_FUZZ_REPORT/test_fuzz_scene.json.
 """
+import gzip
 import io
 import json
 import math
@@ -317,6 +318,9 @@ def check_points(path):
     assert x.dtype == np.float32 and x.ndim == 2 and x.shape[1] == 3 and np.isfinite(x).all()
     if v is not None:
         assert v.dtype == np.float32 and v.shape == x.shape and np.isfinite(v).all()
+    if d["ids"] is not None:
+        assert d["ids"].dtype == np.int64 and d["ids"].shape == (len(x),)
+        assert len(np.unique(d["ids"])) == len(x)
     return d
 
 
@@ -453,13 +457,58 @@ def npz_bytes(draw):
     return b
 
 
+@st.composite
+def bgeo_file(draw):
+    """Classic BGEO: random header counts (negative, 2^31 - 1), attribute
+    definitions of every type code, bodies short, exact or long, gzip or
+    plain, the end marker present or not."""
+    n = draw(st.sampled_from([0, 1, 3, 5, -1, 2 ** 31 - 1]))
+    attrs = draw(st.lists(st.tuples(st.sampled_from(["v", "id", "velocity", "density", ""]),
+                                    st.sampled_from([0, 1, 2, 3, 4, 5, 9]), st.sampled_from([0, 1, 3, 4])),
+                          max_size=3))
+    counts = [n, draw(st.sampled_from([0, 0, 1])), 0, 0, len(attrs) + draw(st.sampled_from([0, 0, 1, -1])),
+              0, 0, draw(st.sampled_from([0, 0, 2]))]
+    head = b"Bgeo" + b"V" + struct.pack(">i", draw(st.sampled_from([5, 5, 5, 4]))) + struct.pack(">8i", *counts)
+    for name, kind, size in attrs:
+        b = name.encode()
+        head += struct.pack(">H", len(b)) + b + struct.pack(">Hi", size, kind)
+        head += b"\0" * (4 * size) if kind != 4 else struct.pack(">i", draw(st.sampled_from([0, 1, -1]))) + b"\0\1a"
+    words = 4 + sum(s for _, _, s in attrs)
+    rows = max(0, min(n, 6)) + draw(st.sampled_from([0, 0, 1, -1]))
+    body = np.random.default_rng(max(n, 0) % 97).normal(size=max(rows, 0) * words).astype(">f4").tobytes()
+    data = head + body + draw(st.sampled_from([b"\x00\xff", b"", b"\x00", b"\x00\xff\x00"]))
+    data = data[:draw(st.integers(0, len(data) + 2))]
+    return gzip.compress(data) if draw(st.booleans()) else data
+
+
+VTU_SEED = (ROOT / "tests" / "data" / "splashsurf" / "fluid_encoded_250_particles.vtu").read_bytes()
+
+
+@st.composite
+def vtu_file(draw):
+    """The base64 VTU of splashsurf's test data with random bytes changed,
+    cut short, or numbers in its XML attributes replaced."""
+    data = bytearray(VTU_SEED)
+    for _ in range(draw(st.integers(0, 4))):
+        i = draw(st.integers(0, len(data) - 1))
+        data[i] = draw(st.integers(0, 255))
+    data = bytes(data)
+    if draw(st.booleans()):
+        data = data.replace(b'NumberOfPoints="250"', f'NumberOfPoints="{draw(st.sampled_from([0, 9, -1, 10 ** 12]))}"'.encode())
+    if draw(st.booleans()):
+        data = data.replace(b'NumberOfComponents="3"', f'NumberOfComponents="{draw(st.sampled_from([0, 2, 4]))}"'.encode(), 1)
+    return data[:draw(st.integers(0, len(data)))] if draw(st.booleans()) else data
+
+
 @fuzz
-@given(kind=st.sampled_from(["ply", "vtk", "npy", "npz"]), data=st.data())
+@given(kind=st.sampled_from(["ply", "vtk", "npy", "npz", "bgeo", "vtu"]), data=st.data())
 def test_read_points_structured(tmp_path_factory, kind, data):
-    """PLY / VTK / NPY / NPZ with random headers, counts (0, negative,
-    10^12), property types, lists, trailing elements, truncated or overlong
-    bodies, NaN / inf, wrong dtypes and shapes, pickled object arrays."""
-    gen = {"ply": ply_file, "vtk": vtk_file, "npy": npy_bytes, "npz": npz_bytes}[kind]
+    """PLY / VTK / NPY / NPZ / BGEO / VTU with random headers, counts (0,
+    negative, 10^12), property types, lists, trailing elements, truncated or
+    overlong bodies, NaN / inf, wrong dtypes and shapes, pickled object
+    arrays, damaged compression."""
+    gen = {"ply": ply_file, "vtk": vtk_file, "npy": npy_bytes, "npz": npz_bytes, "bgeo": bgeo_file,
+           "vtu": vtu_file}[kind]
     b = data.draw(gen())
     d = tmp_path_factory.getbasetemp() / "fuzzstruct"
     d.mkdir(exist_ok=True)

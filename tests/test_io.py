@@ -345,9 +345,9 @@ def test_npz_malformed(tmp_path):
 
 def test_missing_file_and_unknown_extension(tmp_path):
     assert "no such file" in _error(tmp_path / "nope.ply")
-    p = tmp_path / "a.xyz"
+    p = tmp_path / "a.txt"
     p.write_text("0 0 0\n")
-    assert "unknown extension '.xyz'" in _error(p)
+    assert "unknown extension '.txt'" in _error(p)
 
 
 def test_atom_file_error_is_value_error():

@@ -291,7 +291,7 @@ def test_warnings():
     ("[atoms]\nshape = \"inline\"\npositions = []\n", "atoms.positions holds no atoms"),
     ("[atoms]\nshape = \"file\"\n", "atoms.shape = \"file\" needs atoms.file"),
     ("[atoms]\nshape = \"sphre\"\n", "atoms.shape = \"sphre\": must be one of"),
-    ("[atoms]\nshape = \"file\"\nfile = \"a.xyz\"\n", "extension '.xyz'"),
+    ("[atoms]\nshape = \"file\"\nfile = \"a.txt\"\n", "extension '.txt'"),
     ("[atoms]\nshape = \"file\"\nfile = \"f_{step}.ply\"\n", "not a valid frame pattern"),
     ("[atoms]\nshape = \"file\"\nfile = \"f_{frame:q}.ply\"\n", "not a valid frame pattern"),
 ])
