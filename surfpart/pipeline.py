@@ -25,14 +25,11 @@ import time
 
 import numpy as np
 
-from . import _lib, approx
-from .atoms import Atoms
+from . import _lib, approx, frames
 from .neighbours import Neighbours
 from .spatial_hash import SpatialHash
-from .scene import atom_frame, initial_atoms
+from .scene import atom_frame_data, initial_atoms
 from .surface import Camera, Surface
-
-ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet")
 
 
 def _now():
@@ -53,34 +50,19 @@ class Pipeline(_lib.Releasable):
         fx = scene.effects
         self.effects = sorted(fx)
         pos, vel = initial_atoms(scene)
+        self._file_frame = None
+        if scene.atoms.get("sequence"):
+            # frame 0 of a sequence: its velocities in the surface clock (frames.py)
+            self._file_frame = atom_frame_data(scene, 0)
+            vel, _ = frames.frame_velocities(None, self._file_frame, scene.atoms["velocities_from"],
+                                             scene.atoms["frame_time"], scene.seconds_per_frame)
+        self.measure_each_frame = bool(scene.measure)
         self.atom_positions = np.ascontiguousarray(pos, np.float32)
         self.atom_velocities = np.ascontiguousarray(vel, np.float32)
         self.atom_positions0 = self.atom_positions.copy()
 
         # -- atoms: an SPH object only when an atom effect is on
-        self.atoms = None
-        on = [e for e in ATOM_EFFECTS if e in fx]
-        if on:
-            a = scene.atoms
-            kw = {k: a[k] for k in ("kernel_radius", "rest_density", "mass", "stiffness", "viscosity", "dt")
-                  if a.get(k)}
-            if a.get("integrator") == "semi_implicit":
-                kw["integrator"] = 1
-            if "gravity" in fx:
-                kw["gravity"] = fx["gravity"]["g"]
-            if "walls" in fx:
-                kw["box_min"] = fx["walls"]["box_min"]
-                kw["box_max"] = fx["walls"]["box_max"]
-                kw["wall_stiffness"] = fx["walls"]["stiffness"]
-            if "bullet" in fx:
-                b = fx["bullet"]
-                # start_frame: the C bullet's clock starts with the atoms, so a
-                # later start is the same flight begun further back
-                t0 = b.get("start_frame", 0) * scene.atom_dt * scene.atom_steps_per_frame
-                kw["bullet_position"] = [p - v * t0 for p, v in zip(b["position"], b["velocity"])]
-                kw["bullet_velocity"] = b["velocity"]
-                kw["bullet_radius"] = b["radius"]
-            self.atoms = Atoms(self.atom_positions, self.atom_velocities, effects=set(on), **kw)
+        self.atoms = frames.atoms_for_scene(scene, self.atom_positions, self.atom_velocities)
         self.scripted = fx.get("scripted_motion")
         self.atoms_dynamic = bool(self.atoms is not None or self.scripted
                                   or scene.atoms.get("sequence"))
@@ -89,7 +71,11 @@ class Pipeline(_lib.Releasable):
         hs = scene.hash
         radius = scene.surface["radius"]
         cell = hs.get("cell_size") or (2 * radius if hs["method"] == "B" else 1.5)
-        self.hash = SpatialHash(method=hs["method"], hash_size=hs["hash_size"], cell_size=cell,
+        size = hs["hash_size"]
+        if size is None:          # atoms.particle_radius without hash.hash_size: sized from the atoms
+            size = frames.scene_hash_size(scene, self.atom_positions, radius if hs["method"] != "B" else 0.0, cell)
+        self.hash_size = size
+        self.hash = SpatialHash(method=hs["method"], hash_size=size, cell_size=cell,
                                 offset=hs.get("offset", 0.0), radius=radius,
                                 hash_function=hs.get("function", "float"))
 
@@ -186,6 +172,38 @@ class Pipeline(_lib.Releasable):
             return True
         return False
 
+    def _next_file_frame(self):
+        """Reads this frame's atom file of a sequence; returns the fraction
+        of atoms whose velocity came from the file or a match."""
+        sc = self.scene
+        cur = atom_frame_data(sc, self.frame_index)
+        vel, matched = frames.frame_velocities(self._file_frame, cur, sc.atoms["velocities_from"],
+                                               sc.atoms["frame_time"], sc.seconds_per_frame)
+        self._file_frame = cur
+        self.atom_positions = np.ascontiguousarray(cur["positions"], np.float32)
+        self.atom_velocities = np.ascontiguousarray(vel, np.float32)
+        return matched
+
+    def measure(self):
+        """The per-frame measures of the run report (a readback of the
+        particle state): the residual |F - T| / T of Eq 36 over the particles
+        not lost (F as the constraint pass last evaluated it, the velocity
+        texture's w), the lost fraction; and the place where issue 14's
+        coverage and evenness measures join the record (None until then)."""
+        st = self.surface.read(("position", "velocity"))
+        T = float(self.surface.params()["threshold"])
+        live = st["status"] != 1
+        res = np.abs(st["F"][live].astype(np.float64) - T) / T
+        q = np.percentile(res, [50, 95]) if len(res) else (float("nan"), float("nan"))
+        return {"residual": float(res.mean()) if len(res) else float("nan"),
+                "residual_median": float(q[0]), "residual_p95": float(q[1]),
+                "residual_max": float(res.max()) if len(res) else float("nan"),
+                "within_1e-3": float((res < 1e-3).mean()) if len(res) else 0.0,
+                "lost_fraction": float(1.0 - live.mean()),
+                # issue 14 (surfpart.quality): coverage of the iso-surface's visible
+                # pixels and the particles' evenness join here
+                "coverage": None, "evenness": None}
+
     # ------------------------------------------------------------------ GPU
 
     def _gpu_counters(self):
@@ -254,14 +272,11 @@ class Pipeline(_lib.Releasable):
         the render. Returns (image or None, record)."""
         t0 = _now()
         moved = self._move_atoms(self.scene.atom_steps_per_frame)
+        matched = None
         if self.scene.atoms.get("sequence") and self.frame_index > 0:
-            # one file per frame: the velocities the file gives, else the
-            # finite difference over one frame's time
-            nxt, vel = atom_frame(self.scene, self.frame_index, velocities=True)
-            if vel is None:
-                vel = (nxt - self.atom_positions) / (self.dt * self.scene.steps_per_frame)
-            self.atom_velocities = np.ascontiguousarray(vel, np.float32)
-            self.atom_positions = np.ascontiguousarray(nxt, np.float32)
+            # one file per frame (issue 17): the count may change; velocities
+            # from the files or from differences, matched by id (frames.py)
+            matched = self._next_file_frame()
             moved = True
         t1 = _now()
         uploaded = self._upload_atoms() if moved else False
@@ -284,6 +299,12 @@ class Pipeline(_lib.Releasable):
                       "repulsion_integrate": delta["integrate_ms"],
                       "dispersion": delta["dispersion_ms"], "render": delta["render_ms"],
                       "frame_total": t3 - t0}}
+        if matched is not None:
+            rec["atoms"] = {"count": len(self.atom_positions), "velocities_matched": matched}
+        if self.measure_each_frame:
+            t4 = _now()
+            rec["measures"] = self.measure()
+            rec["ms"]["measure_readback"] = _now() - t4
         self.report.append(rec)
         self.frame_index += 1
         self.time += self.dt * self.scene.steps_per_frame

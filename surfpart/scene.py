@@ -46,10 +46,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import io
+from . import io, scale
 from .atoms import default_rest_atoms
 
-__all__ = ["SceneError", "Scene", "load_scene", "parse_scene", "initial_atoms", "atom_frame",
+__all__ = ["SceneError", "Scene", "load_scene", "parse_scene", "initial_atoms", "atom_frame", "atom_frame_data",
            "parse_overrides", "scripted_motion", "SCHEMA", "EFFECTS", "SHAPES", "camera_kwargs"]
 
 MAX_COUNT = (1 << 24) - 1          # float-exact indices (csrc: SP_FLOAT_EXACT_INT - 1)
@@ -340,11 +340,11 @@ KEYFRAME = {
     "offset": Vec3([0.0, 0.0, 0.0], doc="rigid translation of every atom at this time"),
 }
 
-SHAPES = ("rest_blob", "cube", "sphere", "blobs", "file", "inline")
+SHAPES = ("rest_blob", "cube", "sphere", "box", "blobs", "file", "inline")
 
 # keys that only mean something for some shapes (a warning if given for another)
 _SHAPE_KEYS = {
-    "size": ("cube", "sphere"), "spacing": ("cube", "sphere"), "blobs": ("blobs",),
+    "size": ("cube", "sphere"), "spacing": ("cube", "sphere", "box"), "blobs": ("blobs",), "extent": ("box",),
     "file": ("file",), "positions": ("inline",), "velocities": ("inline",),
 }
 
@@ -438,6 +438,25 @@ ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet", "scripted_motion")
 _SCRIPT_KEYS = {"velocity": ("velocity",), "orbit": ("axis", "center", "angular_speed"),
                 "keyframes": ("keyframes",)}
 
+# ---------------------------------------------------------------- issue 17
+# A simulation's own scale, box lattices and atom-file sequences: the keys
+# this block adds (resolved by _resolve_scale and _resolve_sequence).
+SCHEMA["atoms"].update({
+    "particle_radius": OptFloat(None, **_POS, doc="the simulation's particle radius r: derives atoms.spacing, "
+                                                 "kernel_radius, mass, surface.radius, threshold, max_step and "
+                                                 "hash.cell_size (surfpart.scale); each can still be set"),
+    "extent": Vec3([1.0, 1.0, 1.0], comp=Float(1.0, **_POS),
+                   doc="box: the block's edges; round(extent / spacing) atoms along each, cell-centred"),
+    "frame_time": Float(0.0, 0.0, doc="sequences: simulation seconds between two files (0: unknown); "
+                                      "converts the files' velocities to the surface clock"),
+    "velocities_from": Choice("auto", ("auto", "files", "differences"),
+                              doc="sequences: the files' velocities (needs frame_time) or differences of "
+                                  "positions between frames, matched by id; auto: files when they carry "
+                                  "velocities and frame_time > 0"),
+})
+SCHEMA["scene"]["measure"] = Bool(False, doc="read the particles back each frame for the run report's "
+                                             "residual (and coverage, evenness)")
+
 ALL_KEYS = [f"{s}.{k}" for s, sch in SCHEMA.items() for k in sch] + \
            [f"effects.{e}.{k}" for e, sch in EFFECTS.items() for k in sch]
 
@@ -465,6 +484,7 @@ class Scene:
     warnings: list
     overrides: dict = field(default_factory=dict)
     base_dir: str = field(default=".", repr=False)
+    measure: bool = False
     _raw: dict = field(default_factory=dict, repr=False, compare=False)
 
     def enabled(self, name):
@@ -480,7 +500,7 @@ class Scene:
             "path": self.path, "name": self.name, "description": self.description,
             "seed": self.seed, "frames": self.frames, "steps_per_frame": self.steps_per_frame,
             "settle_steps": self.settle_steps, "atom_steps_per_frame": self.atom_steps_per_frame,
-            "atoms": copy.deepcopy(self.atoms), "hash": dict(self.hash), "surface": dict(self.surface),
+            "measure": self.measure, "atoms": copy.deepcopy(self.atoms), "hash": dict(self.hash), "surface": dict(self.surface),
             "camera": copy.deepcopy(self.camera), "effects": copy.deepcopy(self.effects),
             "warnings": list(self.warnings), "overrides": dict(self.overrides),
         }
@@ -673,7 +693,8 @@ def _build(raw, path, overrides, base_dir):
     if sc["name"] is None:
         sc["name"] = os.path.splitext(os.path.basename(path))[0] if not path.startswith("<") else "scene"
 
-    _resolve_atoms(ctx, res, given["atoms"], effects, base_dir, warnings)
+    _resolve_scale(ctx, res, given, warnings)
+    _resolve_atoms(ctx, res, given["atoms"], effects, base_dir, warnings, given["scene"])
     _cross_checks(ctx, res, given, effects, effects_given, warnings)
 
     return Scene(path=path, name=sc["name"], description=sc["description"], seed=sc["seed"],
@@ -681,7 +702,7 @@ def _build(raw, path, overrides, base_dir):
                  settle_steps=sc["settle_steps"], atom_steps_per_frame=sc["atom_steps_per_frame"],
                  atoms=res["atoms"], hash=res["hash"], surface=res["surface"], camera=res["camera"],
                  effects=effects, warnings=warnings, overrides=dict(overrides), base_dir=base_dir,
-                 _raw=file_raw)
+                 _raw=file_raw, measure=sc["measure"])
 
 
 # ---------------------------------------------------------------- atoms
@@ -704,9 +725,22 @@ def _sphere_axis(size, spacing):
     return np.arange(-m, m + 1) * spacing
 
 
-def _lattice(shape, size, spacing):
-    """Lattice points (float64, centred at 0) of a cube of edge `size` or a
-    ball of diameter `size`."""
+def _box_axes(extent, spacing):
+    """A box's axes: round(e / spacing) (at least 1) cell-centred points along
+    each edge, so that the atoms' cubes of edge `spacing` fill the block."""
+    out = []
+    for e in extent:
+        n = max(1, int(round(e / spacing)))
+        out.append((np.arange(n) - (n - 1) / 2.0) * spacing)
+    return out
+
+
+def _lattice(shape, size, spacing, extent=None):
+    """Lattice points (float64, centred at 0) of a cube of edge `size`, a
+    ball of diameter `size` or a box of edges `extent`."""
+    if shape == "box":
+        ax, ay, az = _box_axes(extent, spacing)
+        return np.stack(np.meshgrid(ax, ay, az, indexing="ij"), axis=-1).reshape(-1, 3)
     ax = _cube_axis(size, spacing) if shape == "cube" else _sphere_axis(size, spacing)
     g = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), axis=-1).reshape(-1, 3)
     if shape == "sphere":
@@ -734,6 +768,15 @@ def _lattice_size(shape, size, spacing):
 
 def _lattice_count(ctx, atoms):
     shape, size, spacing = atoms["shape"], atoms["size"], atoms["spacing"]
+    if shape == "box":
+        if max(atoms["extent"]) / spacing >= 1e6:
+            raise ctx.error("atoms.spacing", f"atoms.extent = {_fmt(atoms['extent'])} with atoms.spacing = "
+                                             f"{_fmt(spacing)}: more than {MAX_COUNT} atoms")
+        n = math.prod(len(a) for a in _box_axes(atoms["extent"], spacing))
+        if n > MAX_COUNT:
+            raise ctx.error("atoms.spacing", f"atoms.extent = {_fmt(atoms['extent'])} with atoms.spacing = "
+                                             f"{_fmt(spacing)}: {n} atoms, at most {MAX_COUNT}")
+        return n
     n_axis = (len(_cube_axis(size, spacing)) if shape == "cube" else len(_sphere_axis(size, spacing))) \
         if size / spacing < 1e6 else None
     if n_axis is None or n_axis ** 3 > 8 * MAX_COUNT:
@@ -754,7 +797,7 @@ def _read_atoms(ctx, key, path):
         raise ctx.error(key, f"{key}: {exc}") from exc
 
 
-def _resolve_atoms(ctx, res, given, effects, base_dir, warnings):
+def _resolve_atoms(ctx, res, given, effects, base_dir, warnings, scene_given=()):
     a = res["atoms"]
     shape = a["shape"]
     for k, shapes in _SHAPE_KEYS.items():
@@ -763,6 +806,7 @@ def _resolve_atoms(ctx, res, given, effects, base_dir, warnings):
                             f"(it is for {' / '.join(shapes)})")
     a["path"] = None
     a["sequence"] = False
+    a["paths"] = None
     count_given = "count" in given
 
     def derived(n, why):
@@ -779,8 +823,9 @@ def _resolve_atoms(ctx, res, given, effects, base_dir, warnings):
         if a["count"] > REST_BLOB_SLOW:
             warnings.append(f"atoms.count = {a['count']}: rest_blob relaxes every atom with SPH before "
                             f"frame 0, which is slow beyond {REST_BLOB_SLOW} atoms")
-    elif shape in ("cube", "sphere"):
-        derived(_lattice_count(ctx, a), f"a {shape} of size {_bnum(a['size'])} at spacing {_bnum(a['spacing'])}")
+    elif shape in ("cube", "sphere", "box"):
+        what = f"size {_bnum(a['size'])}" if shape != "box" else f"extent {_fmt(a['extent'])}"
+        derived(_lattice_count(ctx, a), f"a {shape} of {what} at spacing {_bnum(a['spacing'])}")
     elif shape == "blobs":
         if not a["blobs"]:
             raise ctx.error("atoms.blobs", "atoms.shape = \"blobs\" needs atoms.blobs = "
@@ -802,35 +847,109 @@ def _resolve_atoms(ctx, res, given, effects, base_dir, warnings):
             raise ctx.error("atoms.file", "atoms.shape = \"file\" needs atoms.file = \"path.ply\" "
                                           "(.npy .npz .ply .vtk .vtu .bgeo .xyz; {frame} for one file per frame)")
         full = f if os.path.isabs(f) else os.path.normpath(os.path.join(base_dir, f))
-        seq = _is_pattern(f)
-        if seq:
-            try:
-                fields = [fn for _, fn, _, _ in string.Formatter().parse(f) if fn is not None]
-                if any(fn != "frame" for fn in fields):
-                    raise ValueError(f"only the field {{frame}} is allowed, found "
-                                     f"{', '.join('{' + fn + '}' for fn in fields if fn != 'frame')}")
-                _frame_path(f, 0)
-            except (ValueError, KeyError, IndexError) as exc:
-                raise ctx.bad("atoms.file", f, f"not a valid frame pattern ({exc}); "
-                                               f"e.g. \"frames/atoms_{{frame:04d}}.ply\"") from None
-        ext = os.path.splitext(_frame_path(f, 0) if seq else f)[1].lower()
-        if ext not in io.SUFFIXES:
-            raise ctx.bad("atoms.file", f, f"extension {ext or '(none)'!r}: must be one of {', '.join(io.SUFFIXES)}")
-        a["path"], a["sequence"] = full, seq
-        first = _frame_path(full, 0) if seq else full
-        if not os.path.isfile(first):
-            raise ctx.bad("atoms.file", f, f"atom file {first} not found" + (" (frame 0)" if seq else ""))
-        if seq:
+        if os.path.isdir(full):
+            a["paths"] = _folder_frames(ctx, f, full)
             frames = res["scene"]["frames"]
-            missing = [i for i in range(frames) if not os.path.isfile(_frame_path(full, i))]
-            if missing:
-                raise ctx.bad("atoms.file", f, f"atom file {_frame_path(full, missing[0])} not found "
-                                               f"(frame {missing[0]}; {len(missing)} of scene.frames = "
-                                               f"{frames} missing)")
+            if "frames" not in scene_given:
+                res["scene"]["frames"] = frames = len(a["paths"])
+            elif frames > len(a["paths"]):
+                raise ctx.bad("scene.frames", frames, f"must be <= {len(a['paths'])}, the atom files in "
+                                                      f"atoms.file = {_fmt(f)}")
+            a["path"], a["sequence"] = full, True
+            first = a["paths"][0]
+        else:
+            first = _resolve_pattern(ctx, res, a, f, full)
         d = _read_atoms(ctx, "atoms.file", first)
         derived(len(d["positions"]), f"atom file {first}")
         if d["velocities"] is not None and "initial_velocity" in given:
             warnings.append(f"atoms.initial_velocity is ignored: {first} holds velocities")
+
+
+def _resolve_pattern(ctx, res, a, f, full):
+    """A single file or a {frame} pattern; returns frame 0's path."""
+    seq = _is_pattern(f)
+    if seq:
+        try:
+            fields = [fn for _, fn, _, _ in string.Formatter().parse(f) if fn is not None]
+            if any(fn != "frame" for fn in fields):
+                raise ValueError(f"only the field {{frame}} is allowed, found "
+                                 f"{', '.join('{' + fn + '}' for fn in fields if fn != 'frame')}")
+            _frame_path(f, 0)
+        except (ValueError, KeyError, IndexError) as exc:
+            raise ctx.bad("atoms.file", f, f"not a valid frame pattern ({exc}); "
+                                           f"e.g. \"frames/atoms_{{frame:04d}}.ply\"") from None
+    ext = os.path.splitext(_frame_path(f, 0) if seq else f)[1].lower()
+    if ext not in io.SUFFIXES:
+        raise ctx.bad("atoms.file", f, f"extension {ext or '(none)'!r}: must be one of {', '.join(io.SUFFIXES)}")
+    a["path"], a["sequence"] = full, seq
+    first = _frame_path(full, 0) if seq else full
+    if not os.path.isfile(first):
+        raise ctx.bad("atoms.file", f, f"atom file {first} not found" + (" (frame 0)" if seq else ""))
+    if seq:
+        frames = res["scene"]["frames"]
+        a["paths"] = [_frame_path(full, i) for i in range(frames)]
+        missing = [i for i, q in enumerate(a["paths"]) if not os.path.isfile(q)]
+        if missing:
+            raise ctx.bad("atoms.file", f, f"atom file {a['paths'][missing[0]]} not found "
+                                           f"(frame {missing[0]}; {len(missing)} of scene.frames = "
+                                           f"{frames} missing)")
+    return first
+
+
+def _frame_number(name):
+    """The last integer in a file's stem (frame_0012.vtk -> 12), else None."""
+    m = re.findall(r"\d+", os.path.splitext(name)[0])
+    return int(m[-1]) if m else None
+
+
+def _folder_frames(ctx, f, full):
+    """A folder of atom files as one sequence: the files of the readable
+    suffixes, ordered by the last number in their names (frame_2 before
+    frame_10); one suffix only, and no two files with the same number."""
+    files = sorted(n for n in os.listdir(full) if os.path.isfile(os.path.join(full, n))
+                   and os.path.splitext(n)[1].lower() in io.SUFFIXES)
+    if not files:
+        raise ctx.bad("atoms.file", f, f"the folder {full} holds no atom files ({', '.join(io.SUFFIXES)})")
+    exts = sorted({os.path.splitext(n)[1].lower() for n in files})
+    if len(exts) > 1:
+        raise ctx.bad("atoms.file", f, f"the folder {full} holds atom files of {len(exts)} kinds "
+                                       f"({', '.join(exts)}): one sequence has one format")
+    nums = [_frame_number(n) for n in files]
+    if None in nums:
+        raise ctx.bad("atoms.file", f, f"{files[nums.index(None)]} in {full} has no frame number in its name")
+    order = sorted(range(len(files)), key=lambda i: nums[i])
+    for i, j in zip(order, order[1:]):
+        if nums[i] == nums[j]:
+            raise ctx.bad("atoms.file", f, f"{files[i]} and {files[j]} in {full} have the same frame number "
+                                           f"{nums[i]}")
+    return [os.path.join(full, files[i]) for i in order]
+
+
+def _resolve_scale(ctx, res, given, warnings):
+    """atoms.particle_radius r: the sizes surfpart.scale derives from it,
+    for every key the scene does not set itself."""
+    a, s, h = res["atoms"], res["surface"], res["hash"]
+    r = a["particle_radius"]
+    if r is None:
+        return
+    ga, gs, gh = given["atoms"], given["surface"], given["hash"]
+    if "spacing" not in ga:
+        a["spacing"] = scale.SPACING * r
+    if "kernel_radius" not in ga:
+        a["kernel_radius"] = scale.KERNEL_RADIUS * r
+    if "mass" not in ga:
+        a["mass"] = a["rest_density"] * (scale.SPACING * r) ** 3
+    try:
+        d = scale.derived(r, surface_radius=s["radius"] if "radius" in gs else None, kernel=s["kernel"],
+                          method=h["method"])
+    except ValueError as exc:
+        raise ctx.error("atoms.particle_radius", f"atoms.particle_radius = {_fmt(r)}: {exc}") from None
+    for key, sec, g, name in (("surface_radius", s, gs, "radius"), ("threshold", s, gs, "threshold"),
+                              ("max_step", s, gs, "max_step"), ("cell_size", h, gh, "cell_size")):
+        if name not in g:
+            sec[name] = d[key]
+    if "hash_size" not in gh:
+        h["hash_size"] = None          # sized from the atoms by the pipeline (surfpart.frames)
 
 
 def _translate(x, center):
@@ -849,8 +968,8 @@ def initial_atoms(scene):
     if shape == "rest_blob":
         x = np.asarray(default_rest_atoms(seed=scene.seed, count=n), dtype=np.float32)
         x = _translate(x, a["center"])
-    elif shape in ("cube", "sphere"):
-        g = _lattice(shape, a["size"], a["spacing"])
+    elif shape in ("cube", "sphere", "box"):
+        g = _lattice(shape, a["size"], a["spacing"], a["extent"])
         # jitter so that no atom lies on a hash cell boundary by accident
         g = g + rng.uniform(-JITTER, JITTER, g.shape) * a["spacing"]
         x = (g + np.asarray(a["center"])).astype(np.float32)
@@ -868,7 +987,7 @@ def initial_atoms(scene):
         if a["velocities"] is not None:
             v = np.asarray(a["velocities"], dtype=np.float32).reshape(-1, 3)
     elif shape == "file":
-        first = _frame_path(a["path"], 0) if a["sequence"] else a["path"]
+        first = a["paths"][0] if a["sequence"] else a["path"]
         d = _read_atoms(_Ctx(scene.path), "atoms.file", first)
         x = _translate(d["positions"], a["center"])
         v = d["velocities"]
@@ -888,27 +1007,38 @@ def initial_atoms(scene):
 
 
 def atom_frame(scene, frame, velocities=False):
-    """The atoms of `frame` for a file sequence (atoms.file with {frame}):
-    positions float32 (N, 3), or (positions, velocities or None) with
-    velocities=True. None when the scene is not a sequence. Raises
-    SceneError naming a missing or malformed frame file, or one whose atom
-    count differs from frame 0's."""
+    """The atoms of `frame` for a file sequence (atoms.file with {frame}, or
+    a folder): positions float32 (N, 3), or (positions, velocities or None)
+    with velocities=True. None when the scene is not a sequence. The atom
+    count may change from frame to frame (emitters, deleted particles).
+    Raises SceneError naming a missing or malformed frame file."""
+    d = atom_frame_data(scene, frame)
+    if d is None:
+        return None
+    return (d["positions"], d["velocities"]) if velocities else d["positions"]
+
+
+def atom_frame_data(scene, frame):
+    """{"positions", "velocities", "ids"} of `frame` of a sequence (positions
+    translated by atoms.center; velocities and ids as the file holds them,
+    or None); None when the scene is not a sequence."""
     a = scene.atoms
     if a["shape"] != "file" or not a["sequence"]:
         return None
     if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)) or frame < 0:
         raise SceneError(f"{scene.path}: atom_frame: frame = {frame!r}: must be an integer >= 0",
                          scene.path, "atoms.file")
-    p = _frame_path(a["path"], int(frame))
+    paths = a.get("paths")
+    p = paths[frame] if paths and frame < len(paths) else _frame_path(a["path"], int(frame))
     if not os.path.isfile(p):
         raise SceneError(f"{scene.path}: atoms.file = {_fmt(a['file'])}: atom file {p} not found "
                          f"(frame {frame})", scene.path, "atoms.file")
     d = _read_atoms(_Ctx(scene.path), "atoms.file", p)
-    if len(d["positions"]) != a["count"]:
-        raise SceneError(f"{scene.path}: atoms.file: {p} holds {len(d['positions'])} atoms, frame 0 "
-                         f"holds {a['count']} (frame {frame})", scene.path, "atoms.file")
-    x = _translate(d["positions"], a["center"])
-    return (x, d["velocities"]) if velocities else x
+    if len(d["positions"]) > MAX_COUNT:
+        raise SceneError(f"{scene.path}: atoms.file: {p} holds {len(d['positions'])} atoms: at most "
+                         f"{MAX_COUNT} (frame {frame})", scene.path, "atoms.file")
+    return {"positions": _translate(d["positions"], a["center"]), "velocities": d["velocities"],
+            "ids": d["ids"], "path": p}
 
 
 def scripted_motion(scene, x0, t):

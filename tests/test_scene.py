@@ -519,9 +519,8 @@ def test_sequence_frames_checked_at_load(tmp_path):
     assert str(tmp_path / "a_2.npy") in str(ei.value) and "frame 2" in str(ei.value)
     sc = load_scene(p, overrides={"scene.frames": 2})
     assert sc.atoms["count"] == 4
-    np.save(tmp_path / "a_1.npy", _exact_points(6))            # a frame with another count
-    with pytest.raises(SceneError, match="holds 6 atoms, frame 0 holds 4"):
-        atom_frame(sc, 1)
+    np.save(tmp_path / "a_1.npy", _exact_points(6))            # a frame with another count (issue 17)
+    assert atom_frame(sc, 1).shape == (6, 3)
 
 
 def test_sequence_with_atom_effect_is_error(tmp_path):

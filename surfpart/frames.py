@@ -1,0 +1,218 @@
+"""Atom frames (issue 17): a scene's SPH atoms written one file per frame,
+and a folder (or pattern) of such files played back as one run.
+
+    write_atom_frames(load_scene("scenes/dam_break.toml"), "out/dam_break")   # atoms_0000.vtk, ...
+    scene = sequence_scene("out/dam_break", particle_radius=0.025)           # a Scene that plays them
+
+Velocities of a played sequence (frame_velocities): the surface clock runs
+scene.steps_per_frame steps of surface.dt per frame, and the atom
+velocities the constraint pass reads (Eq 36-38) are in units of that clock:
+either the files' own velocities times frame_time / (surface time per
+frame), or the displacement since the previous frame over the surface time
+per frame. Atoms are matched between frames by their ids where both files
+carry them, else by index when the counts agree; an atom with no match
+(new, from an emitter) gets zero velocity.
+"""
+import math
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import io, scale
+from .atoms import Atoms
+from .scene import SceneError, atom_frame, initial_atoms, parse_scene
+
+ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet")
+MAX_HASH = (1 << 24) - 1
+
+
+def atoms_for_scene(scene, positions, velocities):
+    """The SPH object (csrc/atoms.c) for the scene's atom effects, or None
+    when none is on."""
+    fx = scene.effects
+    on = [e for e in ATOM_EFFECTS if e in fx]
+    if not on:
+        return None
+    a = scene.atoms
+    kw = {k: a[k] for k in ("kernel_radius", "rest_density", "mass", "stiffness", "viscosity", "dt") if a.get(k)}
+    if a.get("integrator") == "semi_implicit":
+        kw["integrator"] = 1
+    if "gravity" in fx:
+        kw["gravity"] = fx["gravity"]["g"]
+    if "walls" in fx:
+        kw["box_min"] = fx["walls"]["box_min"]
+        kw["box_max"] = fx["walls"]["box_max"]
+        kw["wall_stiffness"] = fx["walls"]["stiffness"]
+    if "bullet" in fx:
+        b = fx["bullet"]
+        # start_frame: the C bullet's clock starts with the atoms, so a
+        # later start is the same flight begun further back
+        t0 = b.get("start_frame", 0) * scene.atom_dt * scene.atom_steps_per_frame
+        kw["bullet_position"] = [p - v * t0 for p, v in zip(b["position"], b["velocity"])]
+        kw["bullet_velocity"] = b["velocity"]
+        kw["bullet_radius"] = b["radius"]
+    return Atoms(positions, velocities, effects=set(on), **kw)
+
+
+# ---------------------------------------------------------------- writing
+
+def write_atom_frames(scene, out, fmt=".vtk", frames=None, progress=False, binary=True):
+    """Runs only the scene's atoms (no GL) and writes frame 0 (the initial
+    atoms) and every later frame after scene.atom_steps_per_frame SPH steps
+    as out/atoms_NNNN<fmt>, with velocities (world units per second of the
+    simulation) and ids 0..N-1. Returns the paths written."""
+    fmt = fmt if fmt.startswith(".") else "." + fmt
+    if fmt not in io.WRITABLE:
+        raise SceneError(f"--format {fmt}: must be one of {', '.join(io.WRITABLE)}")
+    if "scripted_motion" in scene.effects:
+        raise SceneError(f"{scene.path}: effects.scripted_motion: atom frames are written for the SPH "
+                         f"effects only ({', '.join(ATOM_EFFECTS)})", scene.path, "effects.scripted_motion")
+    n = scene.frames if frames is None else int(frames)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    x, v = initial_atoms(scene)
+    ids = np.arange(len(x), dtype=np.int64)
+    sim = atoms_for_scene(scene, x, v)
+    bar = _bar(progress, n, scene.name)
+    paths = []
+    try:
+        for f in range(n):
+            if f > 0 and sim is not None:
+                sim.step(scene.atom_steps_per_frame)
+                x, v = sim.positions, sim.velocities
+            p = out / f"atoms_{f:04d}{fmt}"
+            io.write_points(p, x, v, ids, binary=binary)
+            paths.append(p)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+        if sim is not None:
+            sim.release()
+    return paths
+
+
+def _bar(progress, total, name):
+    if not progress:
+        return None
+    from tqdm import tqdm     # noqa: PLC0415 (an optional display, imported only when asked)
+    return tqdm(total=total, unit="frame", desc=name, file=sys.stderr)
+
+
+# ---------------------------------------------------------------- playing
+
+def sequence_scene(path, particle_radius=None, overrides=None, base_dir=None):
+    """A Scene that plays the atom files of a folder (or a {frame} pattern,
+    or one file) with the surface-particle defaults below; any key can be
+    overridden ({"surface.particle_count": 16384, ...})."""
+    path = os.path.abspath(os.fspath(path))
+    ov = dict(overrides or {})
+    if particle_radius is not None:
+        ov["atoms.particle_radius"] = float(particle_radius)
+    text = SEQUENCE_SCENE.replace("@FILE@", path.replace("\\", "\\\\").replace('"', '\\"'))
+    return parse_scene(text, path=path, overrides=ov, base_dir=base_dir or os.path.dirname(path))
+
+
+# The scene `surfpart run FOLDER` plays: constraint and repulsion on, the
+# run report measured, static camera framing of frame 0's atoms.
+SEQUENCE_SCENE = """
+[scene]
+description = "an atom-file sequence played with temporal coherence (issue 17)"
+steps_per_frame = 4
+settle_steps = 60
+atom_steps_per_frame = 0
+measure = true
+
+[atoms]
+shape = "file"
+file = "@FILE@"
+
+[surface]
+particle_count = 65536
+reseed_lost = true
+
+[camera]
+eye = [1.0, 0.8, 1.6]
+width = 640
+height = 480
+
+[effects.constraint]
+
+[effects.repulsion]
+"""
+
+
+def hash_size_for(position_sets, cell, reach):
+    """Buckets for the spatial hash of these atoms: the next prime above
+    twice the most grid cells that any of the given frames' atoms touch
+    with their spheres of radius `reach` (method A stores an atom in each),
+    so that buckets hold about half a cell each."""
+    k = int(math.ceil(reach / cell))
+    off = np.stack(np.meshgrid(*[np.arange(-k, k + 1)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    most = 1
+    for x in position_sets:
+        c = np.floor(np.asarray(x, np.float64) / cell).astype(np.int64)
+        if not len(c):
+            continue
+        c = c - c.min(axis=0) + k                        # non-negative, one int64 key per cell
+        dims = c.max(axis=0) + k + 1
+        key = np.unique((c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2])
+        cz, rest = key % dims[2], key // dims[2]
+        c = np.stack([rest // dims[1], rest % dims[1], cz], 1)
+        ok = (c[:, None, :] + off[None, :, :]).reshape(-1, 3)
+        most = max(most, len(np.unique((ok[:, 0] * dims[1] + ok[:, 1]) * dims[2] + ok[:, 2])))
+    return min(_next_prime(2 * most), MAX_HASH)
+
+
+def _next_prime(n):
+    n = max(2, int(n))
+    while True:
+        if n % 2 and all(n % p for p in range(3, int(math.isqrt(n)) + 1, 2)) or n == 2:
+            return n
+        n += 1
+
+
+def frame_velocities(prev, cur, mode, frame_time, surface_frame_time):
+    """Atom velocities for the frame `cur` (a dict of positions, velocities,
+    ids) after `prev` (None for frame 0), in units of the surface clock.
+    mode "files", "differences" or "auto" (files when cur carries velocities
+    and frame_time > 0). Returns (velocities float32 (N, 3), matched
+    fraction: atoms whose velocity came from a file or a match)."""
+    x = np.asarray(cur["positions"], np.float64)
+    n = len(x)
+    use_files = mode == "files" or (mode == "auto" and cur["velocities"] is not None and frame_time > 0)
+    if use_files:
+        if cur["velocities"] is None or frame_time <= 0:
+            raise SceneError(f"{cur.get('path', 'frame')}: atoms.velocities_from = \"files\" needs velocities "
+                             f"in every file and atoms.frame_time > 0")
+        v = np.asarray(cur["velocities"], np.float64) * (frame_time / surface_frame_time)
+        return v.astype(np.float32), 1.0
+    v = np.zeros((n, 3))
+    if prev is None:
+        return v.astype(np.float32), 0.0
+    xp = np.asarray(prev["positions"], np.float64)
+    if cur["ids"] is not None and prev["ids"] is not None:
+        order = np.argsort(prev["ids"])
+        sid = prev["ids"][order]
+        j = np.clip(np.searchsorted(sid, cur["ids"]), 0, max(len(sid) - 1, 0))
+        hit = (sid[j] == cur["ids"]) if len(sid) else np.zeros(n, bool)
+        src = order[j]
+        v[hit] = (x[hit] - xp[src[hit]]) / surface_frame_time
+        return v.astype(np.float32), float(hit.mean()) if n else 1.0
+    if len(xp) == n:
+        return ((x - xp) / surface_frame_time).astype(np.float32), 1.0
+    return v.astype(np.float32), 0.0
+
+
+def scene_hash_size(scene, positions, reach, cell):
+    """hash_size_for the scene's atoms: frames 0, the middle one and the last
+    of a sequence (a spreading fluid touches more cells later), else the
+    initial atoms `positions`."""
+    sets = [positions]
+    if scene.atoms.get("sequence"):
+        last = scene.frames - 1
+        sets += [atom_frame(scene, f) for f in sorted({last // 2, last}) if f > 0]
+    return hash_size_for(sets, cell, reach)
