@@ -20,9 +20,10 @@ from pathlib import Path
 
 from . import errors
 from .gl import Context
-from .io import AtomFileError
+from .frames import write_atom_frames
+from .io import WRITABLE, AtomFileError
 from .run import main as run_main
-from .scene import SceneError, parse_overrides
+from .scene import SceneError, load_scene, parse_overrides
 
 PLUGIN_GROUP = "surfpart.commands"
 
@@ -61,13 +62,37 @@ def _cmd_info(args):
     return 0
 
 
+def positive_float(text):
+    """argparse type: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"{v}: must be a finite number > 0")
+    return v
+
+
 def _cmd_run(args):
     out_dir(args.out)
     overrides = parse_overrides(args.set)
     if args.seed is not None:
         overrides["scene.seed"] = args.seed
+    if args.particle_radius is not None:
+        overrides["atoms.particle_radius"] = args.particle_radius
     return run_main(args.scene, args.out, overrides=overrides, backend=args.backend, frames=args.frames,
                     dump=args.dump, quiet=args.quiet, mp4=args.mp4)
+
+
+def _cmd_atoms(args):
+    out_dir(args.out)
+    scene = load_scene(args.scene, overrides=parse_overrides(args.set) or None)
+    for w in scene.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    paths = write_atom_frames(scene, args.out, fmt=args.format, frames=args.frames, progress=not args.quiet)
+    print(f"wrote {len(paths)} atom frame(s) of {scene.atoms['count']} atoms to {args.out}/ "
+          f"({paths[0].name} ... {paths[-1].name})")
+    return 0
 
 
 def build_parser(plugins=True):
@@ -79,8 +104,12 @@ def build_parser(plugins=True):
     add_backend(s)
     s.set_defaults(fn=_cmd_info)
 
-    s = sub.add_parser("run", help="run a scene: PNG frames, stats.json (the run report)")
-    s.add_argument("scene", help="a scene file (scenes/*.toml)")
+    s = sub.add_parser("run", help="run a scene, or play a folder of atom files: PNG frames, stats.json")
+    s.add_argument("scene", help="a scene file (scenes/*.toml), or a folder of atom files (one per frame), "
+                                 "a {frame} pattern or one atom file, played with the defaults of "
+                                 "surfpart.frames.SEQUENCE_SCENE")
+    s.add_argument("--particle-radius", type=positive_float, default=None, metavar="R",
+                   help="the simulation's particle radius (atoms.particle_radius): derives the sizes")
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a dotted scene key, e.g. --set surface.particle_count=4096 (repeatable)")
     s.add_argument("--frames", type=positive_int, default=None, help="frames to run (default scene.frames)")
@@ -91,6 +120,16 @@ def build_parser(plugins=True):
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--mp4", action="store_true", help="also write frames.mp4")
     s.set_defaults(fn=_cmd_run)
+
+    s = sub.add_parser("atoms", help="run only a scene's SPH atoms and write one atom file per frame")
+    s.add_argument("scene", help="a scene file with SPH atom effects (e.g. scenes/dam_break.toml)")
+    s.add_argument("--out", required=True, help="output folder (atoms_0000.vtk, ...)")
+    s.add_argument("--format", default=".vtk", choices=list(WRITABLE) + [w[1:] for w in WRITABLE],
+                   help="file format (default .vtk: legacy VTK, binary, with velocities and ids)")
+    s.add_argument("--frames", type=positive_int, default=None, help="frames to write (default scene.frames)")
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene key")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(fn=_cmd_atoms)
 
     if plugins:
         for ep in sorted(entry_points(group=PLUGIN_GROUP), key=lambda e: e.name):

@@ -19,12 +19,14 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from . import io, scale
 from .atoms import Atoms
 from .scene import SceneError, atom_frame, initial_atoms, parse_scene
 
 ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet")
+SPRITE_RADIUS = 0.32    # camera.sprite_radius / r of a played sequence (h' = twice it)
 MAX_HASH = (1 << 24) - 1
 
 
@@ -112,6 +114,16 @@ def sequence_scene(path, particle_radius=None, overrides=None, base_dir=None):
     ov = dict(overrides or {})
     if particle_radius is not None:
         ov["atoms.particle_radius"] = float(particle_radius)
+    r = ov.get("atoms.particle_radius")
+    if r is None:
+        raise SceneError(f"{path}: atoms.particle_radius: give the simulation's particle radius "
+                         f"(--particle-radius R): it sets the sizes of the surface", path,
+                         "atoms.particle_radius")
+    if isinstance(r, (int, float)) and not isinstance(r, bool) and r > 0:
+        # the drawn disc and the repulsion radius h' in units of r until issue 14's
+        # "auto" sizes from the particles' spacing replace them
+        ov.setdefault("camera.sprite_radius", SPRITE_RADIUS * r)
+        ov.setdefault("effects.repulsion.radius", 2.0 * SPRITE_RADIUS * r)
     text = SEQUENCE_SCENE.replace("@FILE@", path.replace("\\", "\\\\").replace('"', '\\"'))
     return parse_scene(text, path=path, overrides=ov, base_dir=base_dir or os.path.dirname(path))
 
@@ -129,9 +141,15 @@ measure = true
 [atoms]
 shape = "file"
 file = "@FILE@"
+# The atoms jump from file to file once a frame and rest during its steps:
+# their velocities in Eq 36's F^q q' term would make the constraint chase a
+# motion that has already happened (a steady residual of 0.03-0.06 T on the
+# dam break, more steps do not remove it; DEVIATIONS N-SEQ-VELOCITY).
+velocities_from = "none"
 
 [surface]
 particle_count = 65536
+feedback = 20.0             # phi dt = 1 (a Newton step of Eq 33): 4 steps a frame hold |F - T| ~ 1e-3 T
 reseed_lost = true
 
 [camera]
@@ -143,6 +161,47 @@ height = 480
 
 [effects.repulsion]
 """
+
+
+SURFACE_ATOM_FRACTION = 0.75   # fewer neighbours than this x the 90th percentile: a surface atom
+
+
+def _surface_atom_indices(tree, x, radius):
+    """The atoms near the fluid's surface: fewer neighbours within `radius`
+    than 0.75 of the 90th percentile count (on the lattice of spacing 2 r
+    with radius 4 r: 33 inside, about 21 in the top layer, 27 in the one
+    below it)."""
+    counts = tree.query_ball_point(x, radius, return_length=True)
+    return np.flatnonzero(counts < SURFACE_ATOM_FRACTION * np.percentile(counts, 90))
+
+
+def surface_seeds(positions, radius, count, r, seed=1):
+    """Starting points for `count` particles on a volume of SPH atoms
+    (DEVIATIONS N-SEED-SURFACE): each at a random surface atom
+    (surface_atoms), moved out along the atom's outward direction (away from
+    its neighbours' centre) by the slab's iso height (0.97 r for the default
+    sizes) and sideways by up to one spacing, so that the constraint starts
+    next to the iso-surface. Seeded; float32 (count, 3)."""
+    x = np.asarray(positions, np.float64)
+    if len(x) < 8:
+        return None
+    tree = cKDTree(x)
+    counts = tree.query_ball_point(x, radius, return_length=True)
+    idx = np.flatnonzero(counts < SURFACE_ATOM_FRACTION * np.percentile(counts, 90))
+    if len(idx) < 2:
+        return None
+    nb = tree.query_ball_point(x[idx], radius)
+    out = np.array([x[i] - x[j].mean(axis=0) for i, j in zip(idx, nb)])
+    norm = np.linalg.norm(out, axis=1, keepdims=True)
+    out = np.where(norm > 1e-12 * radius, out / np.where(norm > 0, norm, 1.0), 0.0)
+    rng = np.random.default_rng(seed)
+    k = rng.integers(0, len(idx), count)
+    side = rng.normal(size=(count, 3))
+    side -= (side * out[k]).sum(1, keepdims=True) * out[k]
+    side *= (scale.SPACING * r * np.sqrt(rng.random((count, 1)))
+             / np.maximum(np.linalg.norm(side, axis=1, keepdims=True), 1e-30))
+    z = scale.slab_heights()[0] * r
+    return (x[idx][k] + out[k] * z + side).astype(np.float32)
 
 
 def hash_size_for(position_sets, cell, reach):
@@ -178,11 +237,14 @@ def _next_prime(n):
 def frame_velocities(prev, cur, mode, frame_time, surface_frame_time):
     """Atom velocities for the frame `cur` (a dict of positions, velocities,
     ids) after `prev` (None for frame 0), in units of the surface clock.
-    mode "files", "differences" or "auto" (files when cur carries velocities
-    and frame_time > 0). Returns (velocities float32 (N, 3), matched
+    mode "none" (zero: the atoms rest between their jumps from file to
+    file), "files", "differences" or "auto" (files when cur carries
+    velocities and frame_time > 0, else differences). Returns (velocities float32 (N, 3), matched
     fraction: atoms whose velocity came from a file or a match)."""
     x = np.asarray(cur["positions"], np.float64)
     n = len(x)
+    if mode == "none":
+        return np.zeros((n, 3), np.float32), 1.0
     use_files = mode == "files" or (mode == "auto" and cur["velocities"] is not None and frame_time > 0)
     if use_files:
         if cur["velocities"] is None or frame_time <= 0:

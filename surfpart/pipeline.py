@@ -114,6 +114,11 @@ class Pipeline(_lib.Releasable):
 
         self._upload_atoms(force=True)
         self.surface.seed(self.atom_positions, seed=self.seed)
+        r = scene.atoms.get("particle_radius")
+        if r is not None:     # a volume of SPH atoms: start the particles at its surface
+            near = frames.surface_seeds(self.atom_positions, radius, self.surface.count, r, seed=self.seed)
+            if near is not None:
+                self.surface.write(positions=near)
         self._last_stats = self._gpu_counters()
 
     # ------------------------------------------------------------------ atoms

@@ -3,13 +3,16 @@ stats.json with the run report (passes, draw calls, bytes moved, time per
 stage, per frame and in total) and, with --dump, the particle and atom
 arrays of every frame as .npy."""
 import json
+import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from .frames import sequence_scene
 from .gl import Context
 from .image import write_png
+from .io import SUFFIXES
 from .pipeline import Pipeline
 from .scene import load_scene
 
@@ -74,10 +77,19 @@ def _write_mp4(path, frames):
     vw.release()
 
 
+def open_scene(path, overrides=None):
+    """A scene file, or atom files to play (a folder, a {frame} pattern, one
+    file) as frames.sequence_scene."""
+    p = str(path)
+    if os.path.isdir(p) or os.path.splitext(p.replace("{", "").replace("}", ""))[1].lower() in SUFFIXES:
+        return sequence_scene(p, overrides=overrides)
+    return load_scene(p, overrides=overrides or None)
+
+
 def main(scene_path, out, overrides=None, backend=None, frames=None, dump=False, quiet=False, mp4=False):
     """`surfpart run`: loads the scene with its overrides, runs it, prints
     where the outputs went."""
-    scene = load_scene(scene_path, overrides=overrides or None)
+    scene = open_scene(scene_path, overrides)
     for w in scene.warnings:
         print(f"warning: {w}", file=sys.stderr)
     summary = run_scene(scene, out, backend=backend, frames=frames, dump=dump, quiet=quiet, mp4=mp4)

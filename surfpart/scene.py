@@ -449,7 +449,7 @@ SCHEMA["atoms"].update({
                    doc="box: the block's edges; round(extent / spacing) atoms along each, cell-centred"),
     "frame_time": Float(0.0, 0.0, doc="sequences: simulation seconds between two files (0: unknown); "
                                       "converts the files' velocities to the surface clock"),
-    "velocities_from": Choice("auto", ("auto", "files", "differences"),
+    "velocities_from": Choice("auto", ("auto", "files", "differences", "none"),
                               doc="sequences: the files' velocities (needs frame_time) or differences of "
                                   "positions between frames, matched by id; auto: files when they carry "
                                   "velocities and frame_time > 0"),
@@ -1108,8 +1108,13 @@ def _cross_checks(ctx, res, given, effects, effects_given, warnings):
                       f"surface.feedback * surface.dt = {_bnum(s['feedback'] * s['dt'])}: must be < 2 "
                       f"(Euler stability of Eq 33)")
     if s["threshold"] >= 1.0:
-        warnings.append(f"surface.threshold = {_fmt(s['threshold'])}: with c = 1 / W(0, h) a lone atom peaks "
-                        f"at F = 1, so only overlapping atoms have a surface")
+        if a["particle_radius"] is not None and "threshold" not in given["surface"]:
+            warnings.append(f"surface.threshold = {s['threshold']:.4g} (atoms.particle_radius, the slab rule): "
+                            f"a lone atom peaks at F = 1 < T, so isolated atoms (droplets of a splash) have no "
+                            f"surface where splashsurf draws one")
+        else:
+            warnings.append(f"surface.threshold = {_fmt(s['threshold'])}: with c = 1 / W(0, h) a lone atom "
+                            f"peaks at F = 1, so only overlapping atoms have a surface")
 
     # camera
     eye, tgt, up = (np.asarray(cam[k]) for k in ("eye", "target", "up"))
