@@ -74,6 +74,12 @@
     X(void, GenBuffers, (GLsizei n, GLuint * b))                                          \
     X(void, DeleteBuffers, (GLsizei n, const GLuint *b))                                  \
     X(void, DrawArrays, (GLenum mode, GLint first, GLsizei count))                        \
+    X(void, BindBuffer, (GLenum target, GLuint b))                                        \
+    X(void, BufferData, (GLenum target, GLsizeiptr size, const void *data, GLenum usage)) \
+    X(void, VertexAttribPointer, (GLuint index, GLint size, GLenum type, GLboolean norm,  \
+                                  GLsizei stride, const void *pointer))                   \
+    X(void, EnableVertexAttribArray, (GLuint index))                                      \
+    X(void, DrawElements, (GLenum mode, GLsizei count, GLenum type, const void *indices)) \
     X(void, GenQueries, (GLsizei n, GLuint * q))                                          \
     X(void, DeleteQueries, (GLsizei n, const GLuint *q))                                  \
     X(void, BeginQuery, (GLenum target, GLuint q))                                        \

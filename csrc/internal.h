@@ -48,4 +48,12 @@ int sp__all_finite(const float *v, size_t n);
 /* The resolved descriptor a hash was created with (hash.c). */
 sp_result sp__hash_desc(sp_hash *hash, sp_hash_desc *out);
 
+/* The camera of sp_surface_render (render.c), shared with the mesh renderer
+ * (mesh.c): column-major look-at and perspective matrices, the checks of a
+ * camera whose defaults are filled, and a 3-vector normalised in place. */
+void sp__view_matrix(const sp_camera *c, float m[16]);
+void sp__projection_matrix(const sp_camera *c, double aspect, float m[16]);
+sp_result sp__check_camera(const sp_camera *c);
+void sp__normalize(double v[3]);
+
 #endif

@@ -30,7 +30,7 @@ void sp_camera_defaults(sp_camera *c)
     }
 }
 
-static void sp__normalize(double v[3])
+void sp__normalize(double v[3])
 {
     double l = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
     if (l > 0) v[0] /= l, v[1] /= l, v[2] /= l;
@@ -44,7 +44,7 @@ static void sp__cross(const double a[3], const double b[3], double o[3])
 }
 
 /* Column-major look-at and perspective matrices, as gluLookAt/gluPerspective. */
-static void sp__view_matrix(const sp_camera *c, float m[16])
+void sp__view_matrix(const sp_camera *c, float m[16])
 {
     double f[3] = {c->target[0] - c->eye[0], c->target[1] - c->eye[1], c->target[2] - c->eye[2]};
     double up[3] = {c->up[0], c->up[1], c->up[2]}, s[3], u[3];
@@ -63,7 +63,7 @@ static void sp__view_matrix(const sp_camera *c, float m[16])
     m[15] = 1.0f;
 }
 
-static void sp__projection_matrix(const sp_camera *c, double aspect, float m[16])
+void sp__projection_matrix(const sp_camera *c, double aspect, float m[16])
 {
     double t = 1.0 / tan(c->fov_y_degrees * M_PI / 360.0);
     double n = c->near_plane, fa = c->far_plane;
@@ -75,7 +75,7 @@ static void sp__projection_matrix(const sp_camera *c, double aspect, float m[16]
     m[14] = (float)(2.0 * fa * n / (n - fa));
 }
 
-static sp_result sp__check_camera(const sp_camera *c)
+sp_result sp__check_camera(const sp_camera *c)
 {
     const float *groups[] = {c->eye, c->target, c->up, c->background, c->colour, c->light_dir};
     for (size_t i = 0; i < sizeof groups / sizeof *groups; ++i)

@@ -600,6 +600,19 @@ typedef struct sp_approx_desc {
 SP_API sp_result sp_surface_set_approx(sp_surface *s, const sp_approx_desc *desc);
 SP_API sp_result sp_surface_get_approx(sp_surface *s, sp_approx_desc *out);
 
+/* ---------------------------------------------------------------- meshes */
+
+/* A triangle mesh drawn through sp_camera (issue 17: a peer's surface, e.g.
+ * splashsurf's marching cubes, beside the particles). vertices: vertex_count
+ * x (x, y, z), finite; triangles: triangle_count x 3 indices below
+ * vertex_count. Flat shaded and lit as the sprites are (camera.colour,
+ * light_dir, background). Not part of the thesis' pipeline. */
+typedef struct sp_mesh sp_mesh;
+SP_API sp_result sp_mesh_create(sp_context *ctx, const float *vertices, int vertex_count,
+                                const uint32_t *triangles, int triangle_count, sp_mesh **out);
+SP_API void sp_mesh_destroy(sp_mesh *mesh);
+SP_API sp_result sp_mesh_render(sp_mesh *mesh, const sp_camera *camera, sp_texture *target);
+
 #ifdef __cplusplus
 }
 #endif

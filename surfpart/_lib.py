@@ -308,6 +308,10 @@ _SIGNATURES = {
     "sp_surface_read": (_R, [_P, c_float_p, c_float_p, c_float_p, c_float_p]),
     "sp_surface_write": (_R, [_P, c_float_p, c_float_p]),
     "sp_surface_render": (_R, [_P, C.POINTER(Camera), _P]),
+    # meshes (issue 17: a peer's surface through the same camera)
+    "sp_mesh_create": (_R, [_P, c_float_p, C.c_int, C.POINTER(C.c_uint32), C.c_int, C.POINTER(_P)]),
+    "sp_mesh_destroy": (None, [_P]),
+    "sp_mesh_render": (_R, [_P, C.POINTER(Camera), _P]),
     "sp_camera_defaults": (None, [C.POINTER(Camera)]),
     "sp_surface_get_stats": (_R, [_P, C.POINTER(SurfaceStats)]),
     "sp_surface_reset_stats": (_R, [_P]),
