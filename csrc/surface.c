@@ -82,6 +82,9 @@ static sp_result sp__validate(const sp_surface_desc *d, int max_tex)
     if (d->hash_function != SP_HASH_FUNCTION_FLOAT && d->hash_function != SP_HASH_FUNCTION_UINT32)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "hash_function = %d: must be 0 (FLOAT) or 1 (UINT32)",
                         d->hash_function);
+    if (d->atoms_at_rest != 0 && d->atoms_at_rest != 1)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "atoms_at_rest = %d: must be 0 (Eq 36) or 1 (atoms at rest)",
+                        d->atoms_at_rest);
     if (d->hash_method < SP_HASH_A || d->hash_method > SP_HASH_B)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "hash_method = %d: must be 0 (A), 1 (A culled) or 2 (B)",
                         d->hash_method);
@@ -480,6 +483,8 @@ sp_result sp_surface_step(sp_surface *s, int steps)
     sp_program_set_float(p, "u_max_step", 1, &d->max_step);
     sp_program_set_float(p, "u_eps_grad2", 1, &eps2);
     sp_program_set_float(p, "u_use_env", 1, &use_env);
+    float motion = d->atoms_at_rest ? 0.0f : 1.0f;
+    sp_program_set_float(p, "u_atom_motion", 1, &motion);
     sp_program_set_texture(p, "u_repulsion", 1, s->repulsion);
     float reseed = d->reseed_lost ? 1.0f : 0.0f, seed = (float)(d->seed % 65536u);
     sp_program_set_float(p, "u_reseed", 1, &reseed);

@@ -399,6 +399,10 @@ typedef struct sp_surface_desc {
     float trap_residual;     /* default 0.01 */
     int hash_function;       /* sp_hash_function the uploaded hash was built with (the
                                 constraint shader is compiled for one), default 0 (FLOAT) */
+    int atoms_at_rest;       /* 1: the uploaded atoms rest during the steps (they jump once a
+                                frame, as a played file sequence does): Eq 36 without its
+                                F^q q' term, P_env still advects along the surface (issue 17,
+                                DEVIATIONS N-SEQ-VELOCITY); 0 (default): the thesis' Eq 36 */
 } sp_surface_desc;
 
 typedef struct sp_surface_stats {

@@ -47,6 +47,8 @@ uniform float u_dt;
 uniform float u_max_step;       // bound on the correction per step, world units
 uniform float u_eps_grad2;      // F^x.F^x below this is degenerate
 uniform float u_use_env;        // 1: P_env of Eq 37; 0: P = P_repulsion only (Figure 12)
+uniform float u_atom_motion;    // 1: Eq 36's F^q.q' (atoms move during the step); 0: they rest
+                                // (a file sequence's atoms jump once a frame: N-SEQ-VELOCITY)
 uniform float u_reseed;         // 1: lost particles are re-seeded inside a random atom's sphere
 uniform float u_seed;
 uniform float u_step;
@@ -170,7 +172,7 @@ void main()
     vec3 vel = P;
     float status = 2.0;
     if (g2 >= u_eps_grad2) {
-        float lam = (dot(g_Fx, P) + g_Fq_qdot + u_feedback * (g_F - u_threshold)) / g2;  // Eq 36
+        float lam = (dot(g_Fx, P) + u_atom_motion * g_Fq_qdot + u_feedback * (g_F - u_threshold)) / g2;  // Eq 36
         vec3 corr = lam * g_Fx;
         float step_len = length(corr) * u_dt;
         status = 0.0;

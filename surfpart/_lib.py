@@ -140,6 +140,7 @@ class SurfaceDesc(C.Structure):
         ("trap_steps", C.c_int),
         ("trap_residual", C.c_float),
         ("hash_function", C.c_int),
+        ("atoms_at_rest", C.c_int),
     ]
 
 

@@ -141,11 +141,6 @@ measure = true
 [atoms]
 shape = "file"
 file = "@FILE@"
-# The atoms jump from file to file once a frame and rest during its steps:
-# their velocities in Eq 36's F^q q' term would make the constraint chase a
-# motion that has already happened (a steady residual of 0.03-0.06 T on the
-# dam break, more steps do not remove it; DEVIATIONS N-SEQ-VELOCITY).
-velocities_from = "none"
 
 [surface]
 particle_count = 65536

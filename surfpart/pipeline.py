@@ -89,7 +89,9 @@ class Pipeline(_lib.Releasable):
                                collision_filter=sp.get("collision_filter", True),
                                reseed_lost=sp.get("reseed_lost", False), seed=self.seed,
                                use_environment=fx.get("constraint", {}).get("environment", True),
-                               timing=timing, hash_function=hs.get("function", "float"), **params)
+                               timing=timing, hash_function=hs.get("function", "float"),
+                               atoms_at_rest=bool(sp.get("atoms_at_rest") or scene.atoms.get("sequence")),
+                               **params)
         self.dt = self.surface.params()["dt"]
         if "monopole" in fx:   # issue 8: the Adaptive Monopole Approximation (3.8.4), hash method B
             approx.enable_cells(self.hash)

@@ -454,6 +454,9 @@ SCHEMA["atoms"].update({
                                   "positions between frames, matched by id; auto: files when they carry "
                                   "velocities and frame_time > 0"),
 })
+SCHEMA["surface"]["atoms_at_rest"] = Bool(False, doc="the atoms rest during the surface steps (they jump once "
+                                                     "a frame): Eq 36 without F^q q' (always so for a file "
+                                                     "sequence; DEVIATIONS N-SEQ-VELOCITY)")
 SCHEMA["scene"]["measure"] = Bool(False, doc="read the particles back each frame for the run report's "
                                              "residual (and coverage, evenness)")
 

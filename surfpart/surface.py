@@ -83,14 +83,18 @@ class Surface(_lib.Releasable):
     draws), and so is one off the surface for trap_steps steps in a row
     (trapped in a pocket where F stays above T); hash_function: "float" (Eq 53
     in float arithmetic, the thesis') or "uint32" (the integer option,
-    DEVIATIONS N-HASH-UINT), as the uploaded SpatialHash was built with.
+    DEVIATIONS N-HASH-UINT), as the uploaded SpatialHash was built with;
+    atoms_at_rest: the uploaded atoms rest during the steps (a file
+    sequence's jump once a frame): Eq 36 without F^q q', P_env still
+    advects (DEVIATIONS N-SEQ-VELOCITY).
     Other keywords: radius (h), scale
     (c), threshold (T), feedback (phi), dt, max_step, eps_grad.
     """
 
     def __init__(self, ctx, particle_count=65536, hash_method="A", kernel="poly6",
                  use_environment=True, collision_filter=True, fmt="rgba32f", timing=False,
-                 reseed_lost=False, seed=1, trap_steps=None, hash_function="float", **params):
+                 reseed_lost=False, seed=1, trap_steps=None, hash_function="float", atoms_at_rest=False,
+                 **params):
         unknown = set(params) - set(PARAMS)
         if unknown:
             raise InvalidArgumentError(f"unknown surface parameter(s) {sorted(unknown)}: known {PARAMS}")
@@ -108,6 +112,7 @@ class Surface(_lib.Releasable):
         d.format = {"rgba32f": 0, "rgba16f": 1}[fmt]
         d.timing = int(bool(timing))
         d.reseed_lost = int(bool(reseed_lost))
+        d.atoms_at_rest = int(bool(atoms_at_rest))
         d.trap_steps = int(trap_steps or 0)
         d.seed = C.c_uint32(int(seed) & 0xFFFFFFFF).value or 1
         for k, v in params.items():

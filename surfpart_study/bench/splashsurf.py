@@ -1,0 +1,252 @@
+"""`bench splashsurf`: surface particles against splashsurf (issue 17), the
+marching-cubes reconstruction a user of SPH data would otherwise pick, on
+the same atom frames in one run.
+
+The frames: scenes/dam_break.toml (20,000 SPH atoms of radius r = 2.5 cm,
+100 frames) written by surfpart.frames.write_atom_frames and cached under
+out/cache/ (regenerated deterministically when the scene changes; --quick:
+a 288-atom block, 8 frames). Both tools read the same files:
+
+* splashsurf (pysplashsurf.reconstruct_surface, multithreaded, as its
+  documentation recommends: smoothing length 2 r, iso value 0.6, cube size
+  0.5 r and 0.75 r; its parameters in multiples of r) reconstructs every
+  frame from scratch.
+* surface particles play the frames as one run (surfpart.frames
+  .sequence_scene: 65,536 particles, constraint and repulsion, the sizes
+  from r), with the fewest steps per frame of STEPS that hold the mean
+  residual |F - T| / T below 1e-3 over the first frames.
+
+The frames are interleaved (ours, splashsurf 0.5 r, splashsurf 0.75 r, then
+the next frame), so a drifting load falls on both. Ours is timed per frame
+as the Pipeline run report gives it (atom file read, hash build and upload,
+the steps; passes fenced by glFinish), without the render; splashsurf's
+time is the reconstruction call's wall clock. Agreement on every
+AGREE_EVERY-th frame: each particle's distance to splashsurf's 0.5 r mesh
+(exact point-triangle distances, surfpart_study.mesh_measures) in units of
+r, and the fraction of the mesh's area with a particle within r. Images:
+ours beside splashsurf's mesh through the same camera (csrc/mesh.c).
+"""
+import hashlib
+import json
+import time
+
+import numpy as np
+import pysplashsurf
+from scipy.spatial import cKDTree
+
+from . import constraint as C
+from .timing import markdown_table, write_csv
+from surfpart import paths, scale
+from surfpart.frames import sequence_scene, write_atom_frames
+from surfpart.image import write_png
+from surfpart.io import read_points
+from surfpart.mesh import Mesh
+from surfpart.pipeline import Pipeline
+from surfpart.scene import load_scene
+from surfpart_study.compare import side_by_side
+from surfpart_study.mesh_measures import area_within, mesh_area, point_mesh_distances
+
+CUBES = (0.5, 0.75)             # splashsurf cube sizes, in r
+STEPS = (2, 3, 4, 6, 8)         # steps per frame tried
+RESIDUAL_TARGET = 1e-3          # mean |F - T| / T
+TARGET_RATIO = 1.0 / 3.0        # ours <= 1/3 of splashsurf's ms at 0.5 r
+TARGET_MEDIAN, TARGET_P95, TARGET_AREA = 0.5, 1.5, 0.95
+QUICK = {"atoms.extent": [0.4, 0.3, 0.3], "atoms.center": [0.2, 0.15, 0.15],
+         "effects.walls.box_max": [0.8, 0.6, 0.3], "scene.frames": 8}
+CACHE_VERSION = 1               # bump when write_atom_frames changes what it writes
+
+
+def dam_break_frames(quick=False, root=None):
+    """The dam break's atom frames, cached under out/cache/dam_break-<key>/
+    (never in the repository): the key hashes the scene, so a changed
+    scene regenerates them. Returns (folder, scene)."""
+    sc = load_scene(paths.SCENES / "dam_break.toml", QUICK if quick else None)
+    desc = {k: v for k, v in sc.to_dict().items() if k not in ("path", "warnings")}
+    desc["version"] = CACHE_VERSION
+    key = hashlib.sha256(json.dumps(desc, sort_keys=True, default=str).encode()).hexdigest()[:12]
+    folder = (root or paths.ROOT / "out" / "cache") / f"dam_break-{key}"
+    manifest = folder / "manifest.json"
+    if not (manifest.is_file() and json.loads(manifest.read_text()).get("frames") == sc.frames):
+        t = time.perf_counter()
+        write_atom_frames(sc, folder, ".vtk", progress=False)
+        manifest.write_text(json.dumps({"frames": sc.frames, "scene": desc,
+                                        "seconds": time.perf_counter() - t}, default=str, indent=1))
+    return folder, sc
+
+
+def splashsurf_mesh(x, r, cube):
+    """(seconds, vertices, triangles) of pysplashsurf's reconstruction; its
+    smoothing length and cube size are multiples of r (pysplashsurf 0.14.1's
+    reconstruct_surface, whatever its docstring says: given in metres they
+    make a kernel r times too small)."""
+    x = np.ascontiguousarray(x, np.float32)
+    t = time.perf_counter()
+    rec = pysplashsurf.reconstruct_surface(x, particle_radius=r, rest_density=1000.0,
+                                           smoothing_length=scale.SPLASHSURF_SMOOTHING, cube_size=cube,
+                                           iso_surface_threshold=scale.SPLASHSURF_ISO, multi_threading=True)
+    dt = time.perf_counter() - t
+    m = rec.mesh
+    return dt, np.asarray(m.vertices), np.asarray(m.triangles, np.int64)
+
+
+def lone_atoms(x, r, T):
+    """Atoms whose own F (Eq 43 at the atom, c = 1 / W(0, h), h = 4 r) is
+    below T: no surface of ours around them, where splashsurf draws a
+    droplet (its colour field peaks at 1 > 0.6 on a lone particle)."""
+    h = scale.SURFACE_RADIUS * r
+    tree = cKDTree(x)
+    pairs = tree.sparse_distance_matrix(tree, h, output_type="coo_matrix")
+    F = np.ones(len(x))
+    np.add.at(F, pairs.row, np.clip(1.0 - pairs.data ** 2 / h ** 2, 0, None) ** 3)
+    return int((F < T).sum())
+
+
+def _scene(folder, r, steps, frames, count, camera=None):
+    ov = {"scene.steps_per_frame": steps, "scene.frames": frames, "surface.particle_count": count}
+    for k in ("eye", "target", "auto_frame", "width", "height"):
+        if camera is not None:
+            ov[f"camera.{k}"] = camera[k]
+    return sequence_scene(folder, r, overrides=ov)
+
+
+def _play(ctx, sc, frames, on_frame=None):
+    """Plays `frames` frames; returns the per-frame rows and the pipeline's settle record."""
+    rows = []
+    with Pipeline(ctx, sc) as pipe:
+        t0 = time.perf_counter()
+        pipe.settle()
+        first = (time.perf_counter() - t0) * 1e3
+        for f in range(frames):
+            _, rec = pipe.frame(render=False)
+            m = rec["measures"]
+            row = {"frame": f, "ours_ms": rec["ms"]["frame_total"], "residual": m["residual"],
+                   "residual_p95": m["residual_p95"], "lost_fraction": m["lost_fraction"],
+                   "hash_ms": rec["ms"]["hash_build_and_upload"], "constraint_ms": rec["ms"]["constraint"],
+                   "repulsion_ms": rec["ms"]["repulsion_search"] + rec["ms"]["repulsion_integrate"]}
+            if on_frame is not None:
+                on_frame(pipe, f, row)
+            rows.append(row)
+        return rows, {"settle_ms": first, "settle_steps": sc.settle_steps}
+
+
+def run(out, backend=None, quick=False, repeats=None):
+    out = C.out_dir(out)
+    folder, dam = dam_break_frames(quick)
+    r = dam.atoms["particle_radius"]
+    n_frames = dam.frames
+    count = 4096 if quick else 65536
+    sweep_frames = n_frames if quick else 20
+    agree_every = 2 if quick else 5
+    shown = sorted({0, n_frames // 4, n_frames // 2, n_frames - 1})
+    T = scale.slab_threshold()
+    with C.open_context(backend) as ctx:
+        # -- steps per frame: the fewest that hold the residual
+        sweep = []
+        for s in STEPS:
+            rows, _ = _play(ctx, _scene(folder, r, s, sweep_frames, count), sweep_frames)
+            worst = max(x["residual"] for x in rows[1:]) if len(rows) > 1 else rows[0]["residual"]
+            sweep.append({"steps": s, "worst_mean_residual": worst,
+                          "ours_ms": float(np.median([x["ours_ms"] for x in rows[1:] or rows]))})
+            print(f"steps {s}: worst frame mean residual {worst:.2e}", flush=True)
+            if worst < RESIDUAL_TARGET:
+                break
+        steps = sweep[-1]["steps"]
+        held = sweep[-1]["worst_mean_residual"] < RESIDUAL_TARGET
+
+        # -- the run: ours and splashsurf interleaved frame by frame
+        images = {}
+
+        def on_frame(pipe, f, row):
+            x = read_points(pipe.scene.atoms["paths"][f])["positions"]
+            for cube in CUBES:
+                dt, v, t = splashsurf_mesh(x, r, cube)
+                row[f"splashsurf_{cube}_ms"] = dt * 1e3
+                row[f"splashsurf_{cube}_triangles"] = len(t)
+                if cube == CUBES[0]:
+                    mesh = (v, t)
+            row["atoms"] = len(x)
+            row["lone_atoms"] = lone_atoms(x.astype(np.float64), r, T)
+            if f % agree_every == 0 or f in shown:
+                st = pipe.surface.read(("position",))
+                p = st["position"][st["status"] != 1]
+                d = point_mesh_distances(p, *mesh) / r
+                row["dist_median_r"] = float(np.median(d))
+                row["dist_p95_r"] = float(np.percentile(d, 95))
+                row["area_within_r"] = area_within(*mesh, p, r)
+                row["mesh_area_m2"] = mesh_area(*mesh)
+            if f in shown:
+                cam = pipe.camera()
+                c = pipe.scene.camera
+                with Mesh(ctx, *mesh) as mm:
+                    images[f] = (pipe.render(), mm.render(cam, c["width"], c["height"]))
+
+        sc = _scene(folder, r, steps, n_frames, count, None if quick else dam.camera)
+        rows, first = _play(ctx, sc, n_frames, on_frame)
+        header = C.header(ctx, "Surface particles against splashsurf on the same frames",
+                          f"dam break (scenes/dam_break.toml{' at the --quick size' if quick else ''}): "
+                          f"{dam.atoms['count']} atoms of r = {r} m, {n_frames} frames; {count} particles "
+                          f"(frames.sequence_scene: constraint + repulsion, h = 4 r, T = {T:.4f}); "
+                          f"pysplashsurf {getattr(pysplashsurf, '__version__', '0.14.1')} multithreaded")
+    for f, (ours, theirs) in images.items():
+        write_png(out / f"frame_{f:04d}.png", side_by_side(ours, theirs))
+    write_csv(out / "frames.csv", rows)
+    write_csv(out / "steps.csv", sweep)
+    _report(out, header, rows, sweep, steps, held, first, r, shown)
+    return 0
+
+
+def _med(rows, k):
+    v = [x[k] for x in rows if k in x and x[k] == x[k]]
+    return float(np.median(v)) if v else float("nan")
+
+
+def _report(out, header, rows, sweep, steps, held, first, r, shown):
+    later = rows[1:] or rows
+    ours = _med(later, "ours_ms")
+    ss = {c: _med(later, f"splashsurf_{c}_ms") for c in CUBES}
+    ratio = ours / ss[CUBES[0]]
+    agree = [x for x in rows if "dist_median_r" in x]
+    dmed, dp95 = _med(agree, "dist_median_r"), _med(agree, "dist_p95_r")
+    area = _med(agree, "area_within_r")
+    worst_area = min(agree, key=lambda x: x["area_within_r"])
+    worst_res = max(later, key=lambda x: x["residual"])
+    lone = max(rows, key=lambda x: x["lone_atoms"])
+
+    def met(ok):
+        return "met" if ok else "missed"
+
+    L = header + [
+        "## Targets", "",
+        f"- Time: surface particles {ours:.0f} ms per frame (median over frames 1-{len(rows) - 1}), splashsurf "
+        f"{ss[0.5]:.0f} ms at cube 0.5 r and {ss[0.75]:.0f} ms at 0.75 r: ours is {ratio:.2f} x splashsurf's "
+        f"0.5 r time; the target (<= {TARGET_RATIO:.2f} x) is **{met(ratio <= TARGET_RATIO)}**"
+        + ("" if ratio <= TARGET_RATIO else f" by a factor {ratio / TARGET_RATIO:.1f}") + ".",
+        f"- Residual: {steps} steps per frame "
+        + (f"hold the mean |F - T| / T below {RESIDUAL_TARGET:g} over the sweep's frames"
+           if held else f"(the most tried) do not hold the mean |F - T| / T below {RESIDUAL_TARGET:g}")
+        + f"; over the whole run its worst frame is {worst_res['residual']:.2e} (frame {worst_res['frame']}), "
+        f"{sum(x['residual'] >= RESIDUAL_TARGET for x in later)} of {len(later)} frames at or above it.",
+        f"- Agreement (median over the {len(agree)} measured frames): median distance of a particle to "
+        f"splashsurf's 0.5 r mesh {dmed:.3f} r (target <= {TARGET_MEDIAN} r: **{met(dmed <= TARGET_MEDIAN)}**), "
+        f"95th percentile {dp95:.3f} r (<= {TARGET_P95} r: **{met(dp95 <= TARGET_P95)}**), mesh area with a "
+        f"particle within r {100 * area:.1f} % (>= {100 * TARGET_AREA:.0f} %: **{met(area >= TARGET_AREA)}**).",
+        "", "## Where splashsurf wins", "",
+        f"- Per frame, on this machine: splashsurf at 0.5 r takes {ss[0.5]:.0f} ms, {ratio:.1f} x less than our "
+        f"{ours:.0f} ms; at 0.75 r {ss[0.75]:.0f} ms. Our frame is spent in the hash build and upload "
+        f"({_med(later, 'hash_ms'):.0f} ms: the atoms move every frame), the constraint steps "
+        f"({_med(later, 'constraint_ms'):.0f} ms) and the repulsion ({_med(later, 'repulsion_ms'):.0f} ms) "
+        f"on a software rasteriser; splashsurf runs native code on the same two cores.",
+        f"- A first frame from scratch: ours seeds and settles ({first['settle_steps']} steps, "
+        f"{first['settle_ms']:.0f} ms) before frame 0, {first['settle_ms'] / ss[0.5]:.1f} x splashsurf's "
+        f"frame; splashsurf needs nothing from the previous frame.",
+        f"- Splashes and thin sheets: an atom whose own F is below T has no surface of ours (T = "
+        f"{scale.slab_threshold():.3f} > 1, the peak of a lone atom), where splashsurf draws a droplet: up to "
+        f"{lone['lone_atoms']} of {lone['atoms']} atoms in frame {lone['frame']}. The least covered measured "
+        f"frame is {worst_area['frame']}: {100 * (1 - worst_area['area_within_r']):.1f} % of splashsurf's mesh "
+        f"has no particle within r.",
+        "", "## Steps per frame (the sweep over the first frames)", "", markdown_table(sweep), "",
+        "## Per frame", "",
+        markdown_table(rows, ["frame", "atoms", "lone_atoms", "ours_ms", "splashsurf_0.5_ms", "splashsurf_0.75_ms",
+                              "residual", "residual_p95", "dist_median_r", "dist_p95_r", "area_within_r"]), "",
+        f"Images: frame_{shown[0]:04d}.png ... (ours left, splashsurf's 0.5 r mesh right, one camera).", ""]
+    (out / "report.md").write_text("\n".join(L))
