@@ -1110,14 +1110,12 @@ def _cross_checks(ctx, res, given, effects, effects_given, warnings):
         raise ctx.bad("surface.feedback", s["feedback"],
                       f"surface.feedback * surface.dt = {_bnum(s['feedback'] * s['dt'])}: must be < 2 "
                       f"(Euler stability of Eq 33)")
-    if s["threshold"] >= 1.0:
-        if a["particle_radius"] is not None and "threshold" not in given["surface"]:
-            warnings.append(f"surface.threshold = {s['threshold']:.4g} (atoms.particle_radius, the slab rule): "
-                            f"a lone atom peaks at F = 1 < T, so isolated atoms (droplets of a splash) have no "
-                            f"surface where splashsurf draws one")
-        else:
-            warnings.append(f"surface.threshold = {_fmt(s['threshold'])}: with c = 1 / W(0, h) a lone atom "
-                            f"peaks at F = 1, so only overlapping atoms have a surface")
+    # A threshold the slab rule derived (atoms.particle_radius) is above 1 by
+    # design (isolated atoms, droplets, have no surface: DEVIATIONS N-SCALE-T,
+    # measured by bench splashsurf); one set by hand is probably a mistake.
+    if s["threshold"] >= 1.0 and (a["particle_radius"] is None or "threshold" in given["surface"]):
+        warnings.append(f"surface.threshold = {_fmt(s['threshold'])}: with c = 1 / W(0, h) a lone atom "
+                        f"peaks at F = 1, so only overlapping atoms have a surface")
 
     # camera
     eye, tgt, up = (np.asarray(cam[k]) for k in ("eye", "target", "up"))
