@@ -223,14 +223,20 @@ class Pipeline(_lib.Releasable):
                 "search_ms": n.get("search_ms", 0.0), "integrate_ms": n.get("integrate_ms", 0.0),
                 "dispersion_ms": n.get("dispersion_ms", 0.0)}
 
-    def step_particles(self, n):
+    def step_particles(self, n, distribute=None):
         """n surface steps: repulsion (passes 1-2, Eq 47), constraint (Eq 36)
-        and dispersion when due (Figure 14 with Figure 15's step 2)."""
+        and dispersion when due (Figure 14 with Figure 15's step 2). With
+        `distribute` < n, only the first `distribute` steps run the
+        distribution passes; the rest are constraint steps with P_repulsion
+        cleared (scene.distribution_steps_per_frame)."""
         passes = []
         if "constraint" not in self.scene.effects:
             return passes
-        for _ in range(int(n)):
-            if self.neighbours is not None:
+        k = int(n) if distribute is None else min(int(distribute), int(n))
+        for i in range(int(n)):
+            if self.neighbours is not None and i == k and k > 0:
+                self.surface.clear_repulsion()
+            if self.neighbours is not None and i < k:
                 self.neighbours.step()
                 passes += ["positions", "repulsion", "repulsion_integrate"]
             self.surface.step(1)
@@ -288,7 +294,8 @@ class Pipeline(_lib.Releasable):
         t1 = _now()
         uploaded = self._upload_atoms() if moved else False
         t2 = _now()
-        passes = (["hash_upload"] if uploaded else []) + self.step_particles(self.scene.steps_per_frame)
+        passes = (["hash_upload"] if uploaded else []) + self.step_particles(
+            self.scene.steps_per_frame, self.scene.distribution_steps_per_frame)
         image = None
         if render:
             image = self.render()

@@ -227,6 +227,10 @@ class OptFloat(Float):
     """A Float whose default None means "resolved from other keys"."""
 
 
+class OptInt(Int):
+    """An Int whose default None means "resolved from other keys"."""
+
+
 class Bool(Spec):
     def check(self, ctx, key, v):
         if not isinstance(v, bool):
@@ -457,6 +461,9 @@ SCHEMA["atoms"].update({
 SCHEMA["surface"]["atoms_at_rest"] = Bool(False, doc="the atoms rest during the surface steps (they jump once "
                                                      "a frame): Eq 36 without F^q q' (always so for a file "
                                                      "sequence; DEVIATIONS N-SEQ-VELOCITY)")
+SCHEMA["scene"]["distribution_steps_per_frame"] = OptInt(None, 0, 10000, doc="of a frame's steps, the first this "
+                                                       "many also run the distribution passes (repulsion, "
+                                                       "dispersion); default: all")
 SCHEMA["scene"]["measure"] = Bool(False, doc="read the particles back each frame for the run report's "
                                              "residual (and coverage, evenness)")
 
@@ -488,6 +495,7 @@ class Scene:
     overrides: dict = field(default_factory=dict)
     base_dir: str = field(default=".", repr=False)
     measure: bool = False
+    distribution_steps_per_frame: int = None
     _raw: dict = field(default_factory=dict, repr=False, compare=False)
 
     def enabled(self, name):
@@ -503,7 +511,8 @@ class Scene:
             "path": self.path, "name": self.name, "description": self.description,
             "seed": self.seed, "frames": self.frames, "steps_per_frame": self.steps_per_frame,
             "settle_steps": self.settle_steps, "atom_steps_per_frame": self.atom_steps_per_frame,
-            "measure": self.measure, "atoms": copy.deepcopy(self.atoms), "hash": dict(self.hash), "surface": dict(self.surface),
+            "measure": self.measure, "distribution_steps_per_frame": self.distribution_steps_per_frame,
+            "atoms": copy.deepcopy(self.atoms), "hash": dict(self.hash), "surface": dict(self.surface),
             "camera": copy.deepcopy(self.camera), "effects": copy.deepcopy(self.effects),
             "warnings": list(self.warnings), "overrides": dict(self.overrides),
         }
@@ -705,7 +714,8 @@ def _build(raw, path, overrides, base_dir):
                  settle_steps=sc["settle_steps"], atom_steps_per_frame=sc["atom_steps_per_frame"],
                  atoms=res["atoms"], hash=res["hash"], surface=res["surface"], camera=res["camera"],
                  effects=effects, warnings=warnings, overrides=dict(overrides), base_dir=base_dir,
-                 _raw=file_raw, measure=sc["measure"])
+                 _raw=file_raw, measure=sc["measure"],
+                 distribution_steps_per_frame=sc["distribution_steps_per_frame"])
 
 
 # ---------------------------------------------------------------- atoms

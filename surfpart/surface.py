@@ -193,6 +193,12 @@ class Surface(_lib.Releasable):
         call("sp_surface_write", self._h, fptr(p) if p is not None else None,
              fptr(r) if r is not None else None)
 
+    def clear_repulsion(self):
+        """P_repulsion to zero (xyz) and sigma to -1 ("unknown", w): the
+        constraint steps after a frame's distribution steps add no stale
+        repulsion (a clear on the GPU, nothing crosses the bus)."""
+        call("sp_texture_clear", C.c_void_p(self.texture_handle(3)), fptr(np.array([0, 0, 0, -1], np.float32)))
+
     def render_texture(self, camera, width, height):
         """Renders into this surface's RGBA32F target (reused while the size
         holds) and returns the Texture, without reading it back."""

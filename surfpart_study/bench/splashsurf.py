@@ -47,7 +47,8 @@ from surfpart_study.compare import side_by_side
 from surfpart_study.mesh_measures import area_within, mesh_area, point_mesh_distances
 
 CUBES = (0.5, 0.75)             # splashsurf cube sizes, in r
-STEPS = (2, 3, 4, 6, 8)         # steps per frame tried
+STEPS = (4, 6, 8, 12)           # steps per frame tried
+DISTRIBUTION_STEPS = 2          # of them, the first two also run the repulsion passes
 RESIDUAL_TARGET = 1e-3          # mean |F - T| / T
 TARGET_RATIO = 1.0 / 3.0        # ours <= 1/3 of splashsurf's ms at 0.5 r
 TARGET_MEDIAN, TARGET_P95, TARGET_AREA = 0.5, 1.5, 0.95
@@ -102,7 +103,8 @@ def lone_atoms(x, r, T):
 
 
 def _scene(folder, r, steps, frames, count, camera=None):
-    ov = {"scene.steps_per_frame": steps, "scene.frames": frames, "surface.particle_count": count}
+    ov = {"scene.steps_per_frame": steps, "scene.frames": frames, "surface.particle_count": count,
+          "scene.distribution_steps_per_frame": DISTRIBUTION_STEPS}
     for k in ("eye", "target", "auto_frame", "width", "height"):
         if camera is not None:
             ov[f"camera.{k}"] = camera[k]
