@@ -133,7 +133,8 @@ def sequence_scene(path, particle_radius=None, overrides=None, base_dir=None):
 SEQUENCE_SCENE = """
 [scene]
 description = "an atom-file sequence played with temporal coherence (issue 17)"
-steps_per_frame = 4
+steps_per_frame = 6               # constraint steps a frame (bench splashsurf measures the residual they hold)
+distribution_steps_per_frame = 2  # the first two also spread the particles (repulsion)
 settle_steps = 60
 atom_steps_per_frame = 0
 measure = true
@@ -144,7 +145,7 @@ file = "@FILE@"
 
 [surface]
 particle_count = 65536
-feedback = 20.0             # phi dt = 1 (a Newton step of Eq 33): 4 steps a frame hold |F - T| ~ 1e-3 T
+feedback = 20.0             # phi dt = 1: a Newton step of Eq 33 (the thesis' phi = 8 at dt = 0.05 is 0.4)
 reseed_lost = true
 
 [camera]

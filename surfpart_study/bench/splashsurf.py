@@ -14,7 +14,10 @@ a 288-atom block, 8 frames). Both tools read the same files:
 * surface particles play the frames as one run (surfpart.frames
   .sequence_scene: 65,536 particles, constraint and repulsion, the sizes
   from r), with the fewest steps per frame of STEPS that hold the mean
-  residual |F - T| / T below 1e-3 over the first frames.
+  residual |F - T| / T below 1e-3 over the first frames; the first two
+  steps of each frame also run the repulsion passes (a tangential push on
+  a curved surface leaves a residual floor of about 3e-3 T that more
+  constraint steps do not lower while it acts).
 
 The frames are interleaved (ours, splashsurf 0.5 r, splashsurf 0.75 r, then
 the next frame), so a drifting load falls on both. Ours is timed per frame
