@@ -65,7 +65,11 @@ def dam_break_frames(quick=False, root=None):
     (never in the repository): the key hashes the scene, so a changed
     scene regenerates them. Returns (folder, scene)."""
     sc = load_scene(paths.SCENES / "dam_break.toml", QUICK if quick else None)
-    desc = {k: v for k, v in sc.to_dict().items() if k not in ("path", "warnings")}
+    # the key: what the atom frames depend on (not the surface's settings)
+    d = sc.to_dict()
+    desc = {"atoms": d["atoms"], "seed": d["seed"], "frames": d["frames"],
+            "atom_steps_per_frame": d["atom_steps_per_frame"],
+            "effects": {k: v for k, v in d["effects"].items() if k in ("sph", "gravity", "walls", "bullet")}}
     desc["version"] = CACHE_VERSION
     key = hashlib.sha256(json.dumps(desc, sort_keys=True, default=str).encode()).hexdigest()[:12]
     folder = (root or paths.ROOT / "out" / "cache") / f"dam_break-{key}"
