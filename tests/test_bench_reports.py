@@ -12,7 +12,7 @@ import pytest
 
 from conftest import backend_name
 import subproc
-from surfpart_study.bench import accuracy, constraint, effects, pipeline, tables
+from surfpart_study.bench import accuracy, constraint, effects, pipeline, splashsurf, tables
 
 ROOT = Path(__file__).resolve().parent.parent
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -157,3 +157,21 @@ def test_bench_cli_constraint(tmp_path):
         pytest.skip(p.stderr.strip())
     assert p.returncode == 0, p.stderr
     assert _rows(tmp_path / "constraint.csv")
+
+
+def test_splashsurf_report(tmp_path, monkeypatch):
+    """bench splashsurf --quick: both tools on every frame of the small dam
+    break (cached under a temporary root), agreement on every second frame,
+    the images side by side."""
+    monkeypatch.setattr(splashsurf.paths, "ROOT", tmp_path / "repo")
+    _run(splashsurf, tmp_path)
+    _check(tmp_path, ["frames.csv", "steps.csv"], ["frame_0000.png", "frame_0007.png"])
+    rows = _rows(tmp_path / "frames.csv")
+    assert [int(r["frame"]) for r in rows] == list(range(8))
+    assert (tmp_path / "repo" / "out" / "cache").is_dir()
+    for r in rows:
+        assert _num(r["splashsurf_0.5_ms"]) > 0 and int(r["splashsurf_0.5_triangles"]) > 0
+        if r["dist_median_r"]:
+            # the particles lie on splashsurf's surface to within a particle radius
+            assert 0 <= _num(r["dist_median_r"]) < 1.0 and 0 < _num(r["area_within_r"]) <= 1.0
+        assert _num(r["residual"]) < 0.05
