@@ -129,7 +129,8 @@ def _play(ctx, sc, frames, on_frame=None):
             _, rec = pipe.frame(render=False)
             m = rec["measures"]
             row = {"frame": f, "ours_ms": rec["ms"]["frame_total"], "residual": m["residual"],
-                   "residual_p95": m["residual_p95"], "lost_fraction": m["lost_fraction"],
+                   "residual_median": m["residual_median"], "residual_p95": m["residual_p95"],
+                   "within_1e-3": m["within_1e-3"], "lost_fraction": m["lost_fraction"],
                    "hash_ms": rec["ms"]["hash_build_and_upload"], "constraint_ms": rec["ms"]["constraint"],
                    "repulsion_ms": rec["ms"]["repulsion_search"] + rec["ms"]["repulsion_integrate"]}
             if on_frame is not None:
@@ -155,6 +156,7 @@ def run(out, backend=None, quick=False, repeats=None):
             rows, _ = _play(ctx, _scene(folder, r, s, sweep_frames, count), sweep_frames)
             worst = max(x["residual"] for x in rows[1:]) if len(rows) > 1 else rows[0]["residual"]
             sweep.append({"steps": s, "worst_mean_residual": worst,
+                          "worst_median_residual": max(x["residual_median"] for x in rows[1:] or rows),
                           "ours_ms": float(np.median([x["ours_ms"] for x in rows[1:] or rows]))})
             print(f"steps {s}: worst frame mean residual {worst:.2e}", flush=True)
             if worst < RESIDUAL_TARGET:
@@ -234,7 +236,12 @@ def _report(out, header, rows, sweep, steps, held, first, r, shown):
         + (f"hold the mean |F - T| / T below {RESIDUAL_TARGET:g} over the sweep's frames"
            if held else f"(the most tried) do not hold the mean |F - T| / T below {RESIDUAL_TARGET:g}")
         + f"; over the whole run its worst frame is {worst_res['residual']:.2e} (frame {worst_res['frame']}), "
-        f"{sum(x['residual'] >= RESIDUAL_TARGET for x in later)} of {len(later)} frames at or above it.",
+        f"{sum(x['residual'] >= RESIDUAL_TARGET for x in later)} of {len(later)} frames at or above it; the median "
+        f"particle's residual is {_med(later, 'residual_median'):.1e} and {100 * _med(later, 'within_1e-3'):.0f} % "
+        f"of the particles are within 1e-3 T in the median frame (the mean is carried by a few particles far "
+        f"off). The cheapest setting of the sweep, {sweep[0]['steps']} steps, takes {sweep[0]['ours_ms']:.0f} ms a "
+        f"frame over the sweep's frames ({sweep[0]['ours_ms'] / ss[0.5]:.1f} x splashsurf's 0.5 r time of this "
+        f"run) at a worst mean residual of {sweep[0]['worst_mean_residual']:.1e}.",
         f"- Agreement (median over the {len(agree)} measured frames): median distance of a particle to "
         f"splashsurf's 0.5 r mesh {dmed:.3f} r (target <= {TARGET_MEDIAN} r: **{met(dmed <= TARGET_MEDIAN)}**), "
         f"95th percentile {dp95:.3f} r (<= {TARGET_P95} r: **{met(dp95 <= TARGET_P95)}**), mesh area with a "
@@ -256,6 +263,7 @@ def _report(out, header, rows, sweep, steps, held, first, r, shown):
         "", "## Steps per frame (the sweep over the first frames)", "", markdown_table(sweep), "",
         "## Per frame", "",
         markdown_table(rows, ["frame", "atoms", "lone_atoms", "ours_ms", "splashsurf_0.5_ms", "splashsurf_0.75_ms",
-                              "residual", "residual_p95", "dist_median_r", "dist_p95_r", "area_within_r"]), "",
+                              "residual", "residual_median", "residual_p95", "dist_median_r", "dist_p95_r",
+                              "area_within_r"]), "",
         f"Images: frame_{shown[0]:04d}.png ... (ours left, splashsurf's 0.5 r mesh right, one camera).", ""]
     (out / "report.md").write_text("\n".join(L))
