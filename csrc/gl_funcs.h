@@ -81,6 +81,7 @@
     X(void, DisableVertexAttribArray, (GLuint i))                                         \
     X(void, BindAttribLocation, (GLuint p, GLuint i, const GLchar *name))                 \
     X(void, DrawArrays, (GLenum mode, GLint first, GLsizei count))                        \
+    X(void, DrawElements, (GLenum mode, GLsizei count, GLenum type, const void *indices)) \
     X(void, GenQueries, (GLsizei n, GLuint * q))                                          \
     X(void, DeleteQueries, (GLsizei n, const GLuint *q))                                  \
     X(void, BeginQuery, (GLenum target, GLuint q))                                        \

@@ -485,6 +485,10 @@ typedef struct sp_surface_desc {
     float trap_residual;     /* default 0.01 */
     int hash_function;       /* sp_hash_function the uploaded hash was built with (the
                                 constraint shader is compiled for one), default 0 (FLOAT) */
+    int atoms_at_rest;       /* 1: the uploaded atoms rest during the steps (they jump once a
+                                frame, as a played file sequence does): Eq 36 without its
+                                F^q q' term, P_env still advects along the surface (issue 17,
+                                DEVIATIONS N-SEQ-VELOCITY); 0 (default): the thesis' Eq 36 */
     unsigned zero_is_value;  /* SP_SURFACE_ZERO_* bits: those fields hold a real 0 */
 } sp_surface_desc;
 
@@ -709,6 +713,19 @@ typedef struct sp_approx_desc {
  * back to the exact default. */
 SP_API sp_result sp_surface_set_approx(sp_surface *s, const sp_approx_desc *desc);
 SP_API sp_result sp_surface_get_approx(sp_surface *s, sp_approx_desc *out);
+
+/* ---------------------------------------------------------------- meshes */
+
+/* A triangle mesh drawn through sp_camera (issue 17: a peer's surface, e.g.
+ * splashsurf's marching cubes, beside the particles). vertices: vertex_count
+ * x (x, y, z), finite; triangles: triangle_count x 3 indices below
+ * vertex_count. Flat shaded and lit as the sprites are (camera.colour,
+ * light_dir, background). Not part of the thesis' pipeline. */
+typedef struct sp_mesh sp_mesh;
+SP_API sp_result sp_mesh_create(sp_context *ctx, const float *vertices, int vertex_count,
+                                const uint32_t *triangles, int triangle_count, sp_mesh **out);
+SP_API void sp_mesh_destroy(sp_mesh *mesh);
+SP_API sp_result sp_mesh_render(sp_mesh *mesh, const sp_camera *camera, sp_texture *target);
 
 #ifdef __cplusplus
 }

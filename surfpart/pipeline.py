@@ -25,15 +25,12 @@ import time
 
 import numpy as np
 
-from . import _lib, approx
-from .atoms import Atoms
+from . import _lib, approx, frames
 from .framing import frame_camera
 from .neighbours import Neighbours
 from .spatial_hash import SpatialHash
-from .scene import atom_frame, initial_atoms, sm3_departures
+from .scene import atom_frame_data, initial_atoms, sm3_departures
 from .surface import Camera, Surface
-
-ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet")
 
 
 def _now():
@@ -54,33 +51,19 @@ class Pipeline(_lib.Releasable):
         fx = scene.effects
         self.effects = sorted(fx)
         pos, vel = initial_atoms(scene)
+        self._file_frame = None
+        if scene.atoms.get("sequence"):
+            # frame 0 of a sequence: its velocities in the surface clock (frames.py)
+            self._file_frame = atom_frame_data(scene, 0)
+            vel, _ = frames.frame_velocities(None, self._file_frame, scene.atoms["velocities_from"],
+                                             scene.atoms["frame_time"], scene.seconds_per_frame)
+        self.measure_each_frame = bool(scene.measure)
         self.atom_positions = np.ascontiguousarray(pos, np.float32)
         self.atom_velocities = np.ascontiguousarray(vel, np.float32)
         self.atom_positions0 = self.atom_positions.copy()
 
         # -- atoms: an SPH object only when an atom effect is on
-        self.atoms = None
-        on = [e for e in ATOM_EFFECTS if e in fx]
-        if on:
-            a = scene.atoms
-            kw = {k: a[k] for k in ("kernel_radius", "rest_density", "mass", "stiffness", "viscosity", "dt")}
-            if a.get("integrator") == "semi_implicit":
-                kw["integrator"] = 1
-            if "gravity" in fx:
-                kw["gravity"] = fx["gravity"]["g"]
-            if "walls" in fx:
-                kw["box_min"] = fx["walls"]["box_min"]
-                kw["box_max"] = fx["walls"]["box_max"]
-                kw["wall_stiffness"] = fx["walls"]["stiffness"]
-            if "bullet" in fx:
-                b = fx["bullet"]
-                # start_frame: the C bullet's clock starts with the atoms, so a
-                # later start is the same flight begun further back
-                t0 = b.get("start_frame", 0) * scene.atom_dt * scene.atom_steps_per_frame
-                kw["bullet_position"] = [p - v * t0 for p, v in zip(b["position"], b["velocity"])]
-                kw["bullet_velocity"] = b["velocity"]
-                kw["bullet_radius"] = b["radius"]
-            self.atoms = Atoms(self.atom_positions, self.atom_velocities, effects=set(on), **kw)
+        self.atoms = frames.atoms_for_scene(scene, self.atom_positions, self.atom_velocities)
         self.scripted = fx.get("scripted_motion")
         self.atoms_dynamic = bool(self.atoms is not None or self.scripted
                                   or scene.atoms.get("sequence"))
@@ -88,7 +71,12 @@ class Pipeline(_lib.Releasable):
         # -- hash (always: the constraint and the bounds need the atoms)
         hs = scene.hash
         radius = scene.surface["radius"]
-        self.hash = SpatialHash(method=hs["method"], hash_size=hs["hash_size"], cell_size=hs["cell_size"],
+        size = hs["hash_size"]
+        if size is None:          # atoms.particle_radius without hash.hash_size: sized from the atoms
+            size = frames.scene_hash_size(scene, self.atom_positions, radius if hs["method"] != "B" else 0.0,
+                                          hs["cell_size"])
+        self.hash_size = size
+        self.hash = SpatialHash(method=hs["method"], hash_size=size, cell_size=hs["cell_size"],
                                 offset=hs["offset"], radius=radius, hash_function=hs["function"])
 
         # -- surface particles
@@ -99,7 +87,9 @@ class Pipeline(_lib.Releasable):
                                collision_filter=sp.get("collision_filter", True),
                                reseed_lost=sp.get("reseed_lost", False), seed=self.seed,
                                use_environment=fx.get("constraint", {}).get("environment", True),
-                               timing=timing, hash_function=hs.get("function", "float"), **params)
+                               timing=timing, hash_function=hs.get("function", "float"),
+                               atoms_at_rest=bool(sp.get("atoms_at_rest") or scene.atoms.get("sequence")),
+                               **params)
         self.dt = self.surface.params()["dt"]
         if "monopole" in fx:   # issue 8: the Adaptive Monopole Approximation (3.8.4), hash method B
             approx.enable_cells(self.hash)
@@ -124,6 +114,11 @@ class Pipeline(_lib.Releasable):
 
         self._upload_atoms(force=True)
         self.surface.seed(self.atom_positions, seed=self.seed)
+        r = scene.atoms.get("particle_radius")
+        if r is not None:     # a volume of SPH atoms: start the particles at its surface
+            near = frames.surface_seeds(self.atom_positions, radius, self.surface.count, r, seed=self.seed)
+            if near is not None:
+                self.surface.write(positions=near)
         self._last_stats = self._gpu_counters()
 
     # ------------------------------------------------------------------ atoms
@@ -182,6 +177,38 @@ class Pipeline(_lib.Releasable):
             return True
         return False
 
+    def _next_file_frame(self):
+        """Reads this frame's atom file of a sequence; returns the fraction
+        of atoms whose velocity came from the file or a match."""
+        sc = self.scene
+        cur = atom_frame_data(sc, self.frame_index)
+        vel, matched = frames.frame_velocities(self._file_frame, cur, sc.atoms["velocities_from"],
+                                               sc.atoms["frame_time"], sc.seconds_per_frame)
+        self._file_frame = cur
+        self.atom_positions = np.ascontiguousarray(cur["positions"], np.float32)
+        self.atom_velocities = np.ascontiguousarray(vel, np.float32)
+        return matched
+
+    def measure(self):
+        """The per-frame measures of the run report (a readback of the
+        particle state): the residual |F - T| / T of Eq 36 over the particles
+        not lost (F as the constraint pass last evaluated it, the velocity
+        texture's w), the lost fraction; and the place where issue 14's
+        coverage and evenness measures join the record (None until then)."""
+        st = self.surface.read(("position", "velocity"))
+        T = float(self.surface.params()["threshold"])
+        live = st["status"] != 1
+        res = np.abs(st["F"][live].astype(np.float64) - T) / T
+        q = np.percentile(res, [50, 95]) if len(res) else (float("nan"), float("nan"))
+        return {"residual": float(res.mean()) if len(res) else float("nan"),
+                "residual_median": float(q[0]), "residual_p95": float(q[1]),
+                "residual_max": float(res.max()) if len(res) else float("nan"),
+                "within_1e-3": float((res < 1e-3).mean()) if len(res) else 0.0,
+                "lost_fraction": float(1.0 - live.mean()),
+                # issue 14 (surfpart.quality): coverage of the iso-surface's visible
+                # pixels and the particles' evenness join here
+                "coverage": None, "evenness": None}
+
     # ------------------------------------------------------------------ GPU
 
     def _gpu_counters(self):
@@ -194,14 +221,20 @@ class Pipeline(_lib.Releasable):
                 "search_ms": n.get("search_ms", 0.0), "integrate_ms": n.get("integrate_ms", 0.0),
                 "dispersion_ms": n.get("dispersion_ms", 0.0)}
 
-    def step_particles(self, n):
+    def step_particles(self, n, distribute=None):
         """n surface steps: repulsion (passes 1-2, Eq 47), constraint (Eq 36)
-        and dispersion when due (Figure 14 with Figure 15's step 2)."""
+        and dispersion when due (Figure 14 with Figure 15's step 2). With
+        `distribute` < n, only the first `distribute` steps run the
+        distribution passes; the rest are constraint steps with P_repulsion
+        cleared (scene.distribution_steps_per_frame)."""
         passes = []
         if "constraint" not in self.scene.effects:
             return passes
-        for _ in range(int(n)):
-            if self.neighbours is not None:
+        k = int(n) if distribute is None else min(int(distribute), int(n))
+        for i in range(int(n)):
+            if self.neighbours is not None and i == k and k > 0:
+                self.surface.clear_repulsion()
+            if self.neighbours is not None and i < k:
                 self.neighbours.step()
                 passes += ["positions", "repulsion", "repulsion_integrate"]
             self.surface.step(1)
@@ -242,19 +275,17 @@ class Pipeline(_lib.Releasable):
         the render. Returns (image or None, record)."""
         t0 = _now()
         moved = self._move_atoms(self.scene.atom_steps_per_frame)
+        matched = None
         if self.scene.atoms.get("sequence") and self.frame_index > 0:
-            # one file per frame: the velocities the file gives, else the
-            # finite difference over one frame's time
-            nxt, vel = atom_frame(self.scene, self.frame_index, velocities=True)
-            if vel is None:
-                vel = (nxt - self.atom_positions) / (self.dt * self.scene.steps_per_frame)
-            self.atom_velocities = np.ascontiguousarray(vel, np.float32)
-            self.atom_positions = np.ascontiguousarray(nxt, np.float32)
+            # one file per frame (issue 17): the count may change; velocities
+            # from the files or from differences, matched by id (frames.py)
+            matched = self._next_file_frame()
             moved = True
         t1 = _now()
         uploaded = self._upload_atoms() if moved else False
         t2 = _now()
-        passes = (["hash_upload"] if uploaded else []) + self.step_particles(self.scene.steps_per_frame)
+        passes = (["hash_upload"] if uploaded else []) + self.step_particles(
+            self.scene.steps_per_frame, self.scene.distribution_steps_per_frame)
         image = None
         if render:
             image = self.render()
@@ -272,6 +303,12 @@ class Pipeline(_lib.Releasable):
                       "repulsion_integrate": delta["integrate_ms"],
                       "dispersion": delta["dispersion_ms"], "render": delta["render_ms"],
                       "frame_total": t3 - t0}}
+        if matched is not None:
+            rec["atoms"] = {"count": len(self.atom_positions), "velocities_matched": matched}
+        if self.measure_each_frame:
+            t4 = _now()
+            rec["measures"] = self.measure()
+            rec["ms"]["measure_readback"] = _now() - t4
         self.report.append(rec)
         self.frame_index += 1
         self.time += self.dt * self.scene.steps_per_frame
