@@ -16,6 +16,15 @@ texture and no upload:
 Static atoms (none of the atom effects on) mean the hash is built and
 uploaded once.
 
+Atom velocities (q' of Eq 36's F^q q' term, Eq 50-51, and the velocities
+averaged into P_env, Eq 37) are the velocities the atoms really move with
+in the scene's timeline (DEVIATIONS N-VEL-1): zero for static atoms (no
+atom effect stepping them, a single file), whatever velocities the scene
+loaded; zero during the settle steps, when the atoms are held; SPH's once
+SPH steps them; the script's under scripted motion; the file's for a
+sequence of files, or the finite difference of the positions over one
+frame's time when the files carry none.
+
 Every frame appends a record to `report`: the passes that ran, draw calls,
 bytes uploaded and read back, and milliseconds per stage (GPU stages timed
 with glFinish and a monotonic clock, the only honest clock on llvmpipe).
@@ -54,12 +63,13 @@ class Pipeline(_lib.Releasable):
         self.effects = sorted(fx)
         pos, vel = initial_atoms(scene)
         self.atom_positions = np.ascontiguousarray(pos, np.float32)
-        self.atom_velocities = np.ascontiguousarray(vel, np.float32)
         self.atom_positions0 = self.atom_positions.copy()
+        # what the hash carries: the atoms are held until the first frame moves them
+        self.atom_velocities = np.zeros_like(self.atom_positions)
 
-        # -- atoms: an SPH object only when an atom effect is on
+        # -- atoms: an SPH object only when an atom effect is on and steps them
         self.atoms = None
-        on = [e for e in ATOM_EFFECTS if e in fx]
+        on = [e for e in ATOM_EFFECTS if e in fx] if scene.atom_steps_per_frame > 0 else []
         if on:
             a = scene.atoms
             kw = {k: a[k] for k in ("kernel_radius", "rest_density", "mass", "stiffness", "viscosity", "dt")
@@ -80,10 +90,10 @@ class Pipeline(_lib.Releasable):
                 kw["bullet_position"] = [p - v * t0 for p, v in zip(b["position"], b["velocity"])]
                 kw["bullet_velocity"] = b["velocity"]
                 kw["bullet_radius"] = b["radius"]
-            self.atoms = Atoms(self.atom_positions, self.atom_velocities, effects=set(on), **kw)
-        self.scripted = fx.get("scripted_motion")
-        self.atoms_dynamic = bool(self.atoms is not None or self.scripted
-                                  or scene.atoms.get("sequence"))
+            self.atoms = Atoms(self.atom_positions, vel, effects=set(on), **kw)
+        self.scripted = fx.get("scripted_motion") if scene.atom_steps_per_frame > 0 else None
+        self.sequence = bool(scene.atoms.get("sequence")) and scene.frames > 1
+        self.atoms_dynamic = bool(self.atoms is not None or self.scripted or self.sequence)
 
         # -- hash (always: the constraint and the bounds need the atoms)
         hs = scene.hash
@@ -186,6 +196,22 @@ class Pipeline(_lib.Releasable):
             return True
         return False
 
+    def _sequence_frame(self):
+        """One file per frame: the velocities the file gives, else the finite
+        difference of the positions over one frame's time (backward from
+        frame 1 on; forward into frame 1 for frame 0, whose atoms have no
+        past). Frame 0 keeps its positions and uploads its velocities."""
+        k, span = self.frame_index, self.dt * self.scene.steps_per_frame
+        cur, vel = atom_frame(self.scene, k, velocities=True)
+        if vel is None:
+            if k == 0:
+                vel = (atom_frame(self.scene, 1) - cur) / np.float32(span)
+            else:
+                vel = (cur - self.atom_positions) / np.float32(span)
+        self.atom_velocities = np.ascontiguousarray(vel, np.float32)
+        self.atom_positions = np.ascontiguousarray(cur, np.float32)
+        return True
+
     # ------------------------------------------------------------------ GPU
 
     def _gpu_counters(self):
@@ -254,15 +280,8 @@ class Pipeline(_lib.Releasable):
         the render. Returns (image or None, record)."""
         t0 = _now()
         moved = self._move_atoms(self.scene.atom_steps_per_frame)
-        if self.scene.atoms.get("sequence") and self.frame_index > 0:
-            # one file per frame: the velocities the file gives, else the
-            # finite difference over one frame's time
-            nxt, vel = atom_frame(self.scene, self.frame_index, velocities=True)
-            if vel is None:
-                vel = (nxt - self.atom_positions) / (self.dt * self.scene.steps_per_frame)
-            self.atom_velocities = np.ascontiguousarray(vel, np.float32)
-            self.atom_positions = np.ascontiguousarray(nxt, np.float32)
-            moved = True
+        if self.sequence:
+            moved = self._sequence_frame()
         t1 = _now()
         uploaded = self._upload_atoms() if moved else False
         t2 = _now()

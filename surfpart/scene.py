@@ -764,6 +764,7 @@ def _resolve_atoms(ctx, res, given, effects, base_dir, warnings):
     a["path"] = None
     a["sequence"] = False
     count_given = "count" in given
+    file_velocities = False
 
     def derived(n, why):
         if count_given and a["count"] != n:
@@ -831,6 +832,42 @@ def _resolve_atoms(ctx, res, given, effects, base_dir, warnings):
         derived(len(d["positions"]), f"atom file {first}")
         if d["velocities"] is not None and "initial_velocity" in given:
             warnings.append(f"atoms.initial_velocity is ignored: {first} holds velocities")
+        file_velocities = d["velocities"] is not None and bool(np.any(d["velocities"]))
+    _static_velocity_warnings(res, given, effects, file_velocities, warnings)
+
+
+# effects under which the SPH object steps the atoms with their velocities
+_STEPPED = ("sph", "gravity", "walls", "bullet")
+
+
+def _static_velocity_warnings(res, given, effects, file_velocities, warnings):
+    """Velocities the scene loads but the atoms never move with (DEVIATIONS
+    N-VEL-1): the velocities of Eq 37 and of Eq 36's F^q q' are the atoms'
+    actual motion, zero for static atoms, the script's under scripted
+    motion, the files' for a sequence."""
+    a, sc = res["atoms"], res["scene"]
+    loaded = []
+    if "initial_velocity" in given and any(a["initial_velocity"]):
+        loaded.append("atoms.initial_velocity")
+    if a["shape"] == "inline" and a["velocities"] is not None and np.any(a["velocities"]):
+        loaded.append("atoms.velocities")
+    if file_velocities and not a["sequence"]:
+        loaded.append(f"the velocities in {a['path']}")
+    if not loaded:
+        return
+    if a["sequence"]:
+        if "atoms.initial_velocity" in loaded:
+            warnings.append("atoms.initial_velocity is ignored: a sequence of files gives the atoms' motion "
+                            "(the files' velocities, else the positions' finite differences)")
+        return
+    stepped = sc["atom_steps_per_frame"] > 0 and any(e in effects for e in _STEPPED)
+    if stepped:
+        return
+    why = ("effects.scripted_motion gives the atoms' velocities"
+           if "scripted_motion" in effects and sc["atom_steps_per_frame"] > 0 else
+           "the atoms are static (no sph, gravity, walls or bullet steps them), so the velocities of "
+           "Eq 37 and Eq 36's F^q q' are zero")
+    warnings.append(f"{' and '.join(loaded)} {'is' if len(loaded) == 1 else 'are'} ignored: {why}")
 
 
 def _translate(x, center):
@@ -1059,11 +1096,11 @@ def _cross_checks(ctx, res, given, effects, effects_given, warnings):
             warnings.append(f"scene.atom_steps_per_frame = 0: the atoms are static, so "
                             f"{', '.join('effects.' + e for e in moving)} never act")
     else:
-        still = a["shape"] != "inline" or a["velocities"] is None or not np.any(a["velocities"])
-        if not moving and not any(a["initial_velocity"]) and still and a["shape"] != "file":
+        if not moving:
+            # a velocity alone moves nothing: the atoms move only under an effect (N-VEL-1)
             warnings.append(f"scene.atom_steps_per_frame = {sc['atom_steps_per_frame']} but nothing moves "
-                            f"the atoms (no sph, gravity, walls, bullet or scripted_motion, no velocity): "
-                            f"set it to 0 to skip the atom steps")
+                            f"the atoms (no sph, gravity, walls, bullet or scripted_motion): set it to 0 "
+                            f"to skip the atom steps")
         # the SPH time-step bound (csrc/atoms.c sp_atoms_max_dt)
         k = a["stiffness"] or SPH_DEFAULTS["stiffness"]
         mu = a["viscosity"] or SPH_DEFAULTS["viscosity"]
