@@ -355,7 +355,7 @@ sp_result sp_surface_seed(sp_surface *s, const float *atoms, int atom_count, uin
     return SP_OK;
 }
 
-static void sp__set_hash_uniforms(sp_surface *s, sp_program *p)
+void sp__set_hash_uniforms(sp_surface *s, sp_program *p)
 {
     float v2[2];
     v2[0] = (float)s->table->width;

@@ -515,6 +515,43 @@ SP_API sp_result sp_neighbours_disperse(sp_neighbours *n);
  * (force, density) and the column-major world-to-clip matrix. */
 SP_API sp_result sp_neighbours_read(sp_neighbours *n, float *image, float *accum, float *matrix16);
 SP_API sp_result sp_neighbours_get_stats(sp_neighbours *n, sp_neighbours_stats *out);
+/* Issue 14 (sizes that follow the surface): sets h', the position image's
+ * resolution and c of Eq 45-46 of a live search, each with the bounds of
+ * sp_neighbours_create; 0 keeps a value. P_repulsion is kept; the images
+ * are made anew when the resolution changes; max_speed keeps its ratio to
+ * h'. */
+SP_API sp_result sp_neighbours_set_sizes(sp_neighbours *n, float radius, int resolution, float strength);
+
+/* ---------------------------------------------------------------- iso-surface ray cast (issue 14)
+ *
+ * The surface F = T (Eq 43, Eq 24) ray-cast at a camera through the uploaded
+ * hash (glsl/raycast.frag): the visible iso-surface the rendered particles
+ * should cover (the coverage measure of surfpart.quality). Not a thesis
+ * pass; the program is built by sp_raycaster_create, so a run that never
+ * measures coverage never compiles it. Destroy it before its surface. */
+typedef struct sp_raycast_desc {
+    float centre[3];         /* a sphere holding every point with F > 0 (e.g. the */
+    float radius;            /* atoms' bounding sphere grown by h), radius > 0 */
+    float step;              /* march step in world units, default h / 8; lengthened
+                                when the renderer's loop budget cannot march the chord */
+} sp_raycast_desc;
+
+typedef struct sp_raycast_info {
+    float step;              /* the step used */
+    int max_steps;           /* steps allowed per ray */
+    double ms;               /* glFinish-fenced wall time of the pass */
+} sp_raycast_info;
+
+typedef struct sp_raycaster sp_raycaster;
+
+SP_API sp_result sp_raycaster_create(sp_surface *surface, sp_raycaster **out);
+SP_API void sp_raycaster_destroy(sp_raycaster *r);
+/* Into `target` (RGBA32F; the camera's frustum with the aspect of the
+ * target, as sp_surface_render): per pixel (1 where the ray through the
+ * pixel centre meets F >= T else 0, ray parameter of the crossing (bisected)
+ * or -1, F there, march steps). info may be NULL (then no glFinish). */
+SP_API sp_result sp_raycaster_render(sp_raycaster *r, const sp_camera *camera, const sp_raycast_desc *desc,
+                                     sp_texture *target, sp_raycast_info *info);
 
 /* ================================================================ approximations of 3.8 (issue 8)
  *

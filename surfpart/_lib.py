@@ -230,6 +230,15 @@ class ApproxDesc(C.Structure):
     ]
 
 
+# issue 14: the iso-surface ray cast (coverage reference picture)
+class RaycastDesc(C.Structure):
+    _fields_ = [("centre", C.c_float * 3), ("radius", C.c_float), ("step", C.c_float)]
+
+
+class RaycastInfo(C.Structure):
+    _fields_ = [("step", C.c_float), ("max_steps", C.c_int), ("ms", C.c_double)]
+
+
 def struct_dict(s):
     """A ctypes Structure as a plain dict (arrays as lists, bytes as str)."""
     out = {}
@@ -328,6 +337,11 @@ _SIGNATURES = {
     "sp_neighbours_disperse": (_R, [_P]),
     "sp_neighbours_read": (_R, [_P, c_float_p, c_float_p, c_float_p]),
     "sp_neighbours_get_stats": (_R, [_P, C.POINTER(NeighboursStats)]),
+    "sp_neighbours_set_sizes": (_R, [_P, C.c_float, C.c_int, C.c_float]),
+    # iso-surface ray cast (issue 14)
+    "sp_raycaster_create": (_R, [_P, C.POINTER(_P)]),
+    "sp_raycaster_destroy": (None, [_P]),
+    "sp_raycaster_render": (_R, [_P, C.POINTER(Camera), C.POINTER(RaycastDesc), _P, C.POINTER(RaycastInfo)]),
 }
 
 _lib = None

@@ -61,6 +61,20 @@ class Neighbours(_lib.Releasable):
         self.resolution = self.desc["resolution"]
         surface.ctx._objects.append(self)
 
+    def set_sizes(self, radius=None, resolution=None, strength=None):
+        """Changes h', the position image's resolution and c of Eq 45-46
+        (None keeps one); P_repulsion is kept (issue 14: sizes that follow
+        a growing or shrinking surface)."""
+        for name, v in (("radius", radius), ("resolution", resolution), ("strength", strength)):
+            if v is not None and v == 0:
+                raise OutOfRangeError(f"{name} = 0: must be > 0")
+        call("sp_neighbours_set_sizes", self._h, float(radius or 0.0), int(resolution or 0),
+             float(strength or 0.0))
+        out = _lib.NeighboursDesc()
+        call("sp_neighbours_get_desc", self._h, C.byref(out))
+        self.desc = _lib.struct_dict(out)
+        self.resolution = self.desc["resolution"]
+
     def set_bounds(self, centre, radius):
         c = np.ascontiguousarray(centre, np.float32).reshape(3)
         call("sp_neighbours_set_bounds", self._h, fptr(c), float(radius))

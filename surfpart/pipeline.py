@@ -34,14 +34,19 @@ import time
 
 import numpy as np
 
-from . import _lib, approx
+from . import _lib, approx, quality, sizing
 from .atoms import Atoms
 from .neighbours import Neighbours
 from .spatial_hash import SpatialHash
-from .scene import atom_frame, initial_atoms
+from .scene import AUTO, atom_frame, initial_atoms
 from .surface import Camera, Surface
 
 ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet")
+# Moving atoms: the surface area is measured again at most this often (surface
+# seconds), and the sizes change when the spacing d moved by more than
+# SIZE_TOLERANCE (DEVIATIONS N-SIZE-3).
+SIZING_INTERVAL = 0.5
+SIZE_TOLERANCE = 0.02
 
 
 def _now():
@@ -119,26 +124,112 @@ class Pipeline(_lib.Releasable):
             approx.enable_cells(self.hash)
             approx.set_approx(self.surface, "ama")
 
+        # -- sizes: the "auto" ones from the surface's area (surfpart.sizing)
+        self.sizes = None
+        self.size_updates = []
+        self.warnings = []
+        self._sizes_time = 0.0
+        self._auto = self._auto_keys()
+        if self._auto:
+            self.sizes = self._measure_sizes()
+        self.sprite_radius = self._resolved("sprite_radius")
+
         # -- distribution: objects exist only when the effect is on
         self.neighbours = None
         self.disperse_every = None
         if "repulsion" in fx:
             r = fx["repulsion"]
-            h_p = r.get("radius") or 2.0 * scene.camera["sprite_radius"]
             disp = fx.get("dispersion", {})
             self.neighbours = Neighbours(
-                self.surface, resolution=r["resolution"], radius=h_p, strength=r["strength"],
-                damping=r["damping"], tangential=r.get("tangential", True),
-                rotate_projection=r.get("rotate_projection", True),
+                self.surface, resolution=self._resolved("resolution"), radius=self._resolved("radius"),
+                strength=self._resolved("strength"), damping=r["damping"],
+                tangential=r.get("tangential", True), rotate_projection=r.get("rotate_projection", True),
                 dispersion_factor=disp.get("factor", 0.5), seed=self.seed)
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
         self.step_count = 0
         self.settle_record = None
+        self.raycaster = None
+        self.quality_records = []
 
         self._upload_atoms(force=True)
         self.surface.seed(self.atom_positions, seed=self.seed)
         self._last_stats = self._gpu_counters()
+
+    # ------------------------------------------------------------------ sizes
+
+    def _auto_keys(self):
+        """The sizes the scene leaves "auto" (those of effects it runs)."""
+        keys = set()
+        if self.scene.camera["sprite_radius"] == AUTO:
+            keys.add("sprite_radius")
+        r = self.scene.effects.get("repulsion")
+        if r is not None:
+            keys |= {k for k in ("radius", "resolution", "strength") if r[k] == AUTO}
+            if r["radius"] == 0.0 and "sprite_radius" in keys:
+                keys.add("radius")      # 2 x an auto sprite radius
+        return keys
+
+    def _bounds(self):
+        """The sphere of pass 1 (3.6.4): the atoms' bounding sphere grown by
+        h + 1 (Neighbours.set_bounds_from_atoms)."""
+        a = self.atom_positions.astype(np.float64)
+        lo, hi = a.min(axis=0), a.max(axis=0)
+        return (lo + hi) / 2, max(float(np.linalg.norm(hi - lo) / 2 + self.scene.surface["radius"] + 1.0), 1e-3)
+
+    def _measure_sizes(self):
+        """The iso-surface's area (surfpart.sizing.surface_area, from the
+        field) and the rule's sizes for this particle count; None (and a
+        warning) when F = T has no surface."""
+        p = self.surface.params()
+        area = sizing.surface_area(self.atom_positions, p["radius"], p["threshold"], p["scale"],
+                                   self.scene.surface.get("kernel", "poly6"))
+        if area <= 0.0:
+            self.warnings.append("auto sizes: F = T has no surface (F < T everywhere), so the thesis' "
+                                 "sizes are used (sprite radius 0.35, h' 0.7, resolution 512, strength 1)")
+            return None
+        return sizing.auto_sizes(area, self.surface.count, self._bounds()[1], dt=self.dt,
+                                 max_resolution=self.ctx.max_texture_size)
+
+    def _resolved(self, key):
+        """The value of a size: the scene's number, or the rule's for "auto"
+        (the thesis' defaults when there is no surface to size by)."""
+        fallback = {"sprite_radius": 0.35, "radius": 0.7, "resolution": 512, "strength": 1.0}
+        if key == "sprite_radius":
+            v = self.scene.camera["sprite_radius"]
+        else:
+            v = self.scene.effects["repulsion"][key]
+        if key == "radius" and v == 0.0:
+            return 2.0 * self._resolved("sprite_radius")
+        if v != AUTO:
+            return v
+        if self.sizes is None:
+            return fallback[key]
+        return {"sprite_radius": self.sizes.sprite_radius, "radius": self.sizes.repulsion_radius,
+                "resolution": self.sizes.resolution, "strength": self.sizes.strength}[key]
+
+    def _update_sizes(self):
+        """Moving atoms: the area is measured again every SIZING_INTERVAL s
+        of surface time; the sizes follow when d changed by more than
+        SIZE_TOLERANCE or the position image would need another resolution
+        (DEVIATIONS N-SIZE-3). Returns True when they changed."""
+        if not self._auto or self.time - self._sizes_time < SIZING_INTERVAL - 1e-9:
+            return False
+        self._sizes_time = self.time
+        new = self._measure_sizes()
+        old = self.sizes
+        if new is None or (old is not None and abs(new.spacing / old.spacing - 1.0) <= SIZE_TOLERANCE
+                           and ("resolution" not in self._auto or new.resolution == old.resolution)):
+            return False
+        self.sizes = new
+        self.sprite_radius = self._resolved("sprite_radius")
+        if self.neighbours is not None:
+            self.neighbours.set_sizes(
+                radius=self._resolved("radius") if "radius" in self._auto else None,
+                resolution=self._resolved("resolution") if "resolution" in self._auto else None,
+                strength=self._resolved("strength") if "strength" in self._auto else None)
+        self.size_updates.append({"frame": self.frame_index, **new.to_dict()})
+        return True
 
     # ------------------------------------------------------------------ atoms
 
@@ -150,8 +241,7 @@ class Pipeline(_lib.Releasable):
         self.hash_stats = self.hash.build(self.atom_positions, self.atom_velocities)
         self.surface.set_hash(self.hash)
         if self.neighbours is not None:
-            self.neighbours.set_bounds_from_atoms(
-                self.atom_positions, margin=self.scene.surface["radius"] + 1.0)
+            self.neighbours.set_bounds(*self._bounds())
         return True
 
     def _move_atoms(self, n_steps):
@@ -268,7 +358,7 @@ class Pipeline(_lib.Releasable):
         # an all-zero colour selects the C default (white): a requested black is 1e-6
         bg = tuple(c["background"]) if any(c["background"]) else (1e-6, 1e-6, 1e-6)
         return Camera(eye=tuple(eye), target=tuple(target), up=tuple(c["up"]),
-                      fov_y_degrees=c["fov_y_degrees"], sprite_radius=c["sprite_radius"],
+                      fov_y_degrees=c["fov_y_degrees"], sprite_radius=self.sprite_radius,
                       mode=c["mode"], background=bg, density_ref=c.get("density_ref") or 1.0)
 
     def render(self):
@@ -284,8 +374,10 @@ class Pipeline(_lib.Releasable):
             moved = self._sequence_frame()
         t1 = _now()
         uploaded = self._upload_atoms() if moved else False
+        resized = self._update_sizes() if moved else False
         t2 = _now()
-        passes = (["hash_upload"] if uploaded else []) + self.step_particles(self.scene.steps_per_frame)
+        passes = (["hash_upload"] if uploaded else []) + (["resize"] if resized else []) + \
+            self.step_particles(self.scene.steps_per_frame)
         image = None
         if render:
             image = self.render()
@@ -304,6 +396,15 @@ class Pipeline(_lib.Releasable):
                       "dispersion": delta["dispersion_ms"], "render": delta["render_ms"],
                       "frame_total": t3 - t0}}
         self.report.append(rec)
+        q = self.scene.quality_every
+        if q and ((self.frame_index + 1) % q == 0 or self.frame_index + 1 == self.scene.frames):
+            # after the frame's clock and counters: its readbacks and passes
+            # are the measure's, not the frame's
+            qrec = {"frame": self.frame_index, **self.quality()}
+            after = self._gpu_counters()
+            qrec["bytes_read_back"] = after["bytes_read_back"] - cur["bytes_read_back"]
+            self._last_stats = after
+            self.quality_records.append(qrec)
         self.frame_index += 1
         self.time += self.dt * self.scene.steps_per_frame
         return image, rec
@@ -325,7 +426,35 @@ class Pipeline(_lib.Releasable):
                                                      and self.neighbours.stats()["dispersion_events"])}
         tot["hash"] = dict(self.hash_stats)
         tot["settle"] = self.settle_record
+        tot["sizes"] = self.size_report()
+        if self.quality_records:
+            tot["quality"] = list(self.quality_records)
+        if self.warnings:
+            tot["warnings"] = list(self.warnings)
         return tot
+
+    def size_report(self):
+        """The sizes in use, which are "auto", the rule's values and their
+        updates (for stats.json)."""
+        out = {"auto": sorted(self._auto), "sprite_radius": self.sprite_radius}
+        if self.neighbours is not None:
+            d = self.neighbours.desc
+            out.update(repulsion_radius=d["radius"], resolution=d["resolution"], strength=d["strength"],
+                       max_speed=d["max_speed"])
+        if self.sizes is not None:
+            out["rule"] = self.sizes.to_dict()
+            out["updates"] = list(self.size_updates)
+        return out
+
+    def quality(self, want=("coverage", "evenness", "residual")):
+        """Coverage of the visible iso-surface, nearest-neighbour evenness
+        and residual of the current state at the scene's camera
+        (surfpart.quality; readbacks, only when asked)."""
+        if "coverage" in want and self.raycaster is None:
+            self.raycaster = quality.Raycaster(self.surface)
+        c = self.scene.camera
+        return quality.measure(self.surface, self.raycaster, self.camera(), c["width"], c["height"],
+                               self.atom_positions, want)
 
     def state(self):
         """Particle and atom arrays (a readback: for --dump and measures)."""
@@ -335,7 +464,7 @@ class Pipeline(_lib.Releasable):
         return st
 
     def release(self):
-        for o in (self.neighbours, self.surface, self.hash, self.atoms):
+        for o in (self.raycaster, self.neighbours, self.surface, self.hash, self.atoms):
             if o is not None:
                 o.release()
-        self.neighbours = self.surface = self.atoms = None
+        self.raycaster = self.neighbours = self.surface = self.atoms = None

@@ -30,8 +30,17 @@ rules): atoms.count is the number of atoms for every shape; atoms.path is
 the absolute atom file (or pattern) for shape "file", atoms.sequence whether
 it is one file per frame; hash.cell_size is 1.5 (A, A_culled) or
 2 * surface.radius (B) when not given; effects.repulsion.radius is
-2 * camera.sprite_radius when given as 0. Zero-means-library-default keys of
-[atoms] (mass, stiffness, viscosity, dt) stay 0.
+2 * camera.sprite_radius when given as 0 (and the sprite radius is a
+number). Zero-means-library-default keys of [atoms] (mass, stiffness,
+viscosity, dt) stay 0.
+
+Sizes that follow the surface (issue 14): camera.sprite_radius and
+effects.repulsion.radius, .resolution and .strength default to "auto", a
+documented multiple of the particles' even spacing on the iso-surface
+(surfpart.sizing, DEVIATIONS N-SIZE-2), which the pipeline resolves (and
+re-evaluates when the surface grows or shrinks); a number keeps working
+as before. The thesis presets (scenes/default.toml, the reproductions)
+give numbers.
 """
 import copy
 import datetime
@@ -56,6 +65,7 @@ MAX_COUNT = (1 << 24) - 1          # float-exact indices (csrc: SP_FLOAT_EXACT_I
 MAX_SEED = (1 << 32) - 1           # sp_surface_seed / sp_neighbours_desc take a uint32
 JITTER = 0.01                      # lattice jitter, in units of atoms.spacing
 REST_BLOB_SLOW = 5000              # rest_blob relaxes with SPH: slow beyond this many atoms
+AUTO = "auto"                      # a size derived from the surface (surfpart.sizing, issue 14)
 
 # Library defaults the checks below mirror (csrc/atoms.c sp_atoms_desc_defaults).
 SPH_DEFAULTS = {"stiffness": 20.0, "viscosity": 0.5, "dt": 0.05}
@@ -227,6 +237,35 @@ class OptFloat(Float):
     """A Float whose default None means "resolved from other keys"."""
 
 
+class AutoFloat(Float):
+    """A Float, or "auto" (issue 14: a size derived from the surface at run
+    time, surfpart.sizing; the pipeline resolves it)."""
+
+    def bound(self, v=None):
+        return Float.bound(self, v) + ' or "auto"'
+
+    def check(self, ctx, key, v):
+        if v == AUTO:
+            return v
+        if isinstance(v, str):
+            raise ctx.bad(key, v, f'must be a number or "auto"')
+        return Float.check(self, ctx, key, v)
+
+
+class AutoInt(Int):
+    """An Int, or "auto" (see AutoFloat)."""
+
+    def bound(self):
+        return Int.bound(self) + ' or "auto"'
+
+    def check(self, ctx, key, v):
+        if v == AUTO:
+            return v
+        if isinstance(v, str):
+            raise ctx.bad(key, v, f'must be an integer or "auto"')
+        return Int.check(self, ctx, key, v)
+
+
 class Bool(Spec):
     def check(self, ctx, key, v):
         if not isinstance(v, bool):
@@ -357,6 +396,8 @@ SCHEMA = {
         "steps_per_frame": Int(1, 1, 10000, doc="surface steps per frame"),
         "settle_steps": Int(0, 0, 100000, doc="surface steps before frame 0"),
         "atom_steps_per_frame": Int(1, 0, 10000, doc="SPH steps per frame (0: atoms static)"),
+        "quality_every": Int(0, 0, 100000, doc="measure coverage, evenness and residual every this many "
+                                               "frames and at the last one, into stats.json (0: never)"),
     },
     "atoms": {
         "shape": Choice("rest_blob", SHAPES),
@@ -404,7 +445,8 @@ SCHEMA = {
         "fov_y_degrees": Float(40.0, 0.0, 180.0, lo_open=True, hi_open=True),
         "width": Int(512, 1, 16384),
         "height": Int(512, 1, 16384),
-        "sprite_radius": Float(0.35, **_POS),
+        "sprite_radius": AutoFloat(AUTO, **_POS, doc="world units; auto: SPRITE_PER_D x the even spacing d "
+                                                     "(surfpart.sizing, DEVIATIONS N-SIZE-2)"),
         "mode": Choice("shaded", ("shaded", "residual", "density"),
                        doc="density: the repulsion density sigma (Eq 45, Figure 36); needs effects.repulsion"),
         "density_ref": Float(1.0, **_POS, doc="mode density: the sigma drawn red"),
@@ -427,8 +469,10 @@ EFFECTS = {
                         "center": Vec3([0.0, 0.0, 0.0]), "angular_speed": Float(0.5),
                         "keyframes": Tables(KEYFRAME), "dt": Float(0.05, **_POS)},
     "constraint": {**_ON, "environment": Bool(True, doc="P_env of Eq 37 (off: P = P_repulsion, Figure 12)")},
-    "repulsion": {**_ON, "strength": Float(1.0, **_POS), "radius": Float(0.0, 0.0),
-                  "damping": Float(1.0, 0.0), "resolution": Int(512, 16, 16384),
+    "repulsion": {**_ON, "strength": AutoFloat(AUTO, **_POS, doc="c of Eq 45-46; auto: STRENGTH_NUMBER h'^5 / dt^2"),
+                  "radius": AutoFloat(AUTO, 0.0, doc="h'; 0: 2 x camera.sprite_radius; auto: REPULSION_PER_D x d"),
+                  "damping": Float(1.0, 0.0),
+                  "resolution": AutoInt(AUTO, 16, 16384, doc="pass-1 image side; auto: PIXELS_PER_D pixels per d"),
                   "tangential": Bool(True), "rotate_projection": Bool(True)},
     "dispersion": {**_ON, "interval": Float(0.5, **_POS), "factor": Float(0.5, **_POS)},
     "monopole": dict(_ON),
@@ -466,6 +510,7 @@ class Scene:
     overrides: dict = field(default_factory=dict)
     base_dir: str = field(default=".", repr=False)
     _raw: dict = field(default_factory=dict, repr=False, compare=False)
+    quality_every: int = 0
 
     def enabled(self, name):
         """Whether effect `name` is on. An unknown name is a programming
@@ -480,7 +525,7 @@ class Scene:
             "path": self.path, "name": self.name, "description": self.description,
             "seed": self.seed, "frames": self.frames, "steps_per_frame": self.steps_per_frame,
             "settle_steps": self.settle_steps, "atom_steps_per_frame": self.atom_steps_per_frame,
-            "atoms": copy.deepcopy(self.atoms), "hash": dict(self.hash), "surface": dict(self.surface),
+            "quality_every": self.quality_every, "atoms": copy.deepcopy(self.atoms), "hash": dict(self.hash), "surface": dict(self.surface),
             "camera": copy.deepcopy(self.camera), "effects": copy.deepcopy(self.effects),
             "warnings": list(self.warnings), "overrides": dict(self.overrides),
         }
@@ -679,6 +724,7 @@ def _build(raw, path, overrides, base_dir):
     return Scene(path=path, name=sc["name"], description=sc["description"], seed=sc["seed"],
                  frames=sc["frames"], steps_per_frame=sc["steps_per_frame"],
                  settle_steps=sc["settle_steps"], atom_steps_per_frame=sc["atom_steps_per_frame"],
+                 quality_every=sc["quality_every"],
                  atoms=res["atoms"], hash=res["hash"], surface=res["surface"], camera=res["camera"],
                  effects=effects, warnings=warnings, overrides=dict(overrides), base_dir=base_dir,
                  _raw=file_raw)
@@ -1046,7 +1092,9 @@ def _cross_checks(ctx, res, given, effects, effects_given, warnings):
                               f"must be < effects.walls.box_max[{i}] = {_fmt(w['box_max'][i])}")
     if "repulsion" in effects:
         r = effects["repulsion"]
-        if r["radius"] == 0.0:
+        if r["radius"] == AUTO or cam["sprite_radius"] == AUTO:
+            pass    # 0 with an auto sprite radius: resolved by the pipeline (surfpart.sizing)
+        elif r["radius"] == 0.0:
             r["radius"] = 2.0 * cam["sprite_radius"]
         elif r["radius"] < 2.0 * cam["sprite_radius"]:
             warnings.append(f"effects.repulsion.radius = {_fmt(r['radius'])} is smaller than the drawn disc "

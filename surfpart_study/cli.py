@@ -4,12 +4,13 @@ golden store's command is surfpart_study.golden.cli."""
 from surfpart.cli import add_backend, out_dir
 
 from . import longrun
-from .bench import accuracy, approx, constraint, effects, lookups, pipeline, scaling, tables
+from .bench import accuracy, approx, constraint, distribution, effects, lookups, pipeline, scaling, tables
 from .repro import figures
 from .repro import tables as repro_tables
 
 REPORTS = {"constraint": constraint, "pipeline": pipeline, "effects": effects, "tables": tables,
-           "accuracy": accuracy, "lookups": lookups, "scaling": scaling, "approx": approx}
+           "accuracy": accuracy, "lookups": lookups, "scaling": scaling, "approx": approx,
+           "distribution": distribution}
 
 
 def _repro(args):

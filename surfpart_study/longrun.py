@@ -309,16 +309,17 @@ def long_run(scene_path, steps, particle_count=None, every=100, out=None, *, ove
     violations = []
     aborted = False
     t_start = time.perf_counter()
+    limits = {"repulsion": 0.0}
     try:
         with Pipeline(ctx, scene, timing=False) as pipe:
             prm = surface_params(pipe.surface)
-            rep_limit = float(pipe.neighbours.desc["max_speed"]) if pipe.neighbours is not None else 0.0
-            rfx = scene.effects.get("repulsion", {})
-            h_p = (pipe.neighbours.desc["radius"] if pipe.neighbours is not None
-                   else 2.0 * scene.camera["sprite_radius"])
-            c_rep = float(rfx.get("strength", 1.0))
 
             def check(phase):
+                # read each time: auto sizes follow a growing or shrinking surface (issue 14)
+                nd = pipe.neighbours.desc if pipe.neighbours is not None else None
+                rep_limit = limits["repulsion"] = float(nd["max_speed"]) if nd else 0.0
+                h_p = nd["radius"] if nd else 2.0 * pipe.sprite_radius
+                c_rep = float(nd["strength"]) if nd else 1.0
                 st = read_state(pipe.surface)
                 inv = check_invariants(pipe.surface, pipe.atom_positions, pipe.atom_velocities, prm,
                                        rep_limit, lost_max=lost_max, residual_p99_max=residual_p99_max,
@@ -386,7 +387,7 @@ def long_run(scene_path, steps, particle_count=None, every=100, out=None, *, ove
            "steps_run": series["step"][-1] if series["step"] else 0,
            "particle_count": scene.surface["particle_count"], "every": every,
            "effects": sorted(scene.effects), "renderer": renderer,
-           "wall_s": time.perf_counter() - t_start, "repulsion_limit": rep_limit,
+           "wall_s": time.perf_counter() - t_start, "repulsion_limit": limits["repulsion"],
            "max_step_over_dt": prm.max_step / prm.dt,
            "speed_bound_formula": "max|v_atom| + R + max_step/dt",
            "series": series, "violations": violations, "aborted": aborted}

@@ -66,12 +66,36 @@ def test_pipeline_report(tmp_path):
     _run(pipeline, tmp_path)
     _check(tmp_path, ["pipeline.csv"], ["pipeline.png"], ["24 fps"])
     rows = _rows(tmp_path / "pipeline.csv")
-    dist = [r for r in rows if r["resolution"]]
-    assert {r["resolution"] for r in dist} == {"256", "512"}
+    dist = [r for r in rows if r["sizes"]]
+    assert {r["resolution"] for r in dist if r["sizes"] == "thesis"} == {"256", "512"}
+    assert {r["sizes"] for r in dist} == {"thesis", "auto", "lod_1", "lod_2", "lod_3"}
     for r in dist:
         assert 0.0 <= _num(r["recall"]) <= 1.0
         assert _num(r["density_cv"]) >= 0.0
         assert _num(r["repulsion_search_ms"]) > 0.0
+    # auto sizes follow the count: 4x the particles, half the spacing, the sprite radius halved
+    auto = {int(r["particles"]): _num(r["sprite_radius"]) for r in dist if r["sizes"] == "auto"}
+    assert auto[4096] == pytest.approx(2 * auto[16384], rel=1e-6)
+    lod = {r["sizes"]: r for r in dist if r["sizes"].startswith("lod_")}
+    assert [int(lod[f"lod_{i}"]["particles"]) for i in (1, 2, 3)] == [4096, 1024, 1024]
+
+
+def test_distribution_report(tmp_path):
+    """bench distribution --quick: the thesis and auto sizes and the
+    constraint alone at 1024 and 4096 particles, evenness and coverage
+    series written; the report states the targets."""
+    from surfpart_study.bench import distribution
+    _run(distribution, tmp_path)
+    _check(tmp_path, ["distribution.csv", "series.csv"], ["distribution.png"], ["Targets"])
+    rows = _rows(tmp_path / "distribution.csv")
+    assert {(int(r["particles"]), r["config"]) for r in rows} == \
+        {(n, c) for n in (1024, 4096) for c in ("constraint", "thesis", "auto")}
+    for r in rows:
+        assert 0.0 < _num(r["cv_last"]) < 2.0 and 0.0 <= _num(r["coverage_last"]) <= 1.0
+    auto = {int(r["particles"]): r for r in rows if r["config"] == "auto"}
+    assert _num(auto[1024]["spacing_d"]) == pytest.approx(2 * _num(auto[4096]["spacing_d"]), rel=1e-6)
+    series = _rows(tmp_path / "series.csv")
+    assert {int(s["frame"]) for s in series} == {0, 10, 20}
 
 
 def test_effects_report(tmp_path):

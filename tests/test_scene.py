@@ -115,9 +115,11 @@ def test_shipped_scene_facts():
 
     lods = [load_scene(ROOT / "scenes" / f"lod_{i}.toml") for i in (1, 2, 3)]
     assert [s.surface["particle_count"] for s in lods] == [65536, 16384, 4096]
-    r = [s.camera["sprite_radius"] for s in lods]
-    assert r[1] == 2 * r[0] and r[2] == 2 * r[1]
-    assert [s.effects["repulsion"]["radius"] for s in lods] == [2 * q for q in r]
+    # issue 14: the levels are made on the sizing rule (multiples of d, so the
+    # same coverage at every level); the thesis-rule sizes are the repro's
+    for s in lods:
+        assert s.camera["sprite_radius"] == "auto"
+        assert all(s.effects["repulsion"][k] == "auto" for k in ("radius", "resolution", "strength"))
 
 
 def test_frames_override():
@@ -149,7 +151,7 @@ def test_effect_defaults_filled_and_only_enabled_kept():
                      "[effects.sph]\nenabled = false\n[effects.gravity]\n", overrides={"scene.atom_steps_per_frame": 1})
     assert list(sc.effects) == ["gravity", "constraint", "repulsion"]      # canonical order
     r = sc.effects["repulsion"]
-    assert r == {"enabled": True, "strength": 2.0, "radius": 0.7, "damping": 1.0, "resolution": 512,
+    assert r == {"enabled": True, "strength": 2.0, "radius": "auto", "damping": 1.0, "resolution": "auto",
                  "tangential": True, "rotate_projection": True}
     assert sc.effects["gravity"]["g"] == [0.0, -9.8, 0.0]
     assert not sc.enabled("sph")
@@ -170,10 +172,34 @@ def test_hash_b_cell_default():
 
 
 def test_repulsion_radius_follows_sprite():
-    sc = parse_scene("[atoms]\n[camera]\nsprite_radius = 1.4\n[effects.constraint]\n[effects.repulsion]\n")
+    sc = parse_scene("[atoms]\n[camera]\nsprite_radius = 1.4\n[effects.constraint]\n[effects.repulsion]\n"
+                     "radius = 0\n")
     assert sc.effects["repulsion"]["radius"] == 2.8
     sc = parse_scene("[atoms]\n[effects.constraint]\n[effects.repulsion]\nradius = 1.0\n")
     assert sc.effects["repulsion"]["radius"] == 1.0
+
+
+def test_sizes_default_to_auto_and_numbers_keep_working():
+    """Issue 14: the sizes default to "auto" (resolved by the pipeline from
+    the surface, surfpart.sizing); numbers are validated as before; 0 for
+    the repulsion radius with an auto sprite radius stays 0 (2 x the
+    resolved sprite radius)."""
+    sc = parse_scene("[atoms]\n[effects.constraint]\n[effects.repulsion]\n")
+    assert sc.camera["sprite_radius"] == "auto"
+    assert {k: sc.effects["repulsion"][k] for k in ("radius", "resolution", "strength")} == \
+        {"radius": "auto", "resolution": "auto", "strength": "auto"}
+    sc = parse_scene("[atoms]\n[camera]\nsprite_radius = \"auto\"\n[effects.constraint]\n"
+                     "[effects.repulsion]\nradius = 0\nresolution = 300\nstrength = 0.5\n")
+    assert sc.effects["repulsion"]["radius"] == 0.0 and sc.effects["repulsion"]["resolution"] == 300
+    for text, msg in (("[camera]\nsprite_radius = \"big\"\n", 'camera.sprite_radius = "big": must be a number or "auto"'),
+                      ("[camera]\nsprite_radius = -1\n", 'camera.sprite_radius = -1.0: must be > 0'),
+                      ("[effects.repulsion]\nresolution = 8\n",
+                       'effects.repulsion.resolution = 8: must be in [16, 16384] or "auto"'),
+                      ("[effects.repulsion]\nresolution = \"Auto\"\n",
+                       'effects.repulsion.resolution = "Auto": must be an integer or "auto"')):
+        with pytest.raises(SceneError) as ei:
+            parse_scene("[atoms]\n" + text)
+        assert msg in str(ei.value), str(ei.value)
 
 
 def test_integral_float_accepted_for_int():

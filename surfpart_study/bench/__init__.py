@@ -11,4 +11,6 @@ Reports (one module each):
   lookups     texture-lookup microbenchmarks (issue 7)
   scaling     time against particle and atom counts (issue 7)
   approx      AMA and multipole moments of 3.8 beside the exact method (issue 8)
+  distribution  evenness, coverage and frame time at 4096-262144 particles, the thesis'
+              fixed sizes beside the auto sizes (issue 14)
 """

@@ -1,9 +1,11 @@
 """`bench pipeline`: milliseconds per pass of the full pipeline (Figure 16:
 constraint, passes 1+2 of the image-space search, Eq 47 integration,
-dispersion, render) at 16384 and 65536 particles and position images of
-256 and 512 pixels, with what the passes buy after a fixed number of
-steps: the recall of the image-space search against the brute-force pairs
-within h', and the evenness (cv) of the particle density sigma (Eq 45).
+dispersion, render) at 16384 and 65536 particles, with the thesis' fixed
+sizes (h' = 0.7) at position images of 256 and 512 pixels and with the
+auto sizes of issue 14 (surfpart.sizing), and the level-of-detail scenes
+of Figures 33-35, with what the passes buy after a fixed number of steps:
+the recall of the image-space search against the brute-force pairs within
+h', and the evenness (cv) of the particle density sigma (Eq 45).
 
 Target: the full pipeline at 65536 particles at >= 24 fps (twice the
 thesis' 12 fps at the highest level of detail, Figure 33).
@@ -25,6 +27,16 @@ STAGES = ("constraint", "repulsion_search", "repulsion_integrate", "dispersion",
 
 def default_scene(**overrides):
     return load_scene(paths.SCENES / "default.toml", overrides)
+
+
+def lod_scene(name, quick, steps):
+    """A level-of-detail scene, one surface step per frame (the thesis'
+    frame rates are per rendered frame); quick: a sixteenth of the count."""
+    sc = load_scene(paths.SCENES / name, {"scene.settle_steps": steps, "scene.steps_per_frame": 1,
+                                          "scene.quality_every": 0})
+    if quick:
+        sc = sc.with_overrides({"surface.particle_count": max(1024, sc.surface["particle_count"] // 16)})
+    return sc
 
 
 def search_quality(nb, surf):
@@ -81,6 +93,19 @@ def summarise(pipe, recs):
     return row
 
 
+THESIS_SIZES = {"effects.repulsion.radius": 0.0, "effects.repulsion.strength": 1.0}   # h' = 2 x 0.35
+AUTO_SIZES = {"camera.sprite_radius": "auto", "effects.repulsion.radius": "auto",
+              "effects.repulsion.resolution": "auto", "effects.repulsion.strength": "auto"}
+LOD = (("lod_1.toml", 12.0), ("lod_2.toml", 22.0), ("lod_3.toml", 30.0))   # Figures 33-35
+
+
+def _quality_row(pipe, sc):
+    recall, cv, lost, stored = search_quality(pipe.neighbours, pipe.surface)
+    return {"recall": recall, "stored_fraction": stored, "density_cv": cv, "lost_fraction": lost,
+            "h_p": pipe.neighbours.desc["radius"], "sprite_radius": pipe.sprite_radius,
+            "resolution": pipe.neighbours.resolution}
+
+
 def run(out, backend=None, quick=False, repeats=None):
     out = C.out_dir(out)
     # 10 frames of 1 step: one dispersion event (every 10 steps) falls inside
@@ -98,34 +123,46 @@ def run(out, backend=None, quick=False, repeats=None):
                 cv_off = density_cv(st["position"][st["status"] != 1].astype(np.float64),
                                     2 * base.camera["sprite_radius"])
                 r0 = _frames(pipe, reps)
-            rows.append({"particles": n, "resolution": "", "effects": "constraint", **r0,
+            rows.append({"particles": n, "sizes": "", "resolution": "", "effects": "constraint", **r0,
                          "density_cv": cv_off, "steps": steps})
-            for res in resolutions:
-                sc = base.with_overrides({"effects.repulsion.resolution": res,
+            configs = [("thesis", {**THESIS_SIZES, "effects.repulsion.resolution": res}) for res in resolutions]
+            configs.append(("auto", AUTO_SIZES))
+            for label, sizes in configs:
+                sc = base.with_overrides({**sizes, "effects.repulsion.enabled": True,
                                           "effects.dispersion": True})
                 with Pipeline(ctx, sc) as pipe:
                     pipe.settle()
-                    recall, cv, lost, stored = search_quality(pipe.neighbours, pipe.surface)
+                    q = _quality_row(pipe, sc)
                     r = _frames(pipe, reps)
-                rows.append({"particles": n, "resolution": res,
-                             "effects": "constraint+repulsion+dispersion", **r, "recall": recall,
-                             "stored_fraction": stored, "density_cv": cv, "lost_fraction": lost,
-                             "steps": steps})
-                print(f"{n} particles, image {res}: {r['fps']:.2f} fps, recall {recall:.3f}, "
-                      f"cv {cv:.3f}", flush=True)
+                rows.append({"particles": n, "sizes": label, "effects": "constraint+repulsion+dispersion", **r,
+                             **q, "steps": steps})
+                print(f"{n} particles, {label} sizes, image {q['resolution']}: {r['fps']:.2f} fps, recall "
+                      f"{q['recall']:.3f}, cv {q['density_cv']:.3f}", flush=True)
+        # Figures 33-35: the level-of-detail scenes (auto sizes), one step per frame
+        for name, thesis_fps in LOD:
+            sc = lod_scene(name, quick, steps)
+            with Pipeline(ctx, sc) as pipe:
+                pipe.settle()
+                q = _quality_row(pipe, sc)
+                r = _frames(pipe, reps)
+            rows.append({"particles": sc.surface["particle_count"], "sizes": name.removesuffix(".toml"),
+                         "effects": "constraint+repulsion", **r, **q, "steps": steps, "thesis_fps": thesis_fps})
+            print(f"{name}: {r['fps']:.2f} fps (thesis {thesis_fps:g})", flush=True)
         L = C.header(ctx, "The full pipeline per pass (Figure 16)",
                      f"scenes/default.toml (100 rest atoms, method A, cell 1.5, hash 6067) with "
-                     f"[effects.repulsion] (strength 1, h' = 2 x sprite radius 0.35 = 0.7, damping "
-                     f"1) and [effects.dispersion] (every 0.5 s, factor 0.5) added, particle count "
-                     f"and position-image resolution as in each row; {steps} steps before the "
-                     f"quality readings; {reps} frames timed after 2 warm-up frames (Pipeline "
-                     "run report, passes fenced by glFinish in C); render 512x512")
+                     f"[effects.repulsion] (damping 1) and [effects.dispersion] (every 0.5 s, factor 0.5) "
+                     f"added: sizes 'thesis' (sprite radius 0.35, h' = 0.7, strength 1, the position "
+                     f"image as in the row) or 'auto' (issue 14, surfpart.sizing: multiples of the "
+                     f"particles' even spacing d); the level-of-detail scenes lod_1..3 (Figures 33-35, "
+                     f"auto sizes, one step per frame); {steps} steps before the quality readings; "
+                     f"{reps} frames timed after 2 warm-up frames (Pipeline run report, passes fenced "
+                     f"by glFinish in C); render 512x512")
     write_csv(out / "pipeline.csv", rows)
 
-    keys = ["particles", "resolution", "effects", "constraint_ms", "repulsion_search_ms",
-            "repulsion_integrate_ms", "dispersion_ms", "render_ms", "hash_build_and_upload_ms",
-            "passes_ms", "fps", "readback_ms", "fps_with_readback", "recall", "stored_fraction",
-            "density_cv"]
+    keys = ["particles", "sizes", "resolution", "effects", "sprite_radius", "h_p", "constraint_ms",
+            "repulsion_search_ms", "repulsion_integrate_ms", "dispersion_ms", "render_ms",
+            "hash_build_and_upload_ms", "passes_ms", "fps", "readback_ms", "fps_with_readback", "recall",
+            "stored_fraction", "density_cv"]
     L += ["## Milliseconds per pass (median over frames; dispersion: mean per frame)", "",
           markdown_table(rows, keys), "",
           "fps = 1000 / passes_ms, the sum of the passes (and the hash upload, none: static atoms) "
@@ -135,14 +172,21 @@ def run(out, backend=None, quick=False, repeats=None):
           "receiver j is stored in the position image (pass 1), over all pairs; stored_fraction: "
           "particles front-most in their pixel; density_cv: std / mean of sigma (Eq 45, "
           "surfpart_study.reference.repulsion_density, spiky, all pairs within h') on the positions.", ""]
-    big = [r for r in rows if r["particles"] == max(counts) and r["resolution"] != ""]
-    L += ["## Target: full pipeline at 65536 particles >= 24 fps", ""]
+    lod = [r for r in rows if r["sizes"].startswith("lod_")]
+    L += ["## Levels of detail (Figures 33-35)", ""]
+    for r in lod:
+        L.append(f"- {r['sizes']}: {r['particles']} particles, sprite radius {r['sprite_radius']:.4g}, "
+                 f"h' {r['h_p']:.4g}, image {r['resolution']}: {r['fps']:.2f} fps (thesis "
+                 f"{r['thesis_fps']:g} fps on a GeForce 6800GT); recall {r['recall']:.3f}")
+    L.append("")
+    big = [r for r in rows if r["particles"] == max(counts) and r["sizes"] in ("thesis", "auto")]
+    L += [f"## Target: full pipeline at {max(counts)} particles >= 24 fps", ""]
     for r in big:
         ok = r["fps"] >= TARGET_FPS
         gpu = {k: r[f"{k}_ms"] for k in ("constraint", "repulsion_search", "repulsion_integrate",
                                          "dispersion", "render")}
         worst = max(gpu, key=gpu.get)
-        L.append(f"- {r['particles']} particles, image {r['resolution']}: {r['fps']:.2f} fps "
+        L.append(f"- {r['particles']} particles, {r['sizes']} sizes, image {r['resolution']}: {r['fps']:.2f} fps "
                  f"({r['passes_ms']:.1f} ms; {r['fps_with_readback']:.2f} fps with the image "
                  f"readback): {'met' if ok else 'missed'} (target "
                  f"{TARGET_FPS:g} fps = {1e3 / TARGET_FPS:.1f} ms; thesis {THESIS_FPS:g} fps). "
@@ -155,11 +199,11 @@ def run(out, backend=None, quick=False, repeats=None):
                                                      "repulsion_integrate", "dispersion")),
                        key=lambda kv: -kv[1])
         px = r.get("splat_point_size_px", 0)
-        L.append(f"- Why ({r['particles']}, image {r['resolution']}): " +
+        L.append(f"- Why ({r['particles']}, {r['sizes']} sizes, image {r['resolution']}): " +
                  ", ".join(f"{k} {100 * v / r['passes_ms']:.0f} %" for k, v in parts) +
                  f". Pass 2 draws every particle as a {px}x{px}-pixel point (the disc of h' = "
-                 f"{r.get('h_p', 0.7):g} at this image resolution) with additive RGBA32F blending: "
-                 f"{r['particles'] * px * px / 1e6:.0f} M fragments per step "
+                 f"{r.get('h_p', 0.7):.3g} at this image resolution) with additive RGBA32F blending: "
+                 f"{r['particles'] * px * px / 1e6:.1f} M fragments per step "
                  f"({1e6 * r['repulsion_search_ms'] / (r['particles'] * px * px):.1f} ns each, "
                  "passes 1 and 2 together), shaded by llvmpipe on "
                  "the same two CPU cores that run everything else; the render of the sprites adds a "
@@ -170,7 +214,7 @@ def run(out, backend=None, quick=False, repeats=None):
 
     plt = C.plt()
     fig, ax = plt.subplots(figsize=(8, 4))
-    lab = [f"{r['particles']}\n{r['resolution'] or 'off'}" for r in rows]
+    lab = [f"{r['particles']}\n{r['sizes'] or 'off'}\n{r['resolution']}" for r in rows]
     bottom = np.zeros(len(rows))
     for k in ("constraint", "repulsion_search", "repulsion_integrate", "dispersion", "render",
               "hash_build_and_upload"):

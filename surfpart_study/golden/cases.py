@@ -60,9 +60,10 @@ def default_scene(ctx):
 
 
 # One frame of every shipped scene (issue 6), at a small size so the suite
-# stays fast: 2048 particles, 128 x 128, 10 settle steps, the 3rd frame; the
-# sprites grow as the particles get fewer (radius x sqrt(n / 2048), the rule
-# of Figures 33-35), so the small image still shows the surface.
+# stays fast: 2048 particles, 128 x 128, 10 settle steps, the 3rd frame; a
+# fixed sprite radius grows as the particles get fewer (radius x sqrt(n /
+# 2048), the rule of Figures 33-35), an "auto" one follows the count by
+# itself (issue 14), so the small image still shows the surface.
 SMALL_SCENE = {"surface.particle_count": 2048, "scene.settle_steps": 10, "camera.width": 128,
                "camera.height": 128}
 SMALL_TOLERANCE = {"max_diff": 255, "max_pixels": 160}   # 1 % of the pixels
@@ -75,6 +76,8 @@ def _register_scene(path):
               description=f"issue 6: scenes/{path.name}, frame 3 at 2048 particles, 128 x 128")
     def producer(ctx):
         full = load_scene(path)
+        if full.camera["sprite_radius"] == "auto":       # sized from the surface (issue 14)
+            return scene_frame(ctx, path.name, frames=3, **SMALL_SCENE)
         grow = (full.surface["particle_count"] / SMALL_SCENE["surface.particle_count"]) ** 0.5
         radius = min(full.camera["sprite_radius"] * max(grow, 1.0), 2.0)
         return scene_frame(ctx, path.name, frames=3, **SMALL_SCENE, **{"camera.sprite_radius": radius})

@@ -19,6 +19,16 @@ from surfpart_study.reference import W_spiky
 from .figure import Figure, pipe as _pipe, run_for as _run_for, scene as _scene
 from .figures_approx import fig44_45
 
+def preset_sizes(sprite_radius=0.35):
+    """The sizes the reproduction keeps (issue 14: the shipped scenes size
+    themselves from the surface, "auto"; the figures keep the project's
+    thesis presets): sprite radius 0.35 (x 2 per level of detail, Figures
+    33-35), h' = 2 x the sprite radius (3.7.3), a 512-pixel position image,
+    strength 1."""
+    return {"camera.sprite_radius": sprite_radius, "effects.repulsion.radius": 0.0,
+            "effects.repulsion.resolution": 512, "effects.repulsion.strength": 1.0}
+
+
 def fig22(ctx, out, q):
     f = Figure("22", "Three choices for the radius used at visualisation of the atoms: 0.7, 1.5 and "
                      "3.0 units (3.7.1); the default is 3.0.")
@@ -120,7 +130,8 @@ def fig31_32_38_39(ctx, out, q):
     f38 = Figure("38", "A bullet hitting the surface, 1 s and 2.5 s after impact, global distribution off.")
     f39 = Figure("39", "The same, global distribution on.")
     n = 4096 if q else 16384
-    base = _scene("bullet.toml", **{"surface.particle_count": n, "scene.settle_steps": 60 if q else 300})
+    base = _scene("bullet.toml", **{"surface.particle_count": n, "scene.settle_steps": 60 if q else 300,
+                                    **preset_sizes()})
     impact = 0.4  # s: the bullet's front reaches the blob (scenes/bullet.toml)
     for fig, disp in ((f38, False), (f39, True)):
         sc = base if disp else _with_effects(base, {}, drop=("dispersion",))
@@ -144,11 +155,12 @@ def fig31_32_38_39(ctx, out, q):
 
 def fig33_35(ctx, out, q):
     figs = []
-    for num, name in (("33", "lod_1.toml"), ("34", "lod_2.toml"), ("35", "lod_3.toml")):
-        sc = _scene(name)
+    for k, (num, name) in enumerate((("33", "lod_1.toml"), ("34", "lod_2.toml"), ("35", "lod_3.toml"))):
+        sizes = preset_sizes(0.35 * 2 ** k)     # 4x fewer particles, 2x the size (3.7.3)
+        sc = _scene(name, **sizes)
         if q:
             sc = _scene(name, **{"surface.particle_count": max(1024, sc.surface["particle_count"] // 16),
-                                 "scene.settle_steps": 40})
+                                 "scene.settle_steps": 40, **sizes})
         with _pipe(ctx, sc) as p:
             p.settle()
             p.frame(render=False)

@@ -1,0 +1,44 @@
+/* neighbours_sizes.c - changing h', the position image's resolution and
+ * the repulsion strength of a live neighbour search (issue 14: sizes that
+ * follow the surface are re-evaluated when it grows or shrinks). The
+ * particles' P_repulsion is kept; the pass-1 and pass-2 images are made
+ * anew only when the resolution changes. */
+#include "neighbours_internal.h"
+
+sp_result sp_neighbours_set_sizes(sp_neighbours *n, float radius, int resolution, float strength)
+{
+    SP_CHECK_PTR(n);
+    sp_context *ctx = n->surface->ctx;
+    int max = ctx->info.max_texture_size;
+    if (resolution != 0 && (resolution < 16 || resolution > max))
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "resolution = %d: must be in [16, %d] (GL_MAX_TEXTURE_SIZE), or 0 "
+                                             "to keep %d", resolution, max, n->desc.resolution);
+    if (radius != 0 && (!isfinite(radius) || radius < 1e-3f || radius > 1e4f))
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "radius = %g: h' must be in [1e-3, 1e4], or 0 to keep %g",
+                        (double)radius, (double)n->desc.radius);
+    if (strength != 0 && (!isfinite(strength) || strength < 0 || strength > 1e6f))
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "strength = %g: must be in (0, 1e6], or 0 to keep %g",
+                        (double)strength, (double)n->desc.strength);
+    if (resolution != 0 && resolution != n->desc.resolution) {
+        SP_TRY(sp__bind(ctx));
+        sp_texture *image = NULL, *accum = NULL;
+        sp_result r = sp_texture_create(ctx, resolution, resolution, SP_FORMAT_RGBA32F, &image);
+        if (r == SP_OK) r = sp_texture_create(ctx, resolution, resolution, SP_FORMAT_RGBA32F, &accum);
+        if (r != SP_OK) {
+            sp_texture_destroy(image);
+            return r;
+        }
+        sp_texture_destroy(n->image);
+        sp_texture_destroy(n->accum);
+        n->image = image;
+        n->accum = accum;
+        n->desc.resolution = resolution;
+    }
+    if (radius != 0) {
+        /* the repulsion limit keeps its ratio to h' (0.25 h' / dt by default) */
+        n->desc.max_speed *= radius / n->desc.radius;
+        n->desc.radius = radius;
+    }
+    if (strength != 0) n->desc.strength = strength;
+    return SP_OK;
+}

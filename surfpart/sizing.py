@@ -1,0 +1,162 @@
+"""Sizes that follow the surface (issue 14, DEVIATIONS N-SIZE-1 .. N-SIZE-3).
+
+The thesis sizes its particles so that "a good coverage is achieved when the
+particles are distributed evenly" (3.7.3, Figures 33-35) and ties the
+repulsion radius h' to the drawn disc (3.7.3: "the Smoothing Kernel should
+not be smaller than the drawn surface particle", nor much larger); it gives
+no rule for either. Ours derives every size from one length, the even
+spacing d of n particles on the iso-surface:
+
+    A = surface_area(atoms, ...)          the area of F = T (Eq 43), from the field
+    d = even_spacing(A, n)                hexagonal packing: A = n (sqrt(3) / 2) d^2
+    sizes = auto_sizes(A, n, bound, ...)  each size a documented multiple of d
+
+    sprite radius   SPRITE_PER_D d        the coverage multiple (bench distribution)
+    h'              REPULSION_PER_D d     = 2 sprite radii: the drawn disc (3.7.3)
+    resolution      PIXELS_PER_D pixels per d over the pass-1 box (2 x the bound
+                    radius), bounded by [16, GL_MAX_TEXTURE_SIZE]
+    strength        STRENGTH_NUMBER h'^5 / dt^2: the repulsion's stiffness per
+                    step stays the same at every size (Eq 46's force ~ c / h'^4)
+
+The area is measured from the field, not from the particles: F is sampled
+on a grid of spacing h / VOXELS_PER_RADIUS around the atoms (each atom adds
+its kernel to the voxels within h: CPU work per atom, none per particle) and
+the iso-surface F = T is marching-cubed (scikit-image); its triangles' area
+is A. For a lone atom (a sphere of radius h sqrt(1 - T^(1/3)), N-REF-1) the
+default grid measures A within 1 % (tests/test_sizing.py).
+"""
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from skimage.measure import marching_cubes, mesh_surface_area
+
+__all__ = ["surface_area", "field_grid", "even_spacing", "auto_sizes", "Sizes", "SPRITE_PER_D",
+           "REPULSION_PER_D", "PIXELS_PER_D", "STRENGTH_NUMBER", "VOXELS_PER_RADIUS", "MAX_VOXELS",
+           "MIN_RESOLUTION"]
+
+# The rule's multiples of d (DEVIATIONS N-SIZE-2; chosen from bench distribution).
+SPRITE_PER_D = 0.9
+REPULSION_PER_D = 2.0 * SPRITE_PER_D
+PIXELS_PER_D = 2.5
+# Eq 46's force per neighbour is c dW/dr ~ c / h'^4 at r ~ h' / 2: with c =
+# STRENGTH_NUMBER h'^5 / dt^2 a displacement of x h' changes a particle's
+# repulsion velocity by the same fraction of h' / dt per step at every size.
+# The thesis' own setting, c = 1 at h' = 0.7 and dt = 0.05, is 0.0149; at
+# h' = 1.8 d that is restless (10 % of the particles off T by 1 % at 4096),
+# a tenth of it keeps 97 % within 1 % (bench distribution, N-SIZE-2).
+STRENGTH_NUMBER = 0.0015
+MIN_RESOLUTION = 16
+
+# The area grid (DEVIATIONS N-SIZE-1).
+VOXELS_PER_RADIUS = 8
+MAX_VOXELS = 1 << 23
+
+
+def _kernel_w(kernel, r2, h):
+    """W_poly6 (Eq 19) or W_spiky (Example 1) at squared distance r2."""
+    if kernel == "spiky":
+        q = np.maximum(h - np.sqrt(r2), 0.0)
+        return 15.0 / (math.pi * h ** 6) * q * q * q
+    q = np.maximum(h * h - r2, 0.0)
+    return 315.0 / (64.0 * math.pi * h ** 9) * q * q * q
+
+
+def field_grid(atoms, radius=3.0, scale=None, kernel="poly6", spacing=None, max_voxels=MAX_VOXELS):
+    """F of Eq 43 (float64) on a regular grid around the atoms, padded by
+    h + 2 spacings so F = 0 on its border (the surface is closed inside).
+    spacing: default h / VOXELS_PER_RADIUS, coarsened so the grid holds at
+    most max_voxels. Returns (F (nx, ny, nz), origin (3,), spacing)."""
+    a = np.asarray(atoms, np.float64).reshape(-1, 3)
+    if a.shape[0] == 0:
+        raise ValueError("atoms: no atoms, no surface")
+    if kernel not in ("poly6", "spiky"):
+        raise ValueError(f"kernel = {kernel!r}: must be 'poly6' or 'spiky'")
+    h = float(radius)
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"radius = {radius!r}: must be finite and > 0")
+    c = 1.0 / float(_kernel_w(kernel, 0.0, h)) if scale is None else float(scale)
+    s = h / VOXELS_PER_RADIUS if spacing is None else float(spacing)
+    lo0, hi0 = a.min(axis=0), a.max(axis=0)
+    while True:
+        pad = h + 2.0 * s
+        lo = np.floor((lo0 - pad) / s) * s            # aligned to the spacing: deterministic
+        shape = (np.ceil((hi0 + pad - lo) / s).astype(np.int64) + 1)
+        if int(np.prod(shape)) <= max_voxels:
+            break
+        s *= (np.prod(shape) / max_voxels) ** (1.0 / 3.0) * 1.01
+    F = np.zeros(int(np.prod(shape)))
+    k = int(math.ceil(h / s))
+    off = np.arange(-k, k + 1)
+    O = np.stack(np.meshgrid(off, off, off, indexing="ij"), axis=-1).reshape(-1, 3)
+    # only the offsets that can lie within h of an atom (its nearest voxel is
+    # at most sqrt(3) / 2 spacings away): about half the box
+    O = O[np.sqrt((O * O).sum(axis=1)) <= h / s + 0.87]
+    base = np.rint((a - lo) / s).astype(np.int64)      # each atom's nearest voxel
+    per = max(1, (1 << 21) // len(O))
+    for i in range(0, len(a), per):
+        idx = base[i:i + per, None, :] + O[None]       # (m, k^3, 3), inside the padded grid
+        r2 = ((lo + idx * s - a[i:i + per, None, :]) ** 2).sum(axis=-1)
+        flat = np.ravel_multi_index(idx.reshape(-1, 3).T, tuple(shape))
+        F += np.bincount(flat, weights=(c * _kernel_w(kernel, r2, h)).ravel(), minlength=F.size)
+    return F.reshape(tuple(shape)), lo, s
+
+
+def surface_area(atoms, radius=3.0, threshold=0.05, scale=None, kernel="poly6", spacing=None):
+    """The area of the iso-surface F = T (Eq 43, Eq 24) of the atoms, from
+    marching cubes on field_grid (every component, inner ones included).
+    0.0 when F stays below T everywhere (no surface)."""
+    T = float(threshold)
+    if not (math.isfinite(T) and T > 0):
+        raise ValueError(f"threshold = {threshold!r}: must be finite and > 0")
+    F, _, s = field_grid(atoms, radius, scale, kernel, spacing)
+    if not F.max() > T:
+        return 0.0
+    verts, faces, _, _ = marching_cubes(F, T, spacing=(s, s, s))
+    return float(mesh_surface_area(verts, faces))
+
+
+def even_spacing(area, count):
+    """d of n particles spread evenly over the area A: the hexagonal
+    packing's spacing, A = n (sqrt(3) / 2) d^2."""
+    area, n = float(area), int(count)
+    if not (math.isfinite(area) and area > 0):
+        raise ValueError(f"area = {area!r}: must be finite and > 0")
+    if n < 1:
+        raise ValueError(f"count = {count!r}: must be >= 1")
+    return math.sqrt(2.0 * area / (math.sqrt(3.0) * n))
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """The sizes of one surface, each a multiple of d (see auto_sizes)."""
+    area: float
+    count: int
+    spacing: float
+    sprite_radius: float
+    repulsion_radius: float
+    resolution: int
+    strength: float
+    resolution_clamped: bool = False
+
+    def to_dict(self):
+        return asdict(self)
+
+
+def auto_sizes(area, count, bound_radius, dt=0.05, max_resolution=16384):
+    """The rule of N-SIZE-2 for n = count particles on area A: d =
+    even_spacing(A, n); sprite radius SPRITE_PER_D d; h' REPULSION_PER_D d;
+    the position image PIXELS_PER_D pixels per d across the pass-1 box of
+    side 2 bound_radius (the neighbours' bounding sphere), in
+    [MIN_RESOLUTION, max_resolution] (resolution_clamped when bounded);
+    strength STRENGTH_NUMBER h'^5 / dt^2 (dt: the surface step)."""
+    d = even_spacing(area, count)
+    b = float(bound_radius)
+    if not (math.isfinite(b) and b > 0):
+        raise ValueError(f"bound_radius = {bound_radius!r}: must be finite and > 0")
+    want = int(math.ceil(PIXELS_PER_D * 2.0 * b / d))
+    res = min(max(want, MIN_RESOLUTION), int(max_resolution))
+    h_p = REPULSION_PER_D * d
+    return Sizes(area=float(area), count=int(count), spacing=d, sprite_radius=SPRITE_PER_D * d,
+                 repulsion_radius=h_p, resolution=res, strength=STRENGTH_NUMBER * h_p ** 5 / float(dt) ** 2,
+                 resolution_clamped=res != want)

@@ -1,0 +1,189 @@
+"""`bench distribution`: particle distribution at every particle count
+(issue 14). scenes/default.toml (the 3.7.1 rest blob) with [effects.repulsion]
+added, at 4096, 16384, 65536 and 262144 particles, two ways side by side
+in one run:
+
+  thesis  the fixed sizes: sprite radius 0.35, h' = 2 x 0.35 = 0.7, a
+          512-pixel position image, strength 1 (the project's sizes before
+          issue 14, tuned for no particle count in particular)
+  auto    the sizes of surfpart.sizing's rule, multiples of the even
+          spacing d of the particles on the iso-surface (DEVIATIONS N-SIZE-2)
+
+and, for reference, the constraint alone (no repulsion). For each: the
+nearest-neighbour coefficient of variation (surfpart.quality.nn_stats;
+random points on a plane about 0.52) after the scene's 150 settle steps
+(repulsion acting during them, as `run` does) and along 300 frames of one
+step each, the coverage of the visible iso-surface pixels by the rendered
+discs at 512 x 512 (surfpart.quality, against the iso-surface ray cast),
+the residual, and the milliseconds per frame (the Pipeline run report,
+passes fenced by glFinish, render included, readback of the PNG excluded).
+
+Targets (issue 14): with repulsion and auto sizes the cv after 300 frames
+<= 0.25 at every count and never worse than after settling; coverage >=
+0.99 at every count once spread. The cv and the coverage are not timings:
+they hold on a loaded machine too; the frame times do not.
+"""
+import time
+
+import numpy as np
+
+from . import constraint as C
+from .pipeline import summarise
+from .timing import markdown_table, write_csv
+from surfpart import paths, sizing
+from surfpart.pipeline import Pipeline
+from surfpart.scene import load_scene
+
+COUNTS = (4096, 16384, 65536, 262144)
+QUICK_COUNTS = (1024, 4096)
+CHECKPOINTS = (0, 25, 50, 100, 200, 300)
+QUICK_CHECKPOINTS = (0, 10, 20)
+CV_TARGET = 0.25
+COVERAGE_TARGET = 0.99
+CONFIGS = {
+    "thesis": {"camera.sprite_radius": 0.35, "effects.repulsion.radius": 0.0,
+               "effects.repulsion.resolution": 512, "effects.repulsion.strength": 1.0},
+    "auto": {"camera.sprite_radius": "auto", "effects.repulsion.radius": "auto",
+             "effects.repulsion.resolution": "auto", "effects.repulsion.strength": "auto"},
+}
+
+
+def scene_for(n, config, **extra):
+    """scenes/default.toml at n particles, with [effects.repulsion] and the
+    sizes of `config` ("thesis", "auto" or "constraint": no repulsion)."""
+    ov = {"surface.particle_count": n}
+    if config != "constraint":
+        ov.update({"effects.repulsion.enabled": True, **CONFIGS[config]})
+    ov.update(extra)
+    return load_scene(paths.SCENES / "default.toml", overrides=ov)
+
+
+def _stored_fraction(pipe):
+    """The fraction of particles front-most in their pass-1 pixel (3.6.4):
+    one extra neighbour step, its image read back."""
+    nb = pipe.neighbours
+    nb.step()
+    idx = nb.read()["image"][..., 3].ravel()
+    st = pipe.surface.read(("position",))
+    ok = st["status"] != 1
+    stored = np.zeros(len(ok), bool)
+    stored[idx[idx >= 0].astype(np.int64)] = True
+    return float(stored[ok].mean())
+
+
+def run_one(ctx, n, config, checkpoints, log=print):
+    """One count and configuration: the quality at each checkpoint (frames
+    after settling) and the frame times."""
+    sc = scene_for(n, config)
+    row = {"particles": n, "config": config}
+    series = []
+    with Pipeline(ctx, sc) as pipe:
+        sz = pipe.size_report()
+        row.update(sprite_radius=sz["sprite_radius"], repulsion_radius=sz.get("repulsion_radius", ""),
+                   resolution=sz.get("resolution", ""), strength=sz.get("strength", ""),
+                   spacing_d=sz["rule"]["spacing"] if "rule" in sz else "",
+                   area=sz["rule"]["area"] if "rule" in sz else "")
+        t0 = time.perf_counter()
+        pipe.settle()
+        row["settle_s"] = time.perf_counter() - t0
+        recs = []
+        for f in range(max(checkpoints) + 1):
+            if f > 0:
+                recs.append(pipe.frame(render=True)[1])
+            if f in checkpoints:
+                q = pipe.quality()
+                series.append({"particles": n, "config": config, "frame": f, "cv": q["evenness"]["cv"],
+                               "nn_mean": q["evenness"]["mean"], "coverage": q["coverage"]["coverage"],
+                               "spill": q["coverage"]["spill"], "within_1pct": q["residual"]["within"],
+                               "lost": q["residual"]["lost"]})
+                log(f"  {n} {config} frame {f}: cv {q['evenness']['cv']:.3f} (nn mean "
+                    f"{q['evenness']['mean']:.4f}), coverage {q['coverage']['coverage']:.4f}, "
+                    f"within 1 % of T {q['residual']['within']:.3f}")
+        if recs:
+            row.update(summarise(pipe, recs[1:] if len(recs) > 2 else recs))
+        if pipe.neighbours is not None:
+            row["stored_fraction"] = _stored_fraction(pipe)
+            px = pipe.neighbours.stats()["point_size"]
+            row["splat_point_size_px"] = px
+            row["splat_mfragments_per_step"] = n * px * px / 1e6
+    first, last = series[0], series[-1]
+    row.update(cv_settled=first["cv"], cv_last=last["cv"], nn_mean_settled=first["nn_mean"],
+               nn_mean_last=last["nn_mean"], coverage_settled=first["coverage"], coverage_last=last["coverage"],
+               within_1pct_last=last["within_1pct"], frames=max(checkpoints))
+    for s in series:
+        if s["frame"] == 100:
+            row["cv_100"] = s["cv"]
+    return row, series
+
+
+def run(out, backend=None, quick=False, repeats=None, counts=None, configs=("constraint", "thesis", "auto")):
+    out = C.out_dir(out)
+    counts = tuple(counts or (QUICK_COUNTS if quick else COUNTS))
+    cps = QUICK_CHECKPOINTS if quick else CHECKPOINTS
+    rows, series = [], []
+    with C.open_context(backend) as ctx:
+        for n in counts:
+            for config in configs:
+                print(f"{n} particles, {config}", flush=True)
+                r, s = run_one(ctx, n, config, cps)
+                rows.append(r)
+                series += s
+        L = C.header(ctx, "Particle distribution at every count (issue 14)",
+                     f"scenes/default.toml (100 rest atoms, 150 settle steps) with [effects.repulsion] "
+                     f"(damping 1, the sizes of each row); {max(cps)} frames of one step, rendered at "
+                     f"512x512; cv = std / mean of the nearest-neighbour distances (3D, lost particles "
+                     f"out); coverage of the visible iso-surface pixels (GPU ray cast of F = T)")
+    write_csv(out / "distribution.csv", rows)
+    write_csv(out / "series.csv", series)
+    last = max(cps)
+    keys = ["particles", "config", "sprite_radius", "repulsion_radius", "resolution", "strength",
+            "cv_settled", "cv_100", "cv_last", "nn_mean_settled", "nn_mean_last", "coverage_last",
+            "within_1pct_last", "stored_fraction", "splat_point_size_px", "passes_ms", "fps"]
+    L += [f"## Evenness, coverage and frame time after {last} frames", "",
+          markdown_table(rows, keys), "",
+          f"cv_settled: after the settle steps; cv_100, cv_last: after 100 and {last} frames. "
+          "passes_ms / fps: the frame's passes (constraint, passes 1 and 2, Eq 47, render) as the run "
+          "report times them, median over the frames after the first; stored_fraction: particles "
+          "front-most in their pass-1 pixel; splat_point_size_px: pass 2's sprite side.", ""]
+    L += ["## Targets", ""]
+    auto = [r for r in rows if r["config"] == "auto"]
+    for r in auto:
+        ok_cv = r["cv_last"] <= CV_TARGET and r["cv_last"] <= r["cv_settled"]
+        ok_cov = r["coverage_last"] >= COVERAGE_TARGET
+        L.append(f"- {r['particles']} particles, auto sizes (d = {r['spacing_d']:.4g}): cv {r['cv_settled']:.3f} "
+                 f"-> {r['cv_last']:.3f} ({'met' if ok_cv else 'missed'}: <= {CV_TARGET} and not worse than "
+                 f"after settling); coverage {r['coverage_last']:.4f} ({'met' if ok_cov else 'missed'}: >= "
+                 f"{COVERAGE_TARGET}); {r.get('fps', float('nan')):.2f} fps")
+    for r in rows:
+        if r["config"] == "thesis" and r["cv_last"] > r["cv_settled"]:
+            L.append(f"- thesis sizes at {r['particles']}: repulsion makes the distribution worse "
+                     f"({r['cv_settled']:.3f} -> {r['cv_last']:.3f}, mean nearest distance "
+                     f"{r['nn_mean_settled']:.4f} -> {r['nn_mean_last']:.4f}: the particles clump)")
+    L.append("")
+    L += [f"The rule (surfpart.sizing): sprite radius {sizing.SPRITE_PER_D:g} d, h' {sizing.REPULSION_PER_D:g} d, "
+          f"{sizing.PIXELS_PER_D:g} pixels per d across the pass-1 box, strength "
+          f"{sizing.STRENGTH_NUMBER:.4g} h'^5 / dt^2; d from the iso-surface's area (marching cubes "
+          f"of F on a grid of h / {sizing.VOXELS_PER_RADIUS}).", ""]
+    (out / "report.md").write_text("\n".join(L))
+
+    plt = C.plt()
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    for n in counts:
+        for config, ls in (("thesis", "--"), ("auto", "-"), ("constraint", ":")):
+            s = [x for x in series if x["particles"] == n and x["config"] == config]
+            if not s:
+                continue
+            f = [x["frame"] for x in s]
+            ax[0].plot(f, [x["cv"] for x in s], ls, marker="o", ms=3, label=f"{n} {config}")
+            ax[1].plot(f, [x["coverage"] for x in s], ls, marker="o", ms=3, label=f"{n} {config}")
+    ax[0].axhline(CV_TARGET, color="k", lw=0.8)
+    ax[1].axhline(COVERAGE_TARGET, color="k", lw=0.8)
+    ax[0].set_xlabel("frames after settling")
+    ax[0].set_ylabel("nearest-neighbour cv")
+    ax[1].set_xlabel("frames after settling")
+    ax[1].set_ylabel("coverage of visible iso-surface pixels")
+    ax[0].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(out / "distribution.png", dpi=100)
+    plt.close(fig)
+    return 0
