@@ -185,8 +185,10 @@ class Pipeline(_lib.Releasable):
         area = sizing.surface_area(self.atom_positions, p["radius"], p["threshold"], p["scale"],
                                    self.scene.surface.get("kernel", "poly6"))
         if area <= 0.0:
-            self.warnings.append("auto sizes: F = T has no surface (F < T everywhere), so the thesis' "
-                                 "sizes are used (sprite radius 0.35, h' 0.7, resolution 512, strength 1)")
+            w = ("auto sizes: F = T has no surface (F < T everywhere), so the thesis' sizes are used "
+                 "(sprite radius 0.35, h' 0.7, resolution 512, strength 1)")
+            if w not in self.warnings:
+                self.warnings.append(w)
             return None
         return sizing.auto_sizes(area, self.surface.count, self._bounds()[1], dt=self.dt,
                                  max_resolution=self.ctx.max_texture_size)
@@ -205,8 +207,14 @@ class Pipeline(_lib.Releasable):
             return v
         if self.sizes is None:
             return fallback[key]
+        if key == "resolution":
+            # and pass 2's sprite of side 2 ceil(h' R / (2 bound)) + 2 within the
+            # point size limit, whatever h' is (an explicit one may be large)
+            bound = self._bounds()[1]
+            most = ((self.ctx.info()["max_point_size"] - 2.0) / 2.0 - 1.0) * 2.0 * bound / self._resolved("radius")
+            return int(max(sizing.MIN_RESOLUTION, min(self.sizes.resolution, math.floor(most))))
         return {"sprite_radius": self.sizes.sprite_radius, "radius": self.sizes.repulsion_radius,
-                "resolution": self.sizes.resolution, "strength": self.sizes.strength}[key]
+                "strength": self.sizes.strength}[key]
 
     def _update_sizes(self):
         """Moving atoms: the area is measured again every SIZING_INTERVAL s

@@ -1,7 +1,8 @@
 """`surfpart run SCENE`: runs a scene, writes PNG frames, a
 stats.json with the run report (passes, draw calls, bytes moved, time per
-stage, per frame and in total) and, with --dump, the particle and atom
-arrays of every frame as .npy."""
+stage, per frame and in total; the sizes used; with scene.quality_every the
+coverage, evenness and residual, surfpart.quality) and, with --dump, the
+particle and atom arrays of every frame as .npy."""
 import json
 import sys
 from pathlib import Path
@@ -82,6 +83,11 @@ def main(scene_path, out, overrides=None, backend=None, frames=None, dump=False,
         print(f"warning: {w}", file=sys.stderr)
     summary = run_scene(scene, out, backend=backend, frames=frames, dump=dump, quiet=quiet, mp4=mp4)
     t = summary["total"]
+    for w in t.get("warnings", []):
+        print(f"warning: {w}", file=sys.stderr)
+    for q in t.get("quality", []):
+        print(f"frame {q['frame']}: coverage {q['coverage']['coverage']:.4f}, nearest-neighbour cv "
+              f"{q['evenness']['cv']:.3f}, {100 * q['residual']['within']:.1f} % within 1 % of T", file=sys.stderr)
     print(f"wrote {t['frames']} frame(s) to {out}/ ({', '.join(f'{k} x{v}' for k, v in t['pass_counts'].items())}); "
           f"stats in {out}/stats.json")
     return 0

@@ -81,21 +81,21 @@ def test_pipeline_report(tmp_path):
 
 
 def test_distribution_report(tmp_path):
-    """bench distribution --quick: the thesis and auto sizes and the
-    constraint alone at 1024 and 4096 particles, evenness and coverage
+    """bench distribution --quick: the thesis and auto sizes (with and
+    without dispersion) and the constraint alone at 1024 and 4096 particles, evenness and coverage
     series written; the report states the targets."""
     from surfpart_study.bench import distribution
     _run(distribution, tmp_path)
     _check(tmp_path, ["distribution.csv", "series.csv"], ["distribution.png"], ["Targets"])
     rows = _rows(tmp_path / "distribution.csv")
     assert {(int(r["particles"]), r["config"]) for r in rows} == \
-        {(n, c) for n in (1024, 4096) for c in ("constraint", "thesis", "auto")}
+        {(n, c) for n in (1024, 4096) for c in ("constraint", "thesis", "auto", "auto+dispersion")}
     for r in rows:
         assert 0.0 < _num(r["cv_last"]) < 2.0 and 0.0 <= _num(r["coverage_last"]) <= 1.0
     auto = {int(r["particles"]): r for r in rows if r["config"] == "auto"}
     assert _num(auto[1024]["spacing_d"]) == pytest.approx(2 * _num(auto[4096]["spacing_d"]), rel=1e-6)
     series = _rows(tmp_path / "series.csv")
-    assert {int(s["frame"]) for s in series} == {0, 10, 20}
+    assert {int(s["frame"]) for s in series} == {0, 5, 10}
 
 
 def test_effects_report(tmp_path):

@@ -8,6 +8,8 @@ in one run:
           issue 14, tuned for no particle count in particular)
   auto    the sizes of surfpart.sizing's rule, multiples of the even
           spacing d of the particles on the iso-surface (DEVIATIONS N-SIZE-2)
+  auto+dispersion  the same with the thesis' global distribution (3.3.3,
+          Eq 48: every 0.5 s, factor 0.5) on top
 
 and, for reference, the constraint alone (no repulsion). For each: the
 nearest-neighbour coefficient of variation (surfpart.quality.nn_stats;
@@ -30,14 +32,16 @@ import numpy as np
 from . import constraint as C
 from .pipeline import summarise
 from .timing import markdown_table, write_csv
-from surfpart import paths, sizing
+from surfpart import paths, quality, sizing
 from surfpart.pipeline import Pipeline
 from surfpart.scene import load_scene
 
 COUNTS = (4096, 16384, 65536, 262144)
 QUICK_COUNTS = (1024, 4096)
 CHECKPOINTS = (0, 25, 50, 100, 200, 300)
-QUICK_CHECKPOINTS = (0, 10, 20)
+QUICK_CHECKPOINTS = (0, 5, 10)
+# the test suite's smoke run: fewer settle steps, a small image
+QUICK_SCENE = {"scene.settle_steps": 20, "camera.width": 128, "camera.height": 128}
 CV_TARGET = 0.25
 COVERAGE_TARGET = 0.99
 CONFIGS = {
@@ -46,6 +50,8 @@ CONFIGS = {
     "auto": {"camera.sprite_radius": "auto", "effects.repulsion.radius": "auto",
              "effects.repulsion.resolution": "auto", "effects.repulsion.strength": "auto"},
 }
+# the thesis' global distribution (3.3.3, Eq 48) on top: every 0.5 s, factor 0.5
+CONFIGS["auto+dispersion"] = {**CONFIGS["auto"], "effects.dispersion.enabled": True}
 
 
 def scene_for(n, config, **extra):
@@ -71,10 +77,31 @@ def _stored_fraction(pipe):
     return float(stored[ok].mean())
 
 
-def run_one(ctx, n, config, checkpoints, log=print):
+SPRITE_MULTIPLES = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.2)
+
+
+def coverage_by_multiple(pipe, multiples=SPRITE_MULTIPLES):
+    """{k: coverage} of the current state drawn with sprite radius k d (the
+    choice of sizing.SPRITE_PER_D): one ray cast, one render per k."""
+    d = pipe.sizes.spacing
+    cam = pipe.camera()
+    w, h = pipe.scene.camera["width"], pipe.scene.camera["height"]
+    if pipe.raycaster is None:
+        pipe.raycaster = quality.Raycaster(pipe.surface)
+    centre, radius = quality.atoms_bound(pipe.atom_positions, pipe.surface.params()["radius"])
+    hit, _ = pipe.raycaster.render(cam, w, h, centre, radius)
+    out = {}
+    for k in multiples:
+        cam.sprite_radius = k * d
+        alpha = pipe.surface.render_texture(cam, w, h).read()[..., 3]
+        out[k] = quality.coverage_fraction(alpha, hit[..., 0])["coverage"]
+    return out
+
+
+def run_one(ctx, n, config, checkpoints, log=print, **extra):
     """One count and configuration: the quality at each checkpoint (frames
     after settling) and the frame times."""
-    sc = scene_for(n, config)
+    sc = scene_for(n, config, **extra)
     row = {"particles": n, "config": config}
     series = []
     with Pipeline(ctx, sc) as pipe:
@@ -98,7 +125,7 @@ def run_one(ctx, n, config, checkpoints, log=print):
                                "lost": q["residual"]["lost"]})
                 log(f"  {n} {config} frame {f}: cv {q['evenness']['cv']:.3f} (nn mean "
                     f"{q['evenness']['mean']:.4f}), coverage {q['coverage']['coverage']:.4f}, "
-                    f"within 1 % of T {q['residual']['within']:.3f}")
+                    f"within 1 % of T {q['residual']['within']:.3f}", flush=True)
         if recs:
             row.update(summarise(pipe, recs[1:] if len(recs) > 2 else recs))
         if pipe.neighbours is not None:
@@ -106,6 +133,8 @@ def run_one(ctx, n, config, checkpoints, log=print):
             px = pipe.neighbours.stats()["point_size"]
             row["splat_point_size_px"] = px
             row["splat_mfragments_per_step"] = n * px * px / 1e6
+        if config == "auto":
+            row.update({f"coverage_{k:g}d": v for k, v in coverage_by_multiple(pipe).items()})
     first, last = series[0], series[-1]
     row.update(cv_settled=first["cv"], cv_last=last["cv"], nn_mean_settled=first["nn_mean"],
                nn_mean_last=last["nn_mean"], coverage_settled=first["coverage"], coverage_last=last["coverage"],
@@ -116,7 +145,8 @@ def run_one(ctx, n, config, checkpoints, log=print):
     return row, series
 
 
-def run(out, backend=None, quick=False, repeats=None, counts=None, configs=("constraint", "thesis", "auto")):
+def run(out, backend=None, quick=False, repeats=None, counts=None,
+        configs=("constraint", "thesis", "auto", "auto+dispersion")):
     out = C.out_dir(out)
     counts = tuple(counts or (QUICK_COUNTS if quick else COUNTS))
     cps = QUICK_CHECKPOINTS if quick else CHECKPOINTS
@@ -125,7 +155,7 @@ def run(out, backend=None, quick=False, repeats=None, counts=None, configs=("con
         for n in counts:
             for config in configs:
                 print(f"{n} particles, {config}", flush=True)
-                r, s = run_one(ctx, n, config, cps)
+                r, s = run_one(ctx, n, config, cps, **(QUICK_SCENE if quick else {}))
                 rows.append(r)
                 series += s
         L = C.header(ctx, "Particle distribution at every count (issue 14)",
@@ -145,12 +175,22 @@ def run(out, backend=None, quick=False, repeats=None, counts=None, configs=("con
           "passes_ms / fps: the frame's passes (constraint, passes 1 and 2, Eq 47, render) as the run "
           "report times them, median over the frames after the first; stored_fraction: particles "
           "front-most in their pass-1 pixel; splat_point_size_px: pass 2's sprite side.", ""]
+    auto_rows = [r for r in rows if r["config"] == "auto"]
+    if auto_rows:
+        ck = [f"coverage_{k:g}d" for k in SPRITE_MULTIPLES]
+        L += [f"## Coverage against the sprite multiple (auto sizes, after {last} frames)", "",
+              "The sprite radius k d for each k, the same particles (the run's, drawn with h' and "
+              "the image of the rule); this chooses sizing.SPRITE_PER_D.", "",
+              markdown_table(auto_rows, ["particles", "spacing_d"] + ck), ""]
+        ok = [k for k in SPRITE_MULTIPLES if all(r[f"coverage_{k:g}d"] >= COVERAGE_TARGET for r in auto_rows)]
+        L += [f"Smallest multiple with coverage >= {COVERAGE_TARGET} at every count: "
+              f"{ok[0] if ok else 'none'}; the rule uses {sizing.SPRITE_PER_D:g}.", ""]
     L += ["## Targets", ""]
-    auto = [r for r in rows if r["config"] == "auto"]
+    auto = [r for r in rows if r["config"].startswith("auto")]
     for r in auto:
         ok_cv = r["cv_last"] <= CV_TARGET and r["cv_last"] <= r["cv_settled"]
         ok_cov = r["coverage_last"] >= COVERAGE_TARGET
-        L.append(f"- {r['particles']} particles, auto sizes (d = {r['spacing_d']:.4g}): cv {r['cv_settled']:.3f} "
+        L.append(f"- {r['particles']} particles, {r['config']} (d = {r['spacing_d']:.4g}): cv {r['cv_settled']:.3f} "
                  f"-> {r['cv_last']:.3f} ({'met' if ok_cv else 'missed'}: <= {CV_TARGET} and not worse than "
                  f"after settling); coverage {r['coverage_last']:.4f} ({'met' if ok_cov else 'missed'}: >= "
                  f"{COVERAGE_TARGET}); {r.get('fps', float('nan')):.2f} fps")
@@ -169,7 +209,7 @@ def run(out, backend=None, quick=False, repeats=None, counts=None, configs=("con
     plt = C.plt()
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for n in counts:
-        for config, ls in (("thesis", "--"), ("auto", "-"), ("constraint", ":")):
+        for config, ls in (("thesis", "--"), ("auto", "-"), ("auto+dispersion", "-."), ("constraint", ":")):
             s = [x for x in series if x["particles"] == n and x["config"] == config]
             if not s:
                 continue
