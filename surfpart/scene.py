@@ -248,7 +248,7 @@ class AutoFloat(Float):
         if v == AUTO:
             return v
         if isinstance(v, str):
-            raise ctx.bad(key, v, f'must be a number or "auto"')
+            raise ctx.bad(key, v, 'must be a number or "auto"')
         return Float.check(self, ctx, key, v)
 
 
@@ -262,7 +262,7 @@ class AutoInt(Int):
         if v == AUTO:
             return v
         if isinstance(v, str):
-            raise ctx.bad(key, v, f'must be an integer or "auto"')
+            raise ctx.bad(key, v, 'must be an integer or "auto"')
         return Int.check(self, ctx, key, v)
 
 
