@@ -165,3 +165,27 @@ def test_auto_sizes_without_a_surface_fall_back_with_a_warning(ctx):
         pipe.frame(render=True)
         assert np.isfinite(pipe.state()["position"]).all()
         assert pipe.summary()["warnings"] == pipe.warnings
+
+
+@pytest.mark.parametrize("dispersion", [False, True])
+def test_auto_sizes_even_the_default_blob(ctx, dispersion):
+    """The issue's set-up at a reduced size (bench distribution runs the
+    full one): the default blob with repulsion and auto sizes at 4096
+    particles, 60 frames after settling: the nearest-neighbour cv falls
+    and ends <= 0.25 (<= 0.1 with dispersion), the particles stay on the
+    surface (>= 95 % within 1 % of T) and cover it (>= 0.99)."""
+    sc = load_scene(paths.SCENES / "default.toml", overrides={
+        **AUTO, "surface.particle_count": 4096, "camera.width": 256, "camera.height": 256,
+        "effects.dispersion.enabled": dispersion})
+    with Pipeline(ctx, sc) as pipe:
+        pipe.settle()
+        q0 = pipe.quality(("evenness",))
+        for _ in range(60):
+            pipe.frame(render=False)
+        q = pipe.quality()
+    print(f"cv {q0['evenness']['cv']:.3f} -> {q['evenness']['cv']:.3f}, within {q['residual']['within']:.3f}, "
+          f"coverage {q['coverage']['coverage']:.4f}")
+    assert q["evenness"]["cv"] < q0["evenness"]["cv"]
+    assert q["evenness"]["cv"] <= (0.1 if dispersion else 0.25)
+    assert q["residual"]["within"] >= 0.95
+    assert q["coverage"]["coverage"] >= 0.99
