@@ -43,8 +43,8 @@ PIXELS_PER_D = 2.5
 # STRENGTH_NUMBER h'^5 / dt^2 a displacement of x h' changes a particle's
 # repulsion velocity by the same fraction of h' / dt per step at every size.
 # The thesis' own setting, c = 1 at h' = 0.7 and dt = 0.05, is 0.0149; at
-# h' = 1.8 d that is restless (10 % of the particles off T by 1 % at 4096),
-# a tenth of it keeps 97 % within 1 % (bench distribution, N-SIZE-2).
+# h' = 1.8 d that is restless (12.5 % of the particles within 1 % of T at
+# 4096), a tenth of it keeps 97.5 % there (bench distribution's sweep, N-SIZE-2).
 STRENGTH_NUMBER = 0.0015
 MIN_RESOLUTION = 16
 

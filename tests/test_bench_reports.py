@@ -86,7 +86,9 @@ def test_distribution_report(tmp_path):
     series written; the report states the targets."""
     from surfpart_study.bench import distribution
     _run(distribution, tmp_path)
-    _check(tmp_path, ["distribution.csv", "series.csv"], ["distribution.png"], ["Targets"])
+    _check(tmp_path, ["distribution.csv", "series.csv", "sweep.csv"], ["distribution.png"], ["Targets"])
+    sw = _rows(tmp_path / "sweep.csv")
+    assert [(float(r["hp_over_d"]), float(r["strength_number"])) for r in sw] == [(1.8, 0.0015)]
     rows = _rows(tmp_path / "distribution.csv")
     assert {(int(r["particles"]), r["config"]) for r in rows} == \
         {(n, c) for n in (1024, 4096) for c in ("constraint", "thesis", "auto", "auto+dispersion")}

@@ -11,7 +11,9 @@ in one run:
   auto+dispersion  the same with the thesis' global distribution (3.3.3,
           Eq 48: every 0.5 s, factor 0.5) on top
 
-and, for reference, the constraint alone (no repulsion). For each: the
+and, for reference, the constraint alone (no repulsion); then the sweep of
+h' / d against the strength number at 4096 that chose the rule's
+multiples. For each: the
 nearest-neighbour coefficient of variation (surfpart.quality.nn_stats;
 random points on a plane about 0.52) after the scene's 150 settle steps
 (repulsion acting during them, as `run` does) and along 300 frames of one
@@ -145,6 +147,39 @@ def run_one(ctx, n, config, checkpoints, log=print, **extra):
     return row, series
 
 
+# The sweep that chose sizing.REPULSION_PER_D and STRENGTH_NUMBER (N-SIZE-2):
+# h' / d against the strength number at one count, 300 frames, no render.
+SWEEP_COUNT, SWEEP_HD, SWEEP_STRENGTH = 4096, (1.2, 1.5, 1.8, 2.2), (0.0005, 0.0015, 0.005, 0.0149)
+QUICK_SWEEP = (1024, (1.8,), (0.0015,))
+
+
+def sweep(ctx, n, hds, numbers, frames, log=print, **extra):
+    """Rows (h'/d, strength number, cv after settling and after `frames`,
+    fraction within 1 % of T): the rule's image and sprite, h' = hd d and c
+    = number h'^5 / dt^2 given as numbers."""
+    with Pipeline(ctx, scene_for(n, "auto", **extra)) as pipe:
+        d, dt = pipe.sizes.spacing, pipe.dt
+    rows = []
+    for hd in hds:
+        for num in numbers:
+            h_p = hd * d
+            sc = scene_for(n, "auto", **{"effects.repulsion.radius": h_p,
+                                         "effects.repulsion.strength": num * h_p ** 5 / dt ** 2,
+                                         **extra})
+            with Pipeline(ctx, sc) as pipe:
+                pipe.settle()
+                q0 = pipe.quality(("evenness",))
+                for _ in range(frames):
+                    pipe.frame(render=False)
+                q = pipe.quality(("evenness", "residual"))
+            rows.append({"particles": n, "hp_over_d": hd, "strength_number": num,
+                         "cv_settled": q0["evenness"]["cv"], "cv_last": q["evenness"]["cv"],
+                         "within_1pct_last": q["residual"]["within"], "frames": frames})
+            log(f"  sweep h'/d {hd:g}, strength number {num:g}: cv {q0['evenness']['cv']:.3f} -> "
+                f"{q['evenness']['cv']:.3f}, within 1 % {q['residual']['within']:.3f}", flush=True)
+    return rows
+
+
 def run(out, backend=None, quick=False, repeats=None, counts=None,
         configs=("constraint", "thesis", "auto", "auto+dispersion")):
     out = C.out_dir(out)
@@ -158,6 +193,9 @@ def run(out, backend=None, quick=False, repeats=None, counts=None,
                 r, s = run_one(ctx, n, config, cps, **(QUICK_SCENE if quick else {}))
                 rows.append(r)
                 series += s
+        sn, shd, snum = QUICK_SWEEP if quick else (SWEEP_COUNT, SWEEP_HD, SWEEP_STRENGTH)
+        print(f"sweep at {sn} particles", flush=True)
+        swept = sweep(ctx, sn, shd, snum, max(cps), **(QUICK_SCENE if quick else {}))
         L = C.header(ctx, "Particle distribution at every count (issue 14)",
                      f"scenes/default.toml (100 rest atoms, 150 settle steps) with [effects.repulsion] "
                      f"(damping 1, the sizes of each row); {max(cps)} frames of one step, rendered at "
@@ -165,6 +203,7 @@ def run(out, backend=None, quick=False, repeats=None, counts=None,
                      f"out); coverage of the visible iso-surface pixels (GPU ray cast of F = T)")
     write_csv(out / "distribution.csv", rows)
     write_csv(out / "series.csv", series)
+    write_csv(out / "sweep.csv", swept)
     last = max(cps)
     keys = ["particles", "config", "sprite_radius", "repulsion_radius", "resolution", "strength",
             "cv_settled", "cv_100", "cv_last", "nn_mean_settled", "nn_mean_last", "coverage_last",
@@ -185,6 +224,12 @@ def run(out, backend=None, quick=False, repeats=None, counts=None,
         ok = [k for k in SPRITE_MULTIPLES if all(r[f"coverage_{k:g}d"] >= COVERAGE_TARGET for r in auto_rows)]
         L += [f"Smallest multiple with coverage >= {COVERAGE_TARGET} at every count: "
               f"{ok[0] if ok else 'none'}; the rule uses {sizing.SPRITE_PER_D:g}.", ""]
+    L += [f"## h' / d against the strength number ({sn} particles, {max(cps)} frames, no render)", "",
+          f"c = number x h'^5 / dt^2 with h' = (h'/d) d, the rule's image and sprite; this chose "
+          f"sizing.REPULSION_PER_D = {sizing.REPULSION_PER_D:g} and STRENGTH_NUMBER = "
+          f"{sizing.STRENGTH_NUMBER:g} (the thesis' own c = 1 at h' = 0.7, dt = 0.05 is 0.0149): an even "
+          "distribution (cv) with the particles kept on the surface (within 1 % of T).", "",
+          markdown_table(swept, ["hp_over_d", "strength_number", "cv_settled", "cv_last", "within_1pct_last"]), ""]
     L += ["## Targets", ""]
     auto = [r for r in rows if r["config"].startswith("auto")]
     for r in auto:
