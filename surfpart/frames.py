@@ -26,7 +26,6 @@ from .atoms import Atoms
 from .scene import SceneError, atom_frame, initial_atoms, parse_scene
 
 ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet")
-SPRITE_RADIUS = 0.32    # camera.sprite_radius / r of a played sequence (h' = twice it)
 MAX_HASH = (1 << 24) - 1
 
 
@@ -119,11 +118,6 @@ def sequence_scene(path, particle_radius=None, overrides=None, base_dir=None):
         raise SceneError(f"{path}: atoms.particle_radius: give the simulation's particle radius "
                          f"(--particle-radius R): it sets the sizes of the surface", path,
                          "atoms.particle_radius")
-    if isinstance(r, (int, float)) and not isinstance(r, bool) and r > 0:
-        # the drawn disc and the repulsion radius h' in units of r until issue 14's
-        # "auto" sizes from the particles' spacing replace them
-        ov.setdefault("camera.sprite_radius", SPRITE_RADIUS * r)
-        ov.setdefault("effects.repulsion.radius", 2.0 * SPRITE_RADIUS * r)
     text = SEQUENCE_SCENE.replace("@FILE@", path.replace("\\", "\\\\").replace('"', '\\"'))
     return parse_scene(text, path=path, overrides=ov, base_dir=base_dir or os.path.dirname(path))
 
@@ -137,7 +131,7 @@ steps_per_frame = 6               # constraint steps a frame (bench splashsurf m
 distribution_steps_per_frame = 2  # the first two also spread the particles (repulsion)
 settle_steps = 60
 atom_steps_per_frame = 0
-measure = true
+quality_every = 1                 # coverage, evenness and residual of every frame in stats.json
 
 [atoms]
 shape = "file"

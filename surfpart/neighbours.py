@@ -16,7 +16,7 @@ from . import _lib
 from ._lib import call, fptr
 from .errors import InvalidArgumentError
 from .framing import bounding_sphere
-from .params import set_field
+from .params import param, set_field
 
 
 def neighbours_defaults(**overrides):
@@ -74,6 +74,20 @@ class Neighbours(_lib.Releasable):
         self.desc = _lib.struct_dict(out)
         self.resolution = self.desc["resolution"]
         surface.ctx._objects.append(self)
+
+    def set_sizes(self, radius=None, resolution=None, strength=None):
+        """Changes h', the position image's resolution and c of Eq 45-46
+        (None keeps one); P_repulsion is kept (issue 14: sizes that follow
+        a growing or shrinking surface)."""
+        for name, v in (("radius", radius), ("resolution", resolution), ("strength", strength)):
+            if v is not None:
+                param("sp_neighbours_desc", name).check(v)     # 0 would mean "keep" in C
+        call("sp_neighbours_set_sizes", self._h, float(radius or 0.0), int(resolution or 0),
+             float(strength or 0.0))
+        out = _lib.NeighboursDesc()
+        call("sp_neighbours_get_desc", self._h, C.byref(out))
+        self.desc = _lib.struct_dict(out)
+        self.resolution = self.desc["resolution"]
 
     def set_bounds(self, centre, radius):
         c = np.ascontiguousarray(centre, np.float32).reshape(3)

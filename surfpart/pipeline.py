@@ -16,6 +16,15 @@ texture and no upload:
 Static atoms (none of the atom effects on) mean the hash is built and
 uploaded once.
 
+Atom velocities (q' of Eq 36's F^q q' term, Eq 50-51, and the velocities
+averaged into P_env, Eq 37) are the velocities the atoms really move with
+in the scene's timeline (DEVIATIONS N-VEL-1): zero for static atoms (no
+atom effect stepping them, a single file), whatever velocities the scene
+loaded; zero during the settle steps, when the atoms are held; SPH's once
+SPH steps them; the script's under scripted motion; the file's for a
+sequence of files, or the finite difference of the positions over one
+frame's time when the files carry none.
+
 Every frame appends a record to `report`: the passes that ran, draw calls,
 bytes uploaded and read back, and milliseconds per stage (GPU stages timed
 with glFinish and a monotonic clock, the only honest clock on llvmpipe).
@@ -25,12 +34,18 @@ import time
 
 import numpy as np
 
-from . import _lib, approx, frames
+from . import _lib, approx, frames, quality, sizing
 from .framing import frame_camera
 from .neighbours import Neighbours
 from .spatial_hash import SpatialHash
-from .scene import atom_frame_data, initial_atoms, sm3_departures
+from .scene import AUTO, atom_frame_data, initial_atoms, sm3_departures
 from .surface import Camera, Surface
+
+# Moving atoms: the surface area is measured again at most this often (surface
+# seconds), and the sizes change when the spacing d moved by more than
+# SIZE_TOLERANCE (DEVIATIONS N-SIZE-3).
+SIZING_INTERVAL = 0.5
+SIZE_TOLERANCE = 0.02
 
 
 def _now():
@@ -53,20 +68,18 @@ class Pipeline(_lib.Releasable):
         pos, vel = initial_atoms(scene)
         self._file_frame = None
         if scene.atoms.get("sequence"):
-            # frame 0 of a sequence: its velocities in the surface clock (frames.py)
-            self._file_frame = atom_frame_data(scene, 0)
-            vel, _ = frames.frame_velocities(None, self._file_frame, scene.atoms["velocities_from"],
-                                             scene.atoms["frame_time"], scene.seconds_per_frame)
-        self.measure_each_frame = bool(scene.measure)
+            self._file_frame = atom_frame_data(scene, 0)   # the first frame() sets its velocities
         self.atom_positions = np.ascontiguousarray(pos, np.float32)
-        self.atom_velocities = np.ascontiguousarray(vel, np.float32)
         self.atom_positions0 = self.atom_positions.copy()
+        # what the hash carries: the atoms are held until the first frame moves them
+        self.atom_velocities = np.zeros_like(self.atom_positions)
 
-        # -- atoms: an SPH object only when an atom effect is on
-        self.atoms = frames.atoms_for_scene(scene, self.atom_positions, self.atom_velocities)
-        self.scripted = fx.get("scripted_motion")
-        self.atoms_dynamic = bool(self.atoms is not None or self.scripted
-                                  or scene.atoms.get("sequence"))
+        # -- atoms: an SPH object only when an atom effect is on and steps them
+        steps_atoms = scene.atom_steps_per_frame > 0
+        self.atoms = frames.atoms_for_scene(scene, self.atom_positions, vel) if steps_atoms else None
+        self.scripted = fx.get("scripted_motion") if steps_atoms else None
+        self.sequence = bool(scene.atoms.get("sequence")) and scene.frames > 1
+        self.atoms_dynamic = bool(self.atoms is not None or self.scripted or self.sequence)
 
         # -- hash (always: the constraint and the bounds need the atoms)
         hs = scene.hash
@@ -95,6 +108,16 @@ class Pipeline(_lib.Releasable):
             approx.enable_cells(self.hash)
             approx.set_approx(self.surface, "ama")
 
+        # -- sizes: the "auto" ones from the surface's area (surfpart.sizing)
+        self.sizes = None
+        self.size_updates = []
+        self.warnings = []
+        self._sizes_time = 0.0
+        self._auto = self._auto_keys()
+        if self._auto:
+            self.sizes = self._measure_sizes()
+        self.sprite_radius = self._resolved("sprite_radius")
+
         # -- distribution: objects exist only when the effect is on
         self.neighbours = None
         self.disperse_every = None
@@ -102,15 +125,17 @@ class Pipeline(_lib.Releasable):
             r = fx["repulsion"]
             disp = fx.get("dispersion", {})
             self.neighbours = Neighbours(
-                self.surface, resolution=r["resolution"], radius=r["radius"], strength=r["strength"],
-                damping=r["damping"], tangential=r["tangential"], rotate_projection=r["rotate_projection"],
-                dispersion_factor=disp.get("factor"), seed=self.seed, accumulate=r["accumulate"],
-                speed_limit=r["speed_limit"], own_pixel=r["own_pixel"],
+                self.surface, resolution=self._resolved("resolution"), radius=self._resolved("radius"),
+                strength=self._resolved("strength"), damping=r["damping"], tangential=r["tangential"],
+                rotate_projection=r["rotate_projection"], dispersion_factor=disp.get("factor"), seed=self.seed,
+                accumulate=r["accumulate"], speed_limit=r["speed_limit"], own_pixel=r["own_pixel"],
                 dispersion_tangent_plane=not disp.get("tilt_inward", True))
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
         self.step_count = 0
         self.settle_record = None
+        self.raycaster = None
+        self.quality_records = []
 
         self._upload_atoms(force=True)
         self.surface.seed(self.atom_positions, seed=self.seed)
@@ -120,6 +145,89 @@ class Pipeline(_lib.Releasable):
             if near is not None:
                 self.surface.write(positions=near)
         self._last_stats = self._gpu_counters()
+
+    # ------------------------------------------------------------------ sizes
+
+    def _auto_keys(self):
+        """The sizes the scene leaves "auto" (those of effects it runs)."""
+        keys = set()
+        if self.scene.camera["sprite_radius"] == AUTO:
+            keys.add("sprite_radius")
+        r = self.scene.effects.get("repulsion")
+        if r is not None:
+            keys |= {k for k in ("radius", "resolution", "strength") if r[k] == AUTO}
+            if r["radius"] == 0.0 and "sprite_radius" in keys:
+                keys.add("radius")      # 2 x an auto sprite radius
+        return keys
+
+    def _bounds(self):
+        """The sphere of pass 1 (3.6.4): the atoms' bounding sphere grown by
+        h + 1 (Neighbours.set_bounds_from_atoms)."""
+        a = self.atom_positions.astype(np.float64)
+        lo, hi = a.min(axis=0), a.max(axis=0)
+        return (lo + hi) / 2, max(float(np.linalg.norm(hi - lo) / 2 + self.scene.surface["radius"] + 1.0), 1e-3)
+
+    def _measure_sizes(self):
+        """The iso-surface's area (surfpart.sizing.surface_area, from the
+        field) and the rule's sizes for this particle count; None (and a
+        warning) when F = T has no surface."""
+        p = self.surface.params()
+        area = sizing.surface_area(self.atom_positions, p["radius"], p["threshold"], p["scale"],
+                                   self.scene.surface.get("kernel", "poly6"))
+        if area <= 0.0:
+            w = ("auto sizes: F = T has no surface (F < T everywhere), so the thesis' sizes are used "
+                 "(sprite radius 0.35, h' 0.7, resolution 512, strength 1)")
+            if w not in self.warnings:
+                self.warnings.append(w)
+            return None
+        return sizing.auto_sizes(area, self.surface.count, self._bounds()[1], dt=self.dt,
+                                 max_resolution=self.ctx.max_texture_size)
+
+    def _resolved(self, key):
+        """The value of a size: the scene's number, or the rule's for "auto"
+        (the thesis' defaults when there is no surface to size by)."""
+        fallback = {"sprite_radius": 0.35, "radius": 0.7, "resolution": 512, "strength": 1.0}
+        if key == "sprite_radius":
+            v = self.scene.camera["sprite_radius"]
+        else:
+            v = self.scene.effects["repulsion"][key]
+        if key == "radius" and v == 0.0:
+            return 2.0 * self._resolved("sprite_radius")
+        if v != AUTO:
+            return v
+        if self.sizes is None:
+            return fallback[key]
+        if key == "resolution":
+            # and pass 2's sprite of side 2 ceil(h' R / (2 bound)) + 2 within the
+            # point size limit, whatever h' is (an explicit one may be large)
+            bound = self._bounds()[1]
+            most = ((self.ctx.info()["max_point_size"] - 2.0) / 2.0 - 1.0) * 2.0 * bound / self._resolved("radius")
+            return int(max(sizing.MIN_RESOLUTION, min(self.sizes.resolution, math.floor(most))))
+        return {"sprite_radius": self.sizes.sprite_radius, "radius": self.sizes.repulsion_radius,
+                "strength": self.sizes.strength}[key]
+
+    def _update_sizes(self):
+        """Moving atoms: the area is measured again every SIZING_INTERVAL s
+        of surface time; the sizes follow when d changed by more than
+        SIZE_TOLERANCE or the position image would need another resolution
+        (DEVIATIONS N-SIZE-3). Returns True when they changed."""
+        if not self._auto or self.time - self._sizes_time < SIZING_INTERVAL - 1e-9:
+            return False
+        self._sizes_time = self.time
+        new = self._measure_sizes()
+        old = self.sizes
+        if new is None or (old is not None and abs(new.spacing / old.spacing - 1.0) <= SIZE_TOLERANCE
+                           and ("resolution" not in self._auto or new.resolution == old.resolution)):
+            return False
+        self.sizes = new
+        self.sprite_radius = self._resolved("sprite_radius")
+        if self.neighbours is not None:
+            self.neighbours.set_sizes(
+                radius=self._resolved("radius") if "radius" in self._auto else None,
+                resolution=self._resolved("resolution") if "resolution" in self._auto else None,
+                strength=self._resolved("strength") if "strength" in self._auto else None)
+        self.size_updates.append({"frame": self.frame_index, **new.to_dict()})
+        return True
 
     # ------------------------------------------------------------------ atoms
 
@@ -131,8 +239,7 @@ class Pipeline(_lib.Releasable):
         self.hash_stats = self.hash.build(self.atom_positions, self.atom_velocities)
         self.surface.set_hash(self.hash)
         if self.neighbours is not None:
-            self.neighbours.set_bounds_from_atoms(
-                self.atom_positions, margin=self.scene.surface["radius"] + 1.0)
+            self.neighbours.set_bounds(*self._bounds())
         return True
 
     def _move_atoms(self, n_steps):
@@ -178,36 +285,23 @@ class Pipeline(_lib.Releasable):
         return False
 
     def _next_file_frame(self):
-        """Reads this frame's atom file of a sequence; returns the fraction
-        of atoms whose velocity came from the file or a match."""
-        sc = self.scene
-        cur = atom_frame_data(sc, self.frame_index)
-        vel, matched = frames.frame_velocities(self._file_frame, cur, sc.atoms["velocities_from"],
-                                               sc.atoms["frame_time"], sc.seconds_per_frame)
+        """The atoms of this frame of a sequence and the velocities the hash
+        carries for them (frames.frame_velocities): the files', or the
+        difference of positions from the last frame (matched by id where the
+        files carry ids). The atoms rest during a frame and jump between
+        frames (DEVIATIONS N-SEQ-VELOCITY), so frame 0, which no jump led
+        into, carries zero velocities unless its file gives them. Returns
+        the fraction of atoms whose velocity came from a file or a match."""
+        sc, k = self.scene, self.frame_index
+        a = sc.atoms
+        cur = self._file_frame if k == 0 else atom_frame_data(sc, k)
+        vel, matched = frames.frame_velocities(None if k == 0 else self._file_frame, cur, a["velocities_from"],
+                                               a["frame_time"], sc.seconds_per_frame)
         self._file_frame = cur
         self.atom_positions = np.ascontiguousarray(cur["positions"], np.float32)
         self.atom_velocities = np.ascontiguousarray(vel, np.float32)
         return matched
 
-    def measure(self):
-        """The per-frame measures of the run report (a readback of the
-        particle state): the residual |F - T| / T of Eq 36 over the particles
-        not lost (F as the constraint pass last evaluated it, the velocity
-        texture's w), the lost fraction; and the place where issue 14's
-        coverage and evenness measures join the record (None until then)."""
-        st = self.surface.read(("position", "velocity"))
-        T = float(self.surface.params()["threshold"])
-        live = st["status"] != 1
-        res = np.abs(st["F"][live].astype(np.float64) - T) / T
-        q = np.percentile(res, [50, 95]) if len(res) else (float("nan"), float("nan"))
-        return {"residual": float(res.mean()) if len(res) else float("nan"),
-                "residual_median": float(q[0]), "residual_p95": float(q[1]),
-                "residual_max": float(res.max()) if len(res) else float("nan"),
-                "within_1e-3": float((res < 1e-3).mean()) if len(res) else 0.0,
-                "lost_fraction": float(1.0 - live.mean()),
-                # issue 14 (surfpart.quality): coverage of the iso-surface's visible
-                # pixels and the particles' evenness join here
-                "coverage": None, "evenness": None}
 
     # ------------------------------------------------------------------ GPU
 
@@ -258,7 +352,7 @@ class Pipeline(_lib.Releasable):
 
     def camera(self):
         c = self.scene.camera
-        look = dict(up=tuple(c["up"]), sprite_radius=c["sprite_radius"], mode=c["mode"],
+        look = dict(up=tuple(c["up"]), sprite_radius=self.sprite_radius, mode=c["mode"],
                     background=tuple(c["background"]), density_ref=c["density_ref"])
         if c["auto_frame"]:
             view = np.asarray(c["eye"], np.float64) - np.asarray(c["target"], np.float64)
@@ -276,16 +370,17 @@ class Pipeline(_lib.Releasable):
         t0 = _now()
         moved = self._move_atoms(self.scene.atom_steps_per_frame)
         matched = None
-        if self.scene.atoms.get("sequence") and self.frame_index > 0:
+        if self.sequence:
             # one file per frame (issue 17): the count may change; velocities
             # from the files or from differences, matched by id (frames.py)
             matched = self._next_file_frame()
             moved = True
         t1 = _now()
         uploaded = self._upload_atoms() if moved else False
+        resized = self._update_sizes() if moved else False
         t2 = _now()
-        passes = (["hash_upload"] if uploaded else []) + self.step_particles(
-            self.scene.steps_per_frame, self.scene.distribution_steps_per_frame)
+        passes = (["hash_upload"] if uploaded else []) + (["resize"] if resized else []) + \
+            self.step_particles(self.scene.steps_per_frame, self.scene.distribution_steps_per_frame)
         image = None
         if render:
             image = self.render()
@@ -305,10 +400,18 @@ class Pipeline(_lib.Releasable):
                       "frame_total": t3 - t0}}
         if matched is not None:
             rec["atoms"] = {"count": len(self.atom_positions), "velocities_matched": matched}
-        if self.measure_each_frame:
+        q = self.scene.quality_every
+        if q and ((self.frame_index + 1) % q == 0 or self.frame_index + 1 == self.scene.frames):
+            # after the frame's clock and counters: its readbacks and passes
+            # are the measure's, not the frame's
             t4 = _now()
-            rec["measures"] = self.measure()
-            rec["ms"]["measure_readback"] = _now() - t4
+            qrec = self.quality()
+            after = self._gpu_counters()
+            qrec["bytes_read_back"] = after["bytes_read_back"] - cur["bytes_read_back"]
+            qrec["ms"] = _now() - t4
+            self._last_stats = after
+            rec["quality"] = qrec
+            self.quality_records.append({"frame": self.frame_index, **qrec})
         self.report.append(rec)
         self.frame_index += 1
         self.time += self.dt * self.scene.steps_per_frame
@@ -333,7 +436,35 @@ class Pipeline(_lib.Releasable):
         tot["variant"] = self.scene.variant
         tot["sm3_profile_departures"] = sm3_departures(self.scene)   # docs/SM3_PROFILE.md
         tot["settle"] = self.settle_record
+        tot["sizes"] = self.size_report()
+        if self.quality_records:
+            tot["quality"] = list(self.quality_records)
+        if self.warnings:
+            tot["warnings"] = list(self.warnings)
         return tot
+
+    def size_report(self):
+        """The sizes in use, which are "auto", the rule's values and their
+        updates (for stats.json)."""
+        out = {"auto": sorted(self._auto), "sprite_radius": self.sprite_radius}
+        if self.neighbours is not None:
+            d = self.neighbours.desc
+            out.update(repulsion_radius=d["radius"], resolution=d["resolution"], strength=d["strength"],
+                       max_speed=d["max_speed"])
+        if self.sizes is not None:
+            out["rule"] = self.sizes.to_dict()
+            out["updates"] = list(self.size_updates)
+        return out
+
+    def quality(self, want=("coverage", "evenness", "residual")):
+        """Coverage of the visible iso-surface, nearest-neighbour evenness
+        and residual of the current state at the scene's camera
+        (surfpart.quality; readbacks, only when asked)."""
+        if "coverage" in want and self.raycaster is None:
+            self.raycaster = quality.Raycaster(self.surface)
+        c = self.scene.camera
+        return quality.measure(self.surface, self.raycaster, self.camera(), c["width"], c["height"],
+                               self.atom_positions, want)
 
     def state(self):
         """Particle and atom arrays (a readback: for --dump and measures)."""
@@ -343,7 +474,7 @@ class Pipeline(_lib.Releasable):
         return st
 
     def release(self):
-        for o in (self.neighbours, self.surface, self.hash, self.atoms):
+        for o in (self.raycaster, self.neighbours, self.surface, self.hash, self.atoms):
             if o is not None:
                 o.release()
-        self.neighbours = self.surface = self.atoms = None
+        self.raycaster = self.neighbours = self.surface = self.atoms = None

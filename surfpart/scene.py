@@ -32,9 +32,18 @@ rules): atoms.count is the number of atoms for every shape; atoms.path is
 the absolute atom file (or pattern) for shape "file", atoms.sequence whether
 it is one file per frame; hash.cell_size is 1.5 (A, A_culled) or
 2 * surface.radius (B) when not given; effects.repulsion.radius is
-2 * camera.sprite_radius when given as 0. A 0 given for surface.feedback,
-effects.repulsion.damping or camera.background is that value (no feedback,
-Eq 47 undamped, black), not "the default".
+2 * camera.sprite_radius when given as 0 (and the sprite radius is a
+number). A 0 given for surface.feedback, effects.repulsion.damping or
+camera.background is that value (no feedback, Eq 47 undamped, black), not
+"the default".
+
+Sizes that follow the surface (issue 14): camera.sprite_radius and
+effects.repulsion.radius, .resolution and .strength default to "auto", a
+documented multiple of the particles' even spacing on the iso-surface
+(surfpart.sizing, DEVIATIONS N-SIZE-2), which the pipeline resolves (and
+re-evaluates when the surface grows or shrinks); a number keeps working
+as before. The thesis presets (scenes/default.toml, the reproductions)
+give numbers.
 """
 import copy
 import datetime
@@ -62,6 +71,7 @@ MAX_COUNT = (1 << 24) - 1          # float-exact indices (csrc: SP_FLOAT_EXACT_I
 MAX_SEED = (1 << 32) - 1           # sp_surface_seed / sp_neighbours_desc take a uint32
 JITTER = 0.01                      # lattice jitter, in units of atoms.spacing
 REST_BLOB_SLOW = 5000              # rest_blob relaxes with SPH: slow beyond this many atoms
+AUTO = "auto"                      # a size derived from the surface (surfpart.sizing, issue 14)
 
 
 
@@ -272,6 +282,41 @@ class CInt(_FromC, Int):
 
 class OptInt(Int):
     """An Int whose default None means "resolved from other keys"."""
+
+
+class _Auto:
+    """A number, or "auto" (issue 14: a size derived from the surface at run
+    time, surfpart.sizing; the pipeline resolves it). Mixed in before a
+    number spec."""
+    default = AUTO
+
+    def bound(self, v=None):
+        base = Float.bound(self, v) if isinstance(self, Float) else Int.bound(self)
+        return base + ' or "auto"'
+
+    def check(self, ctx, key, v):
+        if v == AUTO:
+            return v
+        if isinstance(v, str):
+            raise ctx.bad(key, v, f'must be {"a number" if isinstance(self, Float) else "an integer"} or "auto"')
+        return super().check(ctx, key, v)
+
+
+class AutoFloat(_Auto, Float):
+    """A Float, or "auto"."""
+
+    def __init__(self, lo=None, hi=None, lo_open=False, hi_open=False, doc=""):
+        Float.__init__(self, AUTO, lo, hi, lo_open=lo_open, hi_open=hi_open, doc=doc)
+
+
+class CAutoFloat(_Auto, CFloat):
+    """A CFloat (the library's bounds), or "auto"."""
+    default = AUTO
+
+
+class CAutoInt(_Auto, CInt):
+    """A CInt (the library's bounds), or "auto"."""
+    default = AUTO
 
 
 class Bool(Spec):
@@ -502,6 +547,8 @@ SCHEMA = {
         "variant": Choice("corrected", tuple(VARIANTS),
                           doc="corrected (the default) or thesis: the printed method where it runs "
                               "as printed (VARIANTS; docs/DEVIATIONS.md)"),
+        "quality_every": Int(0, 0, 100000, doc="measure coverage, evenness and residual every this many "
+                                               "frames and at the last one, into stats.json (0: never)"),
     },
     "atoms": {
         "shape": Choice("rest_blob", SHAPES),
@@ -552,7 +599,8 @@ SCHEMA = {
         "fov_y_degrees": CFloat("sp_camera", "fov_y_degrees"),
         "width": Int(512, 1, 16384),
         "height": Int(512, 1, 16384),
-        "sprite_radius": CFloat("sp_camera", "sprite_radius"),
+        "sprite_radius": CAutoFloat("sp_camera", "sprite_radius", doc="world units; auto: SPRITE_PER_D x the "
+                                                                      "even spacing d (surfpart.sizing, N-SIZE-2)"),
         "mode": Choice("shaded", ("shaded", "residual", "density"),
                        doc="density: the repulsion density sigma (Eq 45, Figure 36); needs effects.repulsion"),
         "density_ref": CFloat("sp_camera", "density_ref", doc="mode density: the sigma drawn red"),
@@ -575,10 +623,13 @@ EFFECTS = {
                         "center": Vec3([0.0, 0.0, 0.0]), "angular_speed": Float(0.5),
                         "keyframes": Tables(KEYFRAME), "dt": Float(0.05, **_POS)},
     "constraint": {**_ON, "environment": Bool(True, doc="P_env of Eq 37 (off: P = P_repulsion, Figure 12)")},
-    "repulsion": {**_ON, "strength": CFloat("sp_neighbours_desc", "strength", doc="c of Eq 45-46"),
-                  "radius": Float(0.0, 0.0, doc="h' of Eq 45-46; 0: 2 * camera.sprite_radius"),
+    "repulsion": {**_ON, "strength": CAutoFloat("sp_neighbours_desc", "strength",
+                                                doc="c of Eq 45-46; auto: STRENGTH_NUMBER h'^5 / dt^2"),
+                  "radius": AutoFloat(0.0, doc="h' of Eq 45-46; 0: 2 x camera.sprite_radius; auto: "
+                                               "REPULSION_PER_D x d"),
                   "damping": CFloat("sp_neighbours_desc", "damping", doc="per second (N-REF-5); 0: Eq 47 exactly"),
-                  "resolution": CInt("sp_neighbours_desc", "resolution"),
+                  "resolution": CAutoInt("sp_neighbours_desc", "resolution",
+                                         doc="pass-1 image side; auto: PIXELS_PER_D pixels per d"),
                   "tangential": Bool(True, doc="only the tangential part of P_repulsion (N-REF-6)"),
                   "rotate_projection": Bool(True, doc="a new projection direction each step (N-NEIGH-2)"),
                   "speed_limit": Bool(True, doc="|P_repulsion| <= h'/4 per step (N-NEIGH-3)"),
@@ -620,8 +671,6 @@ SCHEMA["surface"]["atoms_at_rest"] = Bool(False, doc="the atoms rest during the 
 SCHEMA["scene"]["distribution_steps_per_frame"] = OptInt(None, 0, 10000, doc="of a frame's steps, the first this "
                                                        "many also run the distribution passes (repulsion, "
                                                        "dispersion); default: all")
-SCHEMA["scene"]["measure"] = Bool(False, doc="read the particles back each frame for the run report's "
-                                             "residual (and coverage, evenness)")
 
 ALL_KEYS = [f"{s}.{k}" for s, sch in SCHEMA.items() for k in sch] + \
            [f"effects.{e}.{k}" for e, sch in EFFECTS.items() for k in sch]
@@ -651,9 +700,9 @@ class Scene:
     warnings: list
     overrides: dict = field(default_factory=dict)
     base_dir: str = field(default=".", repr=False)
-    measure: bool = False
     distribution_steps_per_frame: int = None
     _raw: dict = field(default_factory=dict, repr=False, compare=False)
+    quality_every: int = 0
 
     def enabled(self, name):
         """Whether effect `name` is on. An unknown name is a programming
@@ -668,7 +717,7 @@ class Scene:
             "path": self.path, "name": self.name, "description": self.description,
             "variant": self.variant, "sm3_profile_departures": sm3_departures(self), "seed": self.seed, "frames": self.frames, "steps_per_frame": self.steps_per_frame,
             "settle_steps": self.settle_steps, "atom_steps_per_frame": self.atom_steps_per_frame,
-            "measure": self.measure, "distribution_steps_per_frame": self.distribution_steps_per_frame,
+            "quality_every": self.quality_every, "distribution_steps_per_frame": self.distribution_steps_per_frame,
             "atoms": copy.deepcopy(self.atoms), "hash": dict(self.hash), "surface": dict(self.surface),
             "camera": copy.deepcopy(self.camera), "effects": copy.deepcopy(self.effects),
             "warnings": list(self.warnings), "overrides": dict(self.overrides),
@@ -870,9 +919,10 @@ def _build(raw, path, overrides, base_dir):
     return Scene(path=path, name=sc["name"], description=sc["description"], variant=variant, seed=sc["seed"],
                  frames=sc["frames"], steps_per_frame=sc["steps_per_frame"],
                  settle_steps=sc["settle_steps"], atom_steps_per_frame=sc["atom_steps_per_frame"],
+                 quality_every=sc["quality_every"],
                  atoms=res["atoms"], hash=res["hash"], surface=res["surface"], camera=res["camera"],
                  effects=effects, warnings=warnings, overrides=dict(overrides), base_dir=base_dir,
-                 _raw=file_raw, measure=sc["measure"],
+                 _raw=file_raw,
                  distribution_steps_per_frame=sc["distribution_steps_per_frame"])
 
 
@@ -979,6 +1029,7 @@ def _resolve_atoms(ctx, res, given, effects, base_dir, warnings, scene_given=())
     a["sequence"] = False
     a["paths"] = None
     count_given = "count" in given
+    file_velocities = False
 
     def derived(n, why):
         if count_given and a["count"] != n:
@@ -1034,6 +1085,42 @@ def _resolve_atoms(ctx, res, given, effects, base_dir, warnings, scene_given=())
         derived(len(d["positions"]), f"atom file {first}")
         if d["velocities"] is not None and "initial_velocity" in given:
             warnings.append(f"atoms.initial_velocity is ignored: {first} holds velocities")
+        file_velocities = d["velocities"] is not None and bool(np.any(d["velocities"]))
+    _static_velocity_warnings(res, given, effects, file_velocities, warnings)
+
+
+# effects under which the SPH object steps the atoms with their velocities
+_STEPPED = ("sph", "gravity", "walls", "bullet")
+
+
+def _static_velocity_warnings(res, given, effects, file_velocities, warnings):
+    """Velocities the scene loads but the atoms never move with (DEVIATIONS
+    N-VEL-1): the velocities of Eq 37 and of Eq 36's F^q q' are the atoms'
+    actual motion, zero for static atoms, the script's under scripted
+    motion, the files' for a sequence."""
+    a, sc = res["atoms"], res["scene"]
+    loaded = []
+    if "initial_velocity" in given and any(a["initial_velocity"]):
+        loaded.append("atoms.initial_velocity")
+    if a["shape"] == "inline" and a["velocities"] is not None and np.any(a["velocities"]):
+        loaded.append("atoms.velocities")
+    if file_velocities and not a["sequence"]:
+        loaded.append(f"the velocities in {a['path']}")
+    if not loaded:
+        return
+    if a["sequence"]:
+        if "atoms.initial_velocity" in loaded:
+            warnings.append("atoms.initial_velocity is ignored: a sequence of files gives the atoms' motion "
+                            "(the files' velocities, else the positions' finite differences)")
+        return
+    stepped = sc["atom_steps_per_frame"] > 0 and any(e in effects for e in _STEPPED)
+    if stepped:
+        return
+    why = ("effects.scripted_motion gives the atoms' velocities"
+           if "scripted_motion" in effects and sc["atom_steps_per_frame"] > 0 else
+           "the atoms are static (no sph, gravity, walls or bullet steps them), so the velocities of "
+           "Eq 37 and Eq 36's F^q q' are zero")
+    warnings.append(f"{' and '.join(loaded)} {'is' if len(loaded) == 1 else 'are'} ignored: {why}")
 
 
 def _resolve_pattern(ctx, res, a, f, full):
@@ -1313,7 +1400,9 @@ def _cross_checks(ctx, res, given, effects, effects_given, warnings):
                               f"must be < effects.walls.box_max[{i}] = {_fmt(w['box_max'][i])}")
     if "repulsion" in effects:
         r = effects["repulsion"]
-        if r["radius"] == 0.0:
+        if r["radius"] == AUTO or cam["sprite_radius"] == AUTO:
+            pass    # 0 with an auto sprite radius: resolved by the pipeline (surfpart.sizing)
+        elif r["radius"] == 0.0:
             r["radius"] = 2.0 * cam["sprite_radius"]
         elif r["radius"] < 2.0 * cam["sprite_radius"]:
             warnings.append(f"effects.repulsion.radius = {_fmt(r['radius'])} is smaller than the drawn disc "
@@ -1363,11 +1452,11 @@ def _cross_checks(ctx, res, given, effects, effects_given, warnings):
             warnings.append(f"scene.atom_steps_per_frame = 0: the atoms are static, so "
                             f"{', '.join('effects.' + e for e in moving)} never act")
     else:
-        still = a["shape"] != "inline" or a["velocities"] is None or not np.any(a["velocities"])
-        if not moving and not any(a["initial_velocity"]) and still and a["shape"] != "file":
+        if not moving:
+            # a velocity alone moves nothing: the atoms move only under an effect (N-VEL-1)
             warnings.append(f"scene.atom_steps_per_frame = {sc['atom_steps_per_frame']} but nothing moves "
-                            f"the atoms (no sph, gravity, walls, bullet or scripted_motion, no velocity): "
-                            f"set it to 0 to skip the atom steps")
+                            f"the atoms (no sph, gravity, walls, bullet or scripted_motion): set it to 0 "
+                            f"to skip the atom steps")
         # the SPH time-step bound (csrc/atoms.c sp_atoms_max_dt)
         k, mu, dt, hk = a["stiffness"], a["viscosity"], a["dt"], a["kernel_radius"]
         max_dt = atom_max_dt(count=1, kernel_radius=hk, rest_density=a["rest_density"], mass=a["mass"],

@@ -78,18 +78,48 @@ def test_pipeline_report(ctx, tmp_path):
     _run(pipeline, tmp_path)
     _check(ctx, tmp_path, ["pipeline.csv"], ["pipeline.png"])
     rows = _rows(tmp_path / "pipeline.csv")
+    base = {r["particles"]: r for r in rows if not r["sizes"]}       # the constraint alone
     by_n = {}
     for r in rows:
-        by_n.setdefault(r["particles"], {})[r["resolution"]] = r
+        if r["sizes"] == "thesis":
+            by_n.setdefault(r["particles"], {})[r["resolution"]] = r
+    assert by_n and set(by_n) == set(base)
     for n, rs in by_n.items():
-        assert set(rs) == {"", "256", "512"}, n
-        assert "repulsion" not in rs[""]["passes_per_frame"]
+        assert set(rs) == {"256", "512"}, n
+        assert "repulsion" not in base[n]["passes_per_frame"]
         for res in ("256", "512"):
             assert "positions" in rs[res]["passes_per_frame"] and "repulsion" in rs[res]["passes_per_frame"]
             assert 0.0 <= _num(rs[res]["recall"]) <= 1.0
-            assert _num(rs[res]["density_cv"]) < 0.5 * _num(rs[""]["density_cv"])
+            assert _num(rs[res]["density_cv"]) < 0.5 * _num(base[n]["density_cv"])
         assert _num(rs["512"]["stored_fraction"]) > _num(rs["256"]["stored_fraction"])
         assert _num(rs["512"]["recall"]) > _num(rs["256"]["recall"])
+    dist = [r for r in rows if r["sizes"]]
+    assert {r["sizes"] for r in dist} == {"thesis", "auto", "lod_1", "lod_2", "lod_3"}
+    # auto sizes follow the count: 4x the particles, half the spacing, the sprite radius halved
+    auto = {int(r["particles"]): _num(r["sprite_radius"]) for r in dist if r["sizes"] == "auto"}
+    assert auto[4096] == pytest.approx(2 * auto[16384], rel=1e-6)
+    lod = {r["sizes"]: r for r in dist if r["sizes"].startswith("lod_")}
+    assert [int(lod[f"lod_{i}"]["particles"]) for i in (1, 2, 3)] == [4096, 1024, 1024]
+
+
+def test_distribution_report(ctx, tmp_path):
+    """bench distribution --quick: the thesis and auto sizes (with and
+    without dispersion) and the constraint alone at 1024 and 4096 particles,
+    evenness and coverage series written; auto sizes follow the count."""
+    from surfpart_study.bench import distribution
+    _run(distribution, tmp_path)
+    _check(ctx, tmp_path, ["distribution.csv", "series.csv", "sweep.csv"], ["distribution.png"])
+    sw = _rows(tmp_path / "sweep.csv")
+    assert [(float(r["hp_over_d"]), float(r["strength_number"])) for r in sw] == [(1.8, 0.0015)]
+    rows = _rows(tmp_path / "distribution.csv")
+    assert {(int(r["particles"]), r["config"]) for r in rows} == \
+        {(n, c) for n in (1024, 4096) for c in ("constraint", "thesis", "auto", "auto+dispersion")}
+    for r in rows:
+        assert 0.0 < _num(r["cv_last"]) < 2.0 and 0.0 <= _num(r["coverage_last"]) <= 1.0
+    auto = {int(r["particles"]): r for r in rows if r["config"] == "auto"}
+    assert _num(auto[1024]["spacing_d"]) == pytest.approx(2 * _num(auto[4096]["spacing_d"]), rel=1e-6)
+    series = _rows(tmp_path / "series.csv")
+    assert {int(s["frame"]) for s in series} == {0, 5, 10}
 
 
 def test_effects_report(ctx, tmp_path):

@@ -59,7 +59,7 @@ def test_scene_schema_takes_defaults_and_bounds_from_the_library():
             "effects.repulsion.damping", "effects.repulsion.resolution"} <= set(specs)
     for key, spec in specs.items():
         p = params.param(spec.c_desc, spec.c_name)
-        if not isinstance(spec, scene.COptFloat):
+        if not isinstance(spec, (scene.COptFloat, scene._Auto)):
             want = list(p.default) if p.type == "float3" else p.default
             assert spec.default == want, key
         if isinstance(spec, scene.Float):

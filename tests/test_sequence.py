@@ -135,7 +135,7 @@ def test_played_sequence_follows_a_moving_blob_with_shuffled_ids(ctx, tmp_path):
         ids.append(perm)
     _write_seq(tmp_path, xs, ids)
     sc = sequence_scene(tmp_path, R, overrides={"surface.particle_count": 4096, "scene.settle_steps": 40})
-    assert sc.measure and sc.surface["atoms_at_rest"] is False   # the pipeline forces it for a sequence
+    assert sc.quality_every == 1 and sc.surface["atoms_at_rest"] is False   # the pipeline forces it
     with Pipeline(ctx, sc) as p:
         assert p.surface.desc["atoms_at_rest"] == 1
         p.settle()
@@ -144,8 +144,9 @@ def test_played_sequence_follows_a_moving_blob_with_shuffled_ids(ctx, tmp_path):
         m4 = p.surface.positions().mean(axis=0)
     assert all(r["atoms"]["velocities_matched"] == 1.0 for r in recs[1:])
     assert (m4 - m0)[0] == pytest.approx(4 * 0.4 * R, abs=0.1 * R)
-    assert max(r["measures"]["residual"] for r in recs) < 1e-2
-    assert all(r["measures"]["coverage"] is None and "evenness" in r["measures"] for r in recs)
+    assert max(r["quality"]["residual"]["mean"] for r in recs) < 1e-2
+    assert all(r["quality"]["coverage"]["coverage"] > 0.95 and r["quality"]["evenness"]["cv"] < 0.5
+               for r in recs)
 
 
 def test_played_sequence_with_a_changing_atom_count(ctx, tmp_path):
@@ -167,8 +168,8 @@ def test_played_sequence_with_a_changing_atom_count(ctx, tmp_path):
         recs = [p.frame(render=False)[1] for _ in range(4)]
         st = p.surface.read(("position",))
     assert [r["atoms"]["count"] for r in recs[1:]] == [len(x) for x in xs[1:]]
-    assert recs[-1]["measures"]["lost_fraction"] == 0.0
-    assert recs[-1]["measures"]["residual_median"] < 1e-2
+    assert recs[-1]["quality"]["residual"]["lost"] == 0.0
+    assert recs[-1]["quality"]["residual"]["median"] < 1e-2
     # the surface moved up with the new layers: particles on the column's sides and above its top
     z = st["position"][:, 2]
     assert (z > base[:, 2].max() + 2 * R).mean() > 0.05
@@ -209,7 +210,7 @@ def test_atoms_command_and_run_folder(tmp_path):
     st = json.loads((tmp_path / "run" / "stats.json").read_text())
     assert len(st["frames"]) == 4 and (tmp_path / "run" / "frame_0003.png").is_file()
     for f in st["frames"]:
-        assert f["measures"]["residual"] < 0.05 and f["ms"]["frame_total"] > 0
+        assert f["quality"]["residual"]["mean"] < 0.05 and 0.0 <= f["quality"]["coverage"]["coverage"] <= 1.0
     # no radius: an input error naming the key
     r = run(exe + ["run", str(tmp_path / "atoms"), "--out", str(tmp_path / "run2")], timeout=120)
     assert r.returncode == 2 and "atoms.particle_radius" in r.stderr

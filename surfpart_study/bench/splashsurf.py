@@ -111,7 +111,7 @@ def lone_atoms(x, r, T):
 
 def _scene(folder, r, steps, frames, count, camera=None):
     ov = {"scene.steps_per_frame": steps, "scene.frames": frames, "surface.particle_count": count,
-          "scene.distribution_steps_per_frame": DISTRIBUTION_STEPS}
+          "scene.distribution_steps_per_frame": DISTRIBUTION_STEPS, "scene.quality_every": 0}
     for k in ("eye", "target", "auto_frame", "width", "height"):
         if camera is not None:
             ov[f"camera.{k}"] = camera[k]
@@ -127,10 +127,10 @@ def _play(ctx, sc, frames, on_frame=None):
         first = (time.perf_counter() - t0) * 1e3
         for f in range(frames):
             _, rec = pipe.frame(render=False)
-            m = rec["measures"]
-            row = {"frame": f, "ours_ms": rec["ms"]["frame_total"], "residual": m["residual"],
-                   "residual_median": m["residual_median"], "residual_p95": m["residual_p95"],
-                   "within_1e-3": m["within_1e-3"], "lost_fraction": m["lost_fraction"],
+            m = pipe.quality(("residual",))["residual"]     # a readback, after the frame's clock
+            row = {"frame": f, "ours_ms": rec["ms"]["frame_total"], "residual": m["mean"],
+                   "residual_median": m["median"], "residual_p95": m["p95"],
+                   "within_1e-3": m["within_1e-3"], "lost_fraction": m["lost"],
                    "hash_ms": rec["ms"]["hash_build_and_upload"], "constraint_ms": rec["ms"]["constraint"],
                    "repulsion_ms": rec["ms"]["repulsion_search"] + rec["ms"]["repulsion_integrate"]}
             if on_frame is not None:

@@ -61,12 +61,13 @@ def default_scene(ctx):
 
 # One frame of every shipped scene (issue 6), at a small size so the suite
 # stays fast: 1/32 of the scene's particles (at least 64), 128 x 128, 10
-# settle steps, the 3rd frame. The sprites grow as the particles get fewer
-# (radius x sqrt(32), the rule of Figures 33-35: the covered area count x
-# radius^2 stays the scene's), h' with them, and the position image shrinks
-# by the same factor (the same pixels per particle spacing), so the small
-# image still shows the surface and each scene keeps its own ratio (the
-# three LOD levels differ).
+# settle steps, the 3rd frame. "auto" sizes follow the count by themselves
+# (issue 14); fixed ones grow as the particles get fewer (radius x
+# sqrt(32), the rule of Figures 33-35: the covered area count x radius^2
+# stays the scene's), h' with them, and the position image shrinks by the
+# same factor (the same pixels per particle spacing). So the small image
+# still shows the surface and each scene keeps its own ratio (the three LOD
+# levels differ).
 SMALL_FACTOR = 32
 SMALL_SCENE = {"scene.settle_steps": 10, "camera.width": 128, "camera.height": 128}
 SMALL_TOLERANCE = {"max_diff": 255, "max_pixels": 160}   # 1 % of the pixels
@@ -76,11 +77,15 @@ def small_overrides(full):
     """The overrides that shrink scene `full` for its golden."""
     n = max(full.surface["particle_count"] // SMALL_FACTOR, 64)
     grow = (full.surface["particle_count"] / n) ** 0.5
-    ov = {**SMALL_SCENE, "surface.particle_count": n, "camera.sprite_radius": full.camera["sprite_radius"] * grow}
-    if "repulsion" in full.effects:   # the same pixels per particle spacing in the position image
-        r = full.effects["repulsion"]
-        ov["effects.repulsion.radius"] = r["radius"] * grow
-        ov["effects.repulsion.resolution"] = max(16, round(r["resolution"] / grow))
+    ov = {**SMALL_SCENE, "surface.particle_count": n}
+    if full.camera["sprite_radius"] != "auto":
+        ov["camera.sprite_radius"] = full.camera["sprite_radius"] * grow
+    r = full.effects.get("repulsion")
+    if r is not None:   # the same pixels per particle spacing in the position image
+        if r["radius"] != "auto":
+            ov["effects.repulsion.radius"] = r["radius"] * grow
+        if r["resolution"] != "auto":
+            ov["effects.repulsion.resolution"] = max(16, round(r["resolution"] / grow))
     return ov
 
 
