@@ -83,6 +83,7 @@ static inline uint32_t sp__xorshift32(uint32_t *state)
 /* The camera of sp_surface_render (render.c), shared with the mesh renderer
  * (mesh.c): column-major look-at and perspective matrices, the checks of a
  * camera whose defaults are filled, and a 3-vector normalised in place. */
+void sp__camera_basis(const sp_camera *c, double f[3], double s[3], double u[3]);
 void sp__view_matrix(const sp_camera *c, float m[16]);
 void sp__projection_matrix(const sp_camera *c, double aspect, float m[16]);
 sp_result sp__check_camera(const sp_camera *c);

@@ -45,19 +45,6 @@ void sp_raycaster_destroy(sp_raycaster *r)
     free(r);
 }
 
-static void sp__rc_normalize(double v[3])
-{
-    double l = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-    if (l > 0) v[0] /= l, v[1] /= l, v[2] /= l;
-}
-
-static void sp__rc_cross(const double a[3], const double b[3], double o[3])
-{
-    o[0] = a[1] * b[2] - a[2] * b[1];
-    o[1] = a[2] * b[0] - a[0] * b[2];
-    o[2] = a[0] * b[1] - a[1] * b[0];
-}
-
 sp_result sp_raycaster_render(sp_raycaster *r, const sp_camera *camera, const sp_raycast_desc *desc,
                               sp_texture *target, sp_raycast_info *info)
 {
@@ -91,11 +78,8 @@ sp_result sp_raycaster_render(sp_raycaster *r, const sp_camera *camera, const sp
     double f[3] = {c.target[0] - c.eye[0], c.target[1] - c.eye[1], c.target[2] - c.eye[2]};
     if (f[0] * f[0] + f[1] * f[1] + f[2] * f[2] <= 0)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "camera: eye and target coincide");
-    double up[3] = {c.up[0], c.up[1], c.up[2]}, sd[3], ud[3];
-    sp__rc_normalize(f);
-    sp__rc_cross(f, up, sd);
-    sp__rc_normalize(sd);
-    sp__rc_cross(sd, f, ud);
+    double sd[3], ud[3];
+    sp__camera_basis(&c, f, sd, ud);
 
     /* Steps the chord through the sphere needs, and what the loop budget
      * allows: each field evaluation walks (8 corners for method B, else 1)

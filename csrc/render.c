@@ -44,15 +44,22 @@ static void sp__cross(const double a[3], const double b[3], double o[3])
     o[2] = a[0] * b[1] - a[1] * b[0];
 }
 
-/* Column-major look-at and perspective matrices, as gluLookAt/gluPerspective. */
-void sp__view_matrix(const sp_camera *c, float m[16])
+/* The camera's forward, side and up unit vectors (gluLookAt's basis). */
+void sp__camera_basis(const sp_camera *c, double f[3], double s[3], double u[3])
 {
-    double f[3] = {c->target[0] - c->eye[0], c->target[1] - c->eye[1], c->target[2] - c->eye[2]};
-    double up[3] = {c->up[0], c->up[1], c->up[2]}, s[3], u[3];
+    double up[3] = {c->up[0], c->up[1], c->up[2]};
+    for (int k = 0; k < 3; ++k) f[k] = (double)c->target[k] - (double)c->eye[k];
     sp__normalize(f);
     sp__cross(f, up, s);
     sp__normalize(s);
     sp__cross(s, f, u);
+}
+
+/* Column-major look-at and perspective matrices, as gluLookAt/gluPerspective. */
+void sp__view_matrix(const sp_camera *c, float m[16])
+{
+    double f[3], s[3], u[3];
+    sp__camera_basis(c, f, s, u);
     double e[3] = {c->eye[0], c->eye[1], c->eye[2]};
     memset(m, 0, 16 * sizeof *m);
     m[0] = (float)s[0]; m[4] = (float)s[1]; m[8] = (float)s[2];
