@@ -478,7 +478,9 @@ def _apply_variant(raw, overrides):
     sc = raw.get("scene")
     variant = sc.get("variant", "corrected") if isinstance(sc, dict) else "corrected"
     notes = []
-    for key, value in VARIANTS.get(variant, {}).items():
+    if not isinstance(variant, str) or variant not in VARIANTS:
+        return variant, notes               # reported by the validation
+    for key, value in VARIANTS[variant].items():
         if key in overrides:
             continue
         parts = key.split(".")

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import tomli_w
 from hypothesis import given, note, strategies as st
 
 from fuzzing import counts_reporter, fuzz_decorator, hypothesis_settings
@@ -108,46 +109,6 @@ def check_scene(text, overrides=None, base_dir=None, tag="scene"):
     COUNTS[f"{tag}.accepted"] += 1
     json.dumps(s.to_dict(), default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
     return s
-
-
-def toml_value(v):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{json.dumps(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(v)
-
-
-def to_toml(doc):
-    """A dict of tables (and effects.<name> tables) as TOML text."""
-    lines = []
-    for sec, table in doc.items():
-        if sec == "effects" and isinstance(table, dict):
-            for name, t in table.items():
-                if isinstance(t, dict):
-                    lines.append(f"[effects.{json.dumps(name)}]")
-                    lines += [f"{json.dumps(k)} = {toml_value(v)}" for k, v in t.items()]
-                else:
-                    lines.append(f"effects.{json.dumps(name)} = {toml_value(t)}")
-            continue
-        if isinstance(table, dict):
-            lines.append(f"[{json.dumps(sec)}]")
-            lines += [f"{json.dumps(k)} = {toml_value(v)}" for k, v in table.items()]
-        else:
-            lines.insert(0, f"{json.dumps(sec)} = {toml_value(table)}")
-    return "\n".join(lines) + "\n"
 
 
 ODD_FLOATS = [float("nan"), float("inf"), -float("inf"), -1.0, 0.0, -0.0, 1e-300, 1e300, 1e30, 1e6,
@@ -248,7 +209,7 @@ def test_parse_scene_random_text(text):
 def test_parse_scene_structured(atom_dir, doc, overrides):
     """TOML built from the schema with right and wrong types, NaN / inf,
     values in and out of range, unknown keys, and random overrides."""
-    text = to_toml(doc)
+    text = tomli_w.dumps(doc)
     note(text)
     check_scene(text, overrides=overrides, base_dir=str(atom_dir), tag="structured")
 

@@ -633,3 +633,12 @@ def test_thesis_variant_sets_the_printed_method():
     with pytest.raises(SceneError, match=r'scene.variant = "thesiss": must be one of "corrected", "thesis" '
                                          r'\(did you mean "thesis"\?\)'):
         parse_scene(text.replace('"thesis"', '"thesiss"'))
+
+
+@pytest.mark.parametrize("value", ["[]", "3", "{ a = 1 }"])
+def test_variant_of_the_wrong_type_is_a_scene_error(value):
+    """A variant that is not a string is refused by the validation with the
+    parameter named, not a TypeError from the variant lookup (found by the
+    structured scene fuzzer)."""
+    with pytest.raises(SceneError, match=r"scene.variant = .*: must be a string, one of \"corrected\", \"thesis\""):
+        parse_scene(f"[atoms]\n[scene]\nvariant = {value}\n")
