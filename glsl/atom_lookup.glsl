@@ -70,14 +70,20 @@ void sp_visit_entry_atoms(vec3 p, float key, vec4 entry, bool only_key)
     }
 }
 
-void sp_visit_cell(vec3 p, vec3 cell)
+// The cell table texel of `cell`'s bucket (Eq 53): one counted lookup.
+vec4 sp_cell_entry(vec3 cell)
 {
     float bucket = sp_hash_cell(cell, u_hash_size);
     vec4 entry = texture(u_table, sp_texel_uv(bucket, u_table_size.x, 1.0 / u_table_size));
 #if SP_COUNT_LOOKUPS
     g_lookups.x += 1.0;
 #endif
-    sp_visit_entry_atoms(p, sp_cell_key(cell), entry, SP_COLLISION_FILTER != 0);
+    return entry;
+}
+
+void sp_visit_cell(vec3 p, vec3 cell)
+{
+    sp_visit_entry_atoms(p, sp_cell_key(cell), sp_cell_entry(cell), SP_COLLISION_FILTER != 0);
 }
 
 #if SP_APPROX == 1 || SP_APPROX == 2
@@ -87,12 +93,7 @@ void sp_visit_approx_cell(vec3 p, vec3 cell, float key, vec4 entry);
 
 void sp_visit_neighbour(vec3 p, vec3 cell)
 {
-    float bucket = sp_hash_cell(cell, u_hash_size);
-    vec4 entry = texture(u_table, sp_texel_uv(bucket, u_table_size.x, 1.0 / u_table_size));
-#if SP_COUNT_LOOKUPS
-    g_lookups.x += 1.0;
-#endif
-    sp_visit_approx_cell(p, cell, sp_cell_key(cell), entry);
+    sp_visit_approx_cell(p, cell, sp_cell_key(cell), sp_cell_entry(cell));
 }
 #endif
 

@@ -132,6 +132,16 @@ def make_surface(ctx, n, params, method, count_lookups=False):
     return s
 
 
+def settled_surface(ctx, n, params, h, atoms, seed, quick):
+    """Exact-lookup particles seeded on `atoms` and settled on F = T: the
+    positions every approximation is evaluated at."""
+    s = make_surface(ctx, n, params, METHODS[0])
+    s.set_hash(h)
+    s.seed(atoms, seed=seed)
+    s.step(40 if quick else 150)
+    return s
+
+
 def _ap(method):
     label, fam, mode, kw, hs, merged = method
     return A.ApproxParams(mode=mode, order=kw.get("order", 2), fallback=kw.get("fallback", True),
@@ -235,10 +245,7 @@ def timing_table(ctx, sets, quick, reps, log):
     rows = []
     for name, (x, prm, _) in sets.items():
         with make_hash(x) as h0:
-            base = make_surface(ctx, n, prm, METHODS[0])
-            base.set_hash(h0)
-            base.seed(x, seed=1)
-            base.step(40 if quick else 150)
+            base = settled_surface(ctx, n, prm, h0, x, 1, quick)
             P = base.positions()
             cam = C.camera_for(x)
             render = lambda: base.render_texture(cam, 512, 512)
@@ -333,10 +340,7 @@ def stay_table(ctx, sets, quick, log):
     for name, (x0, prm, _) in sets.items():
         c = x0.astype(np.float64).mean(0)
         with make_hash(x0) as h:
-            base = make_surface(ctx, n, prm, METHODS[0])
-            base.set_hash(h)
-            base.seed(x0, seed=3)
-            base.step(40 if quick else 150)
+            base = settled_surface(ctx, n, prm, h, x0, 3, quick)
             P0 = base.positions()
             base.release()
         for motion in ("static", "turning"):
