@@ -8,6 +8,9 @@
  *           particle stored there, by additive blending (glsl/repulsion.*);
  *   then:   each particle reads its own sums back through the stored
  *           projection and integrates P_repulsion (repulsion_integrate.frag).
+ * The gather search (SP_SEARCH_GATHER, issue 16) replaces pass 2 and the
+ * read-back by one fullscreen pass: each particle reads the pixels its disc
+ * covers and sums Eq 45-46 itself (repulsion_gather.frag).
  * The projection direction changes every step unless fixed_projection is
  * set: with one direction, particles hidden in pass 1 never receive a force
  * (ERRATA; DEVIATIONS N-NEIGH-2). */
@@ -56,6 +59,16 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
     for (size_t i = 0; i < sizeof flags / sizeof *flags; ++i)
         if (flags[i].v != 0 && flags[i].v != 1)
             return sp__fail(SP_ERR_INVALID_ARGUMENT, "%s = %d: must be 0 or 1", flags[i].name, flags[i].v);
+    if (d.search != SP_SEARCH_SCATTER && d.search != SP_SEARCH_GATHER)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "search = %d: must be 0 (SP_SEARCH_SCATTER) or 1 (SP_SEARCH_GATHER)",
+                        d.search);
+    if (d.search == SP_SEARCH_GATHER && d.accumulate_fp32)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT,
+                        "accumulate_fp32 = 1 with search = 1 (gather): the gather search has no pass-2 target");
+    if (d.search == SP_SEARCH_GATHER && d.front_particle_reads)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT,
+                        "front_particle_reads = 1 with search = 1 (gather): every particle sums its own terms");
+    const int gather = d.search == SP_SEARCH_GATHER;
     sp_neighbours *n = calloc(1, sizeof *n);
     if (!n) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_neighbours_create: out of memory");
     n->surface = surface;
@@ -68,23 +81,26 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
     /* Pass 1 renders into RGBA32F without blending (a GeForce 6 could); pass 2
      * blends, which that hardware did in FP16 only: RGBA16F unless asked
      * (accumulate_fp32: outside the Shader Model 3.0 profile). */
+    /* The gather search has no pass-2 target, sprite or read-back program. */
     sp_result r = sp_texture_create(ctx, d.resolution, d.resolution, SP_FORMAT_RGBA32F, &n->image);
-    if (r == SP_OK)
+    if (r == SP_OK && !gather)
         r = sp_texture_create(ctx, d.resolution, d.resolution,
                               d.accumulate_fp32 ? SP_FORMAT_RGBA32F : SP_FORMAT_RGBA16F, &n->accum);
     if (r == SP_OK)
         r = sp_texture_create(ctx, surface->width, surface->height, surface->desc.format, &n->repulsion_alt);
     if (r == SP_OK) r = sp_program_create(ctx, "positions.vert", "positions.frag", defines, &n->positions);
-    if (r == SP_OK) r = sp_program_create(ctx, "repulsion.vert", "repulsion.frag", defines, &n->repulsion);
-    if (r == SP_OK)
+    if (r == SP_OK && !gather) r = sp_program_create(ctx, "repulsion.vert", "repulsion.frag", defines, &n->repulsion);
+    if (r == SP_OK && !gather)
         r = sp_program_create(ctx, "fullscreen.vert", "repulsion_integrate.frag", defines, &n->integrate);
+    if (r == SP_OK && gather)
+        r = sp_program_create(ctx, "fullscreen.vert", "repulsion_gather.frag", defines, &n->gather);
     if (r != SP_OK) {
         char msg[2048];
         snprintf(msg, sizeof msg, "%s", sp_last_error());
         sp_neighbours_destroy(n);
         return sp__fail(r, "%s", msg);
     }
-    surface->stats.program_builds += 3;
+    surface->stats.program_builds += gather ? 2 : 3;
     *out = n;
     return SP_OK;
 }
@@ -98,6 +114,7 @@ void sp_neighbours_destroy(sp_neighbours *n)
     sp_program_destroy(n->positions);
     sp_program_destroy(n->repulsion);
     sp_program_destroy(n->integrate);
+    sp_program_destroy(n->gather);
     sp_program_destroy(n->dispersion);
     free(n);
 }
@@ -180,6 +197,40 @@ static void sp__common_uniforms(sp_neighbours *n, sp_program *p)
     sp_program_set_float(p, "u_strength", 1, &n->desc.strength);
 }
 
+/* The most loop iterations of a ps_3_0 `loop aL, i#` (an integer constant
+ * register): the gather window's bound (docs/SM3_PROFILE.md, loop-iterations). */
+#define SP_GATHER_MAX_WINDOW 255
+
+/* Eq 47 into the other half of the P_repulsion ping-pong, by the scatter
+ * path's read-back pass or the gather pass (uniforms and units shared). */
+static sp_result sp__integrate(sp_neighbours *n, sp_program *p, sp_texture *pos)
+{
+    sp_surface *s = n->surface;
+    sp__common_uniforms(n, p);
+    sp_program_set_float(p, "u_dt", 1, &s->desc.dt);
+    sp_program_set_float(p, "u_damping", 1, &n->desc.damping);
+    sp_program_set_float(p, "u_max_speed", 1, &n->desc.max_speed);
+    sp_program_set_texture(p, "u_position", 0, pos);
+    sp_program_set_texture(p, "u_normal", 1, s->normal);
+    sp_program_set_texture(p, "u_repulsion", 2, s->repulsion);
+    sp_program_set_texture(p, "u_image", 3, n->image);
+    if (n->accum) sp_program_set_texture(p, "u_accum", 4, n->accum);
+    if (p == n->gather) {
+        float window = (float)n->stats.window;
+        sp_program_set_float(p, "u_pixels_per_unit", 1, &n->pixels_per_unit);
+        sp_program_set_float(p, "u_window", 1, &window);
+    }
+    sp_draw_desc d3 = {0};
+    d3.primitive = SP_PRIMITIVE_FULLSCREEN;
+    sp_result r = sp__surface_draw(s, p, &n->repulsion_alt, 1, &d3);
+    sp_program_set_texture(p, "u_repulsion", 2, NULL);
+    if (r != SP_OK) return r;
+    sp_texture *tmp = s->repulsion;
+    s->repulsion = n->repulsion_alt;
+    n->repulsion_alt = tmp;
+    return SP_OK;
+}
+
 sp_result sp_neighbours_step(sp_neighbours *n)
 {
     SP_CHECK_PTR(n);
@@ -188,20 +239,36 @@ sp_result sp_neighbours_step(sp_neighbours *n)
     sp_surface *s = n->surface;
     sp_context *ctx = s->ctx;
     SP_TRY(sp__bind(ctx));
+    const int gather = n->desc.search == SP_SEARCH_GATHER;
+    const int timing = s->desc.timing;
     double t0 = sp__now_ms();
     double dir[3];
     sp__next_direction(n, dir);
     sp__ortho(n->centre, n->bound, dir, n->ortho);
     n->pixels_per_unit = (float)n->desc.resolution / (2.0f * n->bound);
     /* in double, checked before any conversion to int */
-    double size = 2.0 * ceil((double)n->desc.radius * n->desc.resolution / (2.0 * n->bound)) + 2.0;
-    if (!(size <= (double)ctx->info.max_point_size))
-        return sp__fail(SP_ERR_LIMIT,
-                        "pass 2 sprite of %g px exceeds the point size limit %g: lower resolution (%d) or h' (%g), "
-                        "or raise the bounding radius (%g)",
-                        size, (double)ctx->info.max_point_size, n->desc.resolution, (double)n->desc.radius,
-                        (double)n->bound);
-    n->stats.point_size = (int)size;
+    double rpx = (double)n->desc.radius * n->desc.resolution / (2.0 * n->bound);
+    if (gather) {
+        /* the rows (or columns) of pixels the disc of radius h' (+ the
+         * rasteriser's snap) can meet: repulsion_gather.frag's loop bound */
+        double window = floor(2.0 * (rpx + 1.0 / 256.0)) + 2.0;
+        if (!(window <= SP_GATHER_MAX_WINDOW))
+            return sp__fail(SP_ERR_LIMIT,
+                            "gather window of %g px exceeds %d (the Shader Model 3.0 loop limit): lower "
+                            "resolution (%d) or h' (%g), or raise the bounding radius (%g)",
+                            window, SP_GATHER_MAX_WINDOW, n->desc.resolution, (double)n->desc.radius,
+                            (double)n->bound);
+        n->stats.window = (int)window;
+    } else {
+        double size = 2.0 * ceil(rpx) + 2.0;
+        if (!(size <= (double)ctx->info.max_point_size))
+            return sp__fail(SP_ERR_LIMIT,
+                            "pass 2 sprite of %g px exceeds the point size limit %g: lower resolution (%d) or "
+                            "h' (%g), or raise the bounding radius (%g)",
+                            size, (double)ctx->info.max_point_size, n->desc.resolution, (double)n->desc.radius,
+                            (double)n->bound);
+        n->stats.point_size = (int)size;
+    }
     sp_texture *pos = s->position[s->cur];
     int count = s->desc.particle_count;
 
@@ -216,6 +283,28 @@ sp_result sp_neighbours_step(sp_neighbours *n)
     d1.depth_test = 1;
     sp_result r = sp__surface_draw(s, n->positions, &n->image, 1, &d1);
     if (r != SP_OK) return sp__fail(r, "pass 1 (positions): %s", sp_last_error());
+    double t1 = t0;
+    if (timing) {
+        ctx->gl.Finish();
+        t1 = sp__now_ms();
+        n->stats.pass1_ms += t1 - t0;
+    }
+
+    if (gather) {
+        /* pass 2 and Eq 47 in one pass */
+        r = sp__integrate(n, n->gather, pos);
+        if (r != SP_OK) return sp__fail(r, "gather pass (Eq 45-47): %s", sp_last_error());
+        if (timing) {
+            ctx->gl.Finish();
+            double t2 = sp__now_ms();
+            n->stats.pass2_ms += t2 - t1;
+            n->stats.search_ms += t2 - t0;
+        }
+        s->stats.passes += 2;
+        n->stats.steps++;
+        n->stats.draw_calls += 2;
+        return SP_OK;
+    }
 
     /* pass 2 */
     sp__common_uniforms(n, n->repulsion);
@@ -229,38 +318,23 @@ sp_result sp_neighbours_step(sp_neighbours *n)
     d2.blend = SP_BLEND_ADD;
     r = sp__surface_draw(s, n->repulsion, &n->accum, 1, &d2);
     if (r != SP_OK) return sp__fail(r, "pass 2 (repulsion): %s", sp_last_error());
-    double t1 = sp__now_ms();
-    if (s->desc.timing) {
+    double t2 = sp__now_ms();
+    if (timing) {
         ctx->gl.Finish();
-        t1 = sp__now_ms();
-        n->stats.search_ms += t1 - t0;
+        t2 = sp__now_ms();
+        n->stats.pass2_ms += t2 - t1;
+        n->stats.search_ms += t2 - t0;
     }
 
     /* Eq 47 */
-    sp_program *p = n->integrate;
-    sp__common_uniforms(n, p);
-    sp_program_set_float(p, "u_dt", 1, &s->desc.dt);
-    sp_program_set_float(p, "u_damping", 1, &n->desc.damping);
-    sp_program_set_float(p, "u_max_speed", 1, &n->desc.max_speed);
-    sp_program_set_texture(p, "u_position", 0, pos);
-    sp_program_set_texture(p, "u_normal", 1, s->normal);
-    sp_program_set_texture(p, "u_repulsion", 2, s->repulsion);
-    sp_program_set_texture(p, "u_image", 3, n->image);
-    sp_program_set_texture(p, "u_accum", 4, n->accum);
-    sp_draw_desc d3 = {0};
-    d3.primitive = SP_PRIMITIVE_FULLSCREEN;
-    r = sp__surface_draw(s, p, &n->repulsion_alt, 1, &d3);
-    sp_program_set_texture(p, "u_repulsion", 2, NULL);
+    r = sp__integrate(n, n->integrate, pos);
     if (r != SP_OK) return sp__fail(r, "repulsion integration (Eq 47): %s", sp_last_error());
-    sp_texture *tmp = s->repulsion;
-    s->repulsion = n->repulsion_alt;
-    n->repulsion_alt = tmp;
     s->stats.passes += 3;
     n->stats.steps++;
     n->stats.draw_calls += 3;
-    if (s->desc.timing) {
+    if (timing) {
         ctx->gl.Finish();
-        n->stats.integrate_ms += sp__now_ms() - t1;
+        n->stats.integrate_ms += sp__now_ms() - t2;
     }
     return SP_OK;
 }
@@ -273,6 +347,8 @@ sp_result sp_neighbours_read(sp_neighbours *n, float *image, float *accum, float
         SP_TRY(sp_texture_read(n->image, image, cnt));
         n->surface->stats.bytes_read_back += (int64_t)(cnt * sizeof(float));
     }
+    if (accum && !n->accum)
+        return sp__fail(SP_ERR_STATE, "accum: the gather search (search = 1) has no pass-2 accumulation; pass NULL");
     if (accum) {
         SP_TRY(sp_texture_read(n->accum, accum, cnt));
         n->surface->stats.bytes_read_back += (int64_t)(cnt * sizeof(float));

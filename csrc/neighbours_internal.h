@@ -9,9 +9,10 @@ struct sp_neighbours {
     sp_surface *surface;
     sp_neighbours_desc desc;
     sp_texture *image;        /* pass 1: position, index */
-    sp_texture *accum;        /* pass 2: force, density */
+    sp_texture *accum;        /* pass 2: force, density (scatter only; NULL for gather) */
     sp_texture *repulsion_alt;/* the other half of the P_repulsion ping-pong */
     sp_program *positions, *repulsion, *integrate, *dispersion;
+    sp_program *gather;       /* SP_SEARCH_GATHER: pass 2 and Eq 47 in one (issue 16); else NULL */
     float centre[3], bound;
     int have_bounds;
     float ortho[16];

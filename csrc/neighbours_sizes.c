@@ -23,7 +23,7 @@ sp_result sp_neighbours_set_sizes(sp_neighbours *n, float radius, int resolution
         sp_texture *image = NULL, *accum = NULL;
         sp_result r = sp_texture_create(ctx, resolution, resolution, SP_FORMAT_RGBA32F, &image);
         /* pass 2's target keeps its format (RGBA16F unless accumulate_fp32, N-SM3-BLEND) */
-        if (r == SP_OK)
+        if (r == SP_OK && n->accum)     /* the gather search has none */
             r = sp_texture_create(ctx, resolution, resolution,
                                   n->desc.accumulate_fp32 ? SP_FORMAT_RGBA32F : SP_FORMAT_RGBA16F, &accum);
         if (r != SP_OK) {

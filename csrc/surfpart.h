@@ -570,6 +570,18 @@ SP_API sp_texture *sp_surface_texture(sp_surface *s, int which);
 /* sp_neighbours_desc.zero_is_value bits */
 #define SP_NEIGHBOURS_ZERO_DAMPING (1u << 0)  /* damping 0: Eq 47 exactly */
 
+/* sp_neighbours_desc.search: how pass 2 finds the pairs (issue 16) */
+typedef enum sp_neighbour_search {
+    SP_SEARCH_SCATTER = 0,   /* 3.6.4 as printed: a point sprite per base particle adds its Eq 45-46
+                                terms to the particle stored at each pixel of its disc (additive
+                                blending), then each particle reads its sums back for Eq 47 */
+    SP_SEARCH_GATHER = 1     /* each particle reads the pass-1 pixels its disc of radius h' covers,
+                                sums Eq 45-46 over the particles stored there and integrates Eq 47
+                                in the same fullscreen pass: no blending, no pass-2 target, no
+                                read-back lookup (DEVIATIONS N-NEIGH-GATHER; inside the Shader
+                                Model 3.0 profile) */
+} sp_neighbour_search;
+
 typedef struct sp_neighbours_desc {
     int resolution;          /* the position image is resolution^2, [16, GL_MAX_TEXTURE_SIZE], default 512 */
     float radius;            /* h' of Eq 45-46, default 0.7 (2 x the default sprite radius) */
@@ -593,6 +605,7 @@ typedef struct sp_neighbours_desc {
                                 pass 1 stored there (3.6.4 as printed); 0: only its own (N-NEIGH-1) */
     int tangent_plane_dispersion; /* 1: a dispersed particle goes to j's tangent plane at h'
                                 (Figure 37 as printed); 0: tilted into the surface (N-DISP-1) */
+    int search;              /* sp_neighbour_search; default 0, the scatter pass of 3.6.4 (issue 16) */
     unsigned zero_is_value;  /* SP_NEIGHBOURS_ZERO_* bits: those fields hold a real 0 */
 } sp_neighbours_desc;
 
@@ -603,7 +616,11 @@ typedef struct sp_neighbours_stats {
     double search_ms;        /* with the surface's timing flag: passes 1 and 2 */
     double integrate_ms;
     double dispersion_ms;
-    int point_size;          /* pass 2 sprite diameter in pixels */
+    int point_size;          /* pass 2 sprite diameter in pixels (scatter) */
+    /* issue 16, the per-pass profile (with the surface's timing flag): */
+    double pass1_ms;         /* pass 1 alone */
+    double pass2_ms;         /* pass 2 alone: the scatter sprites, or the gather pass (Eq 47 included) */
+    int window;              /* gather: the most pixels one row or column of the window can hold */
 } sp_neighbours_stats;
 
 typedef struct sp_neighbours sp_neighbours;

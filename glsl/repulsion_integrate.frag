@@ -1,10 +1,9 @@
 // repulsion_integrate.frag - each particle reads its own force and density
 // back through the stored projection (3.6.4, last paragraphs) and
-// integrates the repulsion velocity (Eq 47):
-//   P_rep <- (P_rep + f dt) max(0, 1 - damping dt)      (damping: 3.3.2)
-// with the component along the surface normal removed (SP_TANGENTIAL 1,
-// DEVIATIONS N-REF-6: Eq 36 removes it from the velocity each step, not
-// from the stored P, where it would keep accumulating).
+// integrates the repulsion velocity (Eq 47, repulsion_eq47.glsl), with the
+// component along the surface normal removed (SP_TANGENTIAL 1, DEVIATIONS
+// N-REF-6: Eq 36 removes it from the velocity each step, not from the
+// stored P, where it would keep accumulating).
 // A particle hidden behind another in pass 1 (the pixel holds another
 // index) reads nothing: its force is 0 this step and its density is marked
 // unknown (w = -1), so dispersion skips it (DEVIATIONS N-NEIGH-1).
@@ -17,6 +16,7 @@
 #include "kernels.glsl"
 #include "particle_state.glsl"
 #include "projection.glsl"
+#include "repulsion_eq47.glsl"
 
 uniform sampler2D u_position;
 uniform sampler2D u_normal;
@@ -25,15 +25,6 @@ uniform sampler2D u_image;       // pass 1
 uniform sampler2D u_accum;       // pass 2
 uniform float u_radius;
 uniform float u_strength;
-uniform float u_dt;
-uniform float u_damping;
-uniform float u_max_speed;       // the repulsion limit: |P_rep| <= u_max_speed
-#ifndef SP_TANGENTIAL
-#define SP_TANGENTIAL 1
-#endif
-#ifndef SP_SPEED_LIMIT
-#define SP_SPEED_LIMIT 1
-#endif
 #ifndef SP_OWN_PIXEL
 #define SP_OWN_PIXEL 1
 #endif
@@ -64,14 +55,5 @@ void main()
             sigma = acc.w + u_strength * sp_spiky(vec3(0.0), u_radius);
         }
     }
-    vec3 P = (prev + f * u_dt) * max(0.0, 1.0 - u_damping * u_dt);   // Eq 47
-#if SP_TANGENTIAL
-    vec3 n = texture(u_normal, uv).xyz;
-    P -= dot(P, n) * n;
-#endif
-#if SP_SPEED_LIMIT
-    float speed = length(P);
-    if (speed > u_max_speed) P *= u_max_speed / speed;   // DEVIATIONS N-NEIGH-3
-#endif
-    o_repulsion = vec4(P, sigma);
+    o_repulsion = vec4(sp_repulsion_eq47(prev, f, texture(u_normal, uv).xyz), sigma);
 }

@@ -208,6 +208,7 @@ class NeighboursDesc(C.Structure):
         ("no_speed_limit", C.c_int),
         ("front_particle_reads", C.c_int),
         ("tangent_plane_dispersion", C.c_int),
+        ("search", C.c_int),
         ("zero_is_value", C.c_uint),
     ]
 
@@ -221,6 +222,9 @@ class NeighboursStats(C.Structure):
         ("integrate_ms", C.c_double),
         ("dispersion_ms", C.c_double),
         ("point_size", C.c_int),
+        ("pass1_ms", C.c_double),
+        ("pass2_ms", C.c_double),
+        ("window", C.c_int),
     ]
 
 

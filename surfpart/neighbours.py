@@ -44,15 +44,22 @@ class Neighbours(_lib.Releasable):
     sums stored for itself (False: those of the pixel it projects to, the
     front particle's where another hides it, 3.6.4 as printed);
     dispersion_tangent_plane: a dispersed particle goes to j's tangent plane
-    (Figure 37 as printed) instead of a place tilted into the surface."""
+    (Figure 37 as printed) instead of a place tilted into the surface;
+    search: "scatter" (pass 2 of 3.6.4, blended sprites: the faithful
+    default) or "gather" (each particle sums its neighbours in the pass-1
+    image itself and integrates Eq 47 in the same pass, issue 16; no
+    pass-2 accumulation to read)."""
 
     ACCUMULATE = ("fp16", "fp32")
+    SEARCH = ("scatter", "gather")
 
     def __init__(self, surface, resolution=None, radius=None, strength=None, damping=None, tangential=True,
                  rotate_projection=True, dispersion_factor=None, max_speed=None, seed=1, accumulate="fp16",
-                 speed_limit=True, own_pixel=True, dispersion_tangent_plane=False):
+                 speed_limit=True, own_pixel=True, dispersion_tangent_plane=False, search="scatter"):
         if accumulate not in self.ACCUMULATE:
             raise InvalidArgumentError(f"accumulate = {accumulate!r}: must be one of {self.ACCUMULATE}")
+        if search not in self.SEARCH:
+            raise InvalidArgumentError(f"search = {search!r}: must be one of {self.SEARCH}")
         d = _lib.NeighboursDesc()
         for name, v in (("resolution", resolution), ("radius", radius), ("strength", strength),
                         ("damping", damping), ("dispersion_factor", dispersion_factor),
@@ -66,6 +73,8 @@ class Neighbours(_lib.Releasable):
         d.no_speed_limit = int(not speed_limit)
         d.front_particle_reads = int(not own_pixel)
         d.tangent_plane_dispersion = int(bool(dispersion_tangent_plane))
+        d.search = self.SEARCH.index(search)
+        self.search = search
         self.surface = surface
         self._h = C.c_void_p()
         call("sp_neighbours_create", surface.handle, C.byref(d), C.byref(self._h))
@@ -109,12 +118,13 @@ class Neighbours(_lib.Releasable):
 
     def read(self):
         """dict(image (R,R,4): position and index or -1 per pixel, accum
-        (R,R,4): force and density sums, matrix (16,) column-major)."""
+        (R,R,4): force and density sums (None for the gather search: it has
+        no pass-2 target), matrix (16,) column-major)."""
         r = self.resolution
         image = np.empty((r, r, 4), np.float32)
-        accum = np.empty((r, r, 4), np.float32)
+        accum = np.empty((r, r, 4), np.float32) if self.search == "scatter" else None
         m = np.empty(16, np.float32)
-        call("sp_neighbours_read", self._h, fptr(image), fptr(accum), fptr(m))
+        call("sp_neighbours_read", self._h, fptr(image), fptr(accum) if accum is not None else None, fptr(m))
         return {"image": image, "accum": accum, "matrix": m}
 
     def stats(self):

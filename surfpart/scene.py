@@ -637,7 +637,11 @@ EFFECTS = {
                                               "false: its projected pixel's, 3.6.4 as printed"),
                   "accumulate": Choice("fp16", ("fp16", "fp32"),
                                        doc="pass 2's blend target: fp16 (RGBA16F, the faithful one) or "
-                                           "fp32 (outside the Shader Model 3.0 profile)")},
+                                           "fp32 (outside the Shader Model 3.0 profile)"),
+                  "search": Choice("scatter", ("scatter", "gather"),
+                                   doc="pass 2: scatter (3.6.4's blended sprites, the faithful one) or "
+                                       "gather (each particle sums its neighbours in the pass-1 image "
+                                       "itself, Eq 47 in the same pass; N-NEIGH-GATHER)")},
     "dispersion": {**_ON, "interval": Float(0.5, **_POS),
                    "factor": CFloat("sp_neighbours_desc", "dispersion_factor", doc="Eq 48 (Figure 36)"),
                    "tilt_inward": Bool(True, doc="the new place tilted into the surface (N-DISP-1); "
@@ -1400,6 +1404,13 @@ def _cross_checks(ctx, res, given, effects, effects_given, warnings):
                               f"must be < effects.walls.box_max[{i}] = {_fmt(w['box_max'][i])}")
     if "repulsion" in effects:
         r = effects["repulsion"]
+        if r["search"] == "gather":
+            # the gather pass has no pass-2 target and every particle sums its own terms
+            for key, bad in (("accumulate", "fp32"), ("own_pixel", False)):
+                if r[key] == bad:
+                    raise ctx.bad(f"effects.repulsion.{key}", bad,
+                                  "only applies to search = \"scatter\" (the gather pass has no pass-2 "
+                                  "target to blend or read back)")
         if r["radius"] == AUTO or cam["sprite_radius"] == AUTO:
             pass    # 0 with an auto sprite radius: resolved by the pipeline (surfpart.sizing)
         elif r["radius"] == 0.0:

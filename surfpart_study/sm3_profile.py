@@ -67,6 +67,10 @@ DEFAULT_PATH = {
 APPROXIMATIONS = {"ama": "AMA (3.8.4)", "ama_lens": "AMA, lens kernel (N-AMA-3)",
                   "multipole": "multipole (3.8.1-3.8.3)", "inverse_exact": "1/r exact peer"}
 
+# issue 16: the gather variant of pass 2 (`[effects.repulsion] search =
+# "gather"`), an option beside the scatter pass, inside the profile
+GATHER_PASS = ("fullscreen.vert", "repulsion_gather.frag")
+
 # option -> where it is switched, the file that marks it "outside the Shader
 # Model 3.0 profile", and the rules it breaks: the measured options outside
 # the profile. Their scene keys are surfpart.scene.OUTSIDE_SM3_PROFILE.

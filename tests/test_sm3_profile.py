@@ -70,6 +70,20 @@ def test_thesis_variant_keeps_the_profile(fresh_ctx):
     assert deps == []
 
 
+def test_gather_search_keeps_the_profile(fresh_ctx):
+    """The gather variant of pass 2 (issue 16, `search = "gather"`) needs
+    nothing a GeForce 6 lacked: float loops bounded by a uniform, reads at
+    texel centres, no blending. It is built instead of the scatter sprite
+    and the read-back pass, and keeps the profile."""
+    records, _, deps = _default_pipeline_records(fresh_ctx, **{"effects.repulsion.search": "gather"})
+    gather = [r for r in records if (r["vert"], r["frag"]) == P.GATHER_PASS]
+    assert len(gather) == 1 and gather[0]["draws"] >= 3
+    assert not [r for r in records if r["frag"] in ("repulsion.frag", "repulsion_integrate.frag")]
+    found = P.check_programs(fresh_ctx, records)
+    assert {k: [str(v) for v in vs] for k, vs in found.items() if vs} == {}
+    assert deps == []
+
+
 @pytest.mark.parametrize("mode, kernel", [("ama", "centre"), ("ama", "lens"), ("multipole", "centre"),
                                           ("inverse_exact", "centre")])
 def test_approximations_keep_the_profile(fresh_ctx, rest_atoms, mode, kernel):
