@@ -15,7 +15,7 @@ import pytest
 from conftest import backend_name
 import subproc
 from surfpart import errors
-from surfpart_study.bench import accuracy, constraint, effects, pipeline, splashsurf, tables
+from surfpart_study.bench import accuracy, constraint, effects, pipeline, splashsurf, tables, tangential
 
 ROOT = Path(__file__).resolve().parent.parent
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -100,6 +100,28 @@ def test_pipeline_report(ctx, tmp_path):
     assert auto[4096] == pytest.approx(2 * auto[16384], rel=1e-6)
     lod = {r["sizes"]: r for r in dist if r["sizes"].startswith("lod_")}
     assert [int(lod[f"lod_{i}"]["particles"]) for i in (1, 2, 3)] == [4096, 1024, 1024]
+    # issue 16: the scatter pass and the gather variant side by side, profiled per pass
+    search = {r["search"]: r for r in _rows(tmp_path / "search.csv")}
+    assert set(search) == {"scatter", "gather"} and {r["particles"] for r in search.values()} == {"4096"}
+    assert _num(search["gather"]["integrate_ms"]) == 0.0 < _num(search["scatter"]["integrate_ms"])
+    for r in search.values():
+        assert _num(r["pass1_ms"]) > 0 and _num(r["pass2_ms"]) > 0 and _num(r["pass2_fragments"]) > 4096
+    # the gather pass reaches the particles hidden in pass 1, the scatter pass only the front-most
+    assert _num(search["gather"]["receiving_fraction"]) > _num(search["scatter"]["receiving_fraction"])
+    assert _num(search["scatter"]["receiving_fraction"]) <= _num(search["scatter"]["stored_fraction"]) + 1e-9
+
+
+def test_tangential_report(ctx, tmp_path):
+    """bench tangential --quick (N-REF-6 with auto sizes): both settings at
+    1024 particles with and without dispersion, stepped in turn."""
+    _run(tangential, tmp_path)
+    _check(ctx, tmp_path, ["tangential.csv", "series.csv"], [])
+    rows = _rows(tmp_path / "tangential.csv")
+    assert {(r["dispersion"], r["setting"]) for r in rows} == \
+        {(d, s) for d in ("False", "True") for s in ("tangential", "raw")}
+    for r in rows:
+        assert 0.0 < _num(r["residual_mean"]) < 1.0 and 0.0 < _num(r["nn_cv"]) < 2.0
+        assert 0.0 <= _num(r["coverage"]) <= 1.0
 
 
 def test_distribution_report(ctx, tmp_path):

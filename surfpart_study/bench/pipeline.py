@@ -17,6 +17,7 @@ from surfpart_study import reference as ref
 from surfpart_study.measures import density_cv
 from . import common as C
 from .common import markdown_table, write_csv
+from surfpart.neighbours import project_pixels
 from surfpart.pipeline import Pipeline
 from surfpart.scene import load_scene
 from surfpart import paths
@@ -90,6 +91,103 @@ def summarise(pipe, recs):
     return row
 
 
+def window_reads(positions, matrix, resolution, h_p, status=None):
+    """The texel reads of the gather pass per particle, as
+    glsl/repulsion_gather.frag counts them (in float64): the pixels of the
+    pass-1 image meeting the disc of radius h' pixels_per_unit + 1/256
+    around the particle's window position; lost particles read none."""
+    px, clip = project_pixels(positions, matrix, resolution)
+    w = (clip[:, :2] * 0.5 + 0.5) * resolution
+    ppu = 0.5 * resolution * np.linalg.norm(np.asarray(matrix, np.float64).reshape(4, 4).T[0, :3])
+    R = h_p * ppu + 1.0 / 256.0
+    y0 = np.maximum(np.floor(w[:, 1] - R), 0)
+    y1 = np.minimum(np.floor(w[:, 1] + R), resolution - 1)
+    reads = np.zeros(len(w))
+    for k in range(int(np.floor(2 * R)) + 2):
+        y = y0 + k
+        row = y <= y1
+        dy = np.maximum(0, np.maximum(y - w[:, 1], w[:, 1] - (y + 1)))
+        half = np.sqrt(np.maximum(R * R - dy * dy, 0))
+        x0 = np.maximum(np.floor(w[:, 0] - half), 0)
+        x1 = np.minimum(np.floor(w[:, 0] + half), resolution - 1)
+        reads += np.where(row, np.maximum(x1 - x0 + 1, 0), 0)
+    if status is not None:
+        reads[np.asarray(status) == 1] = 0
+    return reads
+
+
+def receiving_fraction(nb, surf):
+    """The fraction of particles (not lost) that received a force in the
+    last step: the scatter pass reaches only those front-most in their
+    pixel (the rest read sigma = -1), the gather pass every particle with a
+    front-most neighbour within h'. From sigma > c W(0, h') (a term added)."""
+    st = surf.read(("position", "repulsion"))
+    ok = st["status"] != 1
+    self_term = nb.desc["strength"] * 15.0 / (np.pi * nb.desc["radius"] ** 6) * nb.desc["radius"] ** 3
+    return float((st["sigma"][ok] > self_term * (1 + 1e-5)).mean())
+
+
+SEARCHES = ("scatter", "gather")
+
+
+def search_rows(ctx, counts, reps, steps, log=print):
+    """The faithful scatter pass and the gather variant side by side at the
+    auto sizes (dispersion on), frames interleaved (one of each in turn)
+    so that the machine's load falls on both alike; per-pass profile from
+    the neighbour search's own fenced timers."""
+    rows = []
+    for n in counts:
+        base = default_scene(**{"surface.particle_count": n, "scene.settle_steps": steps})
+        pipes = {}
+        try:
+            for search in SEARCHES:
+                sc = base.with_overrides({**AUTO_SIZES, "effects.repulsion.enabled": True,
+                                          "effects.dispersion": True, "effects.repulsion.search": search})
+                pipes[search] = Pipeline(ctx, sc)
+                pipes[search].settle()
+            quality, recs, before = {}, {k: [] for k in pipes}, {}
+            for k, pipe in pipes.items():
+                q = _quality_row(pipe, pipe.scene)
+                q["receiving_fraction"] = receiving_fraction(pipe.neighbours, pipe.surface)
+                st = pipe.surface.read(("position",))
+                img = pipe.neighbours.read()
+                reads = window_reads(st["position"], img["matrix"], pipe.neighbours.resolution,
+                                     pipe.neighbours.desc["radius"], st["status"])
+                q["gather_reads_per_particle"] = float(reads[st["status"] != 1].mean())
+                q["nn_cv"] = pipe.quality(("evenness",))["evenness"]["cv"]
+                quality[k] = q
+            for _ in range(2):
+                for pipe in pipes.values():
+                    pipe.frame()
+            for k, pipe in pipes.items():
+                before[k] = pipe.neighbours.stats()
+            for _ in range(reps):
+                for k, pipe in pipes.items():
+                    recs[k].append(pipe.frame()[1])
+            for k, pipe in pipes.items():
+                s1, s0 = pipe.neighbours.stats(), before[k]
+                m = max(s1["steps"] - s0["steps"], 1)
+                prof = {f"{p}_ms": (s1[f"{p}_ms"] - s0[f"{p}_ms"]) / m
+                        for p in ("pass1", "pass2", "integrate")}
+                q = quality[k]
+                frag2 = n * s1["point_size"] ** 2 if k == "scatter" else n * q["gather_reads_per_particle"]
+                prof.update(pass1_fragments=n, pass2_fragments=frag2,
+                            pass1_ns_per_fragment=1e6 * prof["pass1_ms"] / n,
+                            pass2_ns_per_fragment=1e6 * prof["pass2_ms"] / max(frag2, 1),
+                            integrate_ns_per_particle=1e6 * prof["integrate_ms"] / n,
+                            search_step_ms=prof["pass1_ms"] + prof["pass2_ms"] + prof["integrate_ms"])
+                row = {"particles": n, "search": k, "sizes": "auto", **summarise(pipe, recs[k]), **q, **prof}
+                rows.append(row)
+                log(f"{n} particles, search {k}: {row['fps']:.2f} fps, search step {row['search_step_ms']:.1f} ms "
+                    f"(pass 1 {prof['pass1_ms']:.1f}, pass 2 {prof['pass2_ms']:.1f}, Eq 47 "
+                    f"{prof['integrate_ms']:.1f}), receiving {q['receiving_fraction']:.3f}, nn cv "
+                    f"{q['nn_cv']:.3f}", flush=True)
+        finally:
+            for pipe in pipes.values():
+                pipe.release()
+    return rows
+
+
 THESIS_SIZES = {"effects.repulsion.radius": 0.0, "effects.repulsion.strength": 1.0}   # h' = 2 x 0.35
 AUTO_SIZES = {"camera.sprite_radius": "auto", "effects.repulsion.radius": "auto",
               "effects.repulsion.resolution": "auto", "effects.repulsion.strength": "auto"}
@@ -144,6 +242,8 @@ def run(out, backend=None, quick=False, repeats=None):
             rows.append({"particles": sc.surface["particle_count"], "sizes": name.removesuffix(".toml"),
                          "effects": "constraint+repulsion", **r, **q, "steps": steps, "thesis_fps": thesis_fps})
             print(f"{name}: {r['fps']:.2f} fps (thesis {thesis_fps:g})", flush=True)
+        search_counts = counts[:1] if quick else counts
+        searched = search_rows(ctx, search_counts, reps, steps)
         L = C.header(ctx, "The full pipeline per pass (Figure 16)",
                      f"scenes/default.toml (100 rest atoms, method A, cell 1.5, hash 6067) with "
                      f"[effects.repulsion] (damping 1) and [effects.dispersion] (every 0.5 s, factor 0.5) "
@@ -154,6 +254,7 @@ def run(out, backend=None, quick=False, repeats=None):
                      f"{reps} frames timed after 2 warm-up frames (Pipeline run report, passes fenced "
                      f"by glFinish in C); render 512x512")
     write_csv(out / "pipeline.csv", rows)
+    write_csv(out / "search.csv", searched)
 
     keys = ["particles", "sizes", "resolution", "effects", "sprite_radius", "h_p", "constraint_ms",
             "repulsion_search_ms", "repulsion_integrate_ms", "dispersion_ms", "render_ms",
@@ -206,6 +307,7 @@ def run(out, backend=None, quick=False, repeats=None):
                  "per-point vertex cost and the fill (bench constraint). Without the render: "
                  f"{1e3 / (r['passes_ms'] - r['render_ms']):.1f} fps.")
     L.append("")
+    L += search_report(searched, max(search_counts))
     (out / "report.md").write_text("\n".join(L))
 
     plt = C.plt()
@@ -223,3 +325,48 @@ def run(out, backend=None, quick=False, repeats=None):
     ax.legend(fontsize=7)
     plots.save(fig, out / "pipeline.png", dpi=100)
     return 0
+
+
+def search_report(rows, big):
+    """The report's section on the faithful scatter pass and the gather
+    variant side by side, with the per-pass profile."""
+    keys = ["particles", "search", "resolution", "h_p", "pass1_ms", "pass2_ms", "integrate_ms", "search_step_ms",
+            "pass2_fragments", "pass2_ns_per_fragment", "constraint_ms", "render_ms", "passes_ms", "fps",
+            "recall", "receiving_fraction", "density_cv", "nn_cv"]
+    L = ["## The faithful scatter pass and the gather variant side by side (auto sizes, dispersion on)", "",
+         markdown_table(rows, keys), "",
+         "Frames of the two pipelines interleaved (one of each in turn). pass1/pass2/integrate_ms: the "
+         "neighbour search's own timers (glFinish-fenced) per step; pass 2 is the blended sprites "
+         "(scatter) or the gather pass with Eq 47 in it (gather: integrate_ms 0); pass2_fragments: "
+         "rasterised sprite fragments (count x sprite side^2, before the disc's discard) or the gather "
+         "pass's texel reads (the pixels meeting each disc, surfpart_study.bench.pipeline.window_reads); "
+         "receiving_fraction: particles that received a force in the step (scatter: front-most in their "
+         "pixel; gather: with a front-most neighbour within h'); recall: directed pairs within h' whose "
+         "stored end is front-most (the same for both: each sees the pairs with one end in the image); "
+         "nn_cv: nearest-neighbour cv after the settle steps.", ""]
+    for n in sorted({r["particles"] for r in rows}):
+        by = {r["search"]: r for r in rows if r["particles"] == n}
+        if set(by) != set(SEARCHES):
+            continue
+        sc, ga = by["scatter"], by["gather"]
+        L.append(f"- {n} particles: gather / scatter search step {ga['search_step_ms']:.2f} / "
+                 f"{sc['search_step_ms']:.2f} ms = x{ga['search_step_ms'] / sc['search_step_ms']:.2f}; whole "
+                 f"frame {ga['fps']:.2f} / {sc['fps']:.2f} fps; particles receiving a force "
+                 f"{ga['receiving_fraction']:.3f} / {sc['receiving_fraction']:.3f}; density cv "
+                 f"{ga['density_cv']:.3f} / {sc['density_cv']:.3f}; nn cv {ga['nn_cv']:.3f} / {sc['nn_cv']:.3f}.")
+        if n == big:
+            best = max((sc, ga), key=lambda r: r["fps"])
+            L.append(f"- Target at {n}: >= {TARGET_FPS:g} fps on the best path: {best['search']} "
+                     f"{best['fps']:.2f} fps, {'met' if best['fps'] >= TARGET_FPS else 'missed'}; the faithful "
+                     f"(scatter) path {sc['fps']:.2f} fps (thesis {THESIS_FPS:g} fps, Figure 33).")
+            for r in (sc, ga):
+                parts = {"constraint": r["constraint_ms"], "pass 1": r["pass1_ms"], "pass 2": r["pass2_ms"],
+                         "Eq 47": r["integrate_ms"], "dispersion": r["dispersion_ms"], "render": r["render_ms"]}
+                tot = max(r["passes_ms"], 1e-9)
+                L.append(f"  - where the time goes ({r['search']}): " +
+                         ", ".join(f"{k} {v:.1f} ms ({100 * v / tot:.0f} %)" for k, v in parts.items()) +
+                         f"; pass 1 {r['pass1_ns_per_fragment']:.1f} ns per point, pass 2 "
+                         f"{r['pass2_ns_per_fragment']:.2f} ns per "
+                         f"{'fragment' if r['search'] == 'scatter' else 'texel read'}.")
+    L.append("")
+    return L
