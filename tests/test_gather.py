@@ -169,3 +169,35 @@ def test_scene_selects_gather(ctx):
             load_scene(paths.SCENES / "default.toml", {"effects.repulsion.enabled": True,
                                                       "effects.repulsion.search": "gather",
                                                       f"effects.repulsion.{key}": value})
+
+
+def test_gather_all_particles_in_one_pixel(ctx):
+    """500 particles at one point: one is stored; every hidden one reads it
+    at r = 0 (density c W(0, h') more, no force: grad W(0) = 0), the stored
+    one skips itself; dispersion runs on these densities; nothing NaN."""
+    p = np.zeros((500, 3), np.float32)
+    surf, h = _surface_with(ctx, p)
+    nb = Neighbours(surf, resolution=64, radius=H_P, search="gather")
+    nb.set_bounds((0, 0, 0), 5.0)
+    nb.step()
+    st = assert_finite(surf)
+    w0 = 15.0 / (np.pi * H_P ** 6) * H_P ** 3
+    assert np.all(st["repulsion"] == 0)
+    assert np.sort(st["sigma"]) == pytest.approx([w0] + [2 * w0] * 499, rel=1e-5)
+    nb.step(2)
+    nb.disperse()
+    assert_finite(surf)
+    nb.release(); surf.release(); h.release()
+
+
+def test_gather_radius_below_one_pixel(ctx):
+    p = plane_particles(n_side=8, spacing=0.5)
+    surf, h = _surface_with(ctx, p)
+    nb = Neighbours(surf, resolution=32, radius=0.01, search="gather")
+    nb.set_bounds((0, 0, 0), 10.0)
+    nb.step(2)
+    st = assert_finite(surf)
+    assert nb.stats()["window"] == 2            # the pixel and its neighbour: the snap's margin
+    assert np.all(st["repulsion"] == 0)
+    assert st["sigma"] == pytest.approx(np.full(len(p), 15.0 / (np.pi * 0.01 ** 3)), rel=1e-5)
+    nb.release(); surf.release(); h.release()
