@@ -29,6 +29,7 @@ void sp_neighbours_desc_defaults(sp_neighbours_desc *d)
     if (d->damping == 0 && !(d->zero_is_value & SP_NEIGHBOURS_ZERO_DAMPING)) d->damping = 1.0f;
     if (d->dispersion_factor == 0) d->dispersion_factor = 0.5f;
     if (d->seed == 0) d->seed = 1;
+    if (d->layers == 0) d->layers = 1;
 }
 
 
@@ -65,6 +66,10 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
     if (d.search == SP_SEARCH_GATHER && d.accumulate_fp32)
         return sp__fail(SP_ERR_INVALID_ARGUMENT,
                         "accumulate_fp32 = 1 with search = 1 (gather): the gather search has no pass-2 target");
+    if (d.layers > 1 && d.front_particle_reads)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT,
+                        "front_particle_reads = 1 with layers = %d: a peeled image stores each particle once, "
+                        "its own sums are read", d.layers);
     if (d.search == SP_SEARCH_GATHER && d.front_particle_reads)
         return sp__fail(SP_ERR_INVALID_ARGUMENT,
                         "front_particle_reads = 1 with search = 1 (gather): every particle sums its own terms");
@@ -75,32 +80,45 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
     n->desc = d;
     n->rng = d.seed;
     if (n->desc.max_speed == 0) n->desc.max_speed = 0.25f * d.radius / surface->desc.dt;
-    char defines[256];
+    const int K = d.layers;
+    char defines[256], layer_defines[300];
     snprintf(defines, sizeof defines, "#define SP_TANGENTIAL %d\n#define SP_SPEED_LIMIT %d\n#define SP_OWN_PIXEL %d\n",
              d.keep_normal ? 0 : 1, d.no_speed_limit ? 0 : 1, d.front_particle_reads ? 0 : 1);
+    /* one image (K = 1) compiles the programs of 3.6.4 unchanged */
+    snprintf(layer_defines, sizeof layer_defines, "%s#define SP_LAYERS %d\n", defines, K);
+    const char *ldef = K > 1 ? layer_defines : defines;
     /* Pass 1 renders into RGBA32F without blending (a GeForce 6 could); pass 2
      * blends, which that hardware did in FP16 only: RGBA16F unless asked
      * (accumulate_fp32: outside the Shader Model 3.0 profile). */
     /* The gather search has no pass-2 target, sprite or read-back program. */
-    sp_result r = sp_texture_create(ctx, d.resolution, d.resolution, SP_FORMAT_RGBA32F, &n->image);
-    if (r == SP_OK && !gather)
-        r = sp_texture_create(ctx, d.resolution, d.resolution,
-                              d.accumulate_fp32 ? SP_FORMAT_RGBA32F : SP_FORMAT_RGBA16F, &n->accum);
+    sp_result r = SP_OK;
+    for (int k = 0; k < K && r == SP_OK; ++k) {
+        r = sp_texture_create(ctx, d.resolution, d.resolution, SP_FORMAT_RGBA32F, &n->image[k]);
+        if (r == SP_OK && !gather)
+            r = sp_texture_create(ctx, d.resolution, d.resolution,
+                                  d.accumulate_fp32 ? SP_FORMAT_RGBA32F : SP_FORMAT_RGBA16F, &n->accum[k]);
+        char peel[300];
+        snprintf(peel, sizeof peel, "%s#define SP_PEEL %d\n", defines, k);
+        if (r == SP_OK)
+            r = sp_program_create(ctx, "positions.vert", k ? "positions_peel.frag" : "positions.frag",
+                                  k ? peel : defines, &n->positions[k]);
+    }
     if (r == SP_OK)
         r = sp_texture_create(ctx, surface->width, surface->height, surface->desc.format, &n->repulsion_alt);
-    if (r == SP_OK) r = sp_program_create(ctx, "positions.vert", "positions.frag", defines, &n->positions);
-    if (r == SP_OK && !gather) r = sp_program_create(ctx, "repulsion.vert", "repulsion.frag", defines, &n->repulsion);
     if (r == SP_OK && !gather)
-        r = sp_program_create(ctx, "fullscreen.vert", "repulsion_integrate.frag", defines, &n->integrate);
+        r = sp_program_create(ctx, "repulsion.vert", K > 1 ? "repulsion_layers.frag" : "repulsion.frag", ldef,
+                              &n->repulsion);
+    if (r == SP_OK && !gather)
+        r = sp_program_create(ctx, "fullscreen.vert", "repulsion_integrate.frag", ldef, &n->integrate);
     if (r == SP_OK && gather)
-        r = sp_program_create(ctx, "fullscreen.vert", "repulsion_gather.frag", defines, &n->gather);
+        r = sp_program_create(ctx, "fullscreen.vert", "repulsion_gather.frag", ldef, &n->gather);
     if (r != SP_OK) {
         char msg[2048];
         snprintf(msg, sizeof msg, "%s", sp_last_error());
         sp_neighbours_destroy(n);
         return sp__fail(r, "%s", msg);
     }
-    surface->stats.program_builds += gather ? 2 : 3;
+    surface->stats.program_builds += K + (gather ? 1 : 2);
     *out = n;
     return SP_OK;
 }
@@ -108,10 +126,12 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
 void sp_neighbours_destroy(sp_neighbours *n)
 {
     if (!n) return;
-    sp_texture_destroy(n->image);
-    sp_texture_destroy(n->accum);
+    for (int k = 0; k < SP_MAX_LAYERS; ++k) {
+        sp_texture_destroy(n->image[k]);
+        sp_texture_destroy(n->accum[k]);
+        sp_program_destroy(n->positions[k]);
+    }
     sp_texture_destroy(n->repulsion_alt);
-    sp_program_destroy(n->positions);
     sp_program_destroy(n->repulsion);
     sp_program_destroy(n->integrate);
     sp_program_destroy(n->gather);
@@ -213,8 +233,13 @@ static sp_result sp__integrate(sp_neighbours *n, sp_program *p, sp_texture *pos)
     sp_program_set_texture(p, "u_position", 0, pos);
     sp_program_set_texture(p, "u_normal", 1, s->normal);
     sp_program_set_texture(p, "u_repulsion", 2, s->repulsion);
-    sp_program_set_texture(p, "u_image", 3, n->image);
-    if (n->accum) sp_program_set_texture(p, "u_accum", 4, n->accum);
+    /* layer k >= 1 on units 3 + 2k (image) and 4 + 2k (accum) */
+    static const char *images[SP_MAX_LAYERS] = {"u_image", "u_image1", "u_image2", "u_image3"};
+    static const char *accums[SP_MAX_LAYERS] = {"u_accum", "u_accum1", "u_accum2", "u_accum3"};
+    for (int k = 0; k < n->desc.layers; ++k) {
+        sp_program_set_texture(p, images[k], 3 + 2 * k, n->image[k]);
+        if (n->accum[k]) sp_program_set_texture(p, accums[k], 4 + 2 * k, n->accum[k]);
+    }
     if (p == n->gather) {
         float window = (float)n->stats.window;
         sp_program_set_float(p, "u_pixels_per_unit", 1, &n->pixels_per_unit);
@@ -272,17 +297,25 @@ sp_result sp_neighbours_step(sp_neighbours *n)
     sp_texture *pos = s->position[s->cur];
     int count = s->desc.particle_count;
 
-    /* pass 1 */
-    sp__common_uniforms(n, n->positions);
-    sp_program_set_texture(n->positions, "u_position", 0, pos);
-    sp_draw_desc d1 = {0};
-    d1.primitive = SP_PRIMITIVE_POINTS;
-    d1.count = count;
-    d1.clear = 1;
-    d1.clear_color[3] = -1.0f; /* index -1: empty pixel */
-    d1.depth_test = 1;
-    sp_result r = sp__surface_draw(s, n->positions, &n->image, 1, &d1);
-    if (r != SP_OK) return sp__fail(r, "pass 1 (positions): %s", sp_last_error());
+    /* pass 1, once per layer: layer k keeps the front-most of the particles
+     * layers 0..k-1 did not store at the pixel (positions_peel.frag) */
+    const int K = n->desc.layers;
+    sp_result r = SP_OK;
+    for (int k = 0; k < K; ++k) {
+        static const char *layers[SP_MAX_LAYERS - 1] = {"u_layer0", "u_layer1", "u_layer2"};
+        sp_program *p1 = n->positions[k];
+        sp__common_uniforms(n, p1);
+        sp_program_set_texture(p1, "u_position", 0, pos);
+        for (int j = 0; j < k; ++j) sp_program_set_texture(p1, layers[j], 1 + j, n->image[j]);
+        sp_draw_desc d1 = {0};
+        d1.primitive = SP_PRIMITIVE_POINTS;
+        d1.count = count;
+        d1.clear = 1;
+        d1.clear_color[3] = -1.0f; /* index -1: empty pixel */
+        d1.depth_test = 1;
+        r = sp__surface_draw(s, p1, &n->image[k], 1, &d1);
+        if (r != SP_OK) return sp__fail(r, "pass 1 (positions, layer %d): %s", k, sp_last_error());
+    }
     double t1 = t0;
     if (timing) {
         ctx->gl.Finish();
@@ -300,9 +333,9 @@ sp_result sp_neighbours_step(sp_neighbours *n)
             n->stats.pass2_ms += t2 - t1;
             n->stats.search_ms += t2 - t0;
         }
-        s->stats.passes += 2;
+        s->stats.passes += K + 1;
         n->stats.steps++;
-        n->stats.draw_calls += 2;
+        n->stats.draw_calls += K + 1;
         return SP_OK;
     }
 
@@ -310,13 +343,14 @@ sp_result sp_neighbours_step(sp_neighbours *n)
     sp__common_uniforms(n, n->repulsion);
     sp_program_set_float(n->repulsion, "u_pixels_per_unit", 1, &n->pixels_per_unit);
     sp_program_set_texture(n->repulsion, "u_position", 0, pos);
-    sp_program_set_texture(n->repulsion, "u_image", 1, n->image);
+    static const char *images[SP_MAX_LAYERS] = {"u_image", "u_image1", "u_image2", "u_image3"};
+    for (int k = 0; k < K; ++k) sp_program_set_texture(n->repulsion, images[k], 1 + k, n->image[k]);
     sp_draw_desc d2 = {0};
     d2.primitive = SP_PRIMITIVE_POINTS;
     d2.count = count;
     d2.clear = 1;
     d2.blend = SP_BLEND_ADD;
-    r = sp__surface_draw(s, n->repulsion, &n->accum, 1, &d2);
+    r = sp__surface_draw(s, n->repulsion, n->accum, K, &d2);
     if (r != SP_OK) return sp__fail(r, "pass 2 (repulsion): %s", sp_last_error());
     double t2 = sp__now_ms();
     if (timing) {
@@ -329,9 +363,9 @@ sp_result sp_neighbours_step(sp_neighbours *n)
     /* Eq 47 */
     r = sp__integrate(n, n->integrate, pos);
     if (r != SP_OK) return sp__fail(r, "repulsion integration (Eq 47): %s", sp_last_error());
-    s->stats.passes += 3;
+    s->stats.passes += K + 2;
     n->stats.steps++;
-    n->stats.draw_calls += 3;
+    n->stats.draw_calls += K + 2;
     if (timing) {
         ctx->gl.Finish();
         n->stats.integrate_ms += sp__now_ms() - t2;
@@ -339,20 +373,30 @@ sp_result sp_neighbours_step(sp_neighbours *n)
     return SP_OK;
 }
 
+sp_result sp_neighbours_read_layer(sp_neighbours *n, int layer, float *image, float *accum)
+{
+    SP_CHECK_PTR(n);
+    if (layer < 0 || layer >= n->desc.layers)
+        return sp__fail(SP_ERR_OUT_OF_RANGE, "layer = %d: must be in [0, %d] (layers = %d)", layer,
+                        n->desc.layers - 1, n->desc.layers);
+    size_t cnt = (size_t)n->desc.resolution * n->desc.resolution * 4u;
+    if (accum && !n->accum[layer])
+        return sp__fail(SP_ERR_STATE, "accum: the gather search (search = 1) has no pass-2 accumulation; pass NULL");
+    if (image) {
+        SP_TRY(sp_texture_read(n->image[layer], image, cnt));
+        n->surface->stats.bytes_read_back += (int64_t)(cnt * sizeof(float));
+    }
+    if (accum) {
+        SP_TRY(sp_texture_read(n->accum[layer], accum, cnt));
+        n->surface->stats.bytes_read_back += (int64_t)(cnt * sizeof(float));
+    }
+    return SP_OK;
+}
+
 sp_result sp_neighbours_read(sp_neighbours *n, float *image, float *accum, float *matrix16)
 {
     SP_CHECK_PTR(n);
-    size_t cnt = (size_t)n->desc.resolution * n->desc.resolution * 4u;
-    if (image) {
-        SP_TRY(sp_texture_read(n->image, image, cnt));
-        n->surface->stats.bytes_read_back += (int64_t)(cnt * sizeof(float));
-    }
-    if (accum && !n->accum)
-        return sp__fail(SP_ERR_STATE, "accum: the gather search (search = 1) has no pass-2 accumulation; pass NULL");
-    if (accum) {
-        SP_TRY(sp_texture_read(n->accum, accum, cnt));
-        n->surface->stats.bytes_read_back += (int64_t)(cnt * sizeof(float));
-    }
+    SP_TRY(sp_neighbours_read_layer(n, 0, image, accum));
     if (matrix16) memcpy(matrix16, n->ortho, sizeof n->ortho);
     return SP_OK;
 }

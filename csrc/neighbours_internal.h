@@ -5,13 +5,16 @@
 
 #include "surface_internal.h"
 
+#define SP_MAX_LAYERS 4   /* depth-peeled pass-1 layers: pass 2's targets, at most 4 in SM 3.0 */
+
 struct sp_neighbours {
     sp_surface *surface;
     sp_neighbours_desc desc;
-    sp_texture *image;        /* pass 1: position, index */
-    sp_texture *accum;        /* pass 2: force, density (scatter only; NULL for gather) */
+    sp_texture *image[SP_MAX_LAYERS]; /* pass 1, one per layer: position, index */
+    sp_texture *accum[SP_MAX_LAYERS]; /* pass 2, one per layer: force, density (scatter only; NULL for gather) */
     sp_texture *repulsion_alt;/* the other half of the P_repulsion ping-pong */
-    sp_program *positions, *repulsion, *integrate, *dispersion;
+    sp_program *positions[SP_MAX_LAYERS];  /* pass 1 of each layer (k >= 1: peeled, positions_peel.frag) */
+    sp_program *repulsion, *integrate, *dispersion;
     sp_program *gather;       /* SP_SEARCH_GATHER: pass 2 and Eq 47 in one (issue 16); else NULL */
     float centre[3], bound;
     int have_bounds;

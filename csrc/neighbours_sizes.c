@@ -20,20 +20,28 @@ sp_result sp_neighbours_set_sizes(sp_neighbours *n, float radius, int resolution
                         resolution, max, n->desc.resolution);
     if (resolution != 0 && resolution != n->desc.resolution) {
         SP_TRY(sp__bind(ctx));
-        sp_texture *image = NULL, *accum = NULL;
-        sp_result r = sp_texture_create(ctx, resolution, resolution, SP_FORMAT_RGBA32F, &image);
-        /* pass 2's target keeps its format (RGBA16F unless accumulate_fp32, N-SM3-BLEND) */
-        if (r == SP_OK && n->accum)     /* the gather search has none */
-            r = sp_texture_create(ctx, resolution, resolution,
-                                  n->desc.accumulate_fp32 ? SP_FORMAT_RGBA32F : SP_FORMAT_RGBA16F, &accum);
+        sp_texture *image[SP_MAX_LAYERS] = {0}, *accum[SP_MAX_LAYERS] = {0};
+        sp_result r = SP_OK;
+        for (int k = 0; k < n->desc.layers && r == SP_OK; ++k) {
+            r = sp_texture_create(ctx, resolution, resolution, SP_FORMAT_RGBA32F, &image[k]);
+            /* pass 2's target keeps its format (RGBA16F unless accumulate_fp32, N-SM3-BLEND) */
+            if (r == SP_OK && n->accum[k])     /* the gather search has none */
+                r = sp_texture_create(ctx, resolution, resolution,
+                                      n->desc.accumulate_fp32 ? SP_FORMAT_RGBA32F : SP_FORMAT_RGBA16F, &accum[k]);
+        }
         if (r != SP_OK) {
-            sp_texture_destroy(image);
+            for (int k = 0; k < SP_MAX_LAYERS; ++k) {
+                sp_texture_destroy(image[k]);
+                sp_texture_destroy(accum[k]);
+            }
             return r;
         }
-        sp_texture_destroy(n->image);
-        sp_texture_destroy(n->accum);
-        n->image = image;
-        n->accum = accum;
+        for (int k = 0; k < SP_MAX_LAYERS; ++k) {
+            sp_texture_destroy(n->image[k]);
+            sp_texture_destroy(n->accum[k]);
+            n->image[k] = image[k];
+            n->accum[k] = accum[k];
+        }
         n->desc.resolution = resolution;
     }
     if (radius != 0) {

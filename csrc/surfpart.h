@@ -606,6 +606,11 @@ typedef struct sp_neighbours_desc {
     int tangent_plane_dispersion; /* 1: a dispersed particle goes to j's tangent plane at h'
                                 (Figure 37 as printed); 0: tilted into the surface (N-DISP-1) */
     int search;              /* sp_neighbour_search; default 0, the scatter pass of 3.6.4 (issue 16) */
+    int layers;              /* depth-peeled pass-1 layers K in [1, 4], default 1 (3.6.4's single
+                                image): layer k holds the front-most particle of each pixel that
+                                layers 0..k-1 did not store; pass 2 splats into one target per layer
+                                (the SM 3.0 limit of 4), the gather pass reads them all (issue 16,
+                                DEVIATIONS N-NEIGH-PEEL) */
     unsigned zero_is_value;  /* SP_NEIGHBOURS_ZERO_* bits: those fields hold a real 0 */
 } sp_neighbours_desc;
 
@@ -645,6 +650,8 @@ SP_API sp_result sp_neighbours_disperse(sp_neighbours *n);
  * (resolution^2 * 4: position, index or -1), the pass-2 accumulation
  * (force, density) and the column-major world-to-clip matrix. */
 SP_API sp_result sp_neighbours_read(sp_neighbours *n, float *image, float *accum, float *matrix16);
+/* The same for layer `layer` in [0, layers) of a depth-peeled image (layer 0: sp_neighbours_read). */
+SP_API sp_result sp_neighbours_read_layer(sp_neighbours *n, int layer, float *image, float *accum);
 SP_API sp_result sp_neighbours_get_stats(sp_neighbours *n, sp_neighbours_stats *out);
 /* Issue 14 (sizes that follow the surface): sets h', the position image's
  * resolution and c of Eq 45-46 of a live search, each with the bounds of

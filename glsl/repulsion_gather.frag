@@ -25,12 +25,34 @@ uniform sampler2D u_position;
 uniform sampler2D u_normal;
 uniform sampler2D u_repulsion;   // previous P_rep (xyz), density (w)
 uniform sampler2D u_image;       // pass 1: position, index (index < 0: empty)
+#ifndef SP_LAYERS
+#define SP_LAYERS 1
+#endif
+#if SP_LAYERS > 1                // the deeper layers of a depth-peeled image (N-NEIGH-PEEL)
+uniform sampler2D u_image1;
+#endif
+#if SP_LAYERS > 2
+uniform sampler2D u_image2;
+#endif
+#if SP_LAYERS > 3
+uniform sampler2D u_image3;
+#endif
 uniform float u_radius;          // h'
 uniform float u_strength;        // c of Eq 45-46
 uniform float u_pixels_per_unit; // of the position image
 uniform float u_window;          // most pixels in a row or column of the disc: the loops' bound
 
 out vec4 o_repulsion;
+
+// Eq 45-46: the terms of the particle q stored at a pixel on particle i at
+// p (none where the pixel is empty, holds i itself, or q lies beyond h')
+void sp_gather_term(vec4 q, vec3 p, float index, inout vec3 f, inout float rho)
+{
+    vec3 d = p - q.xyz;                                  // p_i - p_j
+    if (q.w < 0.0 || q.w == index || dot(d, d) >= u_radius * u_radius) return;
+    f -= u_strength * sp_spiky_grad(d, u_radius);        // Eq 46 on i
+    rho += u_strength * sp_spiky(d, u_radius);           // Eq 45
+}
 
 void main()
 {
@@ -48,7 +70,6 @@ void main()
         // pixels meeting the disc of radius R hold every such neighbour.
         vec2 w = sp_ortho_window(p.xyz);
         float R = u_radius * u_pixels_per_unit + 1.0 / 256.0;
-        float h2 = u_radius * u_radius;
         float y0 = max(floor(w.y - R), 0.0);
         float y1 = min(floor(w.y + R), u_image_size.y - 1.0);
         float rho = 0.0;
@@ -63,11 +84,17 @@ void main()
             for (float i = 0.0; i < u_window; i += 1.0) {
                 float x = x0 + i;
                 if (x > x1) break;
-                vec4 q = textureLod(u_image, (vec2(x, y) + 0.5) / u_image_size, 0.0);
-                vec3 d = p.xyz - q.xyz;                      // p_i - p_j
-                if (q.w < 0.0 || q.w == index || dot(d, d) >= h2) continue;
-                f -= u_strength * sp_spiky_grad(d, u_radius);   // Eq 46 on i
-                rho += u_strength * sp_spiky(d, u_radius);      // Eq 45
+                vec2 tuv = (vec2(x, y) + 0.5) / u_image_size;
+                sp_gather_term(textureLod(u_image, tuv, 0.0), p.xyz, index, f, rho);
+#if SP_LAYERS > 1
+                sp_gather_term(textureLod(u_image1, tuv, 0.0), p.xyz, index, f, rho);
+#endif
+#if SP_LAYERS > 2
+                sp_gather_term(textureLod(u_image2, tuv, 0.0), p.xyz, index, f, rho);
+#endif
+#if SP_LAYERS > 3
+                sp_gather_term(textureLod(u_image3, tuv, 0.0), p.xyz, index, f, rho);
+#endif
             }
         }
         sigma = rho + u_strength * sp_spiky(vec3(0.0), u_radius);   // with the own term (Eq 48)

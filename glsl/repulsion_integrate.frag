@@ -29,6 +29,40 @@ uniform float u_strength;
 #define SP_OWN_PIXEL 1
 #endif
 
+#ifndef SP_LAYERS
+#define SP_LAYERS 1
+#endif
+#if SP_LAYERS > 1
+// A depth-peeled image (issue 16, DEVIATIONS N-NEIGH-PEEL): a particle
+// hidden in layer 0 is stored in at most one deeper layer; its sums are
+// that layer's.
+uniform sampler2D u_image1;
+uniform sampler2D u_accum1;
+#if SP_LAYERS > 2
+uniform sampler2D u_image2;
+uniform sampler2D u_accum2;
+#endif
+#if SP_LAYERS > 3
+uniform sampler2D u_image3;
+uniform sampler2D u_accum3;
+#endif
+bool sp_deeper_sums(vec3 p, float index, out vec4 acc)
+{
+    acc = vec4(0.0);
+    vec2 iuv = sp_find_own_pixel(u_image1, p, index);
+    if (iuv.x >= 0.0) { acc = texture(u_accum1, iuv); return true; }
+#if SP_LAYERS > 2
+    iuv = sp_find_own_pixel(u_image2, p, index);
+    if (iuv.x >= 0.0) { acc = texture(u_accum2, iuv); return true; }
+#endif
+#if SP_LAYERS > 3
+    iuv = sp_find_own_pixel(u_image3, p, index);
+    if (iuv.x >= 0.0) { acc = texture(u_accum3, iuv); return true; }
+#endif
+    return false;
+}
+#endif
+
 out vec4 o_repulsion;
 
 void main()
@@ -54,6 +88,13 @@ void main()
             f = acc.xyz;
             sigma = acc.w + u_strength * sp_spiky(vec3(0.0), u_radius);
         }
+#if SP_LAYERS > 1
+        vec4 deep;
+        if (iuv.x < 0.0 && sp_deeper_sums(p.xyz, index, deep)) {
+            f = deep.xyz;
+            sigma = deep.w + u_strength * sp_spiky(vec3(0.0), u_radius);
+        }
+#endif
     }
     o_repulsion = vec4(sp_repulsion_eq47(prev, f, texture(u_normal, uv).xyz), sigma);
 }

@@ -209,6 +209,7 @@ class NeighboursDesc(C.Structure):
         ("front_particle_reads", C.c_int),
         ("tangent_plane_dispersion", C.c_int),
         ("search", C.c_int),
+        ("layers", C.c_int),
         ("zero_is_value", C.c_uint),
     ]
 

@@ -48,22 +48,26 @@ class Neighbours(_lib.Releasable):
     search: "scatter" (pass 2 of 3.6.4, blended sprites: the faithful
     default) or "gather" (each particle sums its neighbours in the pass-1
     image itself and integrates Eq 47 in the same pass, issue 16; no
-    pass-2 accumulation to read)."""
+    pass-2 accumulation to read); layers: K depth-peeled pass-1 layers in
+    [1, 4] (1: 3.6.4's single image; layer k holds the front-most particle
+    of each pixel that the layers before it did not store, issue 16)."""
 
     ACCUMULATE = ("fp16", "fp32")
     SEARCH = ("scatter", "gather")
 
     def __init__(self, surface, resolution=None, radius=None, strength=None, damping=None, tangential=True,
                  rotate_projection=True, dispersion_factor=None, max_speed=None, seed=1, accumulate="fp16",
-                 speed_limit=True, own_pixel=True, dispersion_tangent_plane=False, search="scatter"):
+                 speed_limit=True, own_pixel=True, dispersion_tangent_plane=False, search="scatter", layers=None):
         if accumulate not in self.ACCUMULATE:
             raise InvalidArgumentError(f"accumulate = {accumulate!r}: must be one of {self.ACCUMULATE}")
         if search not in self.SEARCH:
             raise InvalidArgumentError(f"search = {search!r}: must be one of {self.SEARCH}")
+        if layers is not None:
+            param("sp_neighbours_desc", "layers").check(layers)   # an int field: 0.5 would truncate to 0
         d = _lib.NeighboursDesc()
         for name, v in (("resolution", resolution), ("radius", radius), ("strength", strength),
                         ("damping", damping), ("dispersion_factor", dispersion_factor),
-                        ("max_speed", max_speed)):
+                        ("max_speed", max_speed), ("layers", layers)):
             if v is not None:
                 set_field(d, "sp_neighbours_desc", name, v)
         d.keep_normal = int(not tangential)
@@ -126,6 +130,15 @@ class Neighbours(_lib.Releasable):
         m = np.empty(16, np.float32)
         call("sp_neighbours_read", self._h, fptr(image), fptr(accum) if accum is not None else None, fptr(m))
         return {"image": image, "accum": accum, "matrix": m}
+
+    def read_layers(self):
+        """The pass-1 image of every layer, (K, R, R, 4): position and
+        index or -1 per pixel (layer 0 is read()["image"])."""
+        r, k = self.resolution, self.desc["layers"]
+        out = np.empty((k, r, r, 4), np.float32)
+        for i in range(k):
+            call("sp_neighbours_read_layer", self._h, int(i), fptr(out[i]), None)
+        return out
 
     def stats(self):
         s = _lib.NeighboursStats()

@@ -129,7 +129,7 @@ class Pipeline(_lib.Releasable):
                 strength=self._resolved("strength"), damping=r["damping"], tangential=r["tangential"],
                 rotate_projection=r["rotate_projection"], dispersion_factor=disp.get("factor"), seed=self.seed,
                 accumulate=r["accumulate"], speed_limit=r["speed_limit"], own_pixel=r["own_pixel"],
-                search=r["search"],
+                search=r["search"], layers=r["layers"],
                 dispersion_tangent_plane=not disp.get("tilt_inward", True))
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))

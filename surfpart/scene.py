@@ -638,6 +638,9 @@ EFFECTS = {
                   "accumulate": Choice("fp16", ("fp16", "fp32"),
                                        doc="pass 2's blend target: fp16 (RGBA16F, the faithful one) or "
                                            "fp32 (outside the Shader Model 3.0 profile)"),
+                  "layers": CInt("sp_neighbours_desc", "layers",
+                                 doc="depth-peeled pass-1 layers K (N-NEIGH-PEEL): the K front-most particles "
+                                     "of every pixel found"),
                   "search": Choice("scatter", ("scatter", "gather"),
                                    doc="pass 2: scatter (3.6.4's blended sprites, the faithful one) or "
                                        "gather (each particle sums its neighbours in the pass-1 image "
@@ -1404,6 +1407,9 @@ def _cross_checks(ctx, res, given, effects, effects_given, warnings):
                               f"must be < effects.walls.box_max[{i}] = {_fmt(w['box_max'][i])}")
     if "repulsion" in effects:
         r = effects["repulsion"]
+        if r["layers"] > 1 and r["own_pixel"] is False:
+            raise ctx.bad("effects.repulsion.own_pixel", False,
+                          f"needs layers = 1 (a peeled image stores each particle once; layers = {r['layers']})")
         if r["search"] == "gather":
             # the gather pass has no pass-2 target and every particle sums its own terms
             for key, bad in (("accumulate", "fp32"), ("own_pixel", False)):
