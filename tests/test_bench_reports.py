@@ -100,15 +100,21 @@ def test_pipeline_report(ctx, tmp_path):
     assert auto[4096] == pytest.approx(2 * auto[16384], rel=1e-6)
     lod = {r["sizes"]: r for r in dist if r["sizes"].startswith("lod_")}
     assert [int(lod[f"lod_{i}"]["particles"]) for i in (1, 2, 3)] == [4096, 1024, 1024]
-    # issue 16: the scatter pass and the gather variant side by side, profiled per pass
-    search = {r["search"]: r for r in _rows(tmp_path / "search.csv")}
-    assert set(search) == {"scatter", "gather"} and {r["particles"] for r in search.values()} == {"4096"}
-    assert _num(search["gather"]["integrate_ms"]) == 0.0 < _num(search["scatter"]["integrate_ms"])
+    # issue 16: the scatter pass and its variants side by side, profiled per pass
+    search = {r["config"]: r for r in _rows(tmp_path / "search.csv")}
+    assert set(search) == {c[0] for c in pipeline.SEARCH_CONFIGS}
+    assert {r["particles"] for r in search.values()} == {"4096"}
     for r in search.values():
         assert _num(r["pass1_ms"]) > 0 and _num(r["pass2_ms"]) > 0 and _num(r["pass2_fragments"]) > 4096
-    # the gather pass reaches the particles hidden in pass 1, the scatter pass only the front-most
-    assert _num(search["gather"]["receiving_fraction"]) > _num(search["scatter"]["receiving_fraction"])
-    assert _num(search["scatter"]["receiving_fraction"]) <= _num(search["scatter"]["stored_fraction"]) + 1e-9
+        assert (_num(r["integrate_ms"]) == 0.0) == (r["search"] == "gather")
+    # the gather pass reaches the particles hidden in pass 1, the scatter pass only the stored ones
+    sc, ga = search["scatter K1"], search["gather K1"]
+    assert _num(ga["receiving_fraction"]) > _num(sc["receiving_fraction"])
+    assert _num(sc["receiving_fraction"]) <= _num(sc["stored_fraction"]) + 1e-9
+    # peeled layers and the larger image store more particles than the faithful image
+    for k in ("scatter K2", "scatter K1 x1.41"):
+        assert _num(search[k]["stored_fraction"]) > _num(sc["stored_fraction"]), k
+    assert _num(search["scatter K1 x1.41"]["resolution"]) > _num(sc["resolution"])
 
 
 def test_tangential_report(ctx, tmp_path):

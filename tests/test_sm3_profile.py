@@ -70,15 +70,26 @@ def test_thesis_variant_keeps_the_profile(fresh_ctx):
     assert deps == []
 
 
-def test_gather_search_keeps_the_profile(fresh_ctx):
-    """The gather variant of pass 2 (issue 16, `search = "gather"`) needs
-    nothing a GeForce 6 lacked: float loops bounded by a uniform, reads at
-    texel centres, no blending. It is built instead of the scatter sprite
-    and the read-back pass, and keeps the profile."""
-    records, _, deps = _default_pipeline_records(fresh_ctx, **{"effects.repulsion.search": "gather"})
+@pytest.mark.parametrize("search, layers", [("gather", 1), ("scatter", 4), ("gather", 4)])
+def test_gather_and_peeling_keep_the_profile(fresh_ctx, search, layers):
+    """The options of issue 16 need nothing a GeForce 6 lacked: the gather
+    variant of pass 2 (`search = "gather"`: float loops bounded by a
+    uniform, reads at texel centres, no blending) and depth-peeled position
+    images (`layers = K`: K pass-1 draws, pass 2 into K <= 4 blended FP16
+    targets). Each keeps the profile; the gather pass is built instead of
+    the scatter sprite and the read-back pass."""
+    records, _, deps = _default_pipeline_records(fresh_ctx, **{"effects.repulsion.search": search,
+                                                               "effects.repulsion.layers": layers})
     gather = [r for r in records if (r["vert"], r["frag"]) == P.GATHER_PASS]
-    assert len(gather) == 1 and gather[0]["draws"] >= 3
-    assert not [r for r in records if r["frag"] in ("repulsion.frag", "repulsion_integrate.frag")]
+    scatter = [r for r in records if r["frag"] in ("repulsion.frag", "repulsion_layers.frag",
+                                                   "repulsion_integrate.frag")]
+    if search == "gather":
+        assert len(gather) == 1 and gather[0]["draws"] >= 3 and not scatter
+    else:
+        assert not gather and len(scatter) == 2
+        assert max(r["max_targets"] for r in scatter) == layers and all(r["blend_fp32"] == 0 for r in scatter)
+    peel = [r for r in records if r["frag"] == "positions_peel.frag"]
+    assert len(peel) == layers - 1 and all(r["draws"] >= 3 for r in peel)
     found = P.check_programs(fresh_ctx, records)
     assert {k: [str(v) for v in vs] for k, vs in found.items() if vs} == {}
     assert deps == []

@@ -23,6 +23,7 @@ from surfpart.scene import load_scene
 from surfpart import paths
 
 TARGET_FPS = 24.0
+RECALL_TARGET, RECALL_COST = 0.95, 1.5   # issue 16: recall >= 0.95 at <= 1.5 x today's search
 THESIS_FPS = 12.0       # Figure 33: 65536 particles, repulsion on
 STAGES = ("constraint", "repulsion_search", "repulsion_integrate", "dispersion", "render",
           "hash_build_and_upload", "atoms_cpu", "frame_total")
@@ -47,12 +48,12 @@ def search_quality(nb, surf):
     state: pass 1 runs on the current positions; a directed pair (j
     receives from i) of the brute-force pairs within h' is found when j is
     stored in the position image (pass 2 splats every particle, a receiver
-    must be front-most in its pixel)."""
+    must be front-most in its pixel; with K depth-peeled layers, stored in
+    any of them)."""
     nb.step()
-    img = nb.read()["image"]
     st = surf.read(("position",))
     p, ok = st["position"].astype(np.float64), st["status"] != 1
-    idx = img[..., 3].ravel()
+    idx = nb.read_layers()[..., 3].ravel()
     stored = np.zeros(len(p), bool)
     stored[idx[idx >= 0].astype(np.int64)] = True
     h_p = nb.desc["radius"]
@@ -127,24 +128,34 @@ def receiving_fraction(nb, surf):
     return float((st["sigma"][ok] > self_term * (1 + 1e-5)).mean())
 
 
-SEARCHES = ("scatter", "gather")
+# (label, search, layers, image scale): the faithful scatter pass of 3.6.4
+# (K = 1) beside the gather variant, depth-peeled images (K layers) and a
+# single image of twice the pixels (x sqrt 2 a side) for the same recall budget
+SEARCH_CONFIGS = (("scatter K1", "scatter", 1, 1.0), ("gather K1", "gather", 1, 1.0),
+                  ("scatter K2", "scatter", 2, 1.0), ("gather K2", "gather", 2, 1.0),
+                  ("gather K4", "gather", 4, 1.0), ("scatter K1 x1.41", "scatter", 1, 2 ** 0.5))
+FAITHFUL = "scatter K1"
 
 
-def search_rows(ctx, counts, reps, steps, log=print):
-    """The faithful scatter pass and the gather variant side by side at the
-    auto sizes (dispersion on), frames interleaved (one of each in turn)
-    so that the machine's load falls on both alike; per-pass profile from
-    the neighbour search's own fenced timers."""
+def search_rows(ctx, counts, reps, steps, log=print, configs=SEARCH_CONFIGS):
+    """The faithful scatter pass and its variants side by side at the auto
+    sizes (dispersion on), frames interleaved (one of each in turn) so that
+    the machine's load falls on all alike; per-pass profile from the
+    neighbour search's own fenced timers."""
     rows = []
     for n in counts:
         base = default_scene(**{"surface.particle_count": n, "scene.settle_steps": steps})
-        pipes = {}
+        pipes, res = {}, None
         try:
-            for search in SEARCHES:
-                sc = base.with_overrides({**AUTO_SIZES, "effects.repulsion.enabled": True,
-                                          "effects.dispersion": True, "effects.repulsion.search": search})
-                pipes[search] = Pipeline(ctx, sc)
-                pipes[search].settle()
+            for label, search, layers, scale in configs:
+                ov = {**AUTO_SIZES, "effects.repulsion.enabled": True, "effects.dispersion": True,
+                      "effects.repulsion.search": search, "effects.repulsion.layers": layers}
+                if scale != 1.0:
+                    ov["effects.repulsion.resolution"] = int(round(scale * res))
+                pipes[label] = Pipeline(ctx, base.with_overrides(ov))
+                if res is None:
+                    res = pipes[label].neighbours.resolution     # the rule's, for the scaled image
+                pipes[label].settle()
             quality, recs, before = {}, {k: [] for k in pipes}, {}
             for k, pipe in pipes.items():
                 q = _quality_row(pipe, pipe.scene)
@@ -164,24 +175,29 @@ def search_rows(ctx, counts, reps, steps, log=print):
             for _ in range(reps):
                 for k, pipe in pipes.items():
                     recs[k].append(pipe.frame()[1])
-            for k, pipe in pipes.items():
-                s1, s0 = pipe.neighbours.stats(), before[k]
+            for (label, search, layers, scale), pipe in zip(configs, pipes.values()):
+                s1, s0 = pipe.neighbours.stats(), before[label]
                 m = max(s1["steps"] - s0["steps"], 1)
                 prof = {f"{p}_ms": (s1[f"{p}_ms"] - s0[f"{p}_ms"]) / m
                         for p in ("pass1", "pass2", "integrate")}
-                q = quality[k]
-                frag2 = n * s1["point_size"] ** 2 if k == "scatter" else n * q["gather_reads_per_particle"]
-                prof.update(pass1_fragments=n, pass2_fragments=frag2,
-                            pass1_ns_per_fragment=1e6 * prof["pass1_ms"] / n,
+                q = quality[label]
+                # fragments: pass 1 one per point and layer; pass 2 the rasterised sprites
+                # (scatter) or the texel reads (gather: each pixel of the disc in every layer)
+                frag1 = n * layers
+                frag2 = n * s1["point_size"] ** 2 if search == "scatter" else n * q["gather_reads_per_particle"] * layers
+                prof.update(pass1_fragments=frag1, pass2_fragments=frag2,
+                            pass1_ns_per_fragment=1e6 * prof["pass1_ms"] / frag1,
                             pass2_ns_per_fragment=1e6 * prof["pass2_ms"] / max(frag2, 1),
                             integrate_ns_per_particle=1e6 * prof["integrate_ms"] / n,
                             search_step_ms=prof["pass1_ms"] + prof["pass2_ms"] + prof["integrate_ms"])
-                row = {"particles": n, "search": k, "sizes": "auto", **summarise(pipe, recs[k]), **q, **prof}
+                row = {"particles": n, "config": label, "search": search, "layers": layers, "image_scale": scale,
+                       "sizes": "auto", **summarise(pipe, recs[label]), **q, **prof}
                 rows.append(row)
-                log(f"{n} particles, search {k}: {row['fps']:.2f} fps, search step {row['search_step_ms']:.1f} ms "
-                    f"(pass 1 {prof['pass1_ms']:.1f}, pass 2 {prof['pass2_ms']:.1f}, Eq 47 "
-                    f"{prof['integrate_ms']:.1f}), receiving {q['receiving_fraction']:.3f}, nn cv "
-                    f"{q['nn_cv']:.3f}", flush=True)
+                log(f"{n} particles, {label} (image {q['resolution']}): {row['fps']:.2f} fps, search step "
+                    f"{row['search_step_ms']:.1f} ms (pass 1 {prof['pass1_ms']:.1f}, pass 2 {prof['pass2_ms']:.1f}, "
+                    f"Eq 47 {prof['integrate_ms']:.1f}), recall {q['recall']:.3f}, receiving "
+                    f"{q['receiving_fraction']:.3f}, density cv {q['density_cv']:.3f}, nn cv {q['nn_cv']:.3f}",
+                    flush=True)
         finally:
             for pipe in pipes.values():
                 pipe.release()
@@ -328,45 +344,56 @@ def run(out, backend=None, quick=False, repeats=None):
 
 
 def search_report(rows, big):
-    """The report's section on the faithful scatter pass and the gather
-    variant side by side, with the per-pass profile."""
-    keys = ["particles", "search", "resolution", "h_p", "pass1_ms", "pass2_ms", "integrate_ms", "search_step_ms",
+    """The report's section on the faithful scatter pass and its variants
+    side by side, with the per-pass profile and the targets in words."""
+    keys = ["particles", "config", "resolution", "h_p", "pass1_ms", "pass2_ms", "integrate_ms", "search_step_ms",
             "pass2_fragments", "pass2_ns_per_fragment", "constraint_ms", "render_ms", "passes_ms", "fps",
-            "recall", "receiving_fraction", "density_cv", "nn_cv"]
-    L = ["## The faithful scatter pass and the gather variant side by side (auto sizes, dispersion on)", "",
+            "recall", "stored_fraction", "receiving_fraction", "density_cv", "nn_cv"]
+    L = ["## The faithful scatter pass and its variants side by side (auto sizes, dispersion on)", "",
          markdown_table(rows, keys), "",
-         "Frames of the two pipelines interleaved (one of each in turn). pass1/pass2/integrate_ms: the "
-         "neighbour search's own timers (glFinish-fenced) per step; pass 2 is the blended sprites "
-         "(scatter) or the gather pass with Eq 47 in it (gather: integrate_ms 0); pass2_fragments: "
-         "rasterised sprite fragments (count x sprite side^2, before the disc's discard) or the gather "
-         "pass's texel reads (the pixels meeting each disc, surfpart_study.bench.pipeline.window_reads); "
-         "receiving_fraction: particles that received a force in the step (scatter: front-most in their "
-         "pixel; gather: with a front-most neighbour within h'); recall: directed pairs within h' whose "
-         "stored end is front-most (the same for both: each sees the pairs with one end in the image); "
-         "nn_cv: nearest-neighbour cv after the settle steps.", ""]
+         "config: pass 2 `scatter` (3.6.4's blended sprites, the faithful path) or `gather` (each particle "
+         "sums its neighbours in the pass-1 image itself, Eq 47 in the same pass: DEVIATIONS "
+         "N-NEIGH-GATHER); K: depth-peeled pass-1 layers (N-NEIGH-PEEL); x1.41: one image of twice the "
+         "pixels. Frames of all configurations interleaved (one of each in turn). pass1/pass2/integrate_ms: "
+         "the neighbour search's own timers (glFinish-fenced) per step; pass 1 runs once per layer; pass 2 "
+         "is the blended sprites (scatter) or the gather pass with Eq 47 in it (gather: integrate_ms 0); "
+         "pass2_fragments: rasterised sprite fragments (count x sprite side^2, before the disc's discard) or "
+         "the gather pass's texel reads (the pixels meeting each disc in every layer, "
+         "surfpart_study.bench.pipeline.window_reads); recall: directed pairs within h' with the receiver "
+         "stored in a layer (the gather pass: the contributor; the same fraction); stored_fraction: "
+         "particles stored in a layer; receiving_fraction: particles that received a force in the step; "
+         "density_cv (Eq 45, float64) and nn_cv (nearest-neighbour distances) after the settle steps.", ""]
     for n in sorted({r["particles"] for r in rows}):
-        by = {r["search"]: r for r in rows if r["particles"] == n}
-        if set(by) != set(SEARCHES):
+        by = {r["config"]: r for r in rows if r["particles"] == n}
+        if FAITHFUL not in by:
             continue
-        sc, ga = by["scatter"], by["gather"]
-        L.append(f"- {n} particles: gather / scatter search step {ga['search_step_ms']:.2f} / "
-                 f"{sc['search_step_ms']:.2f} ms = x{ga['search_step_ms'] / sc['search_step_ms']:.2f}; whole "
-                 f"frame {ga['fps']:.2f} / {sc['fps']:.2f} fps; particles receiving a force "
-                 f"{ga['receiving_fraction']:.3f} / {sc['receiving_fraction']:.3f}; density cv "
-                 f"{ga['density_cv']:.3f} / {sc['density_cv']:.3f}; nn cv {ga['nn_cv']:.3f} / {sc['nn_cv']:.3f}.")
-        if n == big:
-            best = max((sc, ga), key=lambda r: r["fps"])
-            L.append(f"- Target at {n}: >= {TARGET_FPS:g} fps on the best path: {best['search']} "
-                     f"{best['fps']:.2f} fps, {'met' if best['fps'] >= TARGET_FPS else 'missed'}; the faithful "
-                     f"(scatter) path {sc['fps']:.2f} fps (thesis {THESIS_FPS:g} fps, Figure 33).")
-            for r in (sc, ga):
-                parts = {"constraint": r["constraint_ms"], "pass 1": r["pass1_ms"], "pass 2": r["pass2_ms"],
-                         "Eq 47": r["integrate_ms"], "dispersion": r["dispersion_ms"], "render": r["render_ms"]}
-                tot = max(r["passes_ms"], 1e-9)
-                L.append(f"  - where the time goes ({r['search']}): " +
-                         ", ".join(f"{k} {v:.1f} ms ({100 * v / tot:.0f} %)" for k, v in parts.items()) +
-                         f"; pass 1 {r['pass1_ns_per_fragment']:.1f} ns per point, pass 2 "
-                         f"{r['pass2_ns_per_fragment']:.2f} ns per "
-                         f"{'fragment' if r['search'] == 'scatter' else 'texel read'}.")
+        f = by[FAITHFUL]
+        L.append(f"- {n} particles, against the faithful {FAITHFUL} ({f['search_step_ms']:.1f} ms per search "
+                 f"step, {f['fps']:.2f} fps, recall {f['recall']:.3f}, density cv {f['density_cv']:.3f}, nn cv "
+                 f"{f['nn_cv']:.3f}): " + "; ".join(
+                     f"{k} x{r['search_step_ms'] / f['search_step_ms']:.2f} time, {r['fps']:.2f} fps, recall "
+                     f"{r['recall']:.3f}, receiving {r['receiving_fraction']:.3f}, density cv {r['density_cv']:.3f}, "
+                     f"nn cv {r['nn_cv']:.3f}" for k, r in by.items() if k != FAITHFUL) + ".")
+        if n != big:
+            continue
+        best = max(by.values(), key=lambda r: r["fps"])
+        L.append(f"- Target at {n}: full pipeline >= {TARGET_FPS:g} fps on the best path: {best['config']} "
+                 f"{best['fps']:.2f} fps, {'met' if best['fps'] >= TARGET_FPS else 'missed'}; the faithful path "
+                 f"{f['fps']:.2f} fps (thesis {THESIS_FPS:g} fps, Figure 33).")
+        ok = [r for r in by.values() if r["recall"] >= RECALL_TARGET and
+              r["search_step_ms"] <= RECALL_COST * f["search_step_ms"]]
+        top = max(by.values(), key=lambda r: r["recall"])
+        L.append(f"- Target at {n}: recall >= {RECALL_TARGET:g} at <= {RECALL_COST:g} x the faithful search "
+                 f"step: {'met by ' + ', '.join(r['config'] for r in ok) if ok else 'missed'} (highest recall "
+                 f"{top['recall']:.3f}, {top['config']}, x{top['search_step_ms'] / f['search_step_ms']:.2f} time).")
+        for r in by.values():
+            parts = {"constraint": r["constraint_ms"], "pass 1": r["pass1_ms"], "pass 2": r["pass2_ms"],
+                     "Eq 47": r["integrate_ms"], "dispersion": r["dispersion_ms"], "render": r["render_ms"]}
+            tot = max(r["passes_ms"], 1e-9)
+            L.append(f"  - where the time goes ({r['config']}): " +
+                     ", ".join(f"{k} {v:.1f} ms ({100 * v / tot:.0f} %)" for k, v in parts.items()) +
+                     f"; pass 1 {r['pass1_ns_per_fragment']:.0f} ns per point, pass 2 "
+                     f"{r['pass2_ns_per_fragment']:.2f} ns per "
+                     f"{'fragment' if r['search'] == 'scatter' else 'texel read'}.")
     L.append("")
     return L
