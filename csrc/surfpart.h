@@ -190,10 +190,13 @@ SP_API sp_result sp_context_check(sp_context *ctx, const char *where);
 
 typedef enum sp_format {
     SP_FORMAT_RGBA32F = 0,  /* the thesis' format; exact float readback */
-    SP_FORMAT_RGBA16F = 1   /* a measured option, never the default for state textures: those
+    SP_FORMAT_RGBA16F = 1,  /* a measured option, never the default for state textures: those
                                are read in the vertex stage too, and a GeForce 6 fetched 32-bit
                                float textures only there (outside the Shader Model 3.0 profile);
                                the default blend target of pass 2 (sp_neighbours_desc) */
+    SP_FORMAT_RGBA8 = 2     /* 8-bit unsigned normalised: a display target only (issue 16: the
+                               render's candidate target, bench render); read back as floats in
+                               [0, 1] in steps of 1/255; never a state or data texture */
 } sp_format;
 
 typedef struct sp_texture sp_texture;

@@ -1,4 +1,4 @@
-/* texture.c - RGBA32F (and RGBA16F) 2D textures: creation, upload, readback.
+/* texture.c - RGBA32F (and RGBA16F, RGBA8 for display) 2D textures: creation, upload, readback.
  * All data textures use nearest filtering and clamp-to-edge, so texture()
  * with a texel-centre coordinate returns the stored value exactly (the
  * Shader Model 3.0 way of reading data, 3.6.3). */
@@ -9,7 +9,7 @@
 
 static GLenum sp__internal_format(int format)
 {
-    return format == SP_FORMAT_RGBA16F ? GL_RGBA16F : GL_RGBA32F;
+    return format == SP_FORMAT_RGBA16F ? GL_RGBA16F : format == SP_FORMAT_RGBA8 ? GL_RGBA8 : GL_RGBA32F;
 }
 
 sp_result sp_texture_create(sp_context *ctx, int width, int height, int format, sp_texture **out)
@@ -24,8 +24,9 @@ sp_result sp_texture_create(sp_context *ctx, int width, int height, int format, 
         return sp__fail(SP_ERR_LIMIT, "width = %d exceeds GL_MAX_TEXTURE_SIZE = %d", width, max);
     if (height > max)
         return sp__fail(SP_ERR_LIMIT, "height = %d exceeds GL_MAX_TEXTURE_SIZE = %d", height, max);
-    if (format != SP_FORMAT_RGBA32F && format != SP_FORMAT_RGBA16F)
-        return sp__fail(SP_ERR_INVALID_ARGUMENT, "format = %d: must be 0 (RGBA32F) or 1 (RGBA16F)", format);
+    if (format != SP_FORMAT_RGBA32F && format != SP_FORMAT_RGBA16F && format != SP_FORMAT_RGBA8)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "format = %d: must be 0 (RGBA32F), 1 (RGBA16F) or 2 (RGBA8)",
+                        format);
     sp_texture *t = calloc(1, sizeof *t);
     if (!t) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_texture_create: out of memory");
     sp_gl *gl = &ctx->gl;

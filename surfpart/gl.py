@@ -21,7 +21,7 @@ from .errors import InvalidArgumentError
 
 BACKENDS = {"auto": 0, "egl": 1, "osmesa": 2}
 BACKEND_NAMES = {v: k for k, v in BACKENDS.items()}
-FORMATS = {"rgba32f": 0, "rgba16f": 1}
+FORMATS = {"rgba32f": 0, "rgba16f": 1, "rgba8": 2}   # rgba8: a display target only
 GLSL_DIR = paths.GLSL
 
 

@@ -117,7 +117,10 @@ class Surface(_lib.Releasable):
         d.hash_function = hash_function_code(hash_function)
         d.no_environment = int(not use_environment)
         d.no_collision_filter = int(not collision_filter)
-        d.format = {"rgba32f": 0, "rgba16f": 1}[fmt]
+        state_formats = {"rgba32f": 0, "rgba16f": 1}   # rgba8 is a display target only
+        if fmt not in state_formats:
+            raise InvalidArgumentError(f"fmt = {fmt!r}: the state textures must be one of {sorted(state_formats)}")
+        d.format = state_formats[fmt]
         d.timing = int(bool(timing))
         d.reseed_lost = int(bool(reseed_lost))
         d.atoms_at_rest = int(bool(atoms_at_rest))
@@ -135,6 +138,7 @@ class Surface(_lib.Releasable):
         self.count = self.desc["particle_count"]
         self.hash_method = hash_method
         self._target = None
+        self._target8 = None          # the 8-bit display target of render() (issue 16)
         self.image_bytes_read = 0
         ctx._objects.append(self)
 
@@ -216,9 +220,22 @@ class Surface(_lib.Releasable):
         call("sp_surface_render", self._h, C.byref(cam), self._target.handle)
         return self._target
 
+    def render_into(self, camera, target):
+        """Renders into a Texture of the caller's (any format: "rgba8" is the
+        display target bench constraint measures, issue 16)."""
+        cam = camera.to_c() if isinstance(camera, Camera) else camera
+        call("sp_surface_render", self._h, C.byref(cam), target.handle)
+        return target
+
     def render(self, camera, width=512, height=512):
-        """An 8-bit RGB image (row 0 at the top)."""
-        tex = self.render_texture(camera, width, height)
+        """An 8-bit RGB image (row 0 at the top), rendered into an RGBA8
+        target: the same bytes as from RGBA32F (bench constraint compares
+        them) at less fill cost (issue 16, DEVIATIONS N-RENDER-2)."""
+        if self._target8 is None or (self._target8.width, self._target8.height) != (width, height):
+            if self._target8 is not None:
+                self._target8.release()
+            self._target8 = self.ctx.texture(width, height, "rgba8")
+        tex = self.render_into(camera, self._target8)
         self.image_bytes_read += width * height * 16   # counted in the run report
         return to_uint8(tex.read())
 
@@ -236,9 +253,10 @@ class Surface(_lib.Releasable):
         return _lib.fn("sp_surface_texture")(self._h, int(which))
 
     def release(self):
-        if self._target is not None:
-            self._target.release()
-            self._target = None
+        for t in (self._target, self._target8):
+            if t is not None:
+                t.release()
+        self._target = self._target8 = None
         if self._h:
             _lib.fn("sp_surface_destroy")(self._h)
             self._h = C.c_void_p()

@@ -4,12 +4,15 @@ settled - timed as the constraint pass alone, rendering alone and the two
 together at 512x512, beside the thesis' best frame rate (Table 3, 46.38
 fps). The render is split into a fixed per-frame part (a one-particle
 surface), the per-point part (65536 sprites of a tiny radius) and the
-fill part (the default radius minus the tiny one).
+fill part (the default radius minus the tiny one). Issue 16's render
+candidates beside it, timed in the same round-robin: the display target in
+RGBA16F and RGBA8 instead of RGBA32F (the image compared in 8 bits).
 """
 import dataclasses
 
 import numpy as np
 
+from surfpart.image import to_uint8
 from surfpart_study import plots
 from .common import (SETTLE, SPRITE, camera_for, header, markdown_table, open_context, out_dir, plt, renderer_line,
                      repeats_for, rest_atoms, settled, time_interleaved, write_csv)
@@ -28,19 +31,26 @@ def run(out, backend=None, quick=False, repeats=None):
         away = dataclasses.replace(cam, target=tuple(2 * np.asarray(cam.eye) - np.asarray(cam.target)))
         one, _ = settled(ctx, x, count=1, steps=1)
         render = lambda c, s=surf: s.render_texture(c, 512, 512)
+        targets = {f: ctx.texture(512, 512, f) for f in ("rgba16f", "rgba8")}
         fns = {"constraint": lambda: surf.step(1),
                "render": lambda: render(cam),
                "both": lambda: (surf.step(1), render(cam)),
                "thesis_frame": lambda: (h.build(x), surf.set_hash(h), surf.step(1), render(cam)),
                "render_tiny": lambda: render(tiny),
                "render_away": lambda: render(away),
-               "render_one": lambda: render(cam, one)}
+               "render_one": lambda: render(cam, one),
+               "render_rgba16f": lambda: surf.render_into(cam, targets["rgba16f"]),
+               "render_rgba8": lambda: surf.render_into(cam, targets["rgba8"]),
+               "both_rgba8": lambda: (surf.step(1), surf.render_into(cam, targets["rgba8"]))}
         labels = {"constraint": "constraint pass", "render": "render 512x512",
                   "both": "constraint + render",
                   "thesis_frame": "hash build + upload + constraint + render",
                   "render_tiny": "render, sprite radius 0.01",
                   "render_away": "render, camera turned away (all clipped)",
-                  "render_one": "render, 1 particle"}
+                  "render_one": "render, 1 particle",
+                  "render_rgba16f": "render into RGBA16F",
+                  "render_rgba8": "render into RGBA8",
+                  "both_rgba8": "constraint + render into RGBA8"}
         rows = time_interleaved(ctx, fns, reps)
         for k, v in rows.items():
             v.label = labels[k]
@@ -50,6 +60,10 @@ def run(out, backend=None, quick=False, repeats=None):
                    f"default rest atoms (seed 0), {SETTLE if not quick else 40} settle steps, "
                    f"512x512 render, sprite radius {SPRITE}; {reps} repeats")
         st = surf.read(("position",))["status"]
+        # the candidates' images against the RGBA32F one, in the 8 bits a display shows
+        ref8 = to_uint8(render(cam).read())
+        image_diff = {f: int(np.abs(to_uint8(surf.render_into(cam, t).read()).astype(int) - ref8).max())
+                      for f, t in targets.items()}
 
     t = {k: v.median for k, v in rows.items()}
     csv_rows = []
@@ -90,6 +104,14 @@ def run(out, backend=None, quick=False, repeats=None):
           f"  - fill (radius {SPRITE} minus radius 0.01): {fill:.2f} ms",
           f"- hash build + upload (the thesis' per-frame CPU work, 3.7.2): "
           f"{t['thesis_frame'] - both:.2f} ms (difference of the two frames)", "",
+          "## Render candidates (issue 16)", ""] + [
+          f"- {rows[k].label}: {t[k]:.2f} ms against {t['render']:.2f} ms into RGBA32F "
+          f"(x{t[k] / t['render']:.2f}); the 8-bit image differs by at most {image_diff[f]} level(s)"
+          for k, f in (("render_rgba16f", "rgba16f"), ("render_rgba8", "rgba8"))] + [
+          f"- constraint + render into RGBA8: {t['both_rgba8']:.2f} ms = {1e3 / t['both_rgba8']:.2f} fps "
+          f"({'met' if 1e3 / t['both_rgba8'] >= THESIS_BEST_FPS else 'missed'}: the thesis' {THESIS_BEST_FPS} "
+          f"fps); into RGBA32F {1e3 / both:.2f} fps. The per-point set-up above is what no target format "
+          f"changes.", "",
           f"Particle status after settling: {np.bincount(st, minlength=4).tolist()} "
           "(ok, lost, degenerate, clipped).", "",
           "On llvmpipe the GPU is two CPU cores. The per-point cost is mostly the set-up of each "
