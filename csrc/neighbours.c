@@ -100,7 +100,8 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
         char peel[300];
         snprintf(peel, sizeof peel, "%s#define SP_PEEL %d\n", defines, k);
         if (r == SP_OK)
-            r = sp_program_create(ctx, "positions.vert", k ? "positions_peel.frag" : "positions.frag",
+            r = sp_program_create(ctx, k ? "positions_peel.vert" : "positions.vert",
+                                  k ? "positions_peel.frag" : "positions.frag",
                                   k ? peel : defines, &n->positions[k]);
     }
     if (r == SP_OK)

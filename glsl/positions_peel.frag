@@ -6,6 +6,8 @@
 // particles 3.6.4's single image hides, 4.2). Peeling by index rather than
 // by a depth bound: each layer is a set of distinct particles whatever the
 // depth buffer's precision or ties.
+// positions_peel.vert clips the particles an earlier layer holds before
+// their point set-up; this test stays as the definition.
 #include "projection.glsl"
 
 #ifndef SP_PEEL
