@@ -286,7 +286,7 @@ sp_result sp_neighbours_step(sp_neighbours *n)
                             (double)n->bound);
         n->stats.window = (int)window;
     } else {
-        double size = 2.0 * ceil(rpx) + 2.0;
+        double size = ceil(2.0 * rpx + 1.0 + 1.0 / 64.0);   /* as repulsion.vert */
         if (!(size <= (double)ctx->info.max_point_size))
             return sp__fail(SP_ERR_LIMIT,
                             "pass 2 sprite of %g px exceeds the point size limit %g: lower resolution (%d) or "

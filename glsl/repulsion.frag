@@ -10,6 +10,7 @@
 #include "projection.glsl"
 
 uniform sampler2D u_image;       // pass 1: position, index (index < 0: empty)
+const float SP_DISC_MARGIN = 0.72;   // sqrt(2) / 2 + 2 sqrt(2) / 512, rounded up
 uniform float u_radius;          // h'
 uniform float u_strength;        // c of Eq 45-46
 
@@ -19,10 +20,12 @@ out vec4 o_accum;
 
 void main()
 {
-    // Outside the projected disc of radius h' (plus a pixel for the
-    // rasteriser's snapping) no particle can lie within h': skip the fetch.
+    // Outside the projected disc of radius h' plus half a pixel diagonal
+    // (a stored particle lies anywhere in its pixel) and the rasteriser's
+    // snap of both points, no particle can lie within h': skip the fetch
+    // (issue 16: the margin was a whole pixel, 12 % more fetches at 4.5 px).
     vec2 off = (gl_PointCoord - 0.5) * v_disc.x;
-    if (dot(off, off) > (v_disc.y + 1.0) * (v_disc.y + 1.0)) discard;
+    if (dot(off, off) > (v_disc.y + SP_DISC_MARGIN) * (v_disc.y + SP_DISC_MARGIN)) discard;
     vec4 q = texture(u_image, gl_FragCoord.xy / u_image_size);
     if (q.w < 0.0 || q.w == v_base.w) discard;   // empty, or the base particle itself
     vec3 d = q.xyz - v_base.xyz;                 // p_j - p_i

@@ -10,6 +10,7 @@
 #define SP_LAYERS 2
 #endif
 uniform sampler2D u_image;       // layer 0 (pass 1): position, index (index < 0: empty)
+const float SP_DISC_MARGIN = 0.72;   // as repulsion.frag
 uniform sampler2D u_image1;
 #if SP_LAYERS > 2
 uniform sampler2D u_image2;
@@ -43,7 +44,7 @@ vec4 sp_term(vec4 q)
 void main()
 {
     vec2 off = (gl_PointCoord - 0.5) * v_disc.x;
-    if (dot(off, off) > (v_disc.y + 1.0) * (v_disc.y + 1.0)) discard;
+    if (dot(off, off) > (v_disc.y + SP_DISC_MARGIN) * (v_disc.y + SP_DISC_MARGIN)) discard;
     vec2 uv = gl_FragCoord.xy / u_image_size;
     o_accum0 = sp_term(texture(u_image, uv));
     o_accum1 = sp_term(texture(u_image1, uv));
