@@ -14,7 +14,7 @@ from surfpart.scene import SceneError, load_scene
 from surfpart.spatial_hash import SpatialHash
 from surfpart.surface import Surface
 from surfpart_study import reference as ref
-from test_distribution import assert_finite
+from test_distribution import _surface_with, assert_finite
 
 H_P = 0.5
 N = 8192
@@ -137,3 +137,37 @@ def test_layers_bounds_and_scene(ctx, rest_atoms):
     with pytest.raises(SceneError, match="effects.repulsion.own_pixel"):
         load_scene(paths.SCENES / "default.toml", {"effects.repulsion.enabled": True, "effects.repulsion.layers": 2,
                                                   "effects.repulsion.own_pixel": False})
+
+
+@pytest.mark.parametrize("search", ["scatter", "gather"])
+def test_peeled_all_particles_in_one_pixel(ctx, search):
+    """500 particles at one point, K = 4: the four layers hold four distinct
+    particles; scatter gives those four the terms of all 499 others at r = 0
+    (sigma = 500 c W(0, h'), no force) and the rest nothing (-1); gather
+    gives every particle the stored ones' terms (sigma = 5 or, for a stored
+    one, 4 c W(0, h')); nothing NaN, dispersion runs."""
+    p = np.zeros((500, 3), np.float32)
+    surf, h = _surface_with(ctx, p)
+    nb = Neighbours(surf, resolution=64, radius=0.7, layers=4, search=search)
+    nb.set_bounds((0, 0, 0), 5.0)
+    nb.step()
+    L = nb.read_layers()
+    idx = L[..., 3][L[..., 3] >= 0].astype(int)
+    assert len(idx) == 4 and len(set(idx.tolist())) == 4
+    st = assert_finite(surf)
+    w0 = 15.0 / (np.pi * 0.7 ** 3)
+    assert np.all(st["repulsion"] == 0)
+    stored = np.zeros(500, bool)
+    stored[idx] = True
+    if search == "scatter":
+        # RGBA16F sums: within the bound of the half-precision rounding (ref.accumulation_bound)
+        _, s_bound = ref.accumulation_bound(p, 0.7, 1.0)
+        assert np.all(np.abs(st["sigma"][stored] - 500 * w0) <= 1e-4 * 500 * w0 + s_bound[stored])
+        assert np.all(st["sigma"][stored] > 400 * w0)
+        assert np.all(st["sigma"][~stored] == -1.0)
+    else:
+        assert st["sigma"][stored] == pytest.approx(np.full(4, 4 * w0), rel=1e-5)
+        assert st["sigma"][~stored] == pytest.approx(np.full(496, 5 * w0), rel=1e-5)
+    nb.disperse()
+    assert_finite(surf)
+    nb.release(); surf.release(); h.release()
