@@ -270,6 +270,7 @@ void sp_context_destroy(sp_context *ctx)
         if (ctx->vao) ctx->gl.DeleteVertexArrays(1, &ctx->vao);
         if (ctx->corner_vbo) ctx->gl.DeleteBuffers(1, &ctx->corner_vbo);
         if (ctx->index_vbo) ctx->gl.DeleteBuffers(1, &ctx->index_vbo);
+        if (ctx->timer_query) ctx->gl.DeleteQueries(1, &ctx->timer_query);
         if (ctx->debug && ctx->has_khr_debug) ctx->gl.DebugMessageCallback(NULL, NULL);
         ctx->gl.Finish();
     }

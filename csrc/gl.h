@@ -63,6 +63,9 @@ struct sp_context {
     /* KHR_debug: the first error since the last check */
     int debug_error;
     char debug_message[1024];
+    /* csrc/timer.c: the GL_TIME_ELAPSED query, made on first use */
+    GLuint timer_query;
+    int timer_active;
 };
 
 struct sp_texture {

@@ -183,6 +183,13 @@ SP_API sp_result sp_context_get_object_counts(sp_context *ctx, sp_object_counts 
 /* glFinish: the timing fence on renderers whose timer queries do not cover
  * rasterisation (llvmpipe). */
 SP_API sp_result sp_context_finish(sp_context *ctx);
+/* GL_TIME_ELAPSED around the GL work between begin and end (issue 16): the
+ * clock for a pass on a hardware GPU. On llvmpipe it misses the deferred
+ * rasterisation (use sp_context_finish and a CPU clock there). One timer per
+ * context: begin while one runs, or end without one, is SP_ERR_STATE. end
+ * waits for the result and writes milliseconds. */
+SP_API sp_result sp_context_timer_begin(sp_context *ctx);
+SP_API sp_result sp_context_timer_end(sp_context *ctx, double *ms);
 /* Checks glGetError and returns SP_ERR_GL naming `where` if one is pending. */
 SP_API sp_result sp_context_check(sp_context *ctx, const char *where);
 

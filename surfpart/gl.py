@@ -247,6 +247,17 @@ class Context(_lib.Releasable):
     def program(self, vert, frag, defines=None):
         return Program(self, vert, frag, defines)
 
+    def timer_begin(self):
+        """Starts the context's GL_TIME_ELAPSED query (the clock on a
+        hardware GPU; llvmpipe's misses its deferred rasterisation)."""
+        call("sp_context_timer_begin", self._h)
+
+    def timer_end(self):
+        """Ends the query and returns its milliseconds (waits for them)."""
+        ms = C.c_double()
+        call("sp_context_timer_end", self._h, C.byref(ms))
+        return ms.value
+
     def draw(self, program, targets, primitive="fullscreen", count=0, blend=None, clear=None,
              depth_test=False):
         """Renders `program` into one Texture or a list of them (MRT).

@@ -136,9 +136,10 @@ def no_gl_error(ctx):
 def test_texture_create_any_size(ctx, w, h, fmt, fill):
     """sp_texture_create with any size and format: accepted exactly when
     1 <= w, h <= GL_MAX_TEXTURE_SIZE and the format is known; an accepted
-    texture clears, uploads and reads back (RGBA32F exactly)."""
+    texture clears, uploads and reads back (RGBA32F exactly, RGBA8 clamped
+    to 8 bits)."""
     mx = ctx.max_texture_size
-    valid = 1 <= w <= mx and 1 <= h <= mx and fmt in (0, 1)
+    valid = 1 <= w <= mx and 1 <= h <= mx and fmt in (0, 1, 2)     # 2: RGBA8 (a display target, issue 16)
     assume(not (valid and w * h > 1 << 18))
     out = C.c_void_p()
     rc = _lib.fn("sp_texture_create")(ctx.handle, w, h, fmt, C.byref(out))
@@ -172,8 +173,10 @@ def test_texture_create_any_size(ctx, w, h, fmt, fill):
             assert _lib.fn("sp_texture_read")(out, fptr(back), C.c_size_t(n)) == 0
             if fmt == 0:
                 assert np.array_equal(back, data)
-            else:
+            elif fmt == 1:
                 assert np.allclose(back, data, rtol=2e-3, atol=1e-4)
+            else:   # unsigned normalised 8 bits: clamped to [0, 1], steps of 1/255
+                assert np.allclose(back, np.clip(data, 0, 1), atol=0.5 / 255 + 1e-6)
     finally:
         _lib.fn("sp_texture_destroy")(out)
     no_gl_error(ctx)

@@ -8,10 +8,11 @@ Timing rules:
 - On llvmpipe (and any software renderer) GL timer queries do not cover the
   deferred rasterisation and report near-zero times: a stage is timed with
   glFinish before and after it and a monotonic clock (time.perf_counter).
-- On a hardware GPU GL_TIME_ELAPSED queries would be the right clock; this
-  module reports which method made each number, and uses glFinish +
-  perf_counter everywhere for now (it is correct on both, only less precise
-  on hardware).
+- On a hardware GPU GL_TIME_ELAPSED queries are the right clock: time_gpu
+  and time_interleaved use them there (timer_method: not on a software
+  renderer; $SURFPART_TIMER = "query" or "finish" overrides), and every
+  Timing and report header names the method that made its numbers. The
+  passes' own stats (the Pipeline run report) stay glFinish-fenced.
 - Several repetitions after a warm-up; median and spread (IQR) are reported.
   Configurations are compared side by side in one run, as ratios.
 """
@@ -72,18 +73,43 @@ def _quantile(xs, q):
     return s[lo] + (s[hi] - s[lo]) * (k - lo)
 
 
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "lavapipe")
+QUERY, FINISH = "GL_TIME_ELAPSED query", "glFinish + perf_counter"
+
+
+def timer_method(ctx):
+    """The clock for GPU work: GL_TIME_ELAPSED queries on a hardware GPU,
+    glFinish + perf_counter on a software renderer (its queries miss the
+    deferred rasterisation); $SURFPART_TIMER = "query" / "finish" forces one."""
+    forced = os.environ.get("SURFPART_TIMER", "")
+    if forced in ("query", "finish"):
+        return QUERY if forced == "query" else FINISH
+    soft = any(s in ctx.renderer.lower() for s in SOFTWARE_RENDERERS)
+    return FINISH if soft else QUERY
+
+
+def _timed(ctx, fn, method):
+    """Milliseconds of fn()'s GL work by `method`."""
+    ctx.finish()
+    if method == QUERY:
+        ctx.timer_begin()
+        fn()
+        return ctx.timer_end()
+    t0 = time.perf_counter()
+    fn()
+    ctx.finish()
+    return (time.perf_counter() - t0) * 1e3
+
+
 def time_gpu(ctx, fn, label, repeats=7, warmup=2):
-    """Median wall time of fn() fenced by glFinish on both sides."""
+    """Median time of fn(): glFinish-fenced wall time, or GL_TIME_ELAPSED on a GPU."""
     for _ in range(warmup):
         fn()
     ctx.finish()
-    t = Timing(label)
+    method = timer_method(ctx)
+    t = Timing(label, method=method)
     for _ in range(repeats):
-        ctx.finish()
-        t0 = time.perf_counter()
-        fn()
-        ctx.finish()
-        t.samples_ms.append((time.perf_counter() - t0) * 1e3)
+        t.samples_ms.append(_timed(ctx, fn, method))
     return t
 
 
@@ -125,6 +151,10 @@ TIMING_METHOD = ("glFinish before and after each timed stage, time.perf_counter 
                  "queries do not cover llvmpipe's deferred rasterisation); median of the "
                  "repeats after warm-up, IQR (q1-q3) in the CSV")
 
+
+QUERY_METHOD = ("GL_TIME_ELAPSED queries around each timed stage (a hardware GPU: time_gpu and "
+                "time_interleaved; the passes' own stats in the Pipeline run report stay glFinish-fenced); "
+                "median of the repeats after warm-up, IQR (q1-q3) in the CSV")
 
 _START = {}
 
@@ -247,14 +277,11 @@ def time_interleaved(ctx, fns, repeats=7, warmup=2):
     for _ in range(warmup):
         for f in fns.values():
             f()
-    out = {k: Timing(k) for k in fns}
+    method = timer_method(ctx)
+    out = {k: Timing(k, method=method) for k in fns}
     for _ in range(repeats):
         for k, f in fns.items():
-            ctx.finish()
-            t0 = time.perf_counter()
-            f()
-            ctx.finish()
-            out[k].samples_ms.append((time.perf_counter() - t0) * 1e3)
+            out[k].samples_ms.append(_timed(ctx, f, method))
     return out
 
 
@@ -269,7 +296,7 @@ def header(ctx, title, what):
     """The first lines of every report.md: renderer, clock, machine."""
     return [f"# {title}", "",
             f"- Renderer: {renderer_line(ctx)}",
-            f"- Timing method: {TIMING_METHOD}.",
+            f"- Timing method: {TIMING_METHOD if timer_method(ctx) == FINISH else QUERY_METHOD}.",
             f"- Machine: {machine_line()}; Python {platform.python_version()}, NumPy {np.__version__}; "
             f"{load_line()} of the run (the machine is shared with other processes: a load above "
             f"{os.cpu_count()} means they competed for the cores and the times are inflated)",
