@@ -86,6 +86,10 @@ class Neighbours(_lib.Releasable):
         call("sp_neighbours_get_desc", self._h, C.byref(out))
         self.desc = _lib.struct_dict(out)
         self.resolution = self.desc["resolution"]
+        k = self.desc["layers"]
+        # the passes one step draws, as the run report names them
+        self.passes = ["positions"] + ["positions_peel"] * (k - 1) + \
+            (["repulsion_gather"] if search == "gather" else ["repulsion", "repulsion_integrate"])
         surface.ctx._objects.append(self)
 
     def set_sizes(self, radius=None, resolution=None, strength=None):

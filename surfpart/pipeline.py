@@ -331,7 +331,7 @@ class Pipeline(_lib.Releasable):
                 self.surface.clear_repulsion()
             if self.neighbours is not None and i < k:
                 self.neighbours.step()
-                passes += ["positions", "repulsion", "repulsion_integrate"]
+                passes += self.neighbours.passes
             self.surface.step(1)
             passes.append("constraint")
             self.step_count += 1

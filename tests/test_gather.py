@@ -161,6 +161,8 @@ def test_scene_selects_gather(ctx):
         st = pipe.surface.read(("repulsion",))
         assert np.all(np.isfinite(st["repulsion"]))
         assert pipe.neighbours.stats()["pass2_ms"] > 0
+        passes = pipe.frame(render=False)[1]["passes"]
+        assert "repulsion_gather" in passes and "repulsion" not in passes and "repulsion_integrate" not in passes
     built = {(r["vert"], r["frag"]) for r in ctx.programs()} - before
     assert ("fullscreen.vert", "repulsion_gather.frag") in built | before
     assert ("repulsion.vert", "repulsion.frag") not in built

@@ -315,7 +315,7 @@ def run(out, backend=None, quick=False, repeats=None):
         L.append(f"- Why ({r['particles']}, {r['sizes']} sizes, image {r['resolution']}): " +
                  ", ".join(f"{k} {100 * v / r['passes_ms']:.0f} %" for k, v in parts) +
                  f". Pass 2 draws every particle as a {px}x{px}-pixel point (the disc of h' = "
-                 f"{r.get('h_p', 0.7):.3g} at this image resolution) with additive RGBA32F blending: "
+                 f"{r.get('h_p', 0.7):.3g} at this image resolution) with additive RGBA16F blending (the faithful target, N-SM3-BLEND): "
                  f"{r['particles'] * px * px / 1e6:.1f} M fragments per step "
                  f"({1e6 * r['repulsion_search_ms'] / (r['particles'] * px * px):.1f} ns each, "
                  "passes 1 and 2 together), shaded by llvmpipe on "
