@@ -183,6 +183,13 @@ SP_API sp_result sp_context_get_object_counts(sp_context *ctx, sp_object_counts 
 /* glFinish: the timing fence on renderers whose timer queries do not cover
  * rasterisation (llvmpipe). */
 SP_API sp_result sp_context_finish(sp_context *ctx);
+/* GL_TIME_ELAPSED around the GL work between begin and end (issue 16): the
+ * clock for a pass on a hardware GPU. On llvmpipe it misses the deferred
+ * rasterisation (use sp_context_finish and a CPU clock there). One timer per
+ * context: begin while one runs, or end without one, is SP_ERR_STATE. end
+ * waits for the result and writes milliseconds. */
+SP_API sp_result sp_context_timer_begin(sp_context *ctx);
+SP_API sp_result sp_context_timer_end(sp_context *ctx, double *ms);
 /* Checks glGetError and returns SP_ERR_GL naming `where` if one is pending. */
 SP_API sp_result sp_context_check(sp_context *ctx, const char *where);
 
@@ -190,10 +197,13 @@ SP_API sp_result sp_context_check(sp_context *ctx, const char *where);
 
 typedef enum sp_format {
     SP_FORMAT_RGBA32F = 0,  /* the thesis' format; exact float readback */
-    SP_FORMAT_RGBA16F = 1   /* a measured option, never the default for state textures: those
+    SP_FORMAT_RGBA16F = 1,  /* a measured option, never the default for state textures: those
                                are read in the vertex stage too, and a GeForce 6 fetched 32-bit
                                float textures only there (outside the Shader Model 3.0 profile);
                                the default blend target of pass 2 (sp_neighbours_desc) */
+    SP_FORMAT_RGBA8 = 2     /* 8-bit unsigned normalised: a display target only (issue 16: the
+                               render's candidate target, bench render); read back as floats in
+                               [0, 1] in steps of 1/255; never a state or data texture */
 } sp_format;
 
 typedef struct sp_texture sp_texture;
@@ -570,6 +580,18 @@ SP_API sp_texture *sp_surface_texture(sp_surface *s, int which);
 /* sp_neighbours_desc.zero_is_value bits */
 #define SP_NEIGHBOURS_ZERO_DAMPING (1u << 0)  /* damping 0: Eq 47 exactly */
 
+/* sp_neighbours_desc.search: how pass 2 finds the pairs (issue 16) */
+typedef enum sp_neighbour_search {
+    SP_SEARCH_SCATTER = 0,   /* 3.6.4 as printed: a point sprite per base particle adds its Eq 45-46
+                                terms to the particle stored at each pixel of its disc (additive
+                                blending), then each particle reads its sums back for Eq 47 */
+    SP_SEARCH_GATHER = 1     /* each particle reads the pass-1 pixels its disc of radius h' covers,
+                                sums Eq 45-46 over the particles stored there and integrates Eq 47
+                                in the same fullscreen pass: no blending, no pass-2 target, no
+                                read-back lookup (DEVIATIONS N-NEIGH-GATHER; inside the Shader
+                                Model 3.0 profile) */
+} sp_neighbour_search;
+
 typedef struct sp_neighbours_desc {
     int resolution;          /* the position image is resolution^2, [16, GL_MAX_TEXTURE_SIZE], default 512 */
     float radius;            /* h' of Eq 45-46, default 0.7 (2 x the default sprite radius) */
@@ -593,6 +615,12 @@ typedef struct sp_neighbours_desc {
                                 pass 1 stored there (3.6.4 as printed); 0: only its own (N-NEIGH-1) */
     int tangent_plane_dispersion; /* 1: a dispersed particle goes to j's tangent plane at h'
                                 (Figure 37 as printed); 0: tilted into the surface (N-DISP-1) */
+    int search;              /* sp_neighbour_search; default 0, the scatter pass of 3.6.4 (issue 16) */
+    int layers;              /* depth-peeled pass-1 layers K in [1, 4], default 1 (3.6.4's single
+                                image): layer k holds the front-most particle of each pixel that
+                                layers 0..k-1 did not store; pass 2 splats into one target per layer
+                                (the SM 3.0 limit of 4), the gather pass reads them all (issue 16,
+                                DEVIATIONS N-NEIGH-PEEL) */
     unsigned zero_is_value;  /* SP_NEIGHBOURS_ZERO_* bits: those fields hold a real 0 */
 } sp_neighbours_desc;
 
@@ -603,7 +631,11 @@ typedef struct sp_neighbours_stats {
     double search_ms;        /* with the surface's timing flag: passes 1 and 2 */
     double integrate_ms;
     double dispersion_ms;
-    int point_size;          /* pass 2 sprite diameter in pixels */
+    int point_size;          /* pass 2 sprite diameter in pixels (scatter) */
+    /* issue 16, the per-pass profile (with the surface's timing flag): */
+    double pass1_ms;         /* pass 1 alone */
+    double pass2_ms;         /* pass 2 alone: the scatter sprites, or the gather pass (Eq 47 included) */
+    int window;              /* gather: the most pixels one row or column of the window can hold */
 } sp_neighbours_stats;
 
 typedef struct sp_neighbours sp_neighbours;
@@ -628,6 +660,8 @@ SP_API sp_result sp_neighbours_disperse(sp_neighbours *n);
  * (resolution^2 * 4: position, index or -1), the pass-2 accumulation
  * (force, density) and the column-major world-to-clip matrix. */
 SP_API sp_result sp_neighbours_read(sp_neighbours *n, float *image, float *accum, float *matrix16);
+/* The same for layer `layer` in [0, layers) of a depth-peeled image (layer 0: sp_neighbours_read). */
+SP_API sp_result sp_neighbours_read_layer(sp_neighbours *n, int layer, float *image, float *accum);
 SP_API sp_result sp_neighbours_get_stats(sp_neighbours *n, sp_neighbours_stats *out);
 /* Issue 14 (sizes that follow the surface): sets h', the position image's
  * resolution and c of Eq 45-46 of a live search, each with the bounds of
