@@ -86,6 +86,7 @@ static inline uint32_t sp__xorshift32(uint32_t *state)
 void sp__camera_basis(const sp_camera *c, double f[3], double s[3], double u[3]);
 void sp__view_matrix(const sp_camera *c, float m[16]);
 void sp__projection_matrix(const sp_camera *c, double aspect, float m[16]);
+void sp__camera_uniforms(sp_program *p, const sp_camera *c, double aspect);
 sp_result sp__check_camera(const sp_camera *c);
 void sp__normalize(double v[3]);
 

@@ -134,18 +134,8 @@ sp_result sp_mesh_render(sp_mesh *m, const sp_camera *camera, sp_texture *target
         gl->BindFramebuffer(GL_FRAMEBUFFER, 0);
         return sp__fail(SP_ERR_FRAMEBUFFER, "sp_mesh_render: incomplete framebuffer (0x%04x)", st);
     }
-    float view[16], proj[16];
-    sp__view_matrix(&c, view);
-    sp__projection_matrix(&c, (double)w / h, proj);
     sp_program *p = m->prog;
-    sp_program_set_mat4(p, "u_view", view);
-    sp_program_set_mat4(p, "u_projection", proj);
-    sp_program_set_float(p, "u_eye", 3, c.eye);
-    double l[3] = {c.light_dir[0], c.light_dir[1], c.light_dir[2]};
-    sp__normalize(l);
-    float lf[3] = {(float)l[0], (float)l[1], (float)l[2]};
-    sp_program_set_float(p, "u_light_dir", 3, lf);
-    sp_program_set_float(p, "u_colour", 3, c.colour);
+    sp__camera_uniforms(p, &c, (double)w / h);
     gl->Viewport(0, 0, w, h);
     float bg[4] = {c.background[0], c.background[1], c.background[2], 0.0f};
     gl->ClearBufferfv(GL_COLOR, 0, bg);

@@ -83,6 +83,24 @@ void sp__projection_matrix(const sp_camera *c, double aspect, float m[16])
     m[14] = (float)(2.0 * fa * n / (n - fa));
 }
 
+/* The view, projection and shading uniforms every camera-drawn program
+ * (sprites, the mesh) shares: u_view, u_projection, u_eye, u_light_dir
+ * (normalised), u_colour. */
+void sp__camera_uniforms(sp_program *p, const sp_camera *c, double aspect)
+{
+    float view[16], proj[16];
+    sp__view_matrix(c, view);
+    sp__projection_matrix(c, aspect, proj);
+    sp_program_set_mat4(p, "u_view", view);
+    sp_program_set_mat4(p, "u_projection", proj);
+    sp_program_set_float(p, "u_eye", 3, c->eye);
+    double l[3] = {c->light_dir[0], c->light_dir[1], c->light_dir[2]};
+    sp__normalize(l);
+    float lf[3] = {(float)l[0], (float)l[1], (float)l[2]};
+    sp_program_set_float(p, "u_light_dir", 3, lf);
+    sp_program_set_float(p, "u_colour", 3, c->colour);
+}
+
 sp_result sp__check_camera(const sp_camera *c)
 {
     SP_TRY(sp__params_check("sp_camera", c));
@@ -108,22 +126,12 @@ sp_result sp_surface_render(sp_surface *s, const sp_camera *camera, sp_texture *
     sp_camera_defaults(&c);
     SP_TRY(sp__check_camera(&c));
     double t0 = sp__now_ms();
-    float view[16], proj[16];
-    sp__view_matrix(&c, view);
-    sp__projection_matrix(&c, (double)target->width / target->height, proj);
     sp_program *p = s->sprite;
     sp__surface_state_uniforms(s, p);
-    sp_program_set_mat4(p, "u_view", view);
-    sp_program_set_mat4(p, "u_projection", proj);
+    sp__camera_uniforms(p, &c, (double)target->width / target->height);
     float vh = (float)target->height, mode = (float)c.mode;
     sp_program_set_float(p, "u_viewport_height", 1, &vh);
     sp_program_set_float(p, "u_sprite_radius", 1, &c.sprite_radius);
-    sp_program_set_float(p, "u_eye", 3, c.eye);
-    double l[3] = {c.light_dir[0], c.light_dir[1], c.light_dir[2]};
-    sp__normalize(l);
-    float lf[3] = {(float)l[0], (float)l[1], (float)l[2]};
-    sp_program_set_float(p, "u_light_dir", 3, lf);
-    sp_program_set_float(p, "u_colour", 3, c.colour);
     sp_program_set_float(p, "u_mode", 1, &mode);
     sp_program_set_float(p, "u_threshold", 1, &s->desc.threshold);
     sp_program_set_texture(p, "u_position", 0, s->position[s->cur]);
