@@ -100,6 +100,7 @@ static void sp__constraint_defines(const sp_surface *s, char *defines, size_t si
                  "#define SP_AMA_KERNEL %d\n#define SP_AMA_FIXED_GRADIENT %d\n#define SP_COUNT_LOOKUPS %d\n",
                  a->mode, a->order, a->no_fallback ? 0 : 1, a->ama_kernel, a->fixed_atom_gradient,
                  a->count_lookups);
+    sp__probe_defines(s, defines, size);
 }
 
 static sp_result sp__build_programs(sp_surface *s)
@@ -166,6 +167,7 @@ void sp_surface_destroy(sp_surface *s)
     sp_texture_destroy(s->pool_pos);
     sp_texture_destroy(s->pool_vel);
     sp_texture_destroy(s->records);
+    sp__probe_release(s);
     sp_program_destroy(s->constraint);
     sp_program_destroy(s->sprite);
     free(s->staging);
@@ -202,12 +204,15 @@ static sp_result sp__upload_sized(sp_surface *s, sp_texture **tex, int w, int h,
  * corners x walks x the largest bucket + a margin for the fixed loops
  * bounds what one invocation can need. Refuse beyond the budget. */
 #define SP_LOOP_MARGIN 64
-static sp_result sp__check_loop_budget(const sp_surface *s, const sp_approx_desc *approx, int64_t largest)
+sp_result sp__check_loop_budget(const sp_surface *s, const sp_approx_desc *approx, int64_t largest)
 {
     int budget = s->ctx->info.loop_budget;
     if (budget <= 0) return SP_OK;
     int64_t corners = s->desc.hash_method == SP_HASH_B ? 8 : 1;
     int64_t walks = approx->mode != SP_APPROX_EXACT ? 2 : 1;
+    /* issue 18: a probe evaluates F at newton_steps + 1 more points (adapt.c) */
+    int64_t probe = s->probe.probes_per_step > 0 ? s->probe.newton_steps + 2 : 1;
+    walks *= probe;
     int64_t need = corners * walks * largest + SP_LOOP_MARGIN;
     if (need <= budget) return SP_OK;
     int64_t most = (budget - SP_LOOP_MARGIN) / (corners * walks);
@@ -217,7 +222,8 @@ static sp_result sp__check_loop_budget(const sp_surface *s, const sp_approx_desc
                     "after %d in all, so F would be summed in part; spread the atoms over more cells "
                     "(a smaller cell_size) or buckets (a larger hash_size): at most %lld elements per bucket",
                     (long long)largest, s->desc.hash_method, (long long)corners,
-                    walks > 1 ? ", each walked twice by the approximation" : "", (long long)need,
+                    walks > probe ? ", each walked twice by the approximation" :
+                    probe > 1 ? ", walked again at each probe step" : "", (long long)need,
                     s->ctx->info.gl_renderer, budget, (long long)most);
 }
 
@@ -370,6 +376,18 @@ static void sp__set_approx_uniforms(sp_surface *s, sp_program *p)
     sp_program_set_texture(p, "u_records", 5, s->records);
 }
 
+sp_result sp__rebuild_constraint(sp_surface *s)
+{
+    char defines[512];
+    sp__constraint_defines(s, defines, sizeof defines);
+    sp_program *p = NULL;
+    SP_TRY(sp_program_create(s->ctx, "fullscreen.vert", "constraint.frag", defines, &p));
+    sp_program_destroy(s->constraint);
+    s->constraint = p;
+    s->stats.program_builds++;
+    return SP_OK;
+}
+
 sp_result sp_surface_set_approx(sp_surface *s, const sp_approx_desc *desc)
 {
     SP_CHECK_PTR(s);
@@ -398,17 +416,11 @@ sp_result sp_surface_set_approx(sp_surface *s, const sp_approx_desc *desc)
     if (s->have_hash) SP_TRY(sp__check_loop_budget(s, &a, s->max_bucket));
     sp_approx_desc old = s->approx;
     s->approx = a;
-    char defines[512];
-    sp__constraint_defines(s, defines, sizeof defines);
-    sp_program *p = NULL;
-    sp_result r = sp_program_create(s->ctx, "fullscreen.vert", "constraint.frag", defines, &p);
+    sp_result r = sp__rebuild_constraint(s);
     if (r != SP_OK) {
         s->approx = old;
         return r;
     }
-    sp_program_destroy(s->constraint);
-    s->constraint = p;
-    s->stats.program_builds++;
     /* records uploaded for one mode serve the other, except merged ones for the AMA */
     if (a.mode == SP_APPROX_AMA && s->cells_merged > 0.5f) s->cells_uploaded = 0;
     return SP_OK;
@@ -479,6 +491,7 @@ sp_result sp_surface_step(sp_surface *s, int steps)
          * distribution passes, never in this draw. */
         float step_no = (float)(s->stats.steps % 65536);
         sp_program_set_float(p, "u_step", 1, &step_no);
+        SP_TRY(sp__probe_before_step(s, p));   /* issue 18; nothing when the probes are off */
         sp_result r = sp__surface_draw(s, p, targets, 3, &dd);
         if (r != SP_OK) return sp__fail(r, "constraint pass: %s", sp_last_error());
         s->cur = 1 - s->cur;

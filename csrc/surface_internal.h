@@ -28,6 +28,11 @@ struct sp_surface {
     sp_texture *records;          /* cell records (csrc/approx.c), approx modes only */
     int cells_uploaded;           /* the table's z, w and the records match the last hash */
     float sphere_radius, cell_volume, cells_merged;
+    /* issue 18: probes for components no particle has found (csrc/adapt.c) */
+    sp_probe_desc probe;          /* probes_per_step 0: off */
+    sp_texture *occupancy;        /* particles per occupancy bucket, RGBA16F */
+    sp_program *occupancy_pass;
+    int occ_width, occ_height;
 };
 
 /* u_state_size and u_count of particle_state.glsl. */
@@ -37,5 +42,15 @@ sp_result sp__surface_staging(sp_surface *s, size_t floats);
 void sp__set_hash_uniforms(sp_surface *s, sp_program *p);
 /* Runs one fullscreen or points draw and counts it in the stats. */
 sp_result sp__surface_draw(sp_surface *s, sp_program *p, sp_texture **t, int n, const sp_draw_desc *d);
+/* csrc/adapt.c: the constraint program's SP_PROBE defines (appended at
+ * `defines`, at most `size` bytes), the occupancy pass before one
+ * constraint step and its uniforms on the constraint program, and release. */
+void sp__probe_defines(const sp_surface *s, char *defines, size_t size);
+sp_result sp__probe_before_step(sp_surface *s, sp_program *constraint);
+void sp__probe_release(sp_surface *s);
+/* surface.c: rebuilds the constraint program from the current desc, approx
+ * and probe settings; the loop budget check of a bucket of `largest` atoms. */
+sp_result sp__rebuild_constraint(sp_surface *s);
+sp_result sp__check_loop_budget(const sp_surface *s, const sp_approx_desc *approx, int64_t largest);
 
 #endif

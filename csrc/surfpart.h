@@ -751,6 +751,33 @@ typedef struct sp_approx_desc {
 SP_API sp_result sp_surface_set_approx(sp_surface *s, const sp_approx_desc *desc);
 SP_API sp_result sp_surface_get_approx(sp_surface *s, sp_approx_desc *out);
 
+/* ---------------------------------------------------------------- probes (issue 18) */
+
+/* Finding the parts of the iso-surface that no particle has reached (van
+ * Kooten 2006, 4.2: a droplet that separates, a hole that opens; beyond the
+ * thesis, DEVIATIONS N-PROBE-1), inside the Shader Model 3.0 profile. Each
+ * constraint step first renders every particle as a point into an
+ * occupancy texture (a float hash of cells of side cell_size, Eq 52-53,
+ * fp16 additive blending); then in the constraint pass up to about
+ * probes_per_step particles (drawn at random, each only if another particle
+ * shares its occupancy cell) start a probe: a random point in a random atom's
+ * sphere (the re-seeding pool) is moved onto F = T by newton_steps Newton
+ * steps of Eq 43, and if it lands (|F - T| <= 1 % of T) in a 3 x 3 x 3 block
+ * of occupancy cells holding no particle, the particle moves there. All of it
+ * is decided on the GPU; the CPU sets uniforms. All zero: off. */
+typedef struct sp_probe_desc {
+    int probes_per_step;    /* expected probes per step, in [0, particle_count]; 0: off */
+    float cell_size;        /* occupancy cell side, world units, > 0 when on (e.g. 2 d) */
+    int hash_size;          /* occupancy buckets; 0: the smallest prime >= particle_count */
+    int newton_steps;       /* Newton steps of a probe onto F = T, [1, 64]; 0: 8 */
+} sp_probe_desc;
+
+SP_API void sp_probe_desc_defaults(sp_probe_desc *d, int particle_count);
+/* Switches the probes on (rebuilds the constraint program with SP_PROBE 1)
+ * or off (NULL or probes_per_step 0: the default program, no texture). */
+SP_API sp_result sp_surface_set_probe(sp_surface *s, const sp_probe_desc *desc);
+SP_API sp_result sp_surface_get_probe(sp_surface *s, sp_probe_desc *out);
+
 /* ---------------------------------------------------------------- meshes */
 
 /* A triangle mesh drawn through sp_camera (issue 17: a peer's surface, e.g.

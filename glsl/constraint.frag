@@ -112,6 +112,69 @@ float sp_rand(float a, float b, float c)
     return fract(sin(dot(vec4(a, b, c, u_seed), vec4(12.9898, 78.233, 37.719, 4.581))) * 43758.5453);
 }
 
+#ifndef SP_PROBE
+#define SP_PROBE 0
+#endif
+#if SP_PROBE
+// Issue 18 (4.2's "disconnected components and new holes", beyond the
+// thesis: DEVIATIONS N-PROBE-1). u_occupancy counts the particles per bucket
+// of a float hash of cells of side u_occ_cell (occupancy.vert, drawn before
+// this step). A particle drawn at random with probability u_probe_rate, if
+// another shares its cell, starts a probe: a random point in a random pool
+// atom's sphere, moved onto F = T by SP_PROBE_NEWTON Newton steps of Eq 43
+// (each bounded by h / 2); if it lands within 1 % of T and the 3 x 3 x 3
+// cells around it hold no particle, the particle moves there: a part of
+// the surface that none had reached.
+uniform sampler2D u_occupancy;
+uniform vec2 u_occ_size;
+uniform float u_occ_hash;
+uniform float u_occ_cell;
+uniform float u_probe_rate;
+
+float sp_occupancy(vec3 cell)
+{
+    float bucket = sp_hash_cell(cell, u_occ_hash);
+    return texture(u_occupancy, sp_texel_uv(bucket, u_occ_size.x, 1.0 / u_occ_size)).x;
+}
+
+float sp_occupancy_around(vec3 x)
+{
+    vec3 c = sp_cell(x, u_occ_cell, 0.0);
+    float n = 0.0;
+    for (float i = -1.0; i <= 1.0; i += 1.0)
+        for (float j = -1.0; j <= 1.0; j += 1.0)
+            for (float k = -1.0; k <= 1.0; k += 1.0)
+                n += sp_occupancy(c + vec3(i, j, k));
+    return n;
+}
+
+// F and F^x at q through the hash (the globals of sp_add_term).
+void sp_probe_field(vec3 q)
+{
+    g_F = 0.0; g_Fx = vec3(0.0); g_Fq_qdot = 0.0; g_wv = vec3(0.0); g_w = 0.0; g_inside = 0.0;
+    sp_for_each_atom(q);
+}
+
+bool sp_probe(float index, out vec3 q)
+{
+    float e = min(floor(sp_rand(index, u_step, 5.0) * u_pool_count), u_pool_count - 1.0);
+    vec3 a = texture(u_atom_pos, sp_texel_uv(e, u_pool_size.x, 1.0 / u_pool_size)).xyz;
+    vec3 r = vec3(sp_rand(index, u_step, 6.0), sp_rand(index, u_step, 7.0),
+                  sp_rand(index, u_step, 8.0)) * 2.0 - 1.0;
+    q = a + 0.9 * u_radius * (length(r) > 1.0 ? normalize(r) : r);
+    for (float k = 0.0; k < float(SP_PROBE_NEWTON); k += 1.0) {
+        sp_probe_field(q);
+        float g2 = dot(g_Fx, g_Fx);
+        if (g_inside == 0.0 || g2 < u_eps_grad2) return false;
+        vec3 step = (g_F - u_threshold) / g2 * g_Fx;
+        float len = length(step);
+        q -= len > 0.5 * u_radius ? step * (0.5 * u_radius / len) : step;
+    }
+    sp_probe_field(q);
+    return g_inside > 0.0 && abs(g_F - u_threshold) <= 0.01 * u_threshold && sp_occupancy_around(q) == 0.0;
+}
+#endif
+
 void main()
 {
     float index = sp_fragment_index(gl_FragCoord.xy);
@@ -176,5 +239,15 @@ void main()
     o_normal = g2 >= u_eps_grad2 ? vec4(-g_Fx / grad_len, grad_len) : vec4(0.0, 0.0, 0.0, grad_len);
 #if SP_COUNT_LOOKUPS
     o_normal = g_lookups;
+#endif
+#if SP_PROBE
+    vec3 q;
+    if (sp_rand(index, u_step, 4.0) < u_probe_rate && sp_occupancy(sp_cell(p, u_occ_cell, 0.0)) >= 2.0
+        && sp_probe(index, q)) {
+        o_position = vec4(q, 0.0);                 // on the surface (F within 1 % of T), at rest
+        o_velocity = vec4(0.0, 0.0, 0.0, g_F);
+        float gl = length(g_Fx);
+        o_normal = gl > 0.0 ? vec4(-g_Fx / gl, gl) : vec4(0.0);
+    }
 #endif
 }

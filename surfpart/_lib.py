@@ -257,6 +257,16 @@ class ApproxDesc(C.Structure):
     ]
 
 
+class ProbeDesc(C.Structure):
+    """sp_probe_desc (issue 18, csrc/adapt.c): field order as in surfpart.h."""
+    _fields_ = [
+        ("probes_per_step", C.c_int),
+        ("cell_size", C.c_float),
+        ("hash_size", C.c_int),
+        ("newton_steps", C.c_int),
+    ]
+
+
 class ParamInfo(C.Structure):
     _fields_ = [
         ("desc", C.c_char_p),
@@ -382,6 +392,10 @@ _SIGNATURES = {
     "sp_hash_get_cell_textures": (_R, [_P, c_float_p, c_float_p]),
     "sp_surface_set_approx": (_R, [_P, C.POINTER(ApproxDesc)]),
     "sp_surface_get_approx": (_R, [_P, C.POINTER(ApproxDesc)]),
+    # probes for components no particle has found (issue 18)
+    "sp_probe_desc_defaults": (None, [C.POINTER(ProbeDesc), C.c_int]),
+    "sp_surface_set_probe": (_R, [_P, C.POINTER(ProbeDesc)]),
+    "sp_surface_get_probe": (_R, [_P, C.POINTER(ProbeDesc)]),
     # neighbours and dispersion
     "sp_neighbours_desc_defaults": (None, [C.POINTER(NeighboursDesc)]),
     "sp_neighbours_create": (_R, [_P, C.POINTER(NeighboursDesc), C.POINTER(_P)]),

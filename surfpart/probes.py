@@ -1,0 +1,37 @@
+"""Probes for the parts of the iso-surface that no particle has found
+(issue 18; van Kooten 2006, 4.2 "Disconnected components and new holes"):
+sp_surface_set_probe on a surfpart.surface.Surface. Beyond the thesis,
+inside the Shader Model 3.0 profile (csrc/adapt.c, DEVIATIONS N-PROBE-1).
+
+    set_probe(surface, probes_per_step=16, cell_size=2 * d)
+
+Each constraint step then renders the particles into an occupancy hash of
+cells of side cell_size, and about probes_per_step particles (each only if
+another shares its cell) try a point of a random atom's sphere moved onto
+F = T by Newton steps: where it lands with no particle in the 3 x 3 x 3
+cells around, the particle moves there. Decided on the GPU; no readback.
+"""
+import ctypes as C
+
+from . import _lib
+
+__all__ = ["set_probe", "get_probe", "CELL_PER_D"]
+
+# The occupancy cell in units of the even spacing d (surfpart.sizing): an
+# evenly covered surface puts about (2 d)^2 / (sqrt(3) / 2 d^2) ~ 4.6
+# particles in each cell it crosses, so an empty 3 x 3 x 3 block (6 d
+# across) means a gap no covered surface has (DEVIATIONS N-PROBE-1).
+CELL_PER_D = 2.0
+
+
+def set_probe(surface, probes_per_step=16, cell_size=1.0, hash_size=0, newton_steps=0):
+    """Probes on (probes_per_step > 0) or off (0). hash_size 0: the smallest
+    prime >= the particle count; newton_steps 0: 8."""
+    d = _lib.ProbeDesc(int(probes_per_step), float(cell_size), int(hash_size), int(newton_steps))
+    _lib.call("sp_surface_set_probe", surface.handle, C.byref(d))
+
+
+def get_probe(surface):
+    d = _lib.ProbeDesc()
+    _lib.call("sp_surface_get_probe", surface.handle, C.byref(d))
+    return _lib.struct_dict(d)
