@@ -115,6 +115,13 @@ sp_result sp_surface_set_probe(sp_surface *s, const sp_probe_desc *desc)
     }
     SP_TRY(sp__bind(s->ctx));
     sp_probe_desc old = s->probe;
+    /* on before and after with the same program and table (sizes that follow
+     * a moving surface change the cell only): uniforms, no rebuild */
+    if (old.probes_per_step > 0 && d.probes_per_step > 0 && old.newton_steps == d.newton_steps &&
+        old.hash_size == d.hash_size) {
+        s->probe = d;
+        return SP_OK;
+    }
     s->probe = d;
     if (s->have_hash) {
         sp_result r = sp__check_loop_budget(s, &s->approx, s->max_bucket);

@@ -34,7 +34,7 @@ import time
 
 import numpy as np
 
-from . import _lib, approx, frames, quality, sizing
+from . import _lib, approx, frames, probes, quality, sizing
 from .framing import frame_camera
 from .neighbours import Neighbours
 from .spatial_hash import SpatialHash
@@ -132,6 +132,9 @@ class Pipeline(_lib.Releasable):
                 dispersion_tangent_plane=not disp.get("tilt_inward", True))
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
+        # -- probes for components no particle has found (issue 18, N-PROBE-1)
+        if "probes" in fx:
+            self._set_probe()
         self.step_count = 0
         self.settle_record = None
         self.raycaster = None
@@ -206,6 +209,18 @@ class Pipeline(_lib.Releasable):
         return {"sprite_radius": self.sizes.sprite_radius, "radius": self.sizes.repulsion_radius,
                 "strength": self.sizes.strength}[key]
 
+    def spacing(self):
+        """The even spacing d the sizes follow: the rule's (auto sizes), else
+        the one the sprite radius stands for (sprite = SPRITE_PER_D d)."""
+        if self.sizes is not None:
+            return float(self.sizes.spacing)
+        return float(self.sprite_radius) / sizing.SPRITE_PER_D
+
+    def _set_probe(self):
+        p = self.scene.effects["probes"]
+        probes.set_probe(self.surface, probes_per_step=p["per_step"], cell_size=p["cell_per_d"] * self.spacing(),
+                         newton_steps=p["newton_steps"])
+
     def _update_sizes(self):
         """Moving atoms: the area is measured again every SIZING_INTERVAL s
         of surface time; the sizes follow when d changed by more than
@@ -226,6 +241,8 @@ class Pipeline(_lib.Releasable):
                 radius=self._resolved("radius") if "radius" in self._auto else None,
                 resolution=self._resolved("resolution") if "resolution" in self._auto else None,
                 strength=self._resolved("strength") if "strength" in self._auto else None)
+        if "probes" in self.scene.effects:
+            self._set_probe()
         self.size_updates.append({"frame": self.frame_index, **new.to_dict()})
         return True
 

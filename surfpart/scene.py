@@ -521,6 +521,8 @@ BLOB = {
     "center": Vec3([0.0, 0.0, 0.0], doc="the ball's centre (added to atoms.center)"),
     "count": Int(50, 1, MAX_COUNT, doc="atoms in this ball"),
     "radius": Float(8.0, **_POS, doc="the ball's radius"),
+    "inner_radius": Float(0.0, lo=0.0, doc="a hollow ball: no atom closer to the centre (< radius)"),
+    "velocity": Vec3([0.0, 0.0, 0.0], doc="added to atoms.initial_velocity for this ball's atoms"),
 }
 KEYFRAME = {
     "time": Float(0.0, doc="seconds of scripted time"),
@@ -643,6 +645,11 @@ EFFECTS = {
                    "tilt_inward": Bool(True, doc="the new place tilted into the surface (N-DISP-1); "
                                                  "false: j's tangent plane, Figure 37 as printed")},
     "monopole": dict(_ON),
+    # issue 18 (4.2, beyond the thesis): probes for the parts of the surface
+    # no particle has found (surfpart.probes, csrc/adapt.c, N-PROBE-1)
+    "probes": {**_ON, "per_step": Int(16, 1, doc="expected probes per constraint step"),
+               "cell_per_d": Float(2.0, **_POS, doc="the occupancy cell in units of the even spacing d"),
+               "newton_steps": Int(8, 1, 64, doc="Newton steps of a probe onto F = T")},
 }
 # effects that move the atoms (they need atom steps)
 ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet", "scripted_motion")
@@ -1052,6 +1059,10 @@ def _resolve_atoms(ctx, res, given, effects, base_dir, warnings, scene_given=())
         if not a["blobs"]:
             raise ctx.error("atoms.blobs", "atoms.shape = \"blobs\" needs atoms.blobs = "
                                            "[{center = [x, y, z], count = n, radius = r}, ...]")
+        for i, b in enumerate(a["blobs"]):
+            if b["inner_radius"] >= b["radius"]:
+                raise ctx.bad(f"atoms.blobs[{i}].inner_radius", b["inner_radius"],
+                              f"must be < atoms.blobs[{i}].radius = {_bnum(b['radius'])}")
         derived(sum(b["count"] for b in a["blobs"]), f"atoms.blobs ({len(a['blobs'])} blobs)")
     elif shape == "inline":
         if a["positions"] is None:
@@ -1237,9 +1248,16 @@ def initial_atoms(scene):
             d = rng.normal(size=(b["count"], 3))
             norm = np.linalg.norm(d, axis=1, keepdims=True)
             norm[norm == 0] = 1.0
-            r = b["radius"] * rng.random((b["count"], 1)) ** (1.0 / 3.0)
+            u = rng.random((b["count"], 1))
+            if b["inner_radius"] > 0.0:    # uniform in volume between inner_radius and radius
+                r0, r1 = b["inner_radius"] ** 3, b["radius"] ** 3
+                r = (r0 + (r1 - r0) * u) ** (1.0 / 3.0)
+            else:
+                r = b["radius"] * u ** (1.0 / 3.0)
             parts.append(d / norm * r + np.asarray(b["center"]))
         x = (np.concatenate(parts) + np.asarray(a["center"])).astype(np.float32)
+        v = np.concatenate([np.broadcast_to(np.asarray(b["velocity"], np.float64), (b["count"], 3))
+                            for b in a["blobs"]]) + np.asarray(a["initial_velocity"], np.float64)
     elif shape == "inline":
         x = _translate(np.asarray(a["positions"], dtype=np.float32).reshape(-1, 3), a["center"])
         if a["velocities"] is not None:
@@ -1385,6 +1403,12 @@ def _cross_checks(ctx, res, given, effects, effects_given, warnings):
         raise ctx.error("effects.dispersion", "effects.dispersion needs effects.repulsion (the densities of "
                                               "Eq 48 come from its neighbour search): add [effects.repulsion] "
                                               "or disable effects.dispersion")
+    if "probes" in effects and "constraint" not in effects:
+        raise ctx.error("effects.probes", "effects.probes needs effects.constraint (a probe runs inside the "
+                                          "constraint pass): add [effects.constraint] or disable effects.probes")
+    if "probes" in effects and effects["probes"]["per_step"] > s["particle_count"]:
+        raise ctx.bad("effects.probes.per_step", effects["probes"]["per_step"],
+                      f"must be in [1, surface.particle_count = {s['particle_count']}]")
     if "monopole" in effects and h["method"] != "B":
         raise ctx.error("effects.monopole", f"effects.monopole needs hash.method = \"B\" (the Adaptive "
                                             f"Monopole Approximation, 3.8.4, works on cells of "

@@ -4,13 +4,14 @@ golden store's command is surfpart_study.golden.cli."""
 from surfpart.cli import add_backend, out_dir
 
 from . import longrun
-from .bench import accuracy, approx, constraint, distribution, effects, lookups, pipeline, scaling, splashsurf, tables
+from .bench import (accuracy, approx, components, constraint, distribution, effects, lookups, pipeline, scaling,
+                    splashsurf, tables)
 from .repro import figures
 from .repro import tables as repro_tables
 
 REPORTS = {"constraint": constraint, "pipeline": pipeline, "effects": effects, "tables": tables,
            "accuracy": accuracy, "lookups": lookups, "scaling": scaling, "approx": approx,
-           "distribution": distribution, "splashsurf": splashsurf}
+           "distribution": distribution, "splashsurf": splashsurf, "components": components}
 
 
 def _repro(args):

@@ -1,0 +1,154 @@
+"""`bench components`: the parts of the iso-surface that no particle has found
+(issue 18; van Kooten 2006, 4.2 "Disconnected components and new holes"),
+with and without the probes of effects.probes (surfpart.probes, DEVIATIONS
+N-PROBE-1), side by side in one run:
+
+  fixed   the thesis' method: particles reach only what they are on
+  probes  effects.probes on (16 probes per step, occupancy cells of 2 d)
+
+on the scenes built for it (scenes/pinch.toml: a blob that pinches into two;
+scenes/hole.toml: a cavity opens inside a blob) and the bullet scene
+(scenes/bullet.toml, whose bullet flings a droplet off; at 16384 particles
+here). Every frame the components of F = T are labelled by the float64
+reference (surfpart_study.reference.components: a flood fill of F on a grid,
+never the GPU's state) and the particles (read back: this is a measurement)
+assigned to them: `present` counts the components with an area above
+4 d^2 (the issue's bound, d the even spacing of the sizing rule), `found`
+those of them that hold a particle. Every EVERY frames also the coverage of
+the visible iso-surface pixels and the nearest-neighbour cv
+(surfpart.quality).
+
+Measured: the longest run of consecutive frames in which some component
+above 4 d^2 holds no particle (`longest_miss`; target <= 30 frames, an
+upper bound on each component's delay), the frames with every component
+found, the frame time side by side (the probes' occupancy pass and probe
+loops count in the constraint stage). Counts and coverage are not timings;
+the frame times are (loaded machine: compare the two configs' ratio only).
+"""
+import numpy as np
+
+from surfpart import paths
+from surfpart.pipeline import Pipeline
+from surfpart.scene import load_scene
+from surfpart_study.reference import SurfaceParams
+from surfpart_study.reference import components as rc
+
+from . import common as C
+from .common import markdown_table, write_csv
+from .pipeline import summarise
+
+# scene file -> overrides of the full run
+SCENES = {"pinch": ("pinch.toml", {}), "hole": ("hole.toml", {}),
+          "bullet": ("bullet.toml", {"surface.particle_count": 16384})}
+CONFIGS = {"fixed": {}, "probes": {"effects.probes.enabled": True}}
+EVERY = 5
+MISS_TARGET = 30
+AREA_PER_D2 = 4.0
+QUICK = {"scene.frames": 6, "scene.settle_steps": 20, "surface.particle_count": 1024,
+         "camera.width": 96, "camera.height": 96}
+QUICK_SCENES = ("hole",)
+
+
+def longest_miss(found, present):
+    """The longest run of consecutive frames with found < present."""
+    best = run = 0
+    for f, p in zip(found, present):
+        run = run + 1 if f < p else 0
+        best = max(best, run)
+    return best
+
+
+def frame_measure(pipe, params):
+    """(present, found, missing_area, components) of the current frame."""
+    comp = rc.label_surfaces(pipe.atom_positions, params)
+    st = pipe.surface.read(("position",))
+    p = st["position"][st["status"] != 1, :3]
+    d = pipe.spacing()
+    f = rc.components_found(comp, p, min_area=AREA_PER_D2 * d * d)
+    return f["present"], f["found"], f["missing_area"], comp.count
+
+
+def run_one(ctx, name, config, overrides, every=EVERY, log=print):
+    file, ov = SCENES[name]
+    sc = load_scene(paths.SCENES / file, overrides={**ov, **CONFIGS[config], **overrides})
+    series, recs = [], []
+    with Pipeline(ctx, sc) as pipe:
+        params = SurfaceParams.for_radius(sc.surface["radius"], T=sc.surface["threshold"])
+        pipe.settle()
+        for f in range(sc.frames + 1):
+            if f > 0:
+                recs.append(pipe.frame(render=True)[1])
+            present, found, missing, total = frame_measure(pipe, params)
+            row = {"scene": name, "config": config, "frame": f, "particles": pipe.surface.count,
+                   "d": pipe.spacing(), "components": total, "present": present, "found": found,
+                   "missing_area": missing}
+            if f % every == 0 or f == sc.frames:
+                q = pipe.quality(("coverage", "evenness"))
+                row.update(coverage=q["coverage"]["coverage"], cv=q["evenness"]["cv"])
+            series.append(row)
+        summary = {"scene": name, "config": config, "particles": pipe.surface.count, "frames": sc.frames,
+                   "longest_miss": longest_miss([r["found"] for r in series], [r["present"] for r in series]),
+                   "frames_all_found": sum(r["found"] == r["present"] for r in series),
+                   "max_present": max(r["present"] for r in series),
+                   "missing_area_last": series[-1]["missing_area"]}
+        cov = [r["coverage"] for r in series if "coverage" in r and r["frame"] >= 10]
+        cv = [r["cv"] for r in series if "cv" in r and r["frame"] >= 10]
+        summary.update(coverage_min=min(cov) if cov else float("nan"), cv_max=max(cv) if cv else float("nan"))
+        if recs:
+            s = summarise(pipe, recs[1:] if len(recs) > 2 else recs)
+            summary.update(constraint_ms=s["constraint_ms"], passes_ms=s["passes_ms"], fps=s["fps"])
+    log(f"  {name} {config}: longest miss {summary['longest_miss']} frames, all found in "
+        f"{summary['frames_all_found']}/{sc.frames + 1} frames, coverage min {summary['coverage_min']:.4f}",
+        flush=True)
+    return summary, series
+
+
+def run(out, backend=None, quick=False, repeats=None, scenes=None):
+    out = C.out_dir(out)
+    names = tuple(scenes or (QUICK_SCENES if quick else SCENES))
+    rows, series = [], []
+    with C.open_context(backend) as ctx:
+        for name in names:
+            for config in CONFIGS:
+                print(f"{name}, {config}", flush=True)
+                r, s = run_one(ctx, name, config, QUICK if quick else {}, every=1 if quick else EVERY)
+                rows.append(r)
+                series += s
+        L = C.header(ctx, "Surfaces no particle has found (issue 18)",
+                     "scenes " + ", ".join(names) + ", each without (fixed) and with effects.probes; "
+                     "components of F = T labelled by the float64 reference on a grid of h / 6 every frame")
+    for r in rows:        # the probes' frame time against the fixed count's, same scene, same run
+        base = next(b for b in rows if b["scene"] == r["scene"] and b["config"] == "fixed")
+        if "passes_ms" in r and "passes_ms" in base:
+            r["passes_ratio"] = r["passes_ms"] / base["passes_ms"]
+    write_csv(out / "components.csv", rows)
+    write_csv(out / "series.csv", series)
+    keys = ["scene", "config", "particles", "frames", "max_present", "longest_miss", "frames_all_found",
+            "missing_area_last", "coverage_min", "cv_max", "constraint_ms", "passes_ms", "passes_ratio"]
+    L += ["## Components found", "", markdown_table(rows, keys), "",
+          f"present: components with an area above {AREA_PER_D2:g} d^2; longest_miss: the longest run of "
+          "frames with one of them holding no particle; frames_all_found: frames (of frames + 1, frame 0 "
+          "after settling) with every one found; coverage_min, cv_max over the frames from 10 on, every "
+          f"{EVERY} frames; passes_ms: the frame's passes, median; passes_ratio: against fixed, the same "
+          "scene in the same run.", "", "## Targets", ""]
+    for r in rows:
+        ok = r["longest_miss"] <= MISS_TARGET
+        L.append(f"- {r['scene']}, {r['config']}: longest miss {r['longest_miss']} frames "
+                 f"({'met' if ok else 'missed'}: <= {MISS_TARGET})")
+    L.append("")
+    (out / "report.md").write_text("\n".join(L))
+
+    plt = C.plt()
+    fig, axes = plt.subplots(1, len(names), figsize=(4.5 * len(names), 3.5), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        for config, ls in (("fixed", "--"), ("probes", "-")):
+            s = [x for x in series if x["scene"] == name and x["config"] == config]
+            ax.plot([x["frame"] for x in s], [x["present"] - x["found"] for x in s], ls, label=config)
+        ax.set_title(name)
+        ax.set_xlabel("frame")
+        ax.set_ylabel("components without particles")
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "components.png", dpi=110)
+    plt.close(fig)
+    print(f"wrote {out}/report.md")
