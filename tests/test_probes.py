@@ -1,0 +1,179 @@
+"""Probes for the parts of the iso-surface no particle has found (issue 18,
+surfpart.probes, csrc/adapt.c, DEVIATIONS N-PROBE-1): which components hold
+particles is decided by the float64 reference labelling of the field
+(surfpart_study.reference.components), never by the GPU's state."""
+import numpy as np
+import pytest
+
+from surfpart import errors, paths, probes, sizing
+from surfpart.neighbours import Neighbours
+from surfpart.pipeline import Pipeline
+from surfpart.scene import SceneError, initial_atoms, load_scene
+from surfpart.spatial_hash import SpatialHash
+from surfpart.surface import Surface
+from surfpart_study import sm3_profile as P
+from surfpart_study.reference import SurfaceParams
+from surfpart_study.reference import components as rc
+
+REF = SurfaceParams()
+
+
+def _two_blobs():
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(40, 3)) * 2.0 + [-8.0, 0, 0]
+    b = rng.normal(size=(10, 3)) * 1.0 + [8.0, 0, 0]
+    return a.astype(np.float32), np.vstack([a, b]).astype(np.float32)
+
+
+def _surface(ctx, atoms, seeds, n):
+    h = SpatialHash(method="A", hash_size=6067, cell_size=1.5)
+    h.build(atoms, np.zeros_like(atoms))
+    s = Surface(ctx, particle_count=n, hash_method="A")
+    s.set_hash(h)
+    s.seed(seeds, seed=1)
+    return h, s
+
+
+def _counts(comp, s):
+    st = s.read(("position",))
+    return rc.particles_per_component(comp, st["position"][st["status"] != 1, :3])[0]
+
+
+def test_probes_find_a_component_no_particle_reached(ctx):
+    """Two separate blobs, particles seeded on the big one only: without
+    probes the small one holds none after 40 steps; with 8 probes per step it
+    holds some after 5, and none of the particles is lost or non-finite."""
+    seeds, atoms = _two_blobs()
+    comp = rc.label_surfaces(atoms, REF)
+    assert comp.count == 2
+    small = int(np.argmin(comp.areas))
+    n = 1024
+    d = sizing.even_spacing(comp.areas.sum(), n)
+    h, s = _surface(ctx, atoms, seeds, n)
+    with h, s:
+        s.step(40)
+        assert _counts(comp, s)[small] == 0            # the thesis' method never gets there
+        probes.set_probe(s, probes_per_step=8, cell_size=probes.CELL_PER_D * d)
+        s.step(5)
+        c = _counts(comp, s)
+        assert c[small] > 0
+        st = s.read(("position",))
+        assert np.isfinite(st["position"]).all()
+        assert c.sum() == n                              # every particle on one of the two
+        # switching them off keeps the particles where they are and stops moving them there
+        probes.set_probe(s, probes_per_step=0)
+        assert probes.get_probe(s)["probes_per_step"] == 0
+        before = _counts(comp, s)[small]
+        s.step(10)
+        assert _counts(comp, s)[small] == before
+
+
+def test_probes_leave_a_covered_surface_alone(ctx):
+    """One blob evenly covered (repulsion with the rule's sizes): no probe
+    lands where the occupancy shows no particle, so no particle jumps
+    (more than 2 d in one step) in 40 steps."""
+    rng = np.random.default_rng(1)
+    atoms = (rng.normal(size=(40, 3)) * 2.0).astype(np.float32)
+    comp = rc.label_surfaces(atoms, REF)
+    n = 1024
+    sz = sizing.auto_sizes(comp.areas.sum(), n, 14.0)
+    h, s = _surface(ctx, atoms, atoms, n)
+    with h, s, Neighbours(s, resolution=sz.resolution, radius=sz.repulsion_radius, strength=sz.strength,
+                          damping=1.0) as nb:
+        nb.set_bounds((0.0, 0.0, 0.0), 14.0)
+        for _ in range(150):
+            nb.step()
+            s.step(1)
+        probes.set_probe(s, probes_per_step=8, cell_size=probes.CELL_PER_D * sz.spacing)
+        p0 = s.read(("position",))["position"][:, :3]
+        jumps = 0
+        for _ in range(40):
+            nb.step()
+            s.step(1)
+            p = s.read(("position",))["position"][:, :3]
+            jumps += int((np.linalg.norm(p - p0, axis=1) > 2 * sz.spacing).sum())
+            p0 = p
+        assert jumps == 0
+
+
+def test_probe_arguments_are_checked(ctx):
+    seeds, atoms = _two_blobs()
+    h, s = _surface(ctx, atoms, seeds, 256)
+    with h, s:
+        with pytest.raises(errors.SurfpartError, match="probes_per_step = -1"):
+            probes.set_probe(s, probes_per_step=-1, cell_size=1.0)
+        with pytest.raises(errors.SurfpartError, match=r"probes_per_step = 257: must be in \[0, particle_count"):
+            probes.set_probe(s, probes_per_step=257, cell_size=1.0)
+        for bad in (0.0, -1.0, float("nan"), float("inf")):
+            with pytest.raises(errors.SurfpartError, match="cell_size"):
+                probes.set_probe(s, probes_per_step=4, cell_size=bad)
+        with pytest.raises(errors.SurfpartError, match="newton_steps = 65"):
+            probes.set_probe(s, probes_per_step=4, cell_size=1.0, newton_steps=65)
+        assert probes.get_probe(s)["probes_per_step"] == 0      # a refused call changes nothing
+        probes.set_probe(s, probes_per_step=4, cell_size=1.0)
+        d = probes.get_probe(s)
+        assert (d["hash_size"], d["newton_steps"]) == (257, 8)  # the smallest prime >= 256; 8
+        s.step(2)
+
+
+def test_probes_keep_the_sm3_profile(fresh_ctx):
+    """The occupancy pass and the SP_PROBE constraint variant break no rule
+    of the Shader Model 3.0 profile (float arithmetic, fp16 blending,
+    vertex texture fetch of RGBA32F)."""
+    seeds, atoms = _two_blobs()
+    h, s = _surface(fresh_ctx, atoms, seeds, 256)
+    with h, s:
+        probes.set_probe(s, probes_per_step=4, cell_size=1.0)
+        s.step(3)
+    records = fresh_ctx.programs()
+    mine = [r for r in records if r["frag"] == "occupancy.frag" or "SP_PROBE 1" in (r["defines"] or "")]
+    assert len(mine) == 2 and all(r["draws"] > 0 for r in mine)
+    found = P.check_programs(fresh_ctx, mine)
+    assert {k: [str(v) for v in vs] for k, vs in found.items() if vs} == {}
+
+
+def test_scene_switch_is_off_by_default_and_checked():
+    """The reproduction scenes keep the thesis' method: no probes unless the
+    scene names them; bad values name the key and the bound."""
+    for f in sorted(paths.SCENES.glob("*.toml")):
+        assert "probes" not in load_scene(f).effects, f.name
+    sc = load_scene(paths.SCENES / "hole.toml", overrides={"effects.probes.enabled": True})
+    assert sc.effects["probes"] == {"enabled": True, "per_step": 16, "cell_per_d": 2.0, "newton_steps": 8}
+    with pytest.raises(SceneError, match="effects.probes needs effects.constraint"):
+        load_scene(paths.SCENES / "hole.toml", overrides={"effects.probes.enabled": True,
+                                                           "effects.constraint.enabled": False,
+                                                           "effects.repulsion.enabled": False,
+                                                           "effects.dispersion.enabled": False})
+    with pytest.raises(SceneError, match=r"effects.probes.per_step.*particle_count = 4096"):
+        load_scene(paths.SCENES / "hole.toml", overrides={"effects.probes.per_step": 5000})
+    with pytest.raises(SceneError, match="effects.probes.cell_per_d"):
+        load_scene(paths.SCENES / "hole.toml", overrides={"effects.probes.cell_per_d": 0.0})
+    with pytest.raises(SceneError, match=r"atoms.blobs\[0\].inner_radius"):
+        load_scene(paths.SCENES / "hole.toml", overrides={"atoms.blobs": [
+            {"center": [0.0, 0.0, 0.0], "count": 10, "radius": 4.0, "inner_radius": 4.0}]})
+
+
+def test_hollow_blob_and_blob_velocity():
+    """atoms.blobs' inner_radius and velocity: the hole scene's shell has no
+    atom inside 8, its core moves at (0, 0, 1), the shell rests."""
+    sc = load_scene(paths.SCENES / "hole.toml")
+    x, v = initial_atoms(sc)
+    shell, core = slice(0, 600), slice(600, 800)
+    r = np.linalg.norm(x[shell], axis=1)
+    assert r.min() >= 8.0 - 1e-5 and r.max() <= 10.5 + 1e-5
+    assert np.linalg.norm(x[core], axis=1).max() <= 6.0 + 1e-5
+    assert (v[shell] == 0).all() and (v[core] == [0.0, 0.0, 1.0]).all()
+
+
+def test_pipeline_runs_the_probes_and_sizes_their_cell(ctx):
+    """A scene with effects.probes: the cell is cell_per_d x the pipeline's d."""
+    sc = load_scene(paths.SCENES / "hole.toml", overrides={
+        "effects.probes.enabled": True, "surface.particle_count": 1024, "scene.settle_steps": 4,
+        "scene.frames": 2, "camera.width": 64, "camera.height": 64})
+    with Pipeline(ctx, sc) as pipe:
+        pipe.settle()
+        pipe.frame(render=False)
+        d = probes.get_probe(pipe.surface)
+        assert d["probes_per_step"] == 16
+        assert d["cell_size"] == pytest.approx(2.0 * pipe.spacing(), rel=1e-6)
+        assert pipe.spacing() == pytest.approx(pipe.sizes.spacing)
