@@ -91,6 +91,9 @@ FULL = (
     {"scene": "scenes/bullet.toml", "steps": 10_000, "particle_count": 4096, "every": 100},
     {"scene": "scenes/drop.toml", "steps": 10_000, "particle_count": 4096, "every": 100},
     {"scene": "scenes/default.toml", "steps": 100_000, "particle_count": 1024, "every": 1000},
+    # issue 18: the probes (N-PROBE-1) over a cavity that opens and keeps growing
+    {"scene": "scenes/hole.toml", "steps": 10_000, "particle_count": 4096, "every": 100,
+     "overrides": {"effects.probes.enabled": True}},
 )
 # The reduced configuration of tests/test_longrun.py.
 QUICK = (
@@ -567,7 +570,7 @@ def main(a):
                   f"every {r['every']}", file=sys.stderr, flush=True)
             try:
                 res = long_run(r["scene"], r["steps"], r["particle_count"], r["every"], out / name,
-                               ctx=ctx, progress=not a.quiet)
+                               ctx=ctx, progress=not a.quiet, overrides=r.get("overrides"))
             except Exception as exc:   # a scene that does not load: reported, the others run
                 failures.append((name, f"{type(exc).__name__}: {exc}"))
                 print(f"{name}: FAILED: {type(exc).__name__}: {exc}", file=sys.stderr)

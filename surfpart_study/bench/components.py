@@ -59,13 +59,16 @@ def longest_miss(found, present):
 
 
 def frame_measure(pipe, params):
-    """(present, found, missing_area, components) of the current frame."""
+    """(present, found, missing_area, components, least) of the current frame:
+    least is the fewest particles on a component above 4 d^2."""
     comp = rc.label_surfaces(pipe.atom_positions, params)
     st = pipe.surface.read(("position",))
     p = st["position"][st["status"] != 1, :3]
     d = pipe.spacing()
     f = rc.components_found(comp, p, min_area=AREA_PER_D2 * d * d)
-    return f["present"], f["found"], f["missing_area"], comp.count
+    counts, _ = rc.particles_per_component(comp, p)
+    big = counts[comp.areas > AREA_PER_D2 * d * d]
+    return f["present"], f["found"], f["missing_area"], comp.count, int(big.min()) if big.size else 0
 
 
 def run_one(ctx, name, config, overrides, every=EVERY, log=print):
@@ -78,10 +81,10 @@ def run_one(ctx, name, config, overrides, every=EVERY, log=print):
         for f in range(sc.frames + 1):
             if f > 0:
                 recs.append(pipe.frame(render=True)[1])
-            present, found, missing, total = frame_measure(pipe, params)
+            present, found, missing, total, least = frame_measure(pipe, params)
             row = {"scene": name, "config": config, "frame": f, "particles": pipe.surface.count,
                    "d": pipe.spacing(), "components": total, "present": present, "found": found,
-                   "missing_area": missing}
+                   "missing_area": missing, "least": least}
             if f % every == 0 or f == sc.frames:
                 q = pipe.quality(("coverage", "evenness"))
                 row.update(coverage=q["coverage"]["coverage"], cv=q["evenness"]["cv"])
