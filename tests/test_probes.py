@@ -2,8 +2,13 @@
 surfpart.probes, csrc/adapt.c, DEVIATIONS N-PROBE-1): which components hold
 particles is decided by the float64 reference labelling of the field
 (surfpart_study.reference.components), never by the GPU's state."""
+import csv
+import math
+
 import numpy as np
 import pytest
+
+from conftest import backend_name
 
 from surfpart import errors, paths, probes, sizing
 from surfpart.neighbours import Neighbours
@@ -12,6 +17,7 @@ from surfpart.scene import SceneError, initial_atoms, load_scene
 from surfpart.spatial_hash import SpatialHash
 from surfpart.surface import Surface
 from surfpart_study import sm3_profile as P
+from surfpart_study.bench import components
 from surfpart_study.reference import SurfaceParams
 from surfpart_study.reference import components as rc
 
@@ -177,3 +183,27 @@ def test_pipeline_runs_the_probes_and_sizes_their_cell(ctx):
         assert d["probes_per_step"] == 16
         assert d["cell_size"] == pytest.approx(2.0 * pipe.spacing(), rel=1e-6)
         assert pipe.spacing() == pytest.approx(pipe.sizes.spacing)
+
+
+def test_bench_components_quick(ctx, tmp_path):
+    """bench components --quick: the hole scene without and with probes; per
+    frame the reference's components, none found that is not present, every
+    one found in these first frames (the cavity opens later), the files well
+    formed and finite."""
+    try:
+        assert components.run(out=tmp_path, backend=backend_name(), quick=True) == 0
+    except errors.BackendUnavailableError as exc:
+        pytest.skip(f"backend {backend_name()} unavailable: {exc}")
+    with open(tmp_path / "components.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    with open(tmp_path / "series.csv", newline="") as f:
+        series = list(csv.DictReader(f))
+    assert [(r["scene"], r["config"]) for r in rows] == [("hole", "fixed"), ("hole", "probes")]
+    for r in rows:
+        for k in ("longest_miss", "coverage_min", "cv_max", "passes_ms"):
+            assert math.isfinite(float(r[k])), (k, r[k])
+        assert int(r["longest_miss"]) == 0
+    assert {int(s["frame"]) for s in series} == set(range(7))
+    for s in series:
+        assert 1 <= int(s["present"]) and int(s["found"]) == int(s["present"]) and int(s["least"]) >= 1
+    assert (tmp_path / "components.png").read_bytes()[:4] == b"\x89PNG"

@@ -43,6 +43,7 @@ SCENES = {"pinch": ("pinch.toml", {}), "hole": ("hole.toml", {}),
 CONFIGS = {"fixed": {}, "probes": {"effects.probes.enabled": True}}
 EVERY = 5
 MISS_TARGET = 30
+SPREAD_FRAMES = 10
 AREA_PER_D2 = 4.0
 QUICK = {"scene.frames": 6, "scene.settle_steps": 20, "surface.particle_count": 1024,
          "camera.width": 96, "camera.height": 96}
@@ -94,8 +95,9 @@ def run_one(ctx, name, config, overrides, every=EVERY, log=print):
                    "frames_all_found": sum(r["found"] == r["present"] for r in series),
                    "max_present": max(r["present"] for r in series),
                    "missing_area_last": series[-1]["missing_area"]}
-        cov = [r["coverage"] for r in series if "coverage" in r and r["frame"] >= 10]
-        cv = [r["cv"] for r in series if "cv" in r and r["frame"] >= 10]
+        first = min(SPREAD_FRAMES, sc.frames)     # the targets hold after the first 10 frames
+        cov = [r["coverage"] for r in series if "coverage" in r and r["frame"] >= first]
+        cv = [r["cv"] for r in series if "cv" in r and r["frame"] >= first]
         summary.update(coverage_min=min(cov) if cov else float("nan"), cv_max=max(cv) if cv else float("nan"))
         if recs:
             s = summarise(pipe, recs[1:] if len(recs) > 2 else recs)
@@ -131,7 +133,7 @@ def run(out, backend=None, quick=False, repeats=None, scenes=None):
     L += ["## Components found", "", markdown_table(rows, keys), "",
           f"present: components with an area above {AREA_PER_D2:g} d^2; longest_miss: the longest run of "
           "frames with one of them holding no particle; frames_all_found: frames (of frames + 1, frame 0 "
-          "after settling) with every one found; coverage_min, cv_max over the frames from 10 on, every "
+          "after settling) with every one found; coverage_min, cv_max over the frames from 10 on (quick: the last), every "
           f"{EVERY} frames; passes_ms: the frame's passes, median; passes_ratio: against fixed, the same "
           "scene in the same run.", "", "## Targets", ""]
     for r in rows:
@@ -155,3 +157,4 @@ def run(out, backend=None, quick=False, repeats=None, scenes=None):
     fig.savefig(out / "components.png", dpi=110)
     plt.close(fig)
     print(f"wrote {out}/report.md")
+    return 0
