@@ -41,6 +41,7 @@ void sp_probe_desc_defaults(sp_probe_desc *d, int particle_count)
         d->hash_size = n;
     }
     if (d->newton_steps == 0) d->newton_steps = 8;
+    if (d->accept_below == 0.0f) d->accept_below = 1.0f;
 }
 
 void sp__probe_defines(const sp_surface *s, char *defines, size_t size)
@@ -87,6 +88,7 @@ sp_result sp__probe_before_step(sp_surface *s, sp_program *constraint)
     sp__occupancy_uniforms(s, constraint);
     float rate = (float)s->probe.probes_per_step / (float)s->desc.particle_count;
     sp_program_set_float(constraint, "u_probe_rate", 1, &rate);
+    sp_program_set_float(constraint, "u_probe_accept", 1, &s->probe.accept_below);
     sp_program_set_texture(constraint, "u_occupancy", 6, s->occupancy);
     return SP_OK;
 }
@@ -110,6 +112,9 @@ sp_result sp_surface_set_probe(sp_surface *s, const sp_probe_desc *desc)
                             d.hash_size, SP_FLOAT_EXACT_INT / 2 - 1);
         if (d.newton_steps < 1 || d.newton_steps > 64)
             return sp__fail(SP_ERR_OUT_OF_RANGE, "probe.newton_steps = %d: must be in [1, 64]", d.newton_steps);
+        if (!(d.accept_below >= 1.0f && d.accept_below <= 1e6f))
+            return sp__fail(SP_ERR_OUT_OF_RANGE, "probe.accept_below = %g: must be in [1, 1e6] (0: 1)",
+                            (double)d.accept_below);
     } else {
         memset(&d, 0, sizeof d);
     }

@@ -770,6 +770,8 @@ typedef struct sp_probe_desc {
     float cell_size;        /* occupancy cell side, world units, > 0 when on (e.g. 2 d) */
     int hash_size;          /* occupancy buckets; 0: the smallest prime >= particle_count */
     int newton_steps;       /* Newton steps of a probe onto F = T, [1, 64]; 0: 8 */
+    float accept_below;     /* a probe lands where the 3 x 3 x 3 cells hold fewer particles than
+                               this, [1, 1e6]; 0: 1 (none: only where no particle is) */
 } sp_probe_desc;
 
 SP_API void sp_probe_desc_defaults(sp_probe_desc *d, int particle_count);

@@ -123,13 +123,14 @@ float sp_rand(float a, float b, float c)
 // another shares its cell, starts a probe: a random point in a random pool
 // atom's sphere, moved onto F = T by SP_PROBE_NEWTON Newton steps of Eq 43
 // (each bounded by h / 2); if it lands within 1 % of T and the 3 x 3 x 3
-// cells around it hold no particle, the particle moves there: a part of
-// the surface that none had reached.
+// cells around it hold fewer than u_probe_accept particles (1: none), the
+// particle moves there: a part of the surface that none had reached.
 uniform sampler2D u_occupancy;
 uniform vec2 u_occ_size;
 uniform float u_occ_hash;
 uniform float u_occ_cell;
 uniform float u_probe_rate;
+uniform float u_probe_accept;   // land where the 27 cells hold fewer particles than this
 
 float sp_occupancy(vec3 cell)
 {
@@ -171,7 +172,7 @@ bool sp_probe(float index, out vec3 q)
         q -= len > 0.5 * u_radius ? step * (0.5 * u_radius / len) : step;
     }
     sp_probe_field(q);
-    return g_inside > 0.0 && abs(g_F - u_threshold) <= 0.01 * u_threshold && sp_occupancy_around(q) == 0.0;
+    return g_inside > 0.0 && abs(g_F - u_threshold) <= 0.01 * u_threshold && sp_occupancy_around(q) < u_probe_accept;
 }
 #endif
 

@@ -264,6 +264,7 @@ class ProbeDesc(C.Structure):
         ("cell_size", C.c_float),
         ("hash_size", C.c_int),
         ("newton_steps", C.c_int),
+        ("accept_below", C.c_float),
     ]
 
 

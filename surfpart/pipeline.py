@@ -219,7 +219,7 @@ class Pipeline(_lib.Releasable):
     def _set_probe(self):
         p = self.scene.effects["probes"]
         probes.set_probe(self.surface, probes_per_step=p["per_step"], cell_size=p["cell_per_d"] * self.spacing(),
-                         newton_steps=p["newton_steps"])
+                         newton_steps=p["newton_steps"], accept_below=probes.accept_below(p["fill"], p["cell_per_d"]))
 
     def _update_sizes(self):
         """Moving atoms: the area is measured again every SIZING_INTERVAL s

@@ -15,7 +15,9 @@ import ctypes as C
 
 from . import _lib
 
-__all__ = ["set_probe", "get_probe", "CELL_PER_D"]
+import math
+
+__all__ = ["set_probe", "get_probe", "accept_below", "CELL_PER_D"]
 
 # The occupancy cell in units of the even spacing d (surfpart.sizing): an
 # evenly covered surface puts about (2 d)^2 / (sqrt(3) / 2 d^2) ~ 4.6
@@ -24,10 +26,24 @@ __all__ = ["set_probe", "get_probe", "CELL_PER_D"]
 CELL_PER_D = 2.0
 
 
-def set_probe(surface, probes_per_step=16, cell_size=1.0, hash_size=0, newton_steps=0):
+def accept_below(fill, cell_per_d=CELL_PER_D):
+    """The particle count below which a probe may land, for `fill` in [0, 1]:
+    0 gives 1 (only where no particle is); otherwise fill x the fewest
+    particles an evenly covered surface puts in the 3 x 3 x 3 block around a
+    point of it: the surface holds at least the disc of radius one cell
+    there (the point lies in the central cell), pi (cell_per_d d)^2, at
+    (sqrt(3) / 2) d^2 per particle: 14.5 for 2 d cells."""
+    if fill <= 0.0:
+        return 1.0
+    return max(1.0, fill * math.pi * cell_per_d ** 2 / (math.sqrt(3.0) / 2.0))
+
+
+def set_probe(surface, probes_per_step=16, cell_size=1.0, hash_size=0, newton_steps=0, accept_below=0.0):
     """Probes on (probes_per_step > 0) or off (0). hash_size 0: the smallest
-    prime >= the particle count; newton_steps 0: 8."""
-    d = _lib.ProbeDesc(int(probes_per_step), float(cell_size), int(hash_size), int(newton_steps))
+    prime >= the particle count; newton_steps 0: 8; accept_below 0: 1 (a probe
+    lands only where the 27 cells around hold no particle)."""
+    d = _lib.ProbeDesc(int(probes_per_step), float(cell_size), int(hash_size), int(newton_steps),
+                       float(accept_below))
     _lib.call("sp_surface_set_probe", surface.handle, C.byref(d))
 
 

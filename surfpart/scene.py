@@ -649,7 +649,10 @@ EFFECTS = {
     # no particle has found (surfpart.probes, csrc/adapt.c, N-PROBE-1)
     "probes": {**_ON, "per_step": Int(16, 1, doc="expected probes per constraint step"),
                "cell_per_d": Float(2.0, **_POS, doc="the occupancy cell in units of the even spacing d"),
-               "newton_steps": Int(8, 1, 64, doc="Newton steps of a probe onto F = T")},
+               "newton_steps": Int(8, 1, 64, doc="Newton steps of a probe onto F = T"),
+               "fill": Float(0.0, lo=0.0, hi=1.0, doc="0: a probe lands only where no particle is; f > 0: "
+                                                       "also where fewer than f x the even count are "
+                                                       "(surfpart.probes.accept_below)")},
 }
 # effects that move the atoms (they need atom steps)
 ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet", "scripted_motion")

@@ -102,6 +102,15 @@ def test_probes_leave_a_covered_surface_alone(ctx):
         assert jumps == 0
 
 
+def test_accept_below_is_the_even_count_of_the_smallest_disc():
+    """fill x pi (2 d)^2 / (sqrt(3) / 2 d^2): the particles an even hexagonal
+    cover puts on the disc of one cell's radius; 0 means none may be there."""
+    assert probes.accept_below(0.0) == 1.0
+    assert probes.accept_below(1.0) == pytest.approx(4 * math.pi / (math.sqrt(3) / 2))
+    assert probes.accept_below(0.5, 1.0) == pytest.approx(max(1.0, 0.5 * math.pi / (math.sqrt(3) / 2)))
+    assert probes.accept_below(0.01) == 1.0
+
+
 def test_probe_arguments_are_checked(ctx):
     seeds, atoms = _two_blobs()
     h, s = _surface(ctx, atoms, seeds, 256)
@@ -115,10 +124,13 @@ def test_probe_arguments_are_checked(ctx):
                 probes.set_probe(s, probes_per_step=4, cell_size=bad)
         with pytest.raises(errors.SurfpartError, match="newton_steps = 65"):
             probes.set_probe(s, probes_per_step=4, cell_size=1.0, newton_steps=65)
+        for bad in (0.5, 2e6, float("nan")):
+            with pytest.raises(errors.SurfpartError, match="accept_below"):
+                probes.set_probe(s, probes_per_step=4, cell_size=1.0, accept_below=bad)
         assert probes.get_probe(s)["probes_per_step"] == 0      # a refused call changes nothing
         probes.set_probe(s, probes_per_step=4, cell_size=1.0)
         d = probes.get_probe(s)
-        assert (d["hash_size"], d["newton_steps"]) == (257, 8)  # the smallest prime >= 256; 8
+        assert (d["hash_size"], d["newton_steps"], d["accept_below"]) == (257, 8, 1.0)  # prime >= 256
         s.step(2)
 
 
@@ -144,7 +156,7 @@ def test_scene_switch_is_off_by_default_and_checked():
     for f in sorted(paths.SCENES.glob("*.toml")):
         assert "probes" not in load_scene(f).effects, f.name
     sc = load_scene(paths.SCENES / "hole.toml", overrides={"effects.probes.enabled": True})
-    assert sc.effects["probes"] == {"enabled": True, "per_step": 16, "cell_per_d": 2.0, "newton_steps": 8}
+    assert sc.effects["probes"] == {"enabled": True, "per_step": 16, "cell_per_d": 2.0, "newton_steps": 8, "fill": 0.0}
     with pytest.raises(SceneError, match="effects.probes needs effects.constraint"):
         load_scene(paths.SCENES / "hole.toml", overrides={"effects.probes.enabled": True,
                                                            "effects.constraint.enabled": False,

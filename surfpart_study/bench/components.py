@@ -4,7 +4,10 @@ with and without the probes of effects.probes (surfpart.probes, DEVIATIONS
 N-PROBE-1), side by side in one run:
 
   fixed   the thesis' method: particles reach only what they are on
-  probes  effects.probes on (16 probes per step, occupancy cells of 2 d)
+  probes  effects.probes on (16 probes per step, occupancy cells of 2 d): a
+          probe lands only where no particle is
+  probes+fill  the same with fill 0.5: also where the 27 cells around hold
+          fewer than half the fewest particles an even cover puts there (7.3)
 
 on the scenes built for it (scenes/pinch.toml: a blob that pinches into two;
 scenes/hole.toml: a cavity opens inside a blob) and the bullet scene
@@ -27,7 +30,7 @@ the frame times are (loaded machine: compare the two configs' ratio only).
 """
 import numpy as np
 
-from surfpart import paths
+from surfpart import io, paths
 from surfpart.pipeline import Pipeline
 from surfpart.scene import load_scene
 from surfpart_study.reference import SurfaceParams
@@ -37,10 +40,74 @@ from . import common as C
 from .common import markdown_table, write_csv
 from .pipeline import summarise
 
-# scene file -> overrides of the full run
-SCENES = {"pinch": ("pinch.toml", {}), "hole": ("hole.toml", {}),
+EMITTER_FRAMES, EMITTER_APPEARS = 60, 10
+EMITTER_SCENE = f"""# written by surfpart_study.bench.components (issue 18): a blob at rest and,
+# from frame {EMITTER_APPEARS} on, a droplet that an emitter adds beside it (the atom
+# files change their count, as SPH output with inflow does)
+[scene]
+name = "emitter"
+seed = 1
+frames = {EMITTER_FRAMES}
+steps_per_frame = 2
+settle_steps = 100
+atom_steps_per_frame = 0
+
+[atoms]
+shape = "file"
+file = "atoms_{{frame:04d}}.npz"
+
+[hash]
+method = "A"
+hash_size = 6067
+cell_size = 1.5
+
+[surface]
+particle_count = 4096
+radius = 3.0
+
+[camera]
+eye = [0.0, 0.0, 60.0]
+target = [0.0, 0.0, 0.0]
+sprite_radius = "auto"
+auto_frame = false         # framed on frame 0's blob, the droplet would be out of view
+
+[effects.constraint]
+
+[effects.repulsion]
+damping = 1.0
+
+[effects.dispersion]
+interval = 0.5
+factor = 0.5
+"""
+
+
+def emitter_scene(folder):
+    """The emitter scene in `folder`: EMITTER_FRAMES atom files (ids kept,
+    seeded balls: 60 atoms of radius 6 at x = -8; from frame EMITTER_APPEARS
+    15 more of radius 3 at x = 10, 9 units from the blob's atoms, more than 2 h:
+    a separate component that appears where no particle is)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(1)
+
+    def ball(n, radius, centre):
+        d = rng.normal(size=(n, 3))
+        return d / np.linalg.norm(d, axis=1, keepdims=True) * radius * rng.random((n, 1)) ** (1 / 3) + centre
+
+    blob, drop = ball(60, 6.0, (-8.0, 0.0, 0.0)), ball(15, 3.0, (10.0, 0.0, 0.0))
+    for f in range(EMITTER_FRAMES + 1):
+        x = blob if f < EMITTER_APPEARS else np.vstack([blob, drop])
+        io.write_npz(folder / f"atoms_{f:04d}.npz", x, np.zeros_like(x), np.arange(len(x)))
+    path = folder / "emitter.toml"
+    path.write_text(EMITTER_SCENE)
+    return path
+
+
+# name -> (scene file, or a function writing one into a folder; overrides of the full run)
+SCENES = {"emitter": (emitter_scene, {}), "pinch": ("pinch.toml", {}), "hole": ("hole.toml", {}),
           "bullet": ("bullet.toml", {"surface.particle_count": 16384})}
-CONFIGS = {"fixed": {}, "probes": {"effects.probes.enabled": True}}
+CONFIGS = {"fixed": {}, "probes": {"effects.probes.enabled": True},
+           "probes+fill": {"effects.probes.enabled": True, "effects.probes.fill": 0.5}}
 EVERY = 5
 MISS_TARGET = 30
 SPREAD_FRAMES = 10
@@ -48,6 +115,7 @@ AREA_PER_D2 = 4.0
 QUICK = {"scene.frames": 6, "scene.settle_steps": 20, "surface.particle_count": 1024,
          "camera.width": 96, "camera.height": 96}
 QUICK_SCENES = ("hole",)
+QUICK_CONFIGS = ("fixed", "probes")
 
 
 def longest_miss(found, present):
@@ -72,9 +140,10 @@ def frame_measure(pipe, params):
     return f["present"], f["found"], f["missing_area"], comp.count, int(big.min()) if big.size else 0
 
 
-def run_one(ctx, name, config, overrides, every=EVERY, log=print):
+def run_one(ctx, name, config, overrides, every=EVERY, log=print, folder=None):
     file, ov = SCENES[name]
-    sc = load_scene(paths.SCENES / file, overrides={**ov, **CONFIGS[config], **overrides})
+    path = file(folder / name) if callable(file) else paths.SCENES / file
+    sc = load_scene(path, overrides={**ov, **CONFIGS[config], **overrides})
     series, recs = [], []
     with Pipeline(ctx, sc) as pipe:
         params = SurfaceParams.for_radius(sc.surface["radius"], T=sc.surface["threshold"])
@@ -94,7 +163,9 @@ def run_one(ctx, name, config, overrides, every=EVERY, log=print):
                    "longest_miss": longest_miss([r["found"] for r in series], [r["present"] for r in series]),
                    "frames_all_found": sum(r["found"] == r["present"] for r in series),
                    "max_present": max(r["present"] for r in series),
-                   "missing_area_last": series[-1]["missing_area"]}
+                   "missing_area_last": series[-1]["missing_area"],
+                   "unfound_last": series[-1]["present"] - series[-1]["found"],
+                   "least_last": series[-1]["least"]}
         first = min(SPREAD_FRAMES, sc.frames)     # the issue's targets hold after the first 10 frames
         cov = [r["coverage"] for r in series if "coverage" in r and r["frame"] >= first]
         cv = [r["cv"] for r in series if "cv" in r and r["frame"] >= first]
@@ -114,9 +185,10 @@ def run(out, backend=None, quick=False, repeats=None, scenes=None):
     rows, series = [], []
     with C.open_context(backend) as ctx:
         for name in names:
-            for config in CONFIGS:
+            for config in (QUICK_CONFIGS if quick else CONFIGS):
                 print(f"{name}, {config}", flush=True)
-                r, s = run_one(ctx, name, config, QUICK if quick else {}, every=1 if quick else EVERY)
+                r, s = run_one(ctx, name, config, QUICK if quick else {}, every=1 if quick else EVERY,
+                               folder=out / "scenes")
                 rows.append(r)
                 series += s
         L = C.header(ctx, "Surfaces no particle has found (issue 18)",
@@ -129,25 +201,30 @@ def run(out, backend=None, quick=False, repeats=None, scenes=None):
     write_csv(out / "components.csv", rows)
     write_csv(out / "series.csv", series)
     keys = ["scene", "config", "particles", "frames", "max_present", "longest_miss", "frames_all_found",
-            "missing_area_last", "coverage_min", "cv_max", "constraint_ms", "passes_ms", "passes_ratio"]
+            "unfound_last", "least_last", "missing_area_last", "coverage_min", "cv_max", "constraint_ms", "passes_ms", "passes_ratio"]
     L += ["## Components found", "", markdown_table(rows, keys), "",
           f"present: components with an area above {AREA_PER_D2:g} d^2; longest_miss: the longest run of "
           "frames with one of them holding no particle; frames_all_found: frames (of frames + 1, frame 0 "
-          "after settling) with every one found; coverage_min, cv_max over the frames from 10 on (quick: the last), every "
+          "after settling) with every one found; unfound_last: components without particles at the last "
+          "frame; least_last: the fewest particles on a present component then; coverage_min, cv_max over "
+          "the frames from 10 on (quick: the last), every "
           f"{EVERY} frames; passes_ms: the frame's passes, median; passes_ratio: against fixed, the same "
           "scene in the same run.", "", "## Targets", ""]
     for r in rows:
-        ok = r["longest_miss"] <= MISS_TARGET
-        L.append(f"- {r['scene']}, {r['config']}: longest miss {r['longest_miss']} frames "
-                 f"({'met' if ok else 'missed'}: <= {MISS_TARGET})")
+        ok = r["longest_miss"] <= MISS_TARGET and r["unfound_last"] == 0
+        L.append(f"- {r['scene']}, {r['config']}: longest miss {r['longest_miss']} frames, "
+                 f"{r['unfound_last']} component(s) without particles at the last frame "
+                 f"({'met' if ok else 'missed'}: every one found within {MISS_TARGET} frames)")
     L.append("")
     (out / "report.md").write_text("\n".join(L))
 
     plt = C.plt()
     fig, axes = plt.subplots(1, len(names), figsize=(4.5 * len(names), 3.5), squeeze=False)
     for ax, name in zip(axes[0], names):
-        for config, ls in (("fixed", "--"), ("probes", "-")):
+        for config, ls in (("fixed", "--"), ("probes", "-"), ("probes+fill", ":")):
             s = [x for x in series if x["scene"] == name and x["config"] == config]
+            if not s:
+                continue
             ax.plot([x["frame"] for x in s], [x["present"] - x["found"] for x in s], ls, label=config)
         ax.set_title(name)
         ax.set_xlabel("frame")
