@@ -219,3 +219,24 @@ def test_bench_components_quick(ctx, tmp_path):
     for s in series:
         assert 1 <= int(s["present"]) and int(s["found"]) == int(s["present"]) and int(s["least"]) >= 1
     assert (tmp_path / "components.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_probe_objects_are_released(fresh_ctx):
+    """The occupancy texture and program live while the probes are on:
+    switched off, on again, and with the surface released, the context's
+    object counts return to where they were (no GL object left behind)."""
+    seeds, atoms = _two_blobs()
+    base = fresh_ctx.object_counts()
+    h, s = _surface(fresh_ctx, atoms, seeds, 256)
+    with h, s:
+        with_surface = fresh_ctx.object_counts()
+        probes.set_probe(s, probes_per_step=4, cell_size=1.0)
+        s.step(2)
+        on = fresh_ctx.object_counts()
+        assert on["textures"] == with_surface["textures"] + 1
+        probes.set_probe(s, probes_per_step=0)
+        assert fresh_ctx.object_counts()["textures"] == with_surface["textures"]
+        probes.set_probe(s, probes_per_step=4, cell_size=1.0)
+        probes.set_probe(s, probes_per_step=4, cell_size=2.0)     # the cell only: nothing rebuilt
+        assert fresh_ctx.object_counts() == on
+    assert fresh_ctx.object_counts() == base
