@@ -18,6 +18,7 @@ from surfpart.spatial_hash import SpatialHash
 from surfpart.surface import Surface
 from surfpart_study import sm3_profile as P
 from surfpart_study.bench import components
+from surfpart_study.longrun import long_run
 from surfpart_study.reference import SurfaceParams
 from surfpart_study.reference import components as rc
 
@@ -240,3 +241,21 @@ def test_probe_objects_are_released(fresh_ctx):
         probes.set_probe(s, probes_per_step=4, cell_size=2.0)     # the cell only: nothing rebuilt
         assert fresh_ctx.object_counts() == on
     assert fresh_ctx.object_counts() == base
+
+
+def test_long_run_invariants_with_probes(ctx, tmp_path):
+    """The long-run invariants (finite state, speed bound; docs/HARD_CASES.md)
+    with probes acting: the emitter scene of bench components (a droplet
+    appears at frame 10 and the probes seed it), 40 settle steps and 100
+    steps of frames at 1024 particles (longrun --full runs the hole scene
+    with probes for 10^4 steps); the particle count stays the budget (probes
+    move particles, they never add one). The residual is not bounded here:
+    particles trapped inside the blob since the short settling dominate its
+    p99 with or without probes."""
+    path = components.emitter_scene(tmp_path / "emitter")
+    res = long_run(path, 140, 1024, 20, ctx=ctx, overrides={
+        "effects.probes.enabled": True, "scene.settle_steps": 40})
+    assert res["violations"] == [] and not res["aborted"]
+    assert res["particle_count"] == 1024
+    assert max(res["series"]["nonfinite"]) == 0
+    assert sum(ph == "frames" for ph in res["series"]["phase"]) >= 5
