@@ -89,6 +89,12 @@ sp_result sp__probe_before_step(sp_surface *s, sp_program *constraint)
     float rate = (float)s->probe.probes_per_step / (float)s->desc.particle_count;
     sp_program_set_float(constraint, "u_probe_rate", 1, &rate);
     sp_program_set_float(constraint, "u_probe_accept", 1, &s->probe.accept_below);
+    float alive = s->alive_pending ? (float)s->probe.alive : -1.0f;
+    sp_program_set_float(constraint, "u_adapt", 1, &s->probe.adapt_rate);
+    sp_program_set_float(constraint, "u_death_sigma", 1, &s->probe.death_sigma);
+    sp_program_set_float(constraint, "u_fission_sigma", 1, &s->probe.fission_sigma);
+    sp_program_set_float(constraint, "u_alive_init", 1, &alive);
+    s->alive_pending = 0;
     sp_program_set_texture(constraint, "u_occupancy", 6, s->occupancy);
     return SP_OK;
 }
@@ -115,6 +121,18 @@ sp_result sp_surface_set_probe(sp_surface *s, const sp_probe_desc *desc)
         if (!(d.accept_below >= 1.0f && d.accept_below <= 1e6f))
             return sp__fail(SP_ERR_OUT_OF_RANGE, "probe.accept_below = %g: must be in [1, 1e6] (0: 1)",
                             (double)d.accept_below);
+        if (!(d.adapt_rate >= 0.0f && d.adapt_rate <= 1.0f))
+            return sp__fail(SP_ERR_OUT_OF_RANGE, "probe.adapt_rate = %g: must be in [0, 1] (0: fixed count)",
+                            (double)d.adapt_rate);
+        if (d.adapt_rate > 0.0f && !(d.death_sigma > 0.0f && d.death_sigma < 1e30f))
+            return sp__fail(SP_ERR_OUT_OF_RANGE, "probe.death_sigma = %g: must be finite and > 0 with adapt",
+                            (double)d.death_sigma);
+        if (d.adapt_rate > 0.0f && !(d.fission_sigma >= 0.0f && d.fission_sigma < d.death_sigma))
+            return sp__fail(SP_ERR_OUT_OF_RANGE, "probe.fission_sigma = %g: must be in [0, death_sigma = %g)",
+                            (double)d.fission_sigma, (double)d.death_sigma);
+        if (d.alive < 0 || d.alive > n)
+            return sp__fail(SP_ERR_OUT_OF_RANGE, "probe.alive = %d: must be in [0, particle_count = %d]",
+                            d.alive, n);
     } else {
         memset(&d, 0, sizeof d);
     }
@@ -122,6 +140,7 @@ sp_result sp_surface_set_probe(sp_surface *s, const sp_probe_desc *desc)
     sp_probe_desc old = s->probe;
     /* on before and after with the same program and table (sizes that follow
      * a moving surface change the cell only): uniforms, no rebuild */
+    s->alive_pending = d.adapt_rate > 0.0f && d.alive > 0;
     if (old.probes_per_step > 0 && d.probes_per_step > 0 && old.newton_steps == d.newton_steps &&
         old.hash_size == d.hash_size) {
         s->probe = d;

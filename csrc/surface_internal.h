@@ -33,6 +33,7 @@ struct sp_surface {
     sp_texture *occupancy;        /* particles per occupancy bucket, RGBA16F */
     sp_program *occupancy_pass;
     int occ_width, occ_height;
+    int alive_pending;            /* adapt: probe.alive is applied at the next step */
 };
 
 /* u_state_size and u_count of particle_state.glsl. */

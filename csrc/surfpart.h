@@ -772,6 +772,21 @@ typedef struct sp_probe_desc {
     int newton_steps;       /* Newton steps of a probe onto F = T, [1, 64]; 0: 8 */
     float accept_below;     /* a probe lands where the 3 x 3 x 3 cells hold fewer particles than
                                this, [1, 1e6]; 0: 1 (none: only where no particle is) */
+    /* The adaptive count (issue 18, after Witkin and Heckbert; N-ADAPT-1): the
+     * particle count is a budget; a particle dies (status 1, stuck 4097: no
+     * pass sees it) where its Eq 45 density sigma exceeds death_sigma; a
+     * dead texel is born where its probe lands (the test above), or beside
+     * its partner when the partner's sigma is below fission_sigma (fission):
+     * deaths and fissions with probability adapt_rate per step, births by
+     * probes with the probes' probability. */
+    float adapt_rate;       /* 0: fixed count; in (0, 1]: adaptive, a particle's probability per
+                               step to die where crowded, a dead texel's to split its partner */
+    float death_sigma;      /* adapt: the sigma above which a particle may die, > 0 */
+    float fission_sigma;    /* adapt: the sigma (>= 0: seen in pass 1) below which a particle
+                               splits into its partner texel (i + k mod n, one k per step) when
+                               that is dead, [0, death_sigma) */
+    int alive;              /* adapt: particles alive at the next step (the rest dead),
+                               [1, particle_count]; 0: all */
 } sp_probe_desc;
 
 SP_API void sp_probe_desc_defaults(sp_probe_desc *d, int particle_count);

@@ -131,6 +131,19 @@ uniform float u_occ_hash;
 uniform float u_occ_cell;
 uniform float u_probe_rate;
 uniform float u_probe_accept;   // land where the 27 cells hold fewer particles than this
+// The adaptive count (issue 18, N-ADAPT-1): u_adapt > 0 makes the particle
+// count a budget (and is the probability per step of a death or a fission). A dead particle has status 1 (lost: no pass sees it) and
+// the stuck count SP_DEAD (never reached by counting, which stops at 4096);
+// it is born where its probe lands, or beside its partner texel's particle
+// when that one's Eq 45 density (the repulsion texture's w) is below
+// u_fission_sigma, and a live one dies where its density exceeds
+// u_death_sigma. u_alive_init >= 0: for this one step, the
+// particles from that index on die (the budget's unused part).
+uniform float u_adapt;
+uniform float u_death_sigma;
+uniform float u_fission_sigma;
+uniform float u_alive_init;
+const float SP_DEAD = 4097.0;
 
 float sp_occupancy(vec3 cell)
 {
@@ -189,7 +202,41 @@ void main()
     vec4 p4 = texture(u_position, uv);
     vec3 p = p4.xyz;
     float stuck = sp_stuck(p4.w);
-    vec3 p_rep = texture(u_repulsion, uv).xyz;
+    vec4 rep4 = texture(u_repulsion, uv);
+    vec3 p_rep = rep4.xyz;
+#if SP_PROBE
+    if (u_adapt > 0.0 && (stuck >= SP_DEAD || (u_alive_init >= 0.0 && index >= u_alive_init))) {
+        vec3 q;
+        o_position = vec4(p, 1.0 + 4.0 * SP_DEAD);
+        o_velocity = vec4(0.0);
+        o_normal = vec4(0.0);
+        if (u_alive_init >= 0.0) return;
+        // fission: the partner texel's particle, alive and seen in pass 1 with
+        // a density below u_fission_sigma, puts this one half a spacing (a
+        // quarter cell) beside it; the constraint takes it onto F = T. The
+        // partner is index - k mod n with one k in [1, n) per step: every
+        // particle is some dead texel's partner at most once a step
+        float k = 1.0 + min(floor(sp_rand(0.0, u_step, 14.0) * (u_count - 1.0)), u_count - 2.0);
+        float partner = mod(index - k + u_count, u_count);
+        vec2 puv = sp_particle_uv(partner);
+        vec4 pp = texture(u_position, puv);
+        float ps = texture(u_repulsion, puv).w;
+        if (sp_rand(index, u_step, 13.0) < u_adapt && sp_status(pp.w) != 1.0 && ps >= 0.0 && ps < u_fission_sigma) {
+            vec3 r = vec3(sp_rand(index, u_step, 10.0), sp_rand(index, u_step, 11.0),
+                          sp_rand(index, u_step, 12.0)) * 2.0 - 1.0;
+            o_position = vec4(pp.xyz + 0.25 * u_occ_cell * (length(r) > 1e-3 ? normalize(r) : vec3(1.0, 0.0, 0.0)),
+                              0.0);
+            return;
+        }
+        if (sp_rand(index, u_step, 4.0) < u_probe_rate && sp_probe(index, q)) {
+            o_position = vec4(q, 0.0);             // born on the surface, at rest
+            o_velocity = vec4(0.0, 0.0, 0.0, g_F);
+            float gb = length(g_Fx);
+            o_normal = gb > 0.0 ? vec4(-g_Fx / gb, gb) : vec4(0.0);
+        }
+        return;
+    }
+#endif
 
     g_F = 0.0; g_Fx = vec3(0.0); g_Fq_qdot = 0.0; g_wv = vec3(0.0); g_w = 0.0; g_inside = 0.0;
 #if SP_COUNT_LOOKUPS
@@ -249,6 +296,10 @@ void main()
         o_velocity = vec4(0.0, 0.0, 0.0, g_F);
         float gl = length(g_Fx);
         o_normal = gl > 0.0 ? vec4(-g_Fx / gl, gl) : vec4(0.0);
+    } else if (rep4.w > u_death_sigma && sp_rand(index, u_step, 9.0) < u_adapt) {
+        o_position = vec4(p, 1.0 + 4.0 * SP_DEAD);   // dies where crowded (Witkin and Heckbert)
+        o_velocity = vec4(0.0);
+        o_normal = vec4(0.0);
     }
 #endif
 }

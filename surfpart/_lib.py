@@ -265,6 +265,10 @@ class ProbeDesc(C.Structure):
         ("hash_size", C.c_int),
         ("newton_steps", C.c_int),
         ("accept_below", C.c_float),
+        ("adapt_rate", C.c_float),
+        ("death_sigma", C.c_float),
+        ("fission_sigma", C.c_float),
+        ("alive", C.c_int),
     ]
 
 

@@ -134,7 +134,7 @@ class Pipeline(_lib.Releasable):
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
         # -- probes for components no particle has found (issue 18, N-PROBE-1)
         if "probes" in fx:
-            self._set_probe()
+            self._set_probe(initial=True)
         self.step_count = 0
         self.settle_record = None
         self.raycaster = None
@@ -183,8 +183,19 @@ class Pipeline(_lib.Releasable):
             if w not in self.warnings:
                 self.warnings.append(w)
             return None
-        return sizing.auto_sizes(area, self.surface.count, self._bounds()[1], dt=self.dt,
+        return sizing.auto_sizes(area, self.size_count(), self._bounds()[1], dt=self.dt,
                                  max_resolution=self.ctx.max_texture_size)
+
+    def adaptive(self):
+        """True when effects.probes adapts the count (N-ADAPT-1)."""
+        return bool(self.scene.effects.get("probes", {}).get("adapt"))
+
+    def size_count(self):
+        """The count the sizes are made for: the particle count, or with an
+        adaptive count the initial one (half the budget by default)."""
+        if not self.adaptive():
+            return self.surface.count
+        return self.scene.effects["probes"]["initial_count"] or max(1, self.surface.count // 2)
 
     def _resolved(self, key):
         """The value of a size: the scene's number, or the rule's for "auto"
@@ -216,10 +227,17 @@ class Pipeline(_lib.Releasable):
             return float(self.sizes.spacing)
         return float(self.sprite_radius) / sizing.SPRITE_PER_D
 
-    def _set_probe(self):
+    def _set_probe(self, initial=False):
         p = self.scene.effects["probes"]
+        kw = {}
+        if p["adapt"]:
+            nd = self.neighbours.desc
+            even = probes.even_density(self.spacing(), nd["radius"], nd["strength"])
+            kw = dict(adapt_rate=p["rate"], death_sigma=p["death"] * even, fission_sigma=p["fission"] * even,
+                      alive=self.size_count() if initial else 0)
         probes.set_probe(self.surface, probes_per_step=p["per_step"], cell_size=p["cell_per_d"] * self.spacing(),
-                         newton_steps=p["newton_steps"], accept_below=probes.accept_below(p["fill"], p["cell_per_d"]))
+                         newton_steps=p["newton_steps"], accept_below=probes.accept_below(p["fill"], p["cell_per_d"]),
+                         **kw)
 
     def _update_sizes(self):
         """Moving atoms: the area is measured again every SIZING_INTERVAL s
@@ -227,6 +245,8 @@ class Pipeline(_lib.Releasable):
         SIZE_TOLERANCE or the position image would need another resolution
         (DEVIATIONS N-SIZE-3). Returns True when they changed."""
         if not self._auto or self.time - self._sizes_time < SIZING_INTERVAL - 1e-9:
+            return False
+        if self.adaptive():     # the count follows the surface; the spacing d stays (N-ADAPT-1)
             return False
         self._sizes_time = self.time
         new = self._measure_sizes()

@@ -17,7 +17,7 @@ from . import _lib
 
 import math
 
-__all__ = ["set_probe", "get_probe", "accept_below", "CELL_PER_D"]
+__all__ = ["set_probe", "get_probe", "accept_below", "even_density", "CELL_PER_D"]
 
 # The occupancy cell in units of the even spacing d (surfpart.sizing): an
 # evenly covered surface puts about (2 d)^2 / (sqrt(3) / 2 d^2) ~ 4.6
@@ -38,12 +38,33 @@ def accept_below(fill, cell_per_d=CELL_PER_D):
     return max(1.0, fill * math.pi * cell_per_d ** 2 / (math.sqrt(3.0) / 2.0))
 
 
-def set_probe(surface, probes_per_step=16, cell_size=1.0, hash_size=0, newton_steps=0, accept_below=0.0):
+def even_density(d, h_p, strength):
+    """sigma of Eq 45 (spiky kernel of radius h', scale c, the self term
+    included: N-REF-2) of a particle of an infinite hexagonal lattice of
+    spacing d: the density an even cover at spacing d gives."""
+    k = int(math.ceil(h_p / d)) + 1
+    total = 0.0
+    for i in range(-k, k + 1):
+        for j in range(-k, k + 1):
+            x, y = d * (i + 0.5 * j), d * (math.sqrt(3.0) / 2.0) * j
+            r = math.hypot(x, y)
+            if r < h_p:
+                total += 15.0 / (math.pi * h_p ** 6) * (h_p - r) ** 3
+    return strength * total
+
+
+def set_probe(surface, probes_per_step=16, cell_size=1.0, hash_size=0, newton_steps=0, accept_below=0.0,
+              adapt_rate=0.0, death_sigma=0.0, fission_sigma=0.0, alive=0):
     """Probes on (probes_per_step > 0) or off (0). hash_size 0: the smallest
     prime >= the particle count; newton_steps 0: 8; accept_below 0: 1 (a probe
-    lands only where the 27 cells around hold no particle)."""
+    lands only where the 27 cells around hold no particle). adapt_rate > 0: the
+    count adapts within the surface's particle count (the budget): particles die
+    where sigma > death_sigma and dead ones are born where probes land or
+    beside their partner texel's particle when its sigma < fission_sigma;
+    alive > 0 keeps only the first `alive` particles alive at the next step."""
     d = _lib.ProbeDesc(int(probes_per_step), float(cell_size), int(hash_size), int(newton_steps),
-                       float(accept_below))
+                       float(accept_below), float(adapt_rate), float(death_sigma), float(fission_sigma),
+                       int(alive))
     _lib.call("sp_surface_set_probe", surface.handle, C.byref(d))
 
 

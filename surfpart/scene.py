@@ -652,7 +652,16 @@ EFFECTS = {
                "newton_steps": Int(8, 1, 64, doc="Newton steps of a probe onto F = T"),
                "fill": Float(0.0, lo=0.0, hi=1.0, doc="0: a probe lands only where no particle is; f > 0: "
                                                        "also where fewer than f x the even count are "
-                                                       "(surfpart.probes.accept_below)")},
+                                                       "(surfpart.probes.accept_below)"),
+               # the adaptive count (N-ADAPT-1): surface.particle_count is the budget
+               "adapt": Bool(False, doc="fission and death: the count follows the surface at the spacing d "
+                                        "of initial_count particles (needs effects.repulsion)"),
+               "initial_count": Int(0, 0, doc="adapt: the particles alive at the start, whose even spacing d "
+                                              "the sizes keep; 0: half the budget"),
+               "fission": Float(0.8, **_POS, doc="adapt: split where sigma < this x the even density"),
+               "death": Float(1.5, **_POS, doc="adapt: die where sigma > this x the even density"),
+               "rate": Float(0.2, lo=0.0, hi=1.0, lo_open=True, doc="adapt: probability per step of a "
+                                                                    "fission or death")},
 }
 # effects that move the atoms (they need atom steps)
 ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet", "scripted_motion")
@@ -1412,6 +1421,17 @@ def _cross_checks(ctx, res, given, effects, effects_given, warnings):
     if "probes" in effects and effects["probes"]["per_step"] > s["particle_count"]:
         raise ctx.bad("effects.probes.per_step", effects["probes"]["per_step"],
                       f"must be in [1, surface.particle_count = {s['particle_count']}]")
+    if "probes" in effects and effects["probes"]["adapt"]:
+        pr = effects["probes"]
+        if "repulsion" not in effects:
+            raise ctx.error("effects.probes.adapt", "effects.probes.adapt needs effects.repulsion (fission and "
+                                                    "death read the densities of Eq 45)")
+        if pr["initial_count"] > s["particle_count"]:
+            raise ctx.bad("effects.probes.initial_count", pr["initial_count"],
+                          f"must be in [0, surface.particle_count = {s['particle_count']}] (the budget)")
+        if not pr["fission"] < pr["death"]:
+            raise ctx.bad("effects.probes.fission", pr["fission"],
+                          f"must be < effects.probes.death = {_bnum(pr['death'])}")
     if "monopole" in effects and h["method"] != "B":
         raise ctx.error("effects.monopole", f"effects.monopole needs hash.method = \"B\" (the Adaptive "
                                             f"Monopole Approximation, 3.8.4, works on cells of "

@@ -14,7 +14,8 @@ The invariants (docs/HARD_CASES.md, "Invariants"):
 1. Finite state. No NaN or Inf in any channel of any state texture:
    position + w, velocity + F, normal + |F^x|, P_repulsion + sigma (all 16
    channels, read with sp_surface_read). position.w is status + 4 * stuck
-   (particle_state.glsl): a whole number >= 0 with stuck <= 4096; the
+   (particle_state.glsl): a whole number >= 0 with stuck <= 4096 (or, for
+   a dead texel of the adaptive count, status 1 with stuck 4097); the
    status (0-3) is w mod 4.
 
 2. Speed bound. Eq 36 sets a particle's velocity to v = P - lam F^x with
@@ -74,6 +75,7 @@ plt = plots.plt
 SPEED_RTOL = 1e-5          # float rounding of the GPU's |v| against the float64 bound
 SPEED_ATOL = 1e-6          # units per second, for bounds of 0
 STUCK_MAX = 4096           # cap of the stuck counter in position.w (constraint.frag)
+DEAD_STUCK = 4097          # the stuck count of a dead texel of the adaptive count (constraint.frag SP_DEAD)
 STATE_FIELDS = ("position", "velocity", "normal", "repulsion")
 CHANNELS = {
     "position": ("x", "y", "z", "w"),
@@ -105,7 +107,7 @@ QUICK = (
 SERIES_COLUMNS = ("step", "time", "phase", "residual_mean", "residual_p99", "residual_max",
                   "residual_mean_lead", "residual_p99_lead", "cv",
                   "cv_gpu", "lost_frac", "degenerate_frac", "clipped_frac", "max_speed",
-                  "speed_bound", "max_atom_speed", "max_repulsion", "nonfinite", "wall_s")
+                  "speed_bound", "max_atom_speed", "max_repulsion", "alive", "nonfinite", "wall_s")
 
 
 # ---------------------------------------------------------------- state
@@ -194,10 +196,16 @@ def check_invariants(surface, atoms_pos, atoms_vel, params=None, repulsion_limit
     # w = status + 4 * stuck (particle_state.glsl): a whole number >= 0,
     # stuck (consecutive steps off the surface) capped at STUCK_MAX
     w = st["position"][:, 3].astype(np.float64)
-    known = np.isfinite(w) & (w >= 0) & (w == np.floor(w)) & (w < 4 * (STUCK_MAX + 1))
+    # the adaptive count's dead texels (issue 18, N-ADAPT-1): status 1 with
+    # stuck DEAD_STUCK, counted apart (the budget minus the alive count)
+    dead = w == 1.0 + 4.0 * DEAD_STUCK
+    known = np.isfinite(w) & (w >= 0) & (w == np.floor(w)) & ((w < 4 * (STUCK_MAX + 1)) | dead)
     if not known.all():
         viol.append(f"{int((~known).sum())} particles whose position.w is not status + 4 * stuck "
                     f"(e.g. {w[~known][:3].tolist()})")
+    out["dead"] = int(dead.sum())
+    known &= ~dead
+    n = n - out["dead"]
     status = np.where(known, np.mod(w, 4.0), -1.0)
     out["stuck_max"] = int(np.floor(w[known] / 4.0).max(initial=0))
     counts = [int((status == s).sum()) for s in range(4)]
@@ -229,7 +237,7 @@ def check_invariants(surface, atoms_pos, atoms_vel, params=None, repulsion_limit
 
     out.update(residual_mean=float("nan"), residual_p99=float("nan"), residual_max=float("nan"))
     if residual:
-        keep = np.nonzero(status != 1.0)[0]
+        keep = np.nonzero((status != 1.0) & (status >= 0.0))[0]    # neither lost, dead nor unknown
         pos = st["position"][keep, :3]
         ok_pos = np.isfinite(pos).all(axis=1)
         keep, pos = keep[ok_pos], pos[ok_pos]
@@ -337,7 +345,7 @@ def long_run(scene_path, steps, particle_count=None, every=100, out=None, *, ove
                            lost_frac=inv["lost_frac"], degenerate_frac=inv["degenerate_frac"],
                            clipped_frac=inv["clipped_frac"], max_speed=inv["max_speed"],
                            speed_bound=inv["speed_bound"], max_atom_speed=inv["max_atom_speed"],
-                           max_repulsion=inv["max_repulsion"],
+                           max_repulsion=inv["max_repulsion"], alive=inv["n"] - inv["dead"],
                            nonfinite=sum(inv["nonfinite"].values()),
                            wall_s=time.perf_counter() - t_start)
                 for c in SERIES_COLUMNS:

@@ -157,7 +157,9 @@ def test_scene_switch_is_off_by_default_and_checked():
     for f in sorted(paths.SCENES.glob("*.toml")):
         assert "probes" not in load_scene(f).effects, f.name
     sc = load_scene(paths.SCENES / "hole.toml", overrides={"effects.probes.enabled": True})
-    assert sc.effects["probes"] == {"enabled": True, "per_step": 16, "cell_per_d": 2.0, "newton_steps": 8, "fill": 0.0}
+    assert sc.effects["probes"] == {"enabled": True, "per_step": 16, "cell_per_d": 2.0, "newton_steps": 8,
+                                    "fill": 0.0, "adapt": False, "initial_count": 0, "fission": 0.8,
+                                    "death": 1.5, "rate": 0.2}
     with pytest.raises(SceneError, match="effects.probes needs effects.constraint"):
         load_scene(paths.SCENES / "hole.toml", overrides={"effects.probes.enabled": True,
                                                            "effects.constraint.enabled": False,
@@ -259,3 +261,93 @@ def test_long_run_invariants_with_probes(ctx, tmp_path):
     assert res["particle_count"] == 1024
     assert max(res["series"]["nonfinite"]) == 0
     assert sum(ph == "frames" for ph in res["series"]["phase"]) >= 5
+
+
+# ---------------------------------------------------------------- the adaptive count (N-ADAPT-1)
+
+def _adaptive(ctx, atoms, seeds, budget, n0, area, steps, **kw):
+    """A surface of `budget` texels, n0 alive, the rule's sizes for n0 on
+    `area`, repulsion and the adaptive count; returns (alive positions,
+    the alive count after each 20 steps, d)."""
+    sz = sizing.auto_sizes(area, n0, 16.0)
+    h, s = _surface(ctx, atoms, seeds, budget)
+    counts = []
+    with h, s, Neighbours(s, resolution=sz.resolution, radius=sz.repulsion_radius, strength=sz.strength,
+                          damping=1.0) as nb:
+        nb.set_bounds((0.0, 0.0, 0.0), 16.0)
+        even = probes.even_density(sz.spacing, sz.repulsion_radius, sz.strength)
+        probes.set_probe(s, probes_per_step=16, cell_size=probes.CELL_PER_D * sz.spacing, adapt_rate=0.2,
+                         death_sigma=1.5 * even, fission_sigma=0.8 * even, alive=n0, **kw)
+        for k in range(steps):
+            nb.step()
+            s.step(1)
+            if (k + 1) % 20 == 0:
+                st = s.read(("position",))
+                counts.append(int((st["status"] != 1).sum()))
+        st = s.read(("position",))
+        assert np.isfinite(st["position"]).all()
+        return st["position"][st["status"] != 1], counts, sz.spacing
+
+
+def test_even_density_of_the_hexagonal_lattice():
+    """The self term W(0) and the 12 neighbours within h' = 1.8 d (6 at d,
+    6 at sqrt(3) d) of Eq 45's spiky kernel."""
+    def w(r, h):
+        return 15.0 / (math.pi * h ** 6) * (h - r) ** 3
+    h = 1.8
+    assert probes.even_density(1.0, h, 2.0) == pytest.approx(2.0 * (w(0, h) + 6 * w(1, h) + 6 * w(math.sqrt(3), h)))
+    assert probes.even_density(1.0, 0.9, 1.0) == pytest.approx(w(0, 0.9))
+
+
+def test_adaptive_count_grows_onto_a_component_and_keeps_the_budget(ctx):
+    """Two blobs, particles seeded on the big one, n0 = 600 alive of a
+    budget of 2048 with the sizes for 600 particles on both surfaces: the
+    crowded big blob loses particles to death, the small one gets them
+    (probe births, then fission: 147 of its even 174 after 200 steps,
+    measured) and the alive count rises again (420 -> 559), within the
+    budget; the float64 reference labels the components."""
+    seeds, atoms = _two_blobs()
+    comp = rc.label_surfaces(atoms, REF)
+    small = int(np.argmin(comp.areas))
+    p, counts, d = _adaptive(ctx, atoms, seeds, 2048, 600, comp.areas.sum(), 200)
+    on = rc.particles_per_component(comp, p)[0]
+    even_small = comp.areas[small] / (math.sqrt(3) / 2 * d * d)
+    assert on[small] >= 0.25 * even_small, (on, even_small)
+    assert max(counts) <= 2048 and counts[-1] > counts[0]
+
+
+def test_adaptive_count_holds_the_spacing_on_a_static_surface(ctx):
+    """One blob, the sizes for 1024 particles, 1024 alive of 2048: the
+    clumped seeds first lose some to death (823 after 20 steps, measured),
+    then fission and death balance with every density between the two
+    thresholds: after 200 steps the count is within 15 % of 1024 (931
+    measured, on both backends), and every particle is on the surface."""
+    rng = np.random.default_rng(1)
+    atoms = (rng.normal(size=(40, 3)) * 2.0).astype(np.float32)
+    comp = rc.label_surfaces(atoms, REF)
+    p, counts, d = _adaptive(ctx, atoms, atoms, 2048, 1024, comp.areas.sum(), 200)
+    assert min(counts) >= 0.7 * 1024 and max(counts) <= 1.2 * 1024, counts
+    assert abs(counts[-1] / 1024 - 1) <= 0.15, counts
+    assert (rc.particles_per_component(comp, p)[1] >= 0).mean() > 0.98
+
+
+def test_adaptive_arguments_are_checked(ctx):
+    seeds, atoms = _two_blobs()
+    h, s = _surface(ctx, atoms, seeds, 256)
+    with h, s:
+        for kw, key in ((dict(adapt_rate=1.5, death_sigma=1.0), "adapt_rate"),
+                        (dict(adapt_rate=0.2, death_sigma=0.0), "death_sigma"),
+                        (dict(adapt_rate=0.2, death_sigma=1.0, fission_sigma=1.0), "fission_sigma"),
+                        (dict(adapt_rate=0.2, death_sigma=1.0, alive=257), "alive = 257")):
+            with pytest.raises(errors.SurfpartError, match=key):
+                probes.set_probe(s, probes_per_step=4, cell_size=1.0, **kw)
+    with pytest.raises(SceneError, match="effects.probes.adapt needs effects.repulsion"):
+        load_scene(paths.SCENES / "hole.toml", overrides={"effects.probes.adapt": True,
+                                                           "effects.dispersion.enabled": False,
+                                                           "effects.repulsion.enabled": False})
+    with pytest.raises(SceneError, match="effects.probes.initial_count"):
+        load_scene(paths.SCENES / "hole.toml", overrides={"effects.probes.adapt": True,
+                                                           "effects.probes.initial_count": 5000})
+    with pytest.raises(SceneError, match="effects.probes.fission"):
+        load_scene(paths.SCENES / "hole.toml", overrides={"effects.probes.adapt": True,
+                                                           "effects.probes.fission": 2.0})

@@ -8,6 +8,9 @@ N-PROBE-1), side by side in one run:
           probe lands only where no particle is
   probes+fill  the same with fill 0.5: also where the 27 cells around hold
           fewer than half the fewest particles an even cover puts there (7.3)
+  adapt   probes and the adaptive count (N-ADAPT-1): twice the scene's count
+          as the budget, the scene's count alive at the start and its d kept;
+          fission below 0.8, death above 1.5 x the even density, rate 0.2
 
 on the scenes built for it (scenes/pinch.toml: a blob that pinches into two;
 scenes/hole.toml: a cavity opens inside a blob) and the bullet scene
@@ -28,6 +31,8 @@ found, the frame time side by side (the probes' occupancy pass and probe
 loops count in the constraint stage). Counts and coverage are not timings;
 the frame times are (loaded machine: compare the two configs' ratio only).
 """
+import math
+
 import numpy as np
 
 from surfpart import io, paths
@@ -107,7 +112,10 @@ def emitter_scene(folder):
 SCENES = {"emitter": (emitter_scene, {}), "pinch": ("pinch.toml", {}), "hole": ("hole.toml", {}),
           "bullet": ("bullet.toml", {"surface.particle_count": 16384})}
 CONFIGS = {"fixed": {}, "probes": {"effects.probes.enabled": True},
-           "probes+fill": {"effects.probes.enabled": True, "effects.probes.fill": 0.5}}
+           "probes+fill": {"effects.probes.enabled": True, "effects.probes.fill": 0.5},
+           # the adaptive count: the scene's count alive at the start, twice it the budget
+           "adapt": {"effects.probes.enabled": True, "effects.probes.adapt": True}}
+BUDGET_FACTOR = 2
 EVERY = 5
 MISS_TARGET = 30
 SPREAD_FRAMES = 10
@@ -128,22 +136,30 @@ def longest_miss(found, present):
 
 
 def frame_measure(pipe, params):
-    """(present, found, missing_area, components, least) of the current frame:
-    least is the fewest particles on a component above 4 d^2."""
+    """(present, found, missing_area, components, least, alive, even) of the
+    current frame: least is the fewest particles on a component above 4 d^2,
+    alive the particles neither lost nor dead, even the count that covers
+    the reference's area A at the spacing d (A = n (sqrt(3) / 2) d^2)."""
     comp = rc.label_surfaces(pipe.atom_positions, params)
     st = pipe.surface.read(("position",))
-    p = st["position"][st["status"] != 1, :3]
+    p = st["position"][st["status"] != 1, :3]        # lost and dead particles apart
     d = pipe.spacing()
     f = rc.components_found(comp, p, min_area=AREA_PER_D2 * d * d)
     counts, _ = rc.particles_per_component(comp, p)
     big = counts[comp.areas > AREA_PER_D2 * d * d]
-    return f["present"], f["found"], f["missing_area"], comp.count, int(big.min()) if big.size else 0
+    even = int(round(comp.areas.sum() / (math.sqrt(3.0) / 2.0 * d * d)))
+    return (f["present"], f["found"], f["missing_area"], comp.count, int(big.min()) if big.size else 0,
+            len(p), even)
 
 
 def run_one(ctx, name, config, overrides, every=EVERY, log=print, folder=None):
     file, ov = SCENES[name]
     path = file(folder / name) if callable(file) else paths.SCENES / file
-    sc = load_scene(path, overrides={**ov, **CONFIGS[config], **overrides})
+    extra = {}
+    if config == "adapt":
+        n = load_scene(path, overrides={**ov, **overrides}).surface["particle_count"]
+        extra = {"surface.particle_count": BUDGET_FACTOR * n, "effects.probes.initial_count": n}
+    sc = load_scene(path, overrides={**ov, **CONFIGS[config], **overrides, **extra})
     series, recs = [], []
     with Pipeline(ctx, sc) as pipe:
         params = SurfaceParams.for_radius(sc.surface["radius"], T=sc.surface["threshold"])
@@ -151,10 +167,10 @@ def run_one(ctx, name, config, overrides, every=EVERY, log=print, folder=None):
         for f in range(sc.frames + 1):
             if f > 0:
                 recs.append(pipe.frame(render=True)[1])
-            present, found, missing, total, least = frame_measure(pipe, params)
+            present, found, missing, total, least, alive, even = frame_measure(pipe, params)
             row = {"scene": name, "config": config, "frame": f, "particles": pipe.surface.count,
-                   "d": pipe.spacing(), "components": total, "present": present, "found": found,
-                   "missing_area": missing, "least": least}
+                   "alive": alive, "even_count": even, "d": pipe.spacing(), "components": total,
+                   "present": present, "found": found, "missing_area": missing, "least": least}
             if f % every == 0 or f == sc.frames:
                 q = pipe.quality(("coverage", "evenness"))
                 row.update(coverage=q["coverage"]["coverage"], cv=q["evenness"]["cv"])
@@ -165,7 +181,9 @@ def run_one(ctx, name, config, overrides, every=EVERY, log=print, folder=None):
                    "max_present": max(r["present"] for r in series),
                    "missing_area_last": series[-1]["missing_area"],
                    "unfound_last": series[-1]["present"] - series[-1]["found"],
-                   "least_last": series[-1]["least"]}
+                   "least_last": series[-1]["least"], "alive_first": series[0]["alive"],
+                   "alive_last": series[-1]["alive"], "even_first": series[0]["even_count"],
+                   "even_last": series[-1]["even_count"]}
         first = min(SPREAD_FRAMES, sc.frames)     # the issue's targets hold after the first 10 frames
         cov = [r["coverage"] for r in series if "coverage" in r and r["frame"] >= first]
         cv = [r["cv"] for r in series if "cv" in r and r["frame"] >= first]
@@ -200,16 +218,18 @@ def run(out, backend=None, quick=False, repeats=None, scenes=None):
             r["passes_ratio"] = r["passes_ms"] / base["passes_ms"]
     write_csv(out / "components.csv", rows)
     write_csv(out / "series.csv", series)
-    keys = ["scene", "config", "particles", "frames", "max_present", "longest_miss", "frames_all_found",
-            "unfound_last", "least_last", "missing_area_last", "coverage_min", "cv_max", "constraint_ms", "passes_ms", "passes_ratio"]
+    keys = ["scene", "config", "particles", "frames", "alive_first", "even_first", "alive_last", "even_last",
+            "max_present", "longest_miss", "frames_all_found", "unfound_last", "least_last", "missing_area_last", "coverage_min", "cv_max", "constraint_ms", "passes_ms", "passes_ratio"]
     L += ["## Components found", "", markdown_table(rows, keys), "",
           f"present: components with an area above {AREA_PER_D2:g} d^2; longest_miss: the longest run of "
           "frames with one of them holding no particle; frames_all_found: frames (of frames + 1, frame 0 "
           "after settling) with every one found; unfound_last: components without particles at the last "
           "frame; least_last: the fewest particles on a present component then; coverage_min, cv_max over "
           "the frames from 10 on (quick: the last), every "
-          f"{EVERY} frames; passes_ms: the frame's passes, median; passes_ratio: against fixed, the same "
-          "scene in the same run.", "", "## Targets", ""]
+          f"{EVERY} frames; particles: the budget (adapt: {BUDGET_FACTOR} x the scene's count, which is "
+          "alive at the start); alive: neither lost nor dead, at frame 0 and the last; even: the count "
+          "that covers the reference's area at the spacing d; passes_ms: the frame's passes, median; "
+          "passes_ratio: against fixed, the same scene in the same run.", "", "## Targets", ""]
     for r in rows:
         ok = r["longest_miss"] <= MISS_TARGET and r["unfound_last"] == 0
         L.append(f"- {r['scene']}, {r['config']}: longest miss {r['longest_miss']} frames, "
@@ -219,9 +239,20 @@ def run(out, backend=None, quick=False, repeats=None, scenes=None):
     (out / "report.md").write_text("\n".join(L))
 
     plt = C.plt()
-    fig, axes = plt.subplots(1, len(names), figsize=(4.5 * len(names), 3.5), squeeze=False)
+    fig, axes = plt.subplots(2, len(names), figsize=(4.5 * len(names), 7.0), squeeze=False)
+    for ax, name in zip(axes[1], names):      # the count against the one that covers the area at d
+        for config, ls in (("fixed", "--"), ("probes", "-"), ("probes+fill", ":"), ("adapt", "-.")):
+            s = [x for x in series if x["scene"] == name and x["config"] == config]
+            if s:
+                ax.plot([x["frame"] for x in s], [x["alive"] for x in s], ls, label=f"{config} alive")
+        s = [x for x in series if x["scene"] == name and x["config"] == "fixed"]
+        if s:
+            ax.plot([x["frame"] for x in s], [x["even_count"] for x in s], "k", lw=0.8, label="even count at d")
+        ax.set_xlabel("frame")
+        ax.set_ylabel("particles")
+        ax.legend(fontsize=7)
     for ax, name in zip(axes[0], names):
-        for config, ls in (("fixed", "--"), ("probes", "-"), ("probes+fill", ":")):
+        for config, ls in (("fixed", "--"), ("probes", "-"), ("probes+fill", ":"), ("adapt", "-.")):
             s = [x for x in series if x["scene"] == name and x["config"] == config]
             if not s:
                 continue
