@@ -93,9 +93,12 @@ FULL = (
     {"scene": "scenes/bullet.toml", "steps": 10_000, "particle_count": 4096, "every": 100},
     {"scene": "scenes/drop.toml", "steps": 10_000, "particle_count": 4096, "every": 100},
     {"scene": "scenes/default.toml", "steps": 100_000, "particle_count": 1024, "every": 1000},
-    # issue 18: the probes (N-PROBE-1) over a cavity that opens and keeps growing
-    {"scene": "scenes/hole.toml", "steps": 10_000, "particle_count": 4096, "every": 100,
-     "overrides": {"effects.probes.enabled": True}},
+    # issue 18: the probes and the adaptive count (N-PROBE-1, N-ADAPT-1) over a
+    # cavity that opens and grows, then a droplet that leaves: 4096 alive at
+    # the start of a budget of 8192
+    {"scene": "scenes/hole.toml", "steps": 10_000, "particle_count": 8192, "every": 100,
+     "overrides": {"effects.probes.enabled": True, "effects.probes.adapt": True,
+                   "effects.probes.initial_count": 4096}},
 )
 # The reduced configuration of tests/test_longrun.py.
 QUICK = (

@@ -247,11 +247,12 @@ def test_probe_objects_are_released(fresh_ctx):
 
 def test_long_run_invariants_with_probes(ctx, tmp_path):
     """The long-run invariants (finite state, speed bound; docs/HARD_CASES.md)
-    with probes acting: the emitter scene of bench components (a droplet
-    appears at frame 10 and the probes seed it), 40 settle steps and 100
-    steps of frames at 1024 particles (longrun --full runs the hole scene
-    with probes for 10^4 steps); the particle count stays the budget (probes
-    move particles, they never add one). The residual is not bounded here:
+    with probes acting and with the adaptive count: the emitter scene of
+    bench components (a droplet appears at frame 10), 40 settle steps and
+    100 steps of frames at 1024 particles (longrun --full runs the hole
+    scene adaptively for 10^4 steps); with probes alone the count stays the
+    budget (they move particles, never add one), with adapt it stays within
+    it and grows when the droplet appears. The residual is not bounded here:
     particles trapped inside the blob since the short settling dominate its
     p99 with or without probes."""
     path = components.emitter_scene(tmp_path / "emitter")
@@ -261,6 +262,14 @@ def test_long_run_invariants_with_probes(ctx, tmp_path):
     assert res["particle_count"] == 1024
     assert max(res["series"]["nonfinite"]) == 0
     assert sum(ph == "frames" for ph in res["series"]["phase"]) >= 5
+    assert set(res["series"]["alive"]) == {1024}
+    # the adaptive count: 512 alive of 1024 at the start, dead texels apart
+    res = long_run(path, 140, 1024, 20, ctx=ctx, overrides={
+        "effects.probes.enabled": True, "effects.probes.adapt": True, "scene.settle_steps": 40})
+    assert res["violations"] == [] and not res["aborted"]
+    alive = res["series"]["alive"][1:]          # from the first step on (the start is before it)
+    assert max(res["series"]["nonfinite"]) == 0
+    assert all(0 < a <= 1024 for a in alive) and alive[-1] > alive[0]    # the droplet adds particles
 
 
 # ---------------------------------------------------------------- the adaptive count (N-ADAPT-1)
