@@ -15,7 +15,9 @@ N-PROBE-1), side by side in one run:
 on the scenes built for it (scenes/pinch.toml: a blob that pinches into two;
 scenes/hole.toml: a cavity opens inside a blob) and the bullet scene
 (scenes/bullet.toml, whose bullet flings a droplet off; at 16384 particles
-here). Every frame the components of F = T are labelled by the float64
+here), and the issue's targets: bullet and drop for 300 frames at 4096
+particles, the fixed count against the adaptive one (bullet_300,
+drop_300). Every frame the components of F = T are labelled by the float64
 reference (surfpart_study.reference.components: a flood fill of F on a grid,
 never the GPU's state) and the particles (read back: this is a measurement)
 assigned to them: `present` counts the components with an area above
@@ -108,9 +110,13 @@ def emitter_scene(folder):
     return path
 
 
-# name -> (scene file, or a function writing one into a folder; overrides of the full run)
-SCENES = {"emitter": (emitter_scene, {}), "pinch": ("pinch.toml", {}), "hole": ("hole.toml", {}),
-          "bullet": ("bullet.toml", {"surface.particle_count": 16384})}
+# name -> (scene file, or a function writing one into a folder; overrides of
+# the full run; the configs it runs, None: all)
+LONG = {"surface.particle_count": 4096, "scene.frames": 300}
+SCENES = {"emitter": (emitter_scene, {}, None), "pinch": ("pinch.toml", {}, None), "hole": ("hole.toml", {}, None),
+          "bullet": ("bullet.toml", {"surface.particle_count": 16384}, None),
+          # the targets: bullet and drop, 300 frames, the fixed count against the adaptive one
+          "bullet_300": ("bullet.toml", LONG, ("fixed", "adapt")), "drop_300": ("drop.toml", LONG, ("fixed", "adapt"))}
 CONFIGS = {"fixed": {}, "probes": {"effects.probes.enabled": True},
            "probes+fill": {"effects.probes.enabled": True, "effects.probes.fill": 0.5},
            # the adaptive count: the scene's count alive at the start, twice it the budget
@@ -119,6 +125,7 @@ BUDGET_FACTOR = 2
 EVERY = 5
 MISS_TARGET = 30
 SPREAD_FRAMES = 10
+COVERAGE_TARGET, CV_TARGET = 0.99, 0.25
 AREA_PER_D2 = 4.0
 QUICK = {"scene.frames": 6, "scene.settle_steps": 20, "surface.particle_count": 1024,
          "camera.width": 96, "camera.height": 96}
@@ -153,7 +160,7 @@ def frame_measure(pipe, params):
 
 
 def run_one(ctx, name, config, overrides, every=EVERY, log=print, folder=None):
-    file, ov = SCENES[name]
+    file, ov, _ = SCENES[name]
     path = file(folder / name) if callable(file) else paths.SCENES / file
     extra = {}
     if config == "adapt":
@@ -203,7 +210,7 @@ def run(out, backend=None, quick=False, repeats=None, scenes=None):
     rows, series = [], []
     with C.open_context(backend) as ctx:
         for name in names:
-            for config in (QUICK_CONFIGS if quick else CONFIGS):
+            for config in (QUICK_CONFIGS if quick else SCENES[name][2] or CONFIGS):
                 print(f"{name}, {config}", flush=True)
                 r, s = run_one(ctx, name, config, QUICK if quick else {}, every=1 if quick else EVERY,
                                folder=out / "scenes")
@@ -232,9 +239,12 @@ def run(out, backend=None, quick=False, repeats=None, scenes=None):
           "passes_ratio: against fixed, the same scene in the same run.", "", "## Targets", ""]
     for r in rows:
         ok = r["longest_miss"] <= MISS_TARGET and r["unfound_last"] == 0
+        ok_q = r["coverage_min"] >= COVERAGE_TARGET and r["cv_max"] <= CV_TARGET
         L.append(f"- {r['scene']}, {r['config']}: longest miss {r['longest_miss']} frames, "
                  f"{r['unfound_last']} component(s) without particles at the last frame "
-                 f"({'met' if ok else 'missed'}: every one found within {MISS_TARGET} frames)")
+                 f"({'met' if ok else 'missed'}: every one found within {MISS_TARGET} frames); coverage "
+                 f"min {r['coverage_min']:.4f}, cv max {r['cv_max']:.3f} from frame {SPREAD_FRAMES} on "
+                 f"({'met' if ok_q else 'missed'}: >= {COVERAGE_TARGET}, <= {CV_TARGET})")
     L.append("")
     (out / "report.md").write_text("\n".join(L))
 
