@@ -140,6 +140,8 @@ def measure(surface, raycaster, camera, width, height, atom_positions, want=("co
                            "raycast_ms": info["ms"]}
     if "evenness" in want or "residual" in want:
         st = surface.read(("position", "velocity"))
+        # the particles neither lost nor dead (the adaptive count, N-ADAPT-1, kills into status 1)
+        out["alive"] = int((st["status"] != 1).sum())
         if "evenness" in want:
             out["evenness"] = nn_stats(st["position"], st["status"])
         if "residual" in want:

@@ -98,8 +98,9 @@ def main(scene_path, out, overrides=None, backend=None, frames=None, dump=False,
     for w in t.get("warnings", []):
         print(f"warning: {w}", file=sys.stderr)
     for q in t.get("quality", []):
-        print(f"frame {q['frame']}: coverage {q['coverage']['coverage']:.4f}, nearest-neighbour cv "
-              f"{q['evenness']['cv']:.3f}, {100 * q['residual']['within']:.1f} % within 1 % of T", file=sys.stderr)
+        print(f"frame {q['frame']}: {q['alive']} particles, coverage {q['coverage']['coverage']:.4f}, "
+              f"nearest-neighbour cv {q['evenness']['cv']:.3f}, {100 * q['residual']['within']:.1f} % within "
+              f"1 % of T", file=sys.stderr)
     print(f"wrote {t['frames']} frame(s) to {out}/ ({', '.join(f'{k} x{v}' for k, v in t['pass_counts'].items())}); "
           f"stats in {out}/stats.json")
     return 0
