@@ -132,13 +132,14 @@ uniform float u_occ_cell;
 uniform float u_probe_rate;
 uniform float u_probe_accept;   // land where the 27 cells hold fewer particles than this
 // The adaptive count (issue 18, N-ADAPT-1): u_adapt > 0 makes the particle
-// count a budget (and is the probability per step of a death or a fission). A dead particle has status 1 (lost: no pass sees it) and
-// the stuck count SP_DEAD (never reached by counting, which stops at 4096);
-// it is born where its probe lands, or beside its partner texel's particle
-// when that one's Eq 45 density (the repulsion texture's w) is below
-// u_fission_sigma, and a live one dies where its density exceeds
-// u_death_sigma. u_alive_init >= 0: for this one step, the
-// particles from that index on die (the budget's unused part).
+// count a budget and is the probability per step of a death or a fission.
+// A dead particle has status 1 (lost: no pass sees it) and the stuck count
+// SP_DEAD (never reached by counting, which stops at 4096); it is born where
+// its probe lands, or beside its partner texel's particle when that one's
+// Eq 45 density (the repulsion texture's w) is below u_fission_sigma; a live
+// one dies where its density exceeds u_death_sigma. u_alive_init >= 0: for
+// this one step, the particles from that index on die (the budget's unused
+// part).
 uniform float u_adapt;
 uniform float u_death_sigma;
 uniform float u_fission_sigma;
@@ -185,7 +186,8 @@ bool sp_probe(float index, out vec3 q)
         q -= len > 0.5 * u_radius ? step * (0.5 * u_radius / len) : step;
     }
     sp_probe_field(q);
-    return g_inside > 0.0 && abs(g_F - u_threshold) <= 0.01 * u_threshold && sp_occupancy_around(q) < u_probe_accept;
+    return g_inside > 0.0 && abs(g_F - u_threshold) <= 0.01 * u_threshold
+        && sp_occupancy_around(q) < u_probe_accept;
 }
 #endif
 
@@ -221,11 +223,12 @@ void main()
         vec2 puv = sp_particle_uv(partner);
         vec4 pp = texture(u_position, puv);
         float ps = texture(u_repulsion, puv).w;
-        if (sp_rand(index, u_step, 13.0) < u_adapt && sp_status(pp.w) != 1.0 && ps >= 0.0 && ps < u_fission_sigma) {
+        if (sp_rand(index, u_step, 13.0) < u_adapt && sp_status(pp.w) != 1.0 && ps >= 0.0
+            && ps < u_fission_sigma) {
             vec3 r = vec3(sp_rand(index, u_step, 10.0), sp_rand(index, u_step, 11.0),
                           sp_rand(index, u_step, 12.0)) * 2.0 - 1.0;
-            o_position = vec4(pp.xyz + 0.25 * u_occ_cell * (length(r) > 1e-3 ? normalize(r) : vec3(1.0, 0.0, 0.0)),
-                              0.0);
+            vec3 dir = length(r) > 1e-3 ? normalize(r) : vec3(1.0, 0.0, 0.0);
+            o_position = vec4(pp.xyz + 0.25 * u_occ_cell * dir, 0.0);
             return;
         }
         if (sp_rand(index, u_step, 4.0) < u_probe_rate && sp_probe(index, q)) {
