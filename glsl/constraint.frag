@@ -112,6 +112,85 @@ float sp_rand(float a, float b, float c)
     return fract(sin(dot(vec4(a, b, c, u_seed), vec4(12.9898, 78.233, 37.719, 4.581))) * 43758.5453);
 }
 
+#ifndef SP_PROBE
+#define SP_PROBE 0
+#endif
+#if SP_PROBE
+// Issue 18 (4.2's "disconnected components and new holes", beyond the
+// thesis: DEVIATIONS N-PROBE-1). u_occupancy counts the particles per bucket
+// of a float hash of cells of side u_occ_cell (occupancy.vert, drawn before
+// this step). A particle drawn at random with probability u_probe_rate, if
+// another shares its cell, starts a probe: a random point in a random pool
+// atom's sphere, moved onto F = T by SP_PROBE_NEWTON Newton steps of Eq 43
+// (each bounded by h / 2); if it lands within 1 % of T and the 3 x 3 x 3
+// cells around it hold fewer than u_probe_accept particles (1: none), the
+// particle moves there: a part of the surface that none had reached.
+uniform sampler2D u_occupancy;
+uniform vec2 u_occ_size;
+uniform float u_occ_hash;
+uniform float u_occ_cell;
+uniform float u_probe_rate;
+uniform float u_probe_accept;   // land where the 27 cells hold fewer particles than this
+// The adaptive count (issue 18, N-ADAPT-1): u_adapt > 0 makes the particle
+// count a budget and is the probability per step of a death or a fission.
+// A dead particle has status 1 (lost: no pass sees it) and the stuck count
+// SP_DEAD (never reached by counting, which stops at 4096); it is born where
+// its probe lands, or beside its partner texel's particle when that one's
+// Eq 45 density (the repulsion texture's w) is below u_fission_sigma; a live
+// one dies where its density exceeds u_death_sigma. u_alive_init >= 0: for
+// this one step, the particles from that index on die (the budget's unused
+// part).
+uniform float u_adapt;
+uniform float u_death_sigma;
+uniform float u_fission_sigma;
+uniform float u_alive_init;
+const float SP_DEAD = 4097.0;
+
+float sp_occupancy(vec3 cell)
+{
+    float bucket = sp_hash_cell(cell, u_occ_hash);
+    return texture(u_occupancy, sp_texel_uv(bucket, u_occ_size.x, 1.0 / u_occ_size)).x;
+}
+
+float sp_occupancy_around(vec3 x)
+{
+    vec3 c = sp_cell(x, u_occ_cell, 0.0);
+    float n = 0.0;
+    for (float i = -1.0; i <= 1.0; i += 1.0)
+        for (float j = -1.0; j <= 1.0; j += 1.0)
+            for (float k = -1.0; k <= 1.0; k += 1.0)
+                n += sp_occupancy(c + vec3(i, j, k));
+    return n;
+}
+
+// F and F^x at q through the hash (the globals of sp_add_term).
+void sp_probe_field(vec3 q)
+{
+    g_F = 0.0; g_Fx = vec3(0.0); g_Fq_qdot = 0.0; g_wv = vec3(0.0); g_w = 0.0; g_inside = 0.0;
+    sp_for_each_atom(q);
+}
+
+bool sp_probe(float index, out vec3 q)
+{
+    float e = min(floor(sp_rand(index, u_step, 5.0) * u_pool_count), u_pool_count - 1.0);
+    vec3 a = texture(u_atom_pos, sp_texel_uv(e, u_pool_size.x, 1.0 / u_pool_size)).xyz;
+    vec3 r = vec3(sp_rand(index, u_step, 6.0), sp_rand(index, u_step, 7.0),
+                  sp_rand(index, u_step, 8.0)) * 2.0 - 1.0;
+    q = a + 0.9 * u_radius * (length(r) > 1.0 ? normalize(r) : r);
+    for (float k = 0.0; k < float(SP_PROBE_NEWTON); k += 1.0) {
+        sp_probe_field(q);
+        float g2 = dot(g_Fx, g_Fx);
+        if (g_inside == 0.0 || g2 < u_eps_grad2) return false;
+        vec3 step = (g_F - u_threshold) / g2 * g_Fx;
+        float len = length(step);
+        q -= len > 0.5 * u_radius ? step * (0.5 * u_radius / len) : step;
+    }
+    sp_probe_field(q);
+    return g_inside > 0.0 && abs(g_F - u_threshold) <= 0.01 * u_threshold
+        && sp_occupancy_around(q) < u_probe_accept;
+}
+#endif
+
 void main()
 {
     float index = sp_fragment_index(gl_FragCoord.xy);
@@ -125,7 +204,42 @@ void main()
     vec4 p4 = texture(u_position, uv);
     vec3 p = p4.xyz;
     float stuck = sp_stuck(p4.w);
-    vec3 p_rep = texture(u_repulsion, uv).xyz;
+    vec4 rep4 = texture(u_repulsion, uv);
+    vec3 p_rep = rep4.xyz;
+#if SP_PROBE
+    if (u_adapt > 0.0 && (stuck >= SP_DEAD || (u_alive_init >= 0.0 && index >= u_alive_init))) {
+        vec3 q;
+        o_position = vec4(p, 1.0 + 4.0 * SP_DEAD);
+        o_velocity = vec4(0.0);
+        o_normal = vec4(0.0);
+        if (u_alive_init >= 0.0) return;
+        // fission: the partner texel's particle, alive and seen in pass 1 with
+        // a density below u_fission_sigma, puts this one half a spacing (a
+        // quarter cell) beside it; the constraint takes it onto F = T. The
+        // partner is index - k mod n with one k in [1, n) per step: every
+        // particle is some dead texel's partner at most once a step
+        float k = 1.0 + min(floor(sp_rand(0.0, u_step, 14.0) * (u_count - 1.0)), u_count - 2.0);
+        float partner = mod(index - k + u_count, u_count);
+        vec2 puv = sp_particle_uv(partner);
+        vec4 pp = texture(u_position, puv);
+        float ps = texture(u_repulsion, puv).w;
+        if (sp_rand(index, u_step, 13.0) < u_adapt && sp_status(pp.w) != 1.0 && ps >= 0.0
+            && ps < u_fission_sigma) {
+            vec3 r = vec3(sp_rand(index, u_step, 10.0), sp_rand(index, u_step, 11.0),
+                          sp_rand(index, u_step, 12.0)) * 2.0 - 1.0;
+            vec3 dir = length(r) > 1e-3 ? normalize(r) : vec3(1.0, 0.0, 0.0);
+            o_position = vec4(pp.xyz + 0.25 * u_occ_cell * dir, 0.0);
+            return;
+        }
+        if (sp_rand(index, u_step, 4.0) < u_probe_rate && sp_probe(index, q)) {
+            o_position = vec4(q, 0.0);             // born on the surface, at rest
+            o_velocity = vec4(0.0, 0.0, 0.0, g_F);
+            float gb = length(g_Fx);
+            o_normal = gb > 0.0 ? vec4(-g_Fx / gb, gb) : vec4(0.0);
+        }
+        return;
+    }
+#endif
 
     g_F = 0.0; g_Fx = vec3(0.0); g_Fq_qdot = 0.0; g_wv = vec3(0.0); g_w = 0.0; g_inside = 0.0;
 #if SP_COUNT_LOOKUPS
@@ -176,5 +290,19 @@ void main()
     o_normal = g2 >= u_eps_grad2 ? vec4(-g_Fx / grad_len, grad_len) : vec4(0.0, 0.0, 0.0, grad_len);
 #if SP_COUNT_LOOKUPS
     o_normal = g_lookups;
+#endif
+#if SP_PROBE
+    vec3 q;
+    if (sp_rand(index, u_step, 4.0) < u_probe_rate && sp_occupancy(sp_cell(p, u_occ_cell, 0.0)) >= 2.0
+        && sp_probe(index, q)) {
+        o_position = vec4(q, 0.0);                 // on the surface (F within 1 % of T), at rest
+        o_velocity = vec4(0.0, 0.0, 0.0, g_F);
+        float gl = length(g_Fx);
+        o_normal = gl > 0.0 ? vec4(-g_Fx / gl, gl) : vec4(0.0);
+    } else if (rep4.w > u_death_sigma && sp_rand(index, u_step, 9.0) < u_adapt) {
+        o_position = vec4(p, 1.0 + 4.0 * SP_DEAD);   // dies where crowded (Witkin and Heckbert)
+        o_velocity = vec4(0.0);
+        o_normal = vec4(0.0);
+    }
 #endif
 }
