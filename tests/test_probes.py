@@ -360,3 +360,26 @@ def test_adaptive_arguments_are_checked(ctx):
     with pytest.raises(SceneError, match="effects.probes.fission"):
         load_scene(paths.SCENES / "hole.toml", overrides={"effects.probes.adapt": True,
                                                            "effects.probes.fission": 2.0})
+
+
+@pytest.mark.parametrize("on", [False, True], ids=["off", "on"])
+def test_probes_off_build_and_draw_nothing(fresh_ctx, on):
+    """Simulate only what the scene calls for: without effects.probes no
+    occupancy program or SP_PROBE constraint is ever built or drawn (and the
+    hole scene's frames are those of the thesis' method); with it both run."""
+    sc = load_scene(paths.SCENES / "hole.toml", overrides={
+        "effects.probes.enabled": on, "surface.particle_count": 1024, "scene.settle_steps": 4,
+        "camera.width": 64, "camera.height": 64})
+    with Pipeline(fresh_ctx, sc) as pipe:
+        pipe.settle()
+        pipe.frame(render=True)
+    progs = fresh_ctx.programs()
+    occupancy = [p for p in progs if p["vert"].startswith("occupancy")]
+    probing = [p for p in progs if p["frag"] == "constraint.frag" and "SP_PROBE 1" in p["defines"]]
+    constraint = [p for p in progs if p["frag"] == "constraint.frag"]
+    assert constraint and sum(p["draws"] for p in constraint) > 0
+    if on:
+        assert occupancy and sum(p["draws"] for p in occupancy) > 0
+        assert probing and sum(p["draws"] for p in probing) > 0
+    else:
+        assert not occupancy and not probing, (occupancy, probing)
