@@ -427,7 +427,7 @@ _lib = None
 
 
 def lib():
-    """The loaded library (loaded on first use, so `import harness` works
+    """The loaded library (loaded on first use, so `import surfpart` works
     before `make`)."""
     global _lib
     if _lib is None:

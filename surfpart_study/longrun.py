@@ -496,7 +496,7 @@ def _g(x, fmt=".3g"):
 
 def report_md(results, failures=()):
     lines = ["# Long runs", "",
-             "Invariants checked at every sample (harness/longrun.py; docs/HARD_CASES.md):",
+             "Invariants checked at every sample (surfpart_study/longrun.py; docs/HARD_CASES.md):",
              "finite state (16 channels), position.w = status + 4 stuck, |v| <= max|v_atom| + R + max_step/dt "
              "(R: the repulsion limit), lost fraction, residual |F - T| / T (float64 reference).", "",
              "The residual is measured against the atoms of the current frame; 'lead' against "
