@@ -36,6 +36,7 @@ def run(out, backend=None, quick=False, repeats=None):
                "render": lambda: render(cam),
                "both": lambda: (surf.step(1), render(cam)),
                "thesis_frame": lambda: (h.build(x), surf.set_hash(h), surf.step(1), render(cam)),
+               "hash": lambda: (h.build(x), surf.set_hash(h)),
                "render_tiny": lambda: render(tiny),
                "render_away": lambda: render(away),
                "render_one": lambda: render(cam, one),
@@ -45,6 +46,7 @@ def run(out, backend=None, quick=False, repeats=None):
         labels = {"constraint": "constraint pass", "render": "render 512x512",
                   "both": "constraint + render",
                   "thesis_frame": "hash build + upload + constraint + render",
+                  "hash": "hash build + upload",
                   "render_tiny": "render, sprite radius 0.01",
                   "render_away": "render, camera turned away (all clipped)",
                   "render_one": "render, 1 particle",
@@ -103,7 +105,8 @@ def run(out, backend=None, quick=False, repeats=None):
           f"{1e6 * setup / n:.0f} ns per point",
           f"  - fill (radius {SPRITE} minus radius 0.01): {fill:.2f} ms",
           f"- hash build + upload (the thesis' per-frame CPU work, 3.7.2): "
-          f"{t['thesis_frame'] - both:.2f} ms (difference of the two frames)", "",
+          f"{t['hash']:.2f} ms, timed on its own (the difference of the two frames above, "
+          f"{t['thesis_frame'] - both:.2f} ms, mixes two medians' noise)", "",
           "## Render candidates (issue 16)", ""] + [
           f"- {rows[k].label}: {t[k]:.2f} ms against {t['render']:.2f} ms into RGBA32F "
           f"(x{t[k] / t['render']:.2f}); the 8-bit image differs by at most {image_diff[f]} level(s)"
@@ -124,7 +127,7 @@ def run(out, backend=None, quick=False, repeats=None):
     fig, ax = p.subplots(figsize=(6, 3.5))
     parts = [("constraint", t["constraint"]), ("render fixed", fixed), ("render vertex stage", vertex),
              ("render point set-up", setup),
-             ("render fill", fill), ("hash build+upload", max(t["thesis_frame"] - both, 0.0))]
+             ("render fill", fill), ("hash build+upload", t["hash"])]
     left = 0.0
     for name, v in parts:
         ax.barh([0], [v], left=left, label=f"{name} {v:.1f} ms")
