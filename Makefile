@@ -30,8 +30,8 @@ asan: build-asan/libsurfpart.so
 # Installs what is missing (Debian packages, .venv from requirements.txt);
 # harmless to run twice.
 setup: .venv/.installed
-.venv/.installed: requirements.txt pyproject.toml scripts/setup.sh
-	bash scripts/setup.sh
+.venv/.installed: requirements.txt pyproject.toml harness/setup.sh
+	bash harness/setup.sh
 	@touch $@
 
 run: setup all
@@ -50,7 +50,7 @@ test-quick: setup all
 
 # The suite against the sanitizer build. Python itself is not instrumented,
 # so the ASan runtime is preloaded; leaks inside Mesa and CPython are
-# suppressed by scripts/lsan.supp, leaks in libsurfpart are not.
+# suppressed by tests/lsan.supp, leaks in libsurfpart are not.
 # Sanitizer reports go to test-output/asan/ (pytest captures stderr) and
 # are printed when the run fails.
 test-asan: setup asan
@@ -59,7 +59,7 @@ test-asan: setup asan
 	    SURFPART_BACKEND=$$b SURFPART_LIB=build-asan/libsurfpart.so \
 	    LD_PRELOAD="$$($(CC) -print-file-name=libasan.so) $$($(CC) -print-file-name=libubsan.so)" \
 	    ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:halt_on_error=1:allocator_may_return_null=1:log_path=$(CURDIR)/test-output/asan/asan \
-	    LSAN_OPTIONS=suppressions=$(CURDIR)/scripts/lsan.supp:print_suppressions=0 \
+	    LSAN_OPTIONS=suppressions=$(CURDIR)/tests/lsan.supp:print_suppressions=0 \
 	    UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1:log_path=$(CURDIR)/test-output/asan/ubsan \
 	    $(PY) -m pytest -q -p no:cacheprovider tests -m "not slow" $(PYTEST_ARGS) \
 	    || { cat test-output/asan/* 2>/dev/null; exit 1; }; \

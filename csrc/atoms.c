@@ -38,7 +38,7 @@
 #define SP_PI 3.14159265358979323846
 
 /* Default mass per atom (N-ATOMS-1). The thesis gives none. 1.75 makes the
- * 100 default atoms at rho0 = 0.05 (surfpart/atoms.py default_rest_atoms)
+ * 100 default atoms at rho0 = 0.05 (harness/surfpart/atoms.py default_rest_atoms)
  * cover the unique grid cells of the thesis' Tables 1-4 (1807 at cell 1.5,
  * Table 1: 1704-1807), and reads 3.7.1's "average distance between two fluid
  * atoms 4.8" as the mean over pairs closer than h = 7 (4.95, seed 0). The
@@ -304,7 +304,7 @@ static void evaluate_sph(sp_atoms *a)
 /* A double as a finite float: NaN becomes 0, beyond +-FLT_MAX is clamped.
  * Accepted inputs can still overflow float in an update (a wall 3e38 away
  * gives an acceleration of 1e40); the state must stay finite whatever
- * happens (issue 9: found by tests/test_fuzz_api.py). */
+ * happens (issue 9: found by tests/study/test_fuzz_api.py). */
 static float finite_f(double v)
 {
     if (v != v) return 0.0f;

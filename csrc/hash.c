@@ -25,12 +25,12 @@
  * 2263 units from the point -c). |S| < 2^24 alone does not suffice (partial
  * sums and h*floor(S/h) round beyond 2^24). Outside the range the result is still
  * an integer in [0, h - 1] (the clamp; NaN from an overflowing product gives
- * 0) but no longer the exact residue. tests/test_hash.py checks the range
+ * 0) but no longer the exact residue. tests/study/test_hash.py checks the range
  * against int64 arithmetic. Eq 52 itself is the float expression: a point
  * within a float rounding of a cell face may get the neighbouring cell; the
  * C side divides with IEEE rounding, GLSL 3.30 allows 2.5 ulp for `/` (and
  * flushing denormals), so CPU and GPU can differ there (the Eq 53 part is
- * immune: a floor off by one is caught by the fix-ups). tests/test_hash_gpu.py
+ * immune: a floor off by one is caught by the fix-ups). tests/study/test_hash_gpu.py
  * holds glsl/hash.glsl to this file bit for bit inside the range off faces
  * and measures the rest (DEVIATIONS N-HASH-GPU; llvmpipe: `/` exact, no
  * fusing, only denormal x + c just below the face 0 parts).

@@ -64,7 +64,7 @@ extern "C" {
 /* ---------------------------------------------------------------- errors */
 
 /* X-macro: code, value, one-line meaning. The message table is generated
- * from this list (errors.c), and surfpart/_lib.py parses this header, so the
+ * from this list (errors.c), and harness/surfpart/_lib.py parses this header, so the
  * three never drift apart. */
 #define SP_RESULT_LIST(X)                                                          \
     X(SP_OK, 0, "success")                                                         \

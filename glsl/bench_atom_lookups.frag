@@ -1,5 +1,5 @@
 // bench_atom_lookups.frag - the constraint pass' lookups and nothing else
-// (surfpart_study/bench/lookups.py). Each fragment reads its particle's position,
+// (harness/surfpart_study/bench/lookups.py). Each fragment reads its particle's position,
 // then walks the spatial hash exactly as constraint.frag does (atom_lookup.glsl:
 // one hash cell lookup, then the atom attribute lookups in the velocity and
 // position pools, with the same collision filter), but its sp_visit_atom

@@ -1,4 +1,4 @@
-// bench_lookup.frag - texture-lookup microbenchmark (surfpart_study/bench/lookups.py).
+// bench_lookup.frag - texture-lookup microbenchmark (harness/surfpart_study/bench/lookups.py).
 // A fullscreen pass over a W x H target; every fragment makes SP_LOOKUPS
 // lookups into one pool texture and sums what it read into its output, so
 // that no lookup can be dropped. Compile-time variants (defines):

@@ -10,7 +10,7 @@
 // p1, p2, p3 = 11113, 12979, 13513. SP_HASH_FUNCTION 1 selects a uint32
 // Eq 53 instead (below); the default 0 is this float one.
 //
-// Contract (measured in tests/test_hash.py for the C side): H equals the
+// Contract (measured in tests/study/test_hash.py for the C side): H equals the
 // exact integer (Bx p1 + By p2 + Bz p3) mod h whenever
 //     |Bx| p1 + |By| p2 + |Bz| p3 + h <= 2^24,
 // and lies in [0, h - 1] everywhere. GLSL 3.30 has no `precise`, and its `/`

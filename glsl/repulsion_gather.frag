@@ -10,7 +10,7 @@
 // when j is front-most in its pixel (a hidden receiver gets nothing); the
 // gather pass gives every particle a force, from the neighbours that are
 // front-most in their pixels. On a plane without pixel collisions both are
-// the brute-force sums (tests/test_gather.py).
+// the brute-force sums (tests/study/test_gather.py).
 //
 // Inside the Shader Model 3.0 profile (docs/SM3_PROFILE.md): float loop
 // counters bounded by a uniform (ps_3_0's `loop aL, i#`, at most 255

@@ -1,5 +1,5 @@
 // test_addressing.frag - particle_state.glsl's addressing on chosen particle
-// indices, for tests/test_surface.py: the sparse check of indices up to
+// indices, for tests/study/test_surface.py: the sparse check of indices up to
 // 2^24 - 1 without a particle state of that size. Input texel k (read at
 // its centre, nearest filtering): (index i, pixel x, pixel y, 0). Output:
 //   xy: sp_particle_uv(i), the texel centre every pass reads particle i at

@@ -1,5 +1,5 @@
 // test_hash.frag - glsl/hash.glsl on one input per texel, for
-// tests/test_hash_gpu.py (GPU against csrc/hash.c, bit for bit).
+// tests/study/test_hash_gpu.py (GPU against csrc/hash.c, bit for bit).
 //
 // mode 0 (points): the texel's xyz is a point x; writes
 //     (sp_hash(x, cell_size, offset, hash_size), sp_cell(x, cell_size, offset))

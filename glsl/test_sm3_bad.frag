@@ -1,5 +1,5 @@
 // test_sm3_bad.frag - leaves the Shader Model 3.0 profile on purpose, once
-// per rule, for tests/test_sm3_profile.py (the checker must name each rule
+// per rule, for tests/study/test_sm3_profile.py (the checker must name each rule
 // at its line). Never compiled by the library. What is in comments
 // (x << 1, uint, texelFetch) or under #if 0 must not count.
 #include "kernels.glsl"

@@ -1,4 +1,4 @@
-"""The driver both fuzzers share (tests/test_fuzz_api.py, tests/test_fuzz_scene.py).
+"""The driver both fuzzers share (tests/study/test_fuzz_api.py, tests/lib/test_fuzz_scene.py).
 
 In the normal suite a @fuzz test runs once, with a small derandomised
 Hypothesis budget. With SURFPART_FUZZ_SECONDS set, the fuzz tests of a

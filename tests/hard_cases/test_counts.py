@@ -1,9 +1,9 @@
 """Extreme counts: a single atom, 10^5 atoms in one hash cell, coincident
 atoms and coincident particles, one particle.
 
-Coincident atoms in the constraint and in SPH are tests/test_surface.py::
-test_coincident_atoms and tests/test_atoms.py::test_coincident_atoms_stay_finite;
-counts 1 to 2^20 of particles are tests/test_surface.py::test_any_particle_count."""
+Coincident atoms in the constraint and in SPH are tests/study/test_surface.py::
+test_coincident_atoms and tests/study/test_atoms.py::test_coincident_atoms_stay_finite;
+counts 1 to 2^20 of particles are tests/study/test_surface.py::test_any_particle_count."""
 import numpy as np
 import pytest
 

@@ -1,7 +1,7 @@
 """The image-space neighbour search (3.6.4), Eq 45-48, at its edges.
 
 All particles in one pixel, coincident particles and h' below one pixel are
-tests/test_distribution.py::test_all_particles_in_one_pixel,
+tests/study/test_distribution.py::test_all_particles_in_one_pixel,
 ::test_two_particles_at_the_same_position and ::test_radius_below_one_pixel
 (finiteness). Here: the same cases with the whole step (repulsion, the
 constraint, dispersion) under the invariants of surfpart_study.longrun, including
@@ -83,7 +83,7 @@ def test_radius_below_one_pixel_full_step(ctx):
         nb.release()
 
 
-# Fixed (was BUG-NB-SIGMA, found by tests/test_fuzz_api.py): h' = 1e-8 made
+# Fixed (was BUG-NB-SIGMA, found by tests/study/test_fuzz_api.py): h' = 1e-8 made
 # sp_pow6(h') underflow (W_spiky(0, h') = inf) and strength 3.4e38 made the
 # sums of Eq 45 overflow: sigma = inf was stored in the repulsion texture.
 @pytest.mark.parametrize("kw", [{"radius": 1e-8}, {"strength": 3.4e38, "radius": 1.0}],

@@ -4,11 +4,11 @@ inputs, and parameter values at the ends of their accepted ranges.
 Defined behaviour: a value that cannot be represented where it goes is
 rejected with an error naming it (the index of the atom or particle); an
 accepted value never puts NaN or Inf into a state buffer. NaN / Inf atoms
-in sp_atoms_create / sp_atoms_set are tests/test_atoms.py::
+in sp_atoms_create / sp_atoms_set are tests/study/test_atoms.py::
 test_nan_position_names_index, in sp_hash_build / sp_hash_indices
-tests/test_hash.py::test_bad_input_errors, in sp_texture_upload
-tests/test_gpu_basics.py::test_nan_upload_rejected, in sp_surface_write
-tests/test_surface.py::test_bad_surface_parameters."""
+tests/study/test_hash.py::test_bad_input_errors, in sp_texture_upload
+tests/lib/test_gpu_basics.py::test_nan_upload_rejected, in sp_surface_write
+tests/study/test_surface.py::test_bad_surface_parameters."""
 import numpy as np
 import pytest
 

@@ -5,7 +5,7 @@ constraint.frag applies (DEVIATIONS N-REF-3): lost (status 1): v = 0,
 position kept; degenerate (status 2): no correction, v = P.
 
 The particle at one atom's centre and midway between two atoms are
-tests/test_surface.py::test_particle_at_atom_centre_is_degenerate_not_nan and
+tests/study/test_surface.py::test_particle_at_atom_centre_is_degenerate_not_nan and
 ::test_particle_midway_between_equal_atoms; out of reach is
 ::test_particle_out_of_reach_is_lost_and_kept."""
 import numpy as np

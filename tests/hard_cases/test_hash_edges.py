@@ -3,7 +3,7 @@ GPU: atoms exactly on cell faces, coordinates at and beyond the exact range
 |Bx| p1 + |By| p2 + |Bz| p3 + h <= 2^24 (glsl/hash.glsl), cells beyond
 +-2^24, hash sizes of 1 and near 2^24.
 
-The CPU side of the same edges is tests/test_hash.py (test_cell_boundaries_exact,
+The CPU side of the same edges is tests/study/test_hash.py (test_cell_boundaries_exact,
 test_float_hash_equals_exact_in_range, test_hash_always_in_range,
 test_contract_needs_the_partial_sums, test_bad_input_errors)."""
 import numpy as np

@@ -1,4 +1,4 @@
-"""Shader programs built from the wrong files (found by tests/test_fuzz_api.py).
+"""Shader programs built from the wrong files (found by tests/study/test_fuzz_api.py).
 
 Mesa 22.3's llvmpipe reads freed memory in glLinkProgram when one stage was
 compiled from the other stage's source (AddressSanitizer: heap-use-after-free

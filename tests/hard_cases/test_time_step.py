@@ -3,10 +3,10 @@ hash cell per step.
 
 Surface: Eq 33's feedback F' = -phi (F - T) integrated by Euler gives
 (F - T) <- (1 - phi dt) (F - T) to first order: stable for phi dt < 2,
-which sp_surface_create enforces (tests/test_surface.py::test_bad_surface_parameters
+which sp_surface_create enforces (tests/study/test_surface.py::test_bad_surface_parameters
 checks phi = 50). Atoms: sp_atoms_max_dt (DEVIATIONS N-ATOMS-2;
-tests/test_atoms.py::test_dt_too_large_rejected). Atoms at 10^4 units/s
-are tests/test_surface.py::test_very_fast_atoms_are_clipped_not_thrown."""
+tests/study/test_atoms.py::test_dt_too_large_rejected). Atoms at 10^4 units/s
+are tests/study/test_surface.py::test_very_fast_atoms_are_clipped_not_thrown."""
 import numpy as np
 import pytest
 

@@ -5,7 +5,7 @@ No maintained reader on PyPI serves this Python: partio 1.0.0 ships wheels
 for CPython 3.6-3.9 only, and the reader inside pysplashsurf (bgeo.py, from
 the Blender sequence loader) misreads float and int attributes of more
 than one component and rejects files with primitives. This reader is
-tested against files partio and splashsurf wrote (tests/test_io.py).
+tested against files partio and splashsurf wrote (tests/lib/test_io.py).
 
 Layout (all big-endian, 32-bit words):
     "Bgeo" 'V' version(=5) nPoints nPrims nPointGroups nPrimGroups

@@ -11,8 +11,8 @@ from surfpart import scene as S
 from surfpart.io import write_ply, write_vtk
 from surfpart.scene import EFFECTS, VARIANTS, SceneError, atom_frame, initial_atoms, load_scene, parse_overrides, parse_scene, scripted_motion
 
-ROOT = Path(__file__).resolve().parent.parent
-DATA = Path(__file__).parent / "data"
+ROOT = Path(__file__).resolve().parents[2]
+DATA = Path(__file__).resolve().parents[1] / "data"
 SCENES = sorted(glob.glob(str(ROOT / "scenes" / "*.toml")))
 SHIPPED = ["default", "bullet", "two_blobs", "two_blobs_dispersion", "drop", "metaballs",
            "lod_1", "lod_2", "lod_3"]

@@ -51,7 +51,7 @@ class FakeRequest:
             return self.update
 
     class _Node:
-        nodeid = "tests/test_scene.py::test_default[egl]"
+        nodeid = "tests/lib/test_scene.py::test_default[egl]"
 
     def __init__(self, update):
         self.config = self._Config(update)
@@ -276,7 +276,7 @@ def test_assert_golden_check_and_update_modes(store):
     img = _image()
     with pytest.raises(G.GoldenMissing) as ei:
         G.assert_golden("t-a", img, INFO, FakeRequest(update=False))
-    assert ("-m pytest 'tests/test_scene.py::test_default[egl]' --update-goldens"
+    assert ("-m pytest 'tests/lib/test_scene.py::test_default[egl]' --update-goldens"
             in str(ei.value))
     assert "--update-goldens" in str(ei.value)
     with pytest.raises(G.GoldenMissing):   # option not registered at all

@@ -1,6 +1,6 @@
 """The figures command (issues 5 and 6) in its quick size: images are
 written and the report puts each beside the thesis' caption. The images of
-the figures are guarded by the scene goldens (tests/test_render.py)."""
+the figures are guarded by the scene goldens (tests/study/test_render.py)."""
 from surfpart_study.repro.figures import repro_figures
 
 

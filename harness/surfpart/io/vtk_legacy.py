@@ -13,7 +13,7 @@ AssertionError on VTK 5.1 files with blank lines between sections (as
 ParaView writes them, e.g. splashsurf's data/cube_8_particles.vtk), and its
 meshio.read() ends the process (sys.exit) on a file it cannot read. It
 reads VTU (io/vtu.py) and serves the tests as an independent reader of the
-legacy files it does read (tests/test_io.py).
+legacy files it does read (tests/lib/test_io.py).
 """
 import re
 

@@ -14,7 +14,7 @@ Held against independent references:
 - the default stays the float hash: no integer operation is compiled into
   the constraint shader unless asked for.
 The surface step with the uint32 hash is held to the float64 reference in
-tests/test_surface.py (test_one_step_matches_float64_reference).
+tests/study/test_surface.py (test_one_step_matches_float64_reference).
 """
 import numpy as np
 import pytest

@@ -4,7 +4,7 @@ and the corrections of the thesis cost and buy.
   accumulation   pass 2's blend target: RGBA16F (the faithful one, a GeForce
                  6 blended FP16 only) against RGBA32F (the option outside the
                  profile). On a plane facing the projection (the
-                 configuration of tests/test_distribution.py, where the
+                 configuration of tests/study/test_distribution.py, where the
                  search finds every pair) the forces and densities against
                  the float64 brute force (Eq 45-46) and the derived rounding
                  bound; on the default blob the evenness, surface error and

@@ -1,4 +1,4 @@
-"""Smoke tests of the benchmark reports (surfpart_study/bench/constraint.py,
+"""Smoke tests of the benchmark reports (harness/surfpart_study/bench/constraint.py,
 pipeline.py, effects.py, tables.py, accuracy.py): each quick run writes
 its CSVs, report.md and plots, well formed, finite, naming the renderer,
 and the counts and measures in them hold what the method says (passes that
@@ -17,7 +17,7 @@ import subproc
 from surfpart import errors
 from surfpart_study.bench import accuracy, constraint, effects, pipeline, splashsurf, tables, tangential
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PNG = b"\x89PNG\r\n\x1a\n"
 
 

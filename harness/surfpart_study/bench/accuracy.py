@@ -585,7 +585,7 @@ def _accumulation_text(plane, timing):
             "default); RGBA32F is the option outside the Shader Model 3.0 profile "
             "(docs/SM3_PROFILE.md). The rows above: the default blob, a quarter of the particles, "
             "h' = 0.7, 512-pixel position image, as the position-image rows. On the plane of "
-            "tests/test_distribution.py (576 particles facing the projection, none sharing a "
+            "tests/study/test_distribution.py (576 particles facing the projection, none sharing a "
             "pixel, so the search finds every pair), against the float64 brute force "
             "(ref.repulsion_density); within_derived_bound: the fraction of particles inside "
             "ref.accumulation_bound (2 k 2^-11 sum |term| for fp16, 2^-24 for fp32) plus 1e-4:", "",

@@ -110,16 +110,16 @@ def test_no_function_local_project_imports():
     sits at the top of its module."""
     found = []
     for pkg in PACKAGES:
-        for f in sorted((paths.ROOT / pkg).rglob("*.py")):
+        for f in sorted((paths.ROOT / "harness" / pkg).rglob("*.py")):
             found += _local_project_imports(f)
     assert found == []
 
 
 def test_local_import_finder_finds_one(tmp_path):
-    f = paths.ROOT / "surfpart" / "_layout_fixture_tmp.py"
+    f = paths.ROOT / "harness" / "surfpart" / "_layout_fixture_tmp.py"
     try:
         f.write_text("def f():\n    from . import errors\n    return errors\n")
-        assert _local_project_imports(f) == ["surfpart/_layout_fixture_tmp.py:2"]
+        assert _local_project_imports(f) == ["harness/surfpart/_layout_fixture_tmp.py:2"]
     finally:
         f.unlink()
 
@@ -165,3 +165,35 @@ def test_one_command_line_entry():
     r = subprocess.run([sys.executable, "-m", "surfpart", "--help"], capture_output=True, text=True,
                        cwd=paths.ROOT, timeout=120)
     assert r.returncode == 0 and "longrun" in r.stdout
+
+
+# The design card's top level, plus the data, the docs and the scenes; the
+# rest are the usual files of a Python/C project.
+TOP_LEVEL = {"Makefile", "csrc", "glsl", "harness", "tests", "golden", "scenes", "data", "docs",
+             "README.md", "CHANGELOG.md", "pyproject.toml", "requirements.txt"}
+
+
+def test_top_level_is_the_design_card():
+    top = {p.relative_to(paths.ROOT).parts[0] for p in _tracked_files()}
+    top = {t for t in top if not t.startswith(".")}
+    assert top <= TOP_LEVEL, sorted(top - TOP_LEVEL)
+    assert {"Makefile", "csrc", "glsl", "harness", "tests", "golden"} <= top
+
+
+def _imported_roots(path):
+    roots = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            roots.add(node.module.split(".")[0])
+        elif isinstance(node, ast.Import):
+            roots |= {a.name.split(".")[0] for a in node.names}
+    return roots
+
+
+def test_library_tests_need_only_the_library():
+    """tests/lib/ guards the library alone: the import rule holds there too
+    (its shared helpers tests/*.py included)."""
+    files = sorted((paths.ROOT / "tests" / "lib").rglob("*.py")) + sorted((paths.ROOT / "tests").glob("*.py"))
+    bad = [str(f.relative_to(paths.ROOT)) for f in files if "surfpart_study" in _imported_roots(f)]
+    assert bad == []
+    assert "surfpart_study" in _imported_roots(paths.ROOT / "tests" / "study" / "test_layout.py")

@@ -23,7 +23,7 @@ on a grid of spacing h / VOXELS_PER_RADIUS around the atoms (each atom adds
 its kernel to the voxels within h: CPU work per atom, none per particle) and
 the iso-surface F = T is marching-cubed (scikit-image); its triangles' area
 is A. For a lone atom (a sphere of radius h sqrt(1 - T^(1/3)), N-REF-1) the
-default grid measures A within 1 % (tests/test_sizing.py).
+default grid measures A within 1 % (tests/study/test_sizing.py).
 """
 import math
 from dataclasses import asdict, dataclass

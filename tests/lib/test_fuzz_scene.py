@@ -41,7 +41,7 @@ from surfpart import scene as sc
 from surfpart.io import AtomFileError, SUFFIXES, read_points
 from surfpart.scene import SceneError, parse_scene
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 N_FUZZ_TESTS = 6
 COUNTS = Counter()
 # Under make test-asan every malloc goes through ASan, which aborts the

@@ -11,7 +11,7 @@ from hypothesis.extra import numpy as hnp
 
 from surfpart.io import AtomFileError, read_points, write_ply, write_vtk
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 X5 = np.load(DATA / "expected_positions.npy")
 V5 = np.load(DATA / "expected_velocities.npy")
 

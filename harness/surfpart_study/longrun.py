@@ -100,7 +100,7 @@ FULL = (
      "overrides": {"effects.probes.enabled": True, "effects.probes.adapt": True,
                    "effects.probes.initial_count": 4096}},
 )
-# The reduced configuration of tests/test_longrun.py.
+# The reduced configuration of tests/study/test_longrun.py.
 QUICK = (
     {"scene": "scenes/bullet.toml", "steps": 500, "particle_count": 1024, "every": 20},
     {"scene": "scenes/drop.toml", "steps": 500, "particle_count": 1024, "every": 20},
@@ -496,7 +496,7 @@ def _g(x, fmt=".3g"):
 
 def report_md(results, failures=()):
     lines = ["# Long runs", "",
-             "Invariants checked at every sample (surfpart_study/longrun.py; docs/HARD_CASES.md):",
+             "Invariants checked at every sample (harness/surfpart_study/longrun.py; docs/HARD_CASES.md):",
              "finite state (16 channels), position.w = status + 4 stuck, |v| <= max|v_atom| + R + max_step/dt "
              "(R: the repulsion limit), lost fraction, residual |F - T| / T (float64 reference).", "",
              "The residual is measured against the atoms of the current frame; 'lead' against "
@@ -545,7 +545,7 @@ def add_arguments(p):
     """The `surfpart longrun` options."""
     p.add_argument("--full", action="store_true",
                    help="bullet and drop 10^4 steps, default 10^5 steps (see FULL)")
-    p.add_argument("--quick", action="store_true", help="the reduced size of tests/test_longrun.py")
+    p.add_argument("--quick", action="store_true", help="the reduced size of tests/study/test_longrun.py")
     p.add_argument("--scene", action="append", default=[], help="a scene file (repeatable)")
     p.add_argument("--steps", type=positive_int, default=1000)
     p.add_argument("--particles", type=positive_int, default=None, help="override surface.particle_count")

@@ -1,4 +1,4 @@
-"""SPH fluid atoms (csrc/atoms.c, surfpart/atoms.py) against independent
+"""SPH fluid atoms (csrc/atoms.c, harness/surfpart/atoms.py) against independent
 float64 NumPy references of thesis section 2."""
 import math
 

@@ -1,6 +1,6 @@
 """Issue 16: the gather variant of pass 2 (`search = "gather"`, DEVIATIONS
 N-NEIGH-GATHER) against the same float64 brute force as the scatter pass
-(tests/test_distribution.py): on a plane facing the projection with no two
+(tests/study/test_distribution.py): on a plane facing the projection with no two
 particles in one pixel both find every pair within h'; the gather pass
 sums in float32 without blending, so its force and density hold the
 scatter pass's fp32 tolerance. Then the difference that defines it: a

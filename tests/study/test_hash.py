@@ -1,4 +1,4 @@
-"""The spatial hash (csrc/hash.c, surfpart/spatial_hash.py, glsl/hash.glsl)
+"""The spatial hash (csrc/hash.c, harness/surfpart/spatial_hash.py, glsl/hash.glsl)
 against exact integer references of thesis 3.6.2-3.6.3."""
 import math
 import re
@@ -13,7 +13,7 @@ from surfpart import errors
 from surfpart import spatial_hash as hg
 from surfpart.spatial_hash import SpatialHash
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 P = np.array([hg.P1, hg.P2, hg.P3], dtype=np.int64)
 TWO24 = 1 << 24
 HASH_SIZES = [1, 2, 689, 1019, 6067, 99817, 1 << 20, 12345677]

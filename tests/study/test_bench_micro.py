@@ -1,4 +1,4 @@
-"""Smoke tests of the lookup and scaling benchmarks (surfpart_study/bench/lookups.py,
+"""Smoke tests of the lookup and scaling benchmarks (harness/surfpart_study/bench/lookups.py,
 scaling.py): the quick runs write well-formed files and say which renderer
 made them. No test asserts a timing; the lookup shader's read-back check
 against NumPy is a correctness check and is asserted."""
@@ -15,7 +15,7 @@ from conftest import backend_name
 import subproc
 from surfpart_study.bench import lookups, scaling
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PNG = b"\x89PNG\r\n\x1a\n"
 
 

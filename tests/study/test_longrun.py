@@ -1,4 +1,4 @@
-"""Long runs at a reduced size (surfpart_study/longrun.py QUICK: bullet and drop 500
+"""Long runs at a reduced size (harness/surfpart_study/longrun.py QUICK: bullet and drop 500
 surface steps at 1024 particles, the default scene 600 steps at 512; about
 25 s on llvmpipe): the invariants hold at every check and stay flat.
 

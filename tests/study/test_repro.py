@@ -1,4 +1,4 @@
-"""surfpart_study/repro/tables.py: Tables 1-4 of the thesis (3.7.2) beside ours."""
+"""harness/surfpart_study/repro/tables.py: Tables 1-4 of the thesis (3.7.2) beside ours."""
 import csv
 
 import pytest

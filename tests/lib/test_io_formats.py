@@ -19,7 +19,7 @@ from surfpart.io import AtomFileError, SUFFIXES, WRITABLE, read_points, write_bg
 
 from subproc import run
 
-OTHER = Path(__file__).parent / "data" / "splashsurf"
+OTHER = Path(__file__).resolve().parents[1] / "data" / "splashsurf"
 
 
 def _error(path):

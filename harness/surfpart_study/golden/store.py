@@ -303,7 +303,7 @@ def _update_hint(name: str, nodeid: str | None = None) -> str:
         lines.append("    " + PYTEST_UPDATE.format(nodeid=shlex.quote(nodeid)))
     lines.append("    " + CLI_UPDATE.format(name=name)
                  + ("" if name in _REGISTRY else
-                    "   (needs a producer registered in surfpart_study/golden/cases.py)"))
+                    "   (needs a producer registered in harness/surfpart_study/golden/cases.py)"))
     return "\n".join(lines)
 
 
