@@ -1,5 +1,5 @@
 /* adapt.c - probes for the parts of the iso-surface that no particle has
- * found (issue 18; van Kooten 2006, 4.2 "Disconnected components and new
+ * found (van Kooten 2006, 4.2 "Disconnected components and new
  * holes": "it might be the case that no surface particles will ever be
  * positioned on this new surface"). Beyond the thesis, inside the Shader
  * Model 3.0 profile (DEVIATIONS N-PROBE-1):

@@ -1,5 +1,5 @@
-/* approx.c - the per-cell records of the approximations of thesis 3.8
- * (issue 8), built on the CPU in the same sp_hash_build as the hash.
+/* approx.c - the per-cell records of the approximations of thesis 3.8,
+ * built on the CPU in the same sp_hash_build as the hash.
  *
  * One record per grid cell of a method-B hash (each atom is in one cell),
  * or with merge_buckets one per bucket (colliding grid cells merged, the

@@ -1,4 +1,4 @@
-/* approx_internal.h - the per-cell records of 3.8 (issue 8) shared by
+/* approx_internal.h - the per-cell records of 3.8 shared by
  * hash.c (which builds them in sp_hash_build) and surface.c (which uploads
  * them). Not installed. */
 #ifndef SURFPART_APPROX_INTERNAL_H

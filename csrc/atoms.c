@@ -304,7 +304,7 @@ static void evaluate_sph(sp_atoms *a)
 /* A double as a finite float: NaN becomes 0, beyond +-FLT_MAX is clamped.
  * Accepted inputs can still overflow float in an update (a wall 3e38 away
  * gives an acceleration of 1e40); the state must stay finite whatever
- * happens (issue 9: found by tests/study/test_fuzz_api.py). */
+ * happens (found by tests/study/test_fuzz_api.py). */
 static float finite_f(double v)
 {
     if (v != v) return 0.0f;

@@ -165,7 +165,7 @@ struct sp_hash {
     float *sorted_cells;            /* 3 per element, bucket order (scratch) */
     int *pool_atom;                 /* atom index of each pool element */
     int *start;                     /* hash_size + 1 */
-    sp__cells cells;                /* issue 8: per-cell records (csrc/approx.c), off by default */
+    sp__cells cells;                /* per-cell records (csrc/approx.c), off by default */
 };
 
 void sp_hash_desc_defaults(sp_hash_desc *d)
@@ -428,7 +428,7 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
     memmove(start + 1, start, (size_t)nb * sizeof(int));
     start[0] = 0;
 
-    /* issue 8: the per-cell records, from the pools just sorted (sorted_cells
+    /* the per-cell records, from the pools just sorted (sorted_cells
      * is still in pool order here; the table loop below sorts it) */
     hs->cells.built = 0;
     if (hs->cells.d.enabled)
@@ -573,7 +573,7 @@ sp_result sp__hash_desc(sp_hash *hs, sp_hash_desc *out)
     return SP_OK;
 }
 
-/* ---------------------------------------------------------------- per-cell records (issue 8) */
+/* ---------------------------------------------------------------- per-cell records */
 
 sp_result sp_hash_set_cells(sp_hash *hs, const sp_hash_cells_desc *desc)
 {

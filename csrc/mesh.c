@@ -1,5 +1,5 @@
 /* mesh.c - a triangle mesh drawn through the same camera as the surface
- * particles (issue 17: splashsurf's marching-cubes surface beside ours).
+ * particles (splashsurf's marching-cubes surface beside ours).
  * Not part of the thesis' pipeline: a viewer for a peer's output, with its
  * own vertex and index buffers, framebuffer and depth buffer, so the GPGPU
  * draw path (draw.c) is untouched. Flat shading from the screen-space

@@ -8,7 +8,7 @@
  *           particle stored there, by additive blending (glsl/repulsion.*);
  *   then:   each particle reads its own sums back through the stored
  *           projection and integrates P_repulsion (repulsion_integrate.frag).
- * The gather search (SP_SEARCH_GATHER, issue 16) replaces pass 2 and the
+ * The gather search (SP_SEARCH_GATHER) replaces pass 2 and the
  * read-back by one fullscreen pass: each particle reads the pixels its disc
  * covers and sums Eq 45-46 itself (repulsion_gather.frag).
  * The projection direction changes every step unless fixed_projection is

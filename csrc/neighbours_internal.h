@@ -15,7 +15,7 @@ struct sp_neighbours {
     sp_texture *repulsion_alt;/* the other half of the P_repulsion ping-pong */
     sp_program *positions[SP_MAX_LAYERS];  /* pass 1 of each layer (k >= 1: peeled, positions_peel.frag) */
     sp_program *repulsion, *integrate, *dispersion;
-    sp_program *gather;       /* SP_SEARCH_GATHER: pass 2 and Eq 47 in one (issue 16); else NULL */
+    sp_program *gather;       /* SP_SEARCH_GATHER: pass 2 and Eq 47 in one; else NULL */
     float centre[3], bound;
     int have_bounds;
     float ortho[16];

@@ -1,5 +1,5 @@
 /* neighbours_sizes.c - changing h', the position image's resolution and
- * the repulsion strength of a live neighbour search (issue 14: sizes that
+ * the repulsion strength of a live neighbour search (sizes that
  * follow the surface are re-evaluated when it grows or shrinks). The
  * particles' P_repulsion is kept; the pass-1 and pass-2 images are made
  * anew only when the resolution changes. */

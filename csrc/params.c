@@ -98,7 +98,7 @@ static sp__param sp__table[] = {
     P(sp_neighbours_desc, "", max_speed, SP_PARAM_FLOAT, 0, INF, 0, 1, 1, 0,
       "|P_repulsion| is clamped to this; 0: 0.25 h' / dt (N-NEIGH-3)"),
     P(sp_neighbours_desc, "", layers, SP_PARAM_INT, 1, 4, 0, 0, 0, 0,
-      "depth-peeled pass-1 layers (issue 16, N-NEIGH-PEEL); 4: the Shader Model 3.0 render targets of pass 2"),
+      "depth-peeled pass-1 layers (N-NEIGH-PEEL); 4: the Shader Model 3.0 render targets of pass 2"),
     P(sp_neighbours_desc, "", seed, SP_PARAM_UINT, 0, 4294967295.0, 0, 0, 0, 0, "projection directions, dispersion draws"),
 
     /* sp_camera: the point-sprite render (csrc/render.c) */

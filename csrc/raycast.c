@@ -1,6 +1,6 @@
 /* raycast.c - the iso-surface F = T ray-cast at a camera through the
  * uploaded spatial hash (glsl/raycast.frag): the picture of the visible
- * surface the rendered particles should cover (issue 14, coverage; not a
+ * surface the rendered particles should cover (coverage; not a
  * thesis pass). Its program is built on the first sp_raycast_create, so a
  * run that never measures coverage never compiles it. */
 #include "surface_internal.h"

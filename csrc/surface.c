@@ -83,7 +83,7 @@ sp_result sp__surface_draw(sp_surface *s, sp_program *p, sp_texture **t, int n, 
     return sp_draw(s->ctx, p, t, n, d);
 }
 
-/* The defines of the constraint program; issue 8's SP_APPROX* lines only
+/* The defines of the constraint program; SP_APPROX* lines only
  * when an approximation or the lookup count is on, so the default program
  * is the one built before. */
 static void sp__constraint_defines(const sp_surface *s, char *defines, size_t size)
@@ -210,7 +210,7 @@ sp_result sp__check_loop_budget(const sp_surface *s, const sp_approx_desc *appro
     if (budget <= 0) return SP_OK;
     int64_t corners = s->desc.hash_method == SP_HASH_B ? 8 : 1;
     int64_t walks = approx->mode != SP_APPROX_EXACT ? 2 : 1;
-    /* issue 18: a probe evaluates F at newton_steps + 1 more points (adapt.c) */
+    /* a probe evaluates F at newton_steps + 1 more points (adapt.c) */
     int64_t probe = s->probe.probes_per_step > 0 ? s->probe.newton_steps + 2 : 1;
     walks *= probe;
     int64_t need = corners * walks * largest + SP_LOOP_MARGIN;
@@ -261,7 +261,7 @@ sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
     SP_TRY(sp__check_loop_budget(s, &s->approx, st.max_bucket_elements));
     size_t tn = (size_t)st.table_width * st.table_height * 4u;
     size_t pn = (size_t)st.pool_width * st.pool_height * 4u;
-    /* issue 8: an approximation needs the hash's cell records */
+    /* an approximation needs the hash's cell records */
     const sp__cells *cells = NULL;
     if (s->approx.mode == SP_APPROX_AMA || s->approx.mode == SP_APPROX_MULTIPOLE) {
         cells = sp__hash_cells(hash);
@@ -361,7 +361,7 @@ void sp__set_hash_uniforms(sp_surface *s, sp_program *p)
     sp_program_set_texture(p, "u_atom_vel", 4, s->pool_vel);
 }
 
-/* issue 8: the uniforms of ama.glsl, multipole.glsl and cell_records.glsl */
+/* the uniforms of ama.glsl, multipole.glsl and cell_records.glsl */
 static void sp__set_approx_uniforms(sp_surface *s, sp_program *p)
 {
     const sp_approx_desc *a = &s->approx;
@@ -491,7 +491,7 @@ sp_result sp_surface_step(sp_surface *s, int steps)
          * distribution passes, never in this draw. */
         float step_no = (float)(s->stats.steps % 65536);
         sp_program_set_float(p, "u_step", 1, &step_no);
-        SP_TRY(sp__probe_before_step(s, p));   /* issue 18; nothing when the probes are off */
+        SP_TRY(sp__probe_before_step(s, p));   /* nothing when the probes are off */
         sp_result r = sp__surface_draw(s, p, targets, 3, &dd);
         if (r != SP_OK) return sp__fail(r, "constraint pass: %s", sp_last_error());
         s->cur = 1 - s->cur;

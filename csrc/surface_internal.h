@@ -23,12 +23,12 @@ struct sp_surface {
     sp_surface_stats stats;
     float *staging;               /* reused host buffer for uploads */
     size_t staging_floats;
-    /* issue 8: the approximation of 3.8 (sp_surface_set_approx); zero: exact */
+    /* the approximation of 3.8 (sp_surface_set_approx); zero: exact */
     sp_approx_desc approx;
     sp_texture *records;          /* cell records (csrc/approx.c), approx modes only */
     int cells_uploaded;           /* the table's z, w and the records match the last hash */
     float sphere_radius, cell_volume, cells_merged;
-    /* issue 18: probes for components no particle has found (csrc/adapt.c) */
+    /* probes for components no particle has found (csrc/adapt.c) */
     sp_probe_desc probe;          /* probes_per_step 0: off */
     sp_texture *occupancy;        /* particles per occupancy bucket, RGBA16F */
     sp_program *occupancy_pass;

@@ -183,7 +183,7 @@ SP_API sp_result sp_context_get_object_counts(sp_context *ctx, sp_object_counts 
 /* glFinish: the timing fence on renderers whose timer queries do not cover
  * rasterisation (llvmpipe). */
 SP_API sp_result sp_context_finish(sp_context *ctx);
-/* GL_TIME_ELAPSED around the GL work between begin and end (issue 16): the
+/* GL_TIME_ELAPSED around the GL work between begin and end: the
  * clock for a pass on a hardware GPU. On llvmpipe it misses the deferred
  * rasterisation (use sp_context_finish and a CPU clock there). One timer per
  * context: begin while one runs, or end without one, is SP_ERR_STATE. end
@@ -201,7 +201,7 @@ typedef enum sp_format {
                                are read in the vertex stage too, and a GeForce 6 fetched 32-bit
                                float textures only there (outside the Shader Model 3.0 profile);
                                the default blend target of pass 2 (sp_neighbours_desc) */
-    SP_FORMAT_RGBA8 = 2     /* 8-bit unsigned normalised: a display target only (issue 16: the
+    SP_FORMAT_RGBA8 = 2     /* 8-bit unsigned normalised: a display target only (the
                                render's candidate target, bench render); read back as floats in
                                [0, 1] in steps of 1/255; never a state or data texture */
 } sp_format;
@@ -497,7 +497,7 @@ typedef struct sp_surface_desc {
                                 constraint shader is compiled for one), default 0 (FLOAT) */
     int atoms_at_rest;       /* 1: the uploaded atoms rest during the steps (they jump once a
                                 frame, as a played file sequence does): Eq 36 without its
-                                F^q q' term, P_env still advects along the surface (issue 17,
+                                F^q q' term, P_env still advects along the surface (see
                                 DEVIATIONS N-SEQ-VELOCITY); 0 (default): the thesis' Eq 36 */
     unsigned zero_is_value;  /* SP_SURFACE_ZERO_* bits: those fields hold a real 0 */
 } sp_surface_desc;
@@ -580,7 +580,7 @@ SP_API sp_texture *sp_surface_texture(sp_surface *s, int which);
 /* sp_neighbours_desc.zero_is_value bits */
 #define SP_NEIGHBOURS_ZERO_DAMPING (1u << 0)  /* damping 0: Eq 47 exactly */
 
-/* sp_neighbours_desc.search: how pass 2 finds the pairs (issue 16) */
+/* sp_neighbours_desc.search: how pass 2 finds the pairs */
 typedef enum sp_neighbour_search {
     SP_SEARCH_SCATTER = 0,   /* 3.6.4 as printed: a point sprite per base particle adds its Eq 45-46
                                 terms to the particle stored at each pixel of its disc (additive
@@ -605,7 +605,7 @@ typedef struct sp_neighbours_desc {
     float max_speed;         /* |P_repulsion| is clamped to this, default 0.25 h' / dt: the
                                 repulsion limit (a particle moves at most h'/4 a step by repulsion) */
     uint32_t seed;           /* for the projection directions and the dispersion draws */
-    /* Issue 15. Each flag 0 is the default; docs/DEVIATIONS.md names the entry. */
+    /* Each flag 0 is the default; docs/DEVIATIONS.md names the entry. */
     int accumulate_fp32;     /* 1: pass 2 blends into RGBA32F, a measured option outside the
                                 Shader Model 3.0 profile (the GeForce 6 blended FP16 targets
                                 only); 0: RGBA16F, the faithful default (N-SM3-BLEND) */
@@ -615,11 +615,11 @@ typedef struct sp_neighbours_desc {
                                 pass 1 stored there (3.6.4 as printed); 0: only its own (N-NEIGH-1) */
     int tangent_plane_dispersion; /* 1: a dispersed particle goes to j's tangent plane at h'
                                 (Figure 37 as printed); 0: tilted into the surface (N-DISP-1) */
-    int search;              /* sp_neighbour_search; default 0, the scatter pass of 3.6.4 (issue 16) */
+    int search;              /* sp_neighbour_search; default 0, the scatter pass of 3.6.4 */
     int layers;              /* depth-peeled pass-1 layers K in [1, 4], default 1 (3.6.4's single
                                 image): layer k holds the front-most particle of each pixel that
                                 layers 0..k-1 did not store; pass 2 splats into one target per layer
-                                (the SM 3.0 limit of 4), the gather pass reads them all (issue 16,
+                                (the SM 3.0 limit of 4), the gather pass reads them all (
                                 DEVIATIONS N-NEIGH-PEEL) */
     unsigned zero_is_value;  /* SP_NEIGHBOURS_ZERO_* bits: those fields hold a real 0 */
 } sp_neighbours_desc;
@@ -632,7 +632,7 @@ typedef struct sp_neighbours_stats {
     double integrate_ms;
     double dispersion_ms;
     int point_size;          /* pass 2 sprite diameter in pixels (scatter) */
-    /* issue 16, the per-pass profile (with the surface's timing flag): */
+    /* the per-pass profile (with the surface's timing flag): */
     double pass1_ms;         /* pass 1 alone */
     double pass2_ms;         /* pass 2 alone: the scatter sprites, or the gather pass (Eq 47 included) */
     int window;              /* gather: the most pixels one row or column of the window can hold */
@@ -663,14 +663,14 @@ SP_API sp_result sp_neighbours_read(sp_neighbours *n, float *image, float *accum
 /* The same for layer `layer` in [0, layers) of a depth-peeled image (layer 0: sp_neighbours_read). */
 SP_API sp_result sp_neighbours_read_layer(sp_neighbours *n, int layer, float *image, float *accum);
 SP_API sp_result sp_neighbours_get_stats(sp_neighbours *n, sp_neighbours_stats *out);
-/* Issue 14 (sizes that follow the surface): sets h', the position image's
+/* Sizes that follow the surface: sets h', the position image's
  * resolution and c of Eq 45-46 of a live search, each with the bounds of
  * sp_neighbours_create; 0 keeps a value. P_repulsion is kept; the images
  * are made anew when the resolution changes; max_speed keeps its ratio to
  * h'. */
 SP_API sp_result sp_neighbours_set_sizes(sp_neighbours *n, float radius, int resolution, float strength);
 
-/* ---------------------------------------------------------------- iso-surface ray cast (issue 14)
+/* ---------------------------------------------------------------- iso-surface ray cast
  *
  * The surface F = T (Eq 43, Eq 24) ray-cast at a camera through the uploaded
  * hash (glsl/raycast.frag): the visible iso-surface the rendered particles
@@ -701,7 +701,7 @@ SP_API void sp_raycaster_destroy(sp_raycaster *r);
 SP_API sp_result sp_raycaster_render(sp_raycaster *r, const sp_camera *camera, const sp_raycast_desc *desc,
                                      sp_texture *target, sp_raycast_info *info);
 
-/* ================================================================ approximations of 3.8 (issue 8)
+/* ================================================================ approximations of 3.8
  *
  * Per-cell records built beside a method-B hash (csrc/approx.c), and a
  * surface option that replaces the atoms of a particle's neighbouring cells
@@ -785,7 +785,7 @@ typedef struct sp_approx_desc {
 SP_API sp_result sp_surface_set_approx(sp_surface *s, const sp_approx_desc *desc);
 SP_API sp_result sp_surface_get_approx(sp_surface *s, sp_approx_desc *out);
 
-/* ---------------------------------------------------------------- probes (issue 18) */
+/* ---------------------------------------------------------------- probes */
 
 /* Finding the parts of the iso-surface that no particle has reached (van
  * Kooten 2006, 4.2: a droplet that separates, a hole that opens; beyond the
@@ -806,7 +806,7 @@ typedef struct sp_probe_desc {
     int newton_steps;       /* Newton steps of a probe onto F = T, [1, 64]; 0: 8 */
     float accept_below;     /* a probe lands where the 3 x 3 x 3 cells hold fewer particles than
                                this, [1, 1e6]; 0: 1 (none: only where no particle is) */
-    /* The adaptive count (issue 18, after Witkin and Heckbert; N-ADAPT-1): the
+    /* The adaptive count (after Witkin and Heckbert; N-ADAPT-1): the
      * particle count is a budget; a particle dies (status 1, stuck 4097: no
      * pass sees it) where its Eq 45 density sigma exceeds death_sigma; a
      * dead texel is born where its probe lands (the test above), or beside
@@ -831,7 +831,7 @@ SP_API sp_result sp_surface_get_probe(sp_surface *s, sp_probe_desc *out);
 
 /* ---------------------------------------------------------------- meshes */
 
-/* A triangle mesh drawn through sp_camera (issue 17: a peer's surface, e.g.
+/* A triangle mesh drawn through sp_camera (a peer's surface, e.g.
  * splashsurf's marching cubes, beside the particles). vertices: vertex_count
  * x (x, y, z), finite; triangles: triangle_count x 3 indices below
  * vertex_count. Flat shaded and lit as the sprites are (camera.colour,

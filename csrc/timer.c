@@ -1,4 +1,4 @@
-/* timer.c - GL_TIME_ELAPSED queries (issue 16): the right clock for a pass
+/* timer.c - GL_TIME_ELAPSED queries: the right clock for a pass
  * on a hardware GPU, where glFinish + a CPU clock also counts the driver's
  * submission; on llvmpipe the query misses the deferred rasterisation, so
  * the benchmarks fence with glFinish there (surfpart_study.bench.common

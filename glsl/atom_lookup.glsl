@@ -33,7 +33,7 @@ uniform float u_query_radius;   // r of the query box (method B)
 
 void sp_visit_atom(vec3 p, vec3 a, vec3 v);
 
-// Issue 8 (3.8): SP_COUNT_LOOKUPS 1 counts the texels read per particle in
+// 3.8: SP_COUNT_LOOKUPS 1 counts the texels read per particle in
 // g_lookups = (table texels, atom pool texels, cell record texels, multipole
 // cells read atom by atom); SP_APPROX 1 (AMA, ama.glsl) or 2 (multipole,
 // multipole.glsl) replaces each neighbour cell of method B by its record,

@@ -1,4 +1,4 @@
-// cell_records.glsl - the per-cell records of 3.8 (issue 8, csrc/approx.c):
+// cell_records.glsl - the per-cell records of 3.8 (csrc/approx.c):
 // record r is the 6 texels 6r .. 6r + 5 of u_records,
 //   0 (grid cell centre xyz, cell key)   1 (average velocity xyz, atom count)
 //   2 (expansion centre o xyz, rho)      3 (M00, M10, Re M11, Im M11)

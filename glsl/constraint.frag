@@ -25,7 +25,7 @@
 // |F - T| / T > u_trap_residual; with re-seeding on, a particle lost or
 // trapped for u_trap_steps steps is placed inside a random atom's sphere and
 // finds the surface again (DEVIATIONS N-SURF-TRAP).
-// Issue 8 (3.8): SP_APPROX 1 (AMA, ama.glsl) and 2 (multipole,
+// 3.8: SP_APPROX 1 (AMA, ama.glsl) and 2 (multipole,
 // multipole.glsl) approximate a particle's neighbour cells; 2 and 3 (the
 // multipole's exact peer) use Eq 59's kernel 1/|x - a| (no radius, floored
 // at u_min_distance) for the atoms they read. SP_COUNT_LOOKUPS 1 writes the
@@ -116,7 +116,7 @@ float sp_rand(float a, float b, float c)
 #define SP_PROBE 0
 #endif
 #if SP_PROBE
-// Issue 18 (4.2's "disconnected components and new holes", beyond the
+// Probes (4.2's "disconnected components and new holes", beyond the
 // thesis: DEVIATIONS N-PROBE-1). u_occupancy counts the particles per bucket
 // of a float hash of cells of side u_occ_cell (occupancy.vert, drawn before
 // this step). A particle drawn at random with probability u_probe_rate, if
@@ -131,7 +131,7 @@ uniform float u_occ_hash;
 uniform float u_occ_cell;
 uniform float u_probe_rate;
 uniform float u_probe_accept;   // land where the 27 cells hold fewer particles than this
-// The adaptive count (issue 18, N-ADAPT-1): u_adapt > 0 makes the particle
+// The adaptive count (N-ADAPT-1): u_adapt > 0 makes the particle
 // count a budget and is the probability per step of a death or a fission.
 // A dead particle has status 1 (lost: no pass sees it) and the stuck count
 // SP_DEAD (never reached by counting, which stops at 4096); it is born where

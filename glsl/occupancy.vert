@@ -1,4 +1,4 @@
-// occupancy.vert - the occupancy pass of the probes (issue 18, csrc/adapt.c):
+// occupancy.vert - the occupancy pass of the probes (csrc/adapt.c):
 // every particle as one point at the texel of its occupancy bucket, the
 // float Eq 52-53 of hash.glsl over cells of side u_occ_cell; with additive
 // blending the texel counts the particles in its bucket. Lost particles

@@ -1,4 +1,4 @@
-// positions_peel.frag - pass 1 of a depth-peeled position image (issue 16,
+// positions_peel.frag - pass 1 of a depth-peeled position image (
 // DEVIATIONS N-NEIGH-PEEL; [effects.repulsion] layers = K): layer k keeps,
 // by the depth test, the front-most of the particles that the earlier
 // layers (SP_PEEL = k of them, u_layer0..) did not store at this pixel, so

@@ -1,5 +1,5 @@
 // positions_peel.vert - pass 1 of a deeper layer of a depth-peeled position
-// image (issue 16, DEVIATIONS N-NEIGH-PEEL): positions.vert, except that a
+// image (DEVIATIONS N-NEIGH-PEEL): positions.vert, except that a
 // particle an earlier layer stored already (SP_PEEL = k layers, found in
 // the 2 x 2 pixels nearest its projection as the read-back finds it) is
 // clipped in the vertex stage, so llvmpipe's point set-up (about 20 times

@@ -1,6 +1,6 @@
 // raycast.frag - the iso-surface F = T (Eq 43, Eq 24) ray-cast at a camera,
 // through the spatial hash (3.6.2-3.6.3, atom_lookup.glsl): the reference
-// picture of what the surface particles should cover (issue 14: coverage of
+// picture of what the surface particles should cover (coverage of
 // the visible iso-surface pixels). Not a thesis pass; nothing in the frame
 // loop runs it. Each fragment marches its view ray through the sphere that
 // holds every point with F > 0, in steps of u_step, and stops at the first

@@ -23,7 +23,7 @@ void main()
     // Outside the projected disc of radius h' plus half a pixel diagonal
     // (a stored particle lies anywhere in its pixel) and the rasteriser's
     // snap of both points, no particle can lie within h': skip the fetch
-    // (issue 16: the margin was a whole pixel, 12 % more fetches at 4.5 px).
+    // (the margin was a whole pixel, 12 % more fetches at 4.5 px).
     vec2 off = (gl_PointCoord - 0.5) * v_disc.x;
     if (dot(off, off) > (v_disc.y + SP_DISC_MARGIN) * (v_disc.y + SP_DISC_MARGIN)) discard;
     vec4 q = texture(u_image, gl_FragCoord.xy / u_image_size);

@@ -3,7 +3,7 @@
 // of its sphere of radius h' (the disc of Figure 19): the fewest pixels
 // that hold every pixel centre within h' pixels_per_unit + 1/2 (+ the
 // rasteriser's 1/512-pixel snap of either point) per axis of the centre,
-// ceil(2 h'_px + 1 + 1/64) on a side (issue 16: was 2 ceil(h'_px) + 2, up
+// ceil(2 h'_px + 1 + 1/64) on a side (was 2 ceil(h'_px) + 2, up
 // to 2 pixels wider).
 #include "particle_state.glsl"
 #include "projection.glsl"

@@ -1,4 +1,4 @@
-// repulsion_gather.frag - the gather variant of pass 2 (issue 16, DEVIATIONS
+// repulsion_gather.frag - the gather variant of pass 2 (DEVIATIONS
 // N-NEIGH-GATHER), a named option beside the scatter pass of 3.6.4
 // (`[effects.repulsion] search = "gather"`, SP_SEARCH_GATHER): each particle
 // reads the pixels of the pass-1 image that its disc of radius h' covers

@@ -33,7 +33,7 @@ uniform float u_strength;
 #define SP_LAYERS 1
 #endif
 #if SP_LAYERS > 1
-// A depth-peeled image (issue 16, DEVIATIONS N-NEIGH-PEEL): a particle
+// A depth-peeled image (DEVIATIONS N-NEIGH-PEEL): a particle
 // hidden in layer 0 is stored in at most one deeper layer; its sums are
 // that layer's.
 uniform sampler2D u_image1;

@@ -1,5 +1,5 @@
 // test_approx.frag - the lens geometry of glsl/ama.glsl on one distance per
-// texel, for tests/study/test_approx.py (issue 8). The texel's x is d, the
+// texel, for tests/study/test_approx.py. The texel's x is d, the
 // distance between the particle (sphere radius u_radius) and the grid cell
 // sphere's centre (radius u_sphere_radius).
 //   mode 0: (V, t, dV/dd, dt/dd) of sp_lens

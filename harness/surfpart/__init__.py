@@ -18,8 +18,8 @@ Modules, bottom up (one concept each):
   approx        the approximations of 3.8 (AMA, multipoles)
   io            atom files (npy, npz, PLY, VTK)
   scene         scene files: validation, defaults and bounds
-  sizing        the iso-surface's area, the even spacing d, the sizing rule (issue 14)
-  quality       coverage (GPU ray cast of F = T), evenness, residual (issue 14)
+  sizing        the iso-surface's area, the even spacing d, the sizing rule
+  quality       coverage (GPU ray cast of F = T), evenness, residual
   pipeline      the passes a scene's effects call for, the run report
   image, run    PNG output; the `run` command
   cli           the `surfpart` command line

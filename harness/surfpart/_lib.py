@@ -229,7 +229,7 @@ class NeighboursStats(C.Structure):
     ]
 
 
-# issue 8 (3.8): per-cell records and the approximation of the constraint
+# 3.8: per-cell records and the approximation of the constraint
 class HashCellsDesc(C.Structure):
     _fields_ = [("enabled", C.c_int), ("merge_buckets", C.c_int), ("sphere_radius", C.c_float)]
 
@@ -263,7 +263,7 @@ class ApproxDesc(C.Structure):
 
 
 class ProbeDesc(C.Structure):
-    """sp_probe_desc (issue 18, csrc/adapt.c): field order as in surfpart.h."""
+    """sp_probe_desc (csrc/adapt.c): field order as in surfpart.h."""
     _fields_ = [
         ("probes_per_step", C.c_int),
         ("cell_size", C.c_float),
@@ -293,7 +293,7 @@ class ParamInfo(C.Structure):
     ]
 
 
-# issue 14: the iso-surface ray cast (coverage reference picture)
+# the iso-surface ray cast (coverage reference picture)
 class RaycastDesc(C.Structure):
     _fields_ = [("centre", C.c_float * 3), ("radius", C.c_float), ("step", C.c_float)]
 
@@ -388,7 +388,7 @@ _SIGNATURES = {
     "sp_surface_read": (_R, [_P, c_float_p, c_float_p, c_float_p, c_float_p]),
     "sp_surface_write": (_R, [_P, c_float_p, c_float_p]),
     "sp_surface_render": (_R, [_P, C.POINTER(Camera), _P]),
-    # meshes (issue 17: a peer's surface through the same camera)
+    # meshes (a peer's surface through the same camera)
     "sp_mesh_create": (_R, [_P, c_float_p, C.c_int, C.POINTER(C.c_uint32), C.c_int, C.POINTER(_P)]),
     "sp_mesh_destroy": (None, [_P]),
     "sp_mesh_render": (_R, [_P, C.POINTER(Camera), _P]),
@@ -396,13 +396,13 @@ _SIGNATURES = {
     "sp_surface_get_stats": (_R, [_P, C.POINTER(SurfaceStats)]),
     "sp_surface_reset_stats": (_R, [_P]),
     "sp_surface_texture": (_P, [_P, C.c_int]),
-    # approximations of 3.8 (issue 8)
+    # approximations of 3.8
     "sp_hash_set_cells": (_R, [_P, C.POINTER(HashCellsDesc)]),
     "sp_hash_get_cells_stats": (_R, [_P, C.POINTER(HashCellsStats)]),
     "sp_hash_get_cell_textures": (_R, [_P, c_float_p, c_float_p]),
     "sp_surface_set_approx": (_R, [_P, C.POINTER(ApproxDesc)]),
     "sp_surface_get_approx": (_R, [_P, C.POINTER(ApproxDesc)]),
-    # probes for components no particle has found (issue 18)
+    # probes for components no particle has found
     "sp_probe_desc_defaults": (None, [C.POINTER(ProbeDesc), C.c_int]),
     "sp_surface_set_probe": (_R, [_P, C.POINTER(ProbeDesc)]),
     "sp_surface_get_probe": (_R, [_P, C.POINTER(ProbeDesc)]),
@@ -417,7 +417,7 @@ _SIGNATURES = {
     "sp_neighbours_read": (_R, [_P, c_float_p, c_float_p, c_float_p]),
     "sp_neighbours_get_stats": (_R, [_P, C.POINTER(NeighboursStats)]),
     "sp_neighbours_set_sizes": (_R, [_P, C.c_float, C.c_int, C.c_float]),
-    # iso-surface ray cast (issue 14)
+    # iso-surface ray cast
     "sp_raycaster_create": (_R, [_P, C.POINTER(_P)]),
     "sp_raycaster_destroy": (None, [_P]),
     "sp_raycaster_render": (_R, [_P, C.POINTER(Camera), C.POINTER(RaycastDesc), _P, C.POINTER(RaycastInfo)]),

@@ -1,4 +1,4 @@
-"""Atom frames (issue 17): a scene's SPH atoms written one file per frame,
+"""Atom frames: a scene's SPH atoms written one file per frame,
 and a folder (or pattern) of such files played back as one run.
 
     write_atom_frames(load_scene("scenes/dam_break.toml"), "out/dam_break")   # atoms_0000.vtk, ...
@@ -126,7 +126,7 @@ def sequence_scene(path, particle_radius=None, overrides=None, base_dir=None):
 # run report measured, static camera framing of frame 0's atoms.
 SEQUENCE_SCENE = """
 [scene]
-description = "an atom-file sequence played with temporal coherence (issue 17)"
+description = "an atom-file sequence played with temporal coherence"
 steps_per_frame = 6               # constraint steps a frame (bench splashsurf measures the residual they hold)
 distribution_steps_per_frame = 2  # the first two also spread the particles (repulsion)
 settle_steps = 60

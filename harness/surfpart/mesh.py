@@ -1,4 +1,4 @@
-"""A triangle mesh drawn through the particles' camera (issue 17): a peer's
+"""A triangle mesh drawn through the particles' camera: a peer's
 surface - splashsurf's marching cubes - rendered beside our frame, lit as
 the sprites are (csrc/mesh.c, glsl/mesh.*).
 

@@ -47,10 +47,10 @@ class Neighbours(_lib.Releasable):
     (Figure 37 as printed) instead of a place tilted into the surface;
     search: "scatter" (pass 2 of 3.6.4, blended sprites: the faithful
     default) or "gather" (each particle sums its neighbours in the pass-1
-    image itself and integrates Eq 47 in the same pass, issue 16; no
+    image itself and integrates Eq 47 in the same pass; no
     pass-2 accumulation to read); layers: K depth-peeled pass-1 layers in
     [1, 4] (1: 3.6.4's single image; layer k holds the front-most particle
-    of each pixel that the layers before it did not store, issue 16)."""
+    of each pixel that the layers before it did not store)."""
 
     ACCUMULATE = ("fp16", "fp32")
     SEARCH = ("scatter", "gather")
@@ -94,7 +94,7 @@ class Neighbours(_lib.Releasable):
 
     def set_sizes(self, radius=None, resolution=None, strength=None):
         """Changes h', the position image's resolution and c of Eq 45-46
-        (None keeps one); P_repulsion is kept (issue 14: sizes that follow
+        (None keeps one); P_repulsion is kept (sizes that follow
         a growing or shrinking surface)."""
         for name, v in (("radius", radius), ("resolution", resolution), ("strength", strength)):
             if v is not None:

@@ -104,7 +104,7 @@ class Pipeline(_lib.Releasable):
                                atoms_at_rest=bool(sp.get("atoms_at_rest") or scene.atoms.get("sequence")),
                                **params)
         self.dt = self.surface.params()["dt"]
-        if "monopole" in fx:   # issue 8: the Adaptive Monopole Approximation (3.8.4), hash method B
+        if "monopole" in fx:   # the Adaptive Monopole Approximation (3.8.4), hash method B
             approx.enable_cells(self.hash)
             approx.set_approx(self.surface, "ama")
 
@@ -133,7 +133,7 @@ class Pipeline(_lib.Releasable):
                 dispersion_tangent_plane=not disp.get("tilt_inward", True))
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
-        # -- probes for components no particle has found (issue 18, N-PROBE-1)
+        # -- probes for components no particle has found (N-PROBE-1)
         if "probes" in fx:
             self._set_probe(initial=True)
         self.step_count = 0
@@ -409,7 +409,7 @@ class Pipeline(_lib.Releasable):
         moved = self._move_atoms(self.scene.atom_steps_per_frame)
         matched = None
         if self.sequence:
-            # one file per frame (issue 17): the count may change; velocities
+            # one file per frame: the count may change; velocities
             # from the files or from differences, matched by id (frames.py)
             matched = self._next_file_frame()
             moved = True

@@ -1,4 +1,4 @@
-"""How well the particles show the surface (issue 14): the measures `run`
+"""How well the particles show the surface: the measures `run`
 reports in stats.json when a scene asks for them (scene.quality_every),
 computed only then (one readback each, nothing in the frame loop
 otherwise).

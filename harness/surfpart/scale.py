@@ -1,4 +1,4 @@
-"""A simulation's own scale (issue 17): the sizes the method needs, derived
+"""A simulation's own scale: the sizes the method needs, derived
 from one number, the SPH particle radius r (splashsurf's
 --particle-radius), each a documented multiple of r.
 

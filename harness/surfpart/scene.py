@@ -37,7 +37,7 @@ number). A 0 given for surface.feedback, effects.repulsion.damping or
 camera.background is that value (no feedback, Eq 47 undamped, black), not
 "the default".
 
-Sizes that follow the surface (issue 14): camera.sprite_radius and
+Sizes that follow the surface: camera.sprite_radius and
 effects.repulsion.radius, .resolution and .strength default to "auto", a
 documented multiple of the particles' even spacing on the iso-surface
 (surfpart.sizing, DEVIATIONS N-SIZE-2), which the pipeline resolves (and
@@ -71,7 +71,7 @@ MAX_COUNT = (1 << 24) - 1          # float-exact indices (csrc: SP_FLOAT_EXACT_I
 MAX_SEED = (1 << 32) - 1           # sp_surface_seed / sp_neighbours_desc take a uint32
 JITTER = 0.01                      # lattice jitter, in units of atoms.spacing
 REST_BLOB_SLOW = 5000              # rest_blob relaxes with SPH: slow beyond this many atoms
-AUTO = "auto"                      # a size derived from the surface (surfpart.sizing, issue 14)
+AUTO = "auto"                      # a size derived from the surface (surfpart.sizing)
 
 
 
@@ -285,7 +285,7 @@ class OptInt(Int):
 
 
 class _Auto:
-    """A number, or "auto" (issue 14: a size derived from the surface at run
+    """A number, or "auto" (a size derived from the surface at run
     time, surfpart.sizing; the pipeline resolves it). Mixed in before a
     number spec."""
     default = AUTO
@@ -654,7 +654,7 @@ EFFECTS = {
                    "tilt_inward": Bool(True, doc="the new place tilted into the surface (N-DISP-1); "
                                                  "false: j's tangent plane, Figure 37 as printed")},
     "monopole": dict(_ON),
-    # issue 18 (4.2, beyond the thesis): probes for the parts of the surface
+    # 4.2, beyond the thesis: probes for the parts of the surface
     # no particle has found (surfpart.probes, csrc/adapt.c, N-PROBE-1)
     "probes": {**_ON, "per_step": Int(16, 1, doc="expected probes per constraint step"),
                "cell_per_d": Float(2.0, **_POS, doc="the occupancy cell in units of the even spacing d"),
@@ -677,7 +677,7 @@ ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet", "scripted_motion")
 _SCRIPT_KEYS = {"velocity": ("velocity",), "orbit": ("axis", "center", "angular_speed"),
                 "keyframes": ("keyframes",)}
 
-# ---------------------------------------------------------------- issue 17
+# ---------------------------------------------------------------- atoms at a simulation's own scale
 # A simulation's own scale, box lattices and atom-file sequences: the keys
 # this block adds (resolved by _resolve_scale and _resolve_sequence).
 SCHEMA["atoms"].update({

@@ -1,4 +1,4 @@
-"""Sizes that follow the surface (issue 14, DEVIATIONS N-SIZE-1 .. N-SIZE-3).
+"""Sizes that follow the surface (DEVIATIONS N-SIZE-1 .. N-SIZE-3).
 
 The thesis sizes its particles so that "a good coverage is achieved when the
 particles are distributed evenly" (3.7.3, Figures 33-35) and ties the

@@ -138,7 +138,7 @@ class Surface(_lib.Releasable):
         self.count = self.desc["particle_count"]
         self.hash_method = hash_method
         self._target = None
-        self._target8 = None          # the 8-bit display target of render() (issue 16)
+        self._target8 = None          # the 8-bit display target of render()
         self.image_bytes_read = 0
         ctx._objects.append(self)
 
@@ -222,7 +222,7 @@ class Surface(_lib.Releasable):
 
     def render_into(self, camera, target):
         """Renders into a Texture of the caller's (any format: "rgba8" is the
-        display target bench constraint measures, issue 16)."""
+        display target bench constraint measures)."""
         cam = camera.to_c() if isinstance(camera, Camera) else camera
         call("sp_surface_render", self._h, C.byref(cam), target.handle)
         return target
@@ -230,7 +230,7 @@ class Surface(_lib.Releasable):
     def render(self, camera, width=512, height=512):
         """An 8-bit RGB image (row 0 at the top), rendered into an RGBA8
         target: the same bytes as from RGBA32F (bench constraint compares
-        them) at less fill cost (issue 16, DEVIATIONS N-RENDER-2)."""
+        them) at less fill cost (DEVIATIONS N-RENDER-2)."""
         if self._target8 is None or (self._target8.width, self._target8.height) != (width, height):
             if self._target8 is not None:
                 self._target8.release()

@@ -93,7 +93,7 @@ FULL = (
     {"scene": "scenes/bullet.toml", "steps": 10_000, "particle_count": 4096, "every": 100},
     {"scene": "scenes/drop.toml", "steps": 10_000, "particle_count": 4096, "every": 100},
     {"scene": "scenes/default.toml", "steps": 100_000, "particle_count": 1024, "every": 1000},
-    # issue 18: the probes and the adaptive count (N-PROBE-1, N-ADAPT-1) over a
+    # the probes and the adaptive count (N-PROBE-1, N-ADAPT-1) over a
     # cavity that opens and grows, then a droplet that leaves: 4096 alive at
     # the start of a budget of 8192
     {"scene": "scenes/hole.toml", "steps": 10_000, "particle_count": 8192, "every": 100,
@@ -199,7 +199,7 @@ def check_invariants(surface, atoms_pos, atoms_vel, params=None, repulsion_limit
     # w = status + 4 * stuck (particle_state.glsl): a whole number >= 0,
     # stuck (consecutive steps off the surface) capped at STUCK_MAX
     w = st["position"][:, 3].astype(np.float64)
-    # the adaptive count's dead texels (issue 18, N-ADAPT-1): status 1 with
+    # the adaptive count's dead texels (N-ADAPT-1): status 1 with
     # stuck DEAD_STUCK, counted apart (the budget minus the alive count)
     dead = w == 1.0 + 4.0 * DEAD_STUCK
     known = np.isfinite(w) & (w >= 0) & (w == np.floor(w)) & ((w < 4 * (STUCK_MAX + 1)) | dead)
@@ -312,7 +312,7 @@ def long_run(scene_path, steps, particle_count=None, every=100, out=None, *, ove
             prm = surface_params(pipe.surface)
 
             def check(phase):
-                # read each time: auto sizes follow a growing or shrinking surface (issue 14)
+                # read each time: auto sizes follow a growing or shrinking surface
                 nd = pipe.neighbours.desc if pipe.neighbours is not None else None
                 rep_limit = limits["repulsion"] = float(nd["max_speed"]) if nd else 0.0
                 h_p = nd["radius"] if nd else 2.0 * pipe.sprite_radius

@@ -1,4 +1,4 @@
-"""How well surface particles agree with a triangle mesh (issue 17:
+"""How well surface particles agree with a triangle mesh (
 splashsurf's marching-cubes surface as the peer), in float64 NumPy/SciPy.
 
 * ``point_triangle_distances``  exact distance from points to given

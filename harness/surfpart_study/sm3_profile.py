@@ -63,11 +63,11 @@ DEFAULT_PATH = {
     "render (point sprites)": ("sprite.vert", "sprite.frag"),
 }
 
-# 3.8's approximations (issue 8): options, inside the profile. approx mode -> name
+# 3.8's approximations: options, inside the profile. approx mode -> name
 APPROXIMATIONS = {"ama": "AMA (3.8.4)", "ama_lens": "AMA, lens kernel (N-AMA-3)",
                   "multipole": "multipole (3.8.1-3.8.3)", "inverse_exact": "1/r exact peer"}
 
-# issue 16: the gather variant of pass 2 (`[effects.repulsion] search =
+# the gather variant of pass 2 (`[effects.repulsion] search =
 # "gather"`), an option beside the scatter pass, inside the profile
 GATHER_PASS = ("fullscreen.vert", "repulsion_gather.frag")
 

@@ -1,4 +1,4 @@
-"""The pipeline's "auto" sizes (issue 14, DEVIATIONS N-SIZE-2, N-SIZE-3):
+"""The pipeline's "auto" sizes (DEVIATIONS N-SIZE-2, N-SIZE-3):
 resolved from the iso-surface's area by the rule, explicit numbers kept,
 re-evaluated when moving atoms grow the surface, the quality measures in
 the run report, and the live neighbour search's size change."""

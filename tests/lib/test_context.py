@@ -1,5 +1,5 @@
 """Foundation: contexts on both backends, the info command, errors with
-messages, object lifetimes (issue 2, items 4, 6, 7, 9)."""
+messages, object lifetimes (items 4, 6, 7, 9)."""
 import json
 import sys
 
@@ -46,7 +46,7 @@ def test_bad_env_backend(monkeypatch):
 
 def test_missing_backend_lists_what_was_tried(monkeypatch):
     """With the EGL platform forced to one that cannot exist, the failure
-    lists the backend and why it failed (issue 2 item 4)."""
+    lists the backend and why it failed."""
     monkeypatch.setenv("SURFPART_EGL_PLATFORM", "nonexistent")
     with pytest.raises(errors.BackendUnavailableError, match=r"tried egl: .*nonexistent"):
         Context(backend="egl")

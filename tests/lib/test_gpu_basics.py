@@ -1,4 +1,4 @@
-"""Foundation GPU helpers (issue 2 items 5 and 9): exact RGBA32F readback,
+"""Foundation GPU helpers: exact RGBA32F readback,
 exact additive blending, point-sprite coverage against the analytic disc,
 shader includes and error reporting, and bad input that names its bound."""
 import numpy as np

@@ -1,4 +1,4 @@
-"""The atom formats SPH tools write (issue 17): BGEO, VTU, splashsurf's XYZ,
+"""The atom formats SPH tools write: BGEO, VTU, splashsurf's XYZ,
 ids, and files written by other tools, read by ours and checked against
 independent readers: splashsurf's own (its `convert` command, run in a child
 process because splashsurf sets up its logger once per process), meshio, and

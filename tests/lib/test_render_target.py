@@ -1,4 +1,4 @@
-"""Issue 16: the display render goes into an RGBA8 target (DEVIATIONS
+"""the display render goes into an RGBA8 target (DEVIATIONS
 N-RENDER-2); its 8-bit image is the RGBA32F render's, to the rounding of
 the float-to-8-bit conversion, and the texture format is a display target
 only (the surface's state textures stay float)."""

@@ -1,4 +1,4 @@
-"""A simulation's own scale (issue 17, surfpart.scale): the sizes the
+"""A simulation's own scale (surfpart.scale): the sizes the
 particle radius r derives, and the slab rule for the threshold, checked
 against an independent root-finding computation, against splashsurf's own
 mesh of a slab, and against the GPU's particles on the same slab."""

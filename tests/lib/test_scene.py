@@ -115,7 +115,7 @@ def test_shipped_scene_facts():
 
     lods = [load_scene(ROOT / "scenes" / f"lod_{i}.toml") for i in (1, 2, 3)]
     assert [s.surface["particle_count"] for s in lods] == [65536, 16384, 4096]
-    # issue 14: the levels are made on the sizing rule (multiples of d, so the
+    # the levels are made on the sizing rule (multiples of d, so the
     # same coverage at every level); the thesis-rule sizes are the repro's
     for s in lods:
         assert s.camera["sprite_radius"] == "auto"
@@ -181,7 +181,7 @@ def test_repulsion_radius_follows_sprite():
 
 
 def test_sizes_default_to_auto_and_numbers_keep_working():
-    """Issue 14: the sizes default to "auto" (resolved by the pipeline from
+    """the sizes default to "auto" (resolved by the pipeline from
     the surface, surfpart.sizing); numbers are validated as before; 0 for
     the repulsion radius with an auto sprite radius stays 0 (2 x the
     resolved sprite radius)."""
@@ -546,7 +546,7 @@ def test_sequence_frames_checked_at_load(tmp_path):
     assert str(tmp_path / "a_2.npy") in str(ei.value) and "frame 2" in str(ei.value)
     sc = load_scene(p, overrides={"scene.frames": 2})
     assert sc.atoms["count"] == 4
-    np.save(tmp_path / "a_1.npy", _exact_points(6))            # a frame with another count (issue 17)
+    np.save(tmp_path / "a_1.npy", _exact_points(6))            # a frame with another count
     assert atom_frame(sc, 1).shape == (6, 3)
 
 
@@ -606,7 +606,7 @@ def test_camera_kwargs_fit_surface_camera():
 
 
 def test_thesis_variant_sets_the_printed_method():
-    """[scene] variant = "thesis" (issue 15) sets every key of
+    """[scene] variant = "thesis" sets every key of
     scene.VARIANTS["thesis"] over the file's values (noted in the warnings),
     only for the effects the scene switches on; an override still wins; the
     default variant is "corrected" and changes nothing."""

@@ -1,4 +1,4 @@
-"""Atom-file sequences played as one run (issue 17, surfpart.frames): a
+"""Atom-file sequences played as one run (surfpart.frames): a
 folder as a sequence, velocities from files or differences matched by id,
 frames whose atom count changes, the measured run report, the dam break
 scene and the `atoms` / `run FOLDER` commands."""

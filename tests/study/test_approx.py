@@ -1,4 +1,4 @@
-"""The approximations of thesis 3.8 (issue 8): the Adaptive Monopole
+"""The approximations of thesis 3.8: the Adaptive Monopole
 Approximation (3.8.4) and the multipole moments of Appendix A, against the
 float64 references of surfpart_study.reference.approx.
 

@@ -100,7 +100,7 @@ def test_pipeline_report(ctx, tmp_path):
     assert auto[4096] == pytest.approx(2 * auto[16384], rel=1e-6)
     lod = {r["sizes"]: r for r in dist if r["sizes"].startswith("lod_")}
     assert [int(lod[f"lod_{i}"]["particles"]) for i in (1, 2, 3)] == [4096, 1024, 1024]
-    # issue 16: the scatter pass and its variants side by side, profiled per pass
+    # the scatter pass and its variants side by side, profiled per pass
     search = {r["config"]: r for r in _rows(tmp_path / "search.csv")}
     assert set(search) == {c[0] for c in pipeline.SEARCH_CONFIGS}
     assert {r["particles"] for r in search.values()} == {"4096"}
@@ -190,13 +190,13 @@ def test_accuracy_report(ctx, tmp_path):
                            "accumulation_plane.csv", "accumulation_timing.csv", "pareto_front.csv"],
            [f"accuracy_{k}.png" for k in ("particle_count", "position_image", "hash",
                                            "re-seeding", "state_format", "collision_filter",
-                                           "hash_function", "approximation_issue_8",
+                                           "hash_function", "approximation_3_8",
                                            "steps_per_frame", "time_step", "accumulation",
                                            "variant", "summary")])
     rows = _rows(tmp_path / "accuracy.csv")
     knobs = {r["knob"] for r in rows}
     assert knobs == {"particle count", "position image", "hash", "re-seeding", "state format",
-                     "collision filter", "hash function", "approximation (issue 8)",
+                     "collision filter", "hash function", "approximation (3.8)",
                      "steps per frame", "time step", "accumulation", "variant"}
     assert {r["label"] for r in rows if r["knob"] == "variant"} == {"corrected", "thesis"}
     assert {r["label"] for r in rows if r["knob"] == "accumulation"} == {"fp16", "fp32"}
@@ -208,10 +208,10 @@ def test_accuracy_report(ctx, tmp_path):
     assert {r["measure"] for r in front} == {"residual_mean", "residual_p99", "density_cv", "uncovered"}
     for r in rows:
         assert _num(r["residual_mean"]) >= 0 and 0 <= _num(r["coverage"]) <= 1
-    assert {r["label"] for r in rows if r["knob"] == "approximation (issue 8)"} == {"exact", "ama",
+    assert {r["label"] for r in rows if r["knob"] == "approximation (3.8)"} == {"exact", "ama",
                                                                                    "ama_lens"}
     # the AMA is the approximation: its residual is far above the exact method's (3.8.4)
-    approx = {r["label"]: r for r in rows if r["knob"] == "approximation (issue 8)"}
+    approx = {r["label"]: r for r in rows if r["knob"] == "approximation (3.8)"}
     assert _num(approx["ama"]["residual_mean"]) > 10 * _num(approx["exact"]["residual_mean"])
     hf = _rows(tmp_path / "hash_function.csv")
     assert [r["float_contract"] for r in hf] == ["inside", "inside", "beyond"]   # --quick: 0, 0, 1e6

@@ -1,4 +1,4 @@
-"""The float64 reference labelling of the iso-surface's components (issue 18,
+"""The float64 reference labelling of the iso-surface's components (
 surfpart_study.reference.components) against analytic cases: a sphere is one
 component, two separated spheres two, a hollow shell two (outer and cavity),
 a torus one; the areas against the closed form of a lone atom's sphere; and

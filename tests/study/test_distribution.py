@@ -1,4 +1,4 @@
-"""Particle distribution (issue 5): the two-pass image-space neighbour search
+"""Particle distribution: the two-pass image-space neighbour search
 of 3.6.4 against brute-force Eq 45-46, repulsion evening out the density,
 dispersion (Eq 48) against repulsion alone, and the hard cases."""
 import numpy as np

@@ -1,4 +1,4 @@
-"""The figures command (issues 5 and 6) in its quick size: images are
+"""The figures command in its quick size: images are
 written and the report puts each beside the thesis' caption. The images of
 the figures are guarded by the scene goldens (tests/study/test_render.py)."""
 from surfpart_study.repro.figures import repro_figures

@@ -139,7 +139,7 @@ def test_texture_create_any_size(ctx, w, h, fmt, fill):
     texture clears, uploads and reads back (RGBA32F exactly, RGBA8 clamped
     to 8 bits)."""
     mx = ctx.max_texture_size
-    valid = 1 <= w <= mx and 1 <= h <= mx and fmt in (0, 1, 2)     # 2: RGBA8 (a display target, issue 16)
+    valid = 1 <= w <= mx and 1 <= h <= mx and fmt in (0, 1, 2)     # 2: RGBA8 (a display target)
     assume(not (valid and w * h > 1 << 18))
     out = C.c_void_p()
     rc = _lib.fn("sp_texture_create")(ctx.handle, w, h, fmt, C.byref(out))

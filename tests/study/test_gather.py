@@ -1,4 +1,4 @@
-"""Issue 16: the gather variant of pass 2 (`search = "gather"`, DEVIATIONS
+"""the gather variant of pass 2 (`search = "gather"`, DEVIATIONS
 N-NEIGH-GATHER) against the same float64 brute force as the scatter pass
 (tests/study/test_distribution.py): on a plane facing the projection with no two
 particles in one pixel both find every pair within h'; the gather pass

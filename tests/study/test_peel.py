@@ -1,4 +1,4 @@
-"""Issue 16: depth-peeled position images (`layers = K`, DEVIATIONS
+"""depth-peeled position images (`layers = K`, DEVIATIONS
 N-NEIGH-PEEL). Layer k holds the front-most particle of each pixel that the
 layers before it did not store; checked on the settled 3.7.1 blob (many
 pixel collisions) against the float64 projection, and the forces and

@@ -1,5 +1,5 @@
 """Scenes that name their effects and a pipeline that runs only those
-(issue 6): every shipped scene runs without NaN; an effect turned off
+: every shipped scene runs without NaN; an effect turned off
 removes its passes, uploads and objects (read from the run report); the
 command line's exit codes; file-loaded atoms give the inline hash."""
 import json
@@ -191,7 +191,7 @@ THESIS_SCENES = [p for p in SCENES if "[effects.repulsion]" in p.read_text()]
 
 @pytest.mark.parametrize("path", THESIS_SCENES, ids=[p.stem for p in THESIS_SCENES])
 def test_shipped_scene_runs_as_the_thesis_variant(ctx, path):
-    """`scene.variant = "thesis"` (issue 15) on every shipped scene with
+    """`scene.variant = "thesis"` on every shipped scene with
     repulsion: the printed method's settings reach the C objects (collision
     filter off, unbounded correction, Eq 47 undamped, raw force, no speed
     limit, one projection, front-particle reads, Figure 37's placement) and

@@ -1,4 +1,4 @@
-"""Probes for the parts of the iso-surface no particle has found (issue 18,
+"""Probes for the parts of the iso-surface no particle has found (
 surfpart.probes, csrc/adapt.c, DEVIATIONS N-PROBE-1): which components hold
 particles is decided by the float64 reference labelling of the field
 (surfpart_study.reference.components), never by the GPU's state."""

@@ -1,4 +1,4 @@
-"""The run report's quality measures (issue 14, surfpart.quality) against
+"""The run report's quality measures (surfpart.quality) against
 independent float64 references: the GPU ray cast of F = T against the
 analytic sphere and the float64 ray cast of surfpart_study.reference.surface,
 coverage of evenly spread particles (no holes), the nearest-neighbour

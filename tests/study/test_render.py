@@ -1,4 +1,4 @@
-"""Rendering against golden images (issues 2 and 4): the images are a
+"""Rendering against golden images: the images are a
 regression guard, not a proof; correctness is shown by the reference tests.
 On failure the actual image and a diff image are written to
 test-output/golden/ and their paths printed. Update goldens only with
@@ -37,7 +37,7 @@ def test_same_scene_same_image(ctx):
 
 @pytest.mark.parametrize("stem", sorted(golden_cases.SCENE_PRODUCERS))
 def test_shipped_scene_golden(ctx, request, stem):
-    """One frame of each shipped scene against its golden (issue 6)."""
+    """One frame of each shipped scene against its golden."""
     img = golden_cases.SCENE_PRODUCERS[stem](ctx)
     golden.assert_golden(f"scene_{stem}", img, ctx.info(), request)
 

@@ -108,7 +108,7 @@ def test_deterministic(runs):
 
 
 def test_table3_printed_reduction_is_flagged_beside_its_own_columns(runs):
-    """Issue 15: Table 3's printed added-element reduction against the
+    """Table 3's printed added-element reduction against the
     thesis' own columns, 1 - added (Table 3) / added (Table 2) at one cell,
     recomputed here from data/thesis independently of the report: table3.csv
     carries the recomputed value, and the rows where it differs from the

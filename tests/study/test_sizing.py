@@ -1,4 +1,4 @@
-"""Sizes from the surface (issue 14, DEVIATIONS N-SIZE-1, N-SIZE-2): the
+"""Sizes from the surface (DEVIATIONS N-SIZE-1, N-SIZE-2): the
 iso-surface area measure against analytic values and an independent
 float64 quadrature, the even spacing, and the rule's multiples."""
 import math

@@ -1,4 +1,4 @@
-"""Issue 15: the Shader Model 3.0 profile of the faithful path
+"""the Shader Model 3.0 profile of the faithful path
 (docs/SM3_PROFILE.md), enforced by surfpart_study.sm3_profile on the text the
 C loader compiles and on the draw state the library records:
 
@@ -72,7 +72,7 @@ def test_thesis_variant_keeps_the_profile(fresh_ctx):
 
 @pytest.mark.parametrize("search, layers", [("gather", 1), ("scatter", 4), ("gather", 4)])
 def test_gather_and_peeling_keep_the_profile(fresh_ctx, search, layers):
-    """The options of issue 16 need nothing a GeForce 6 lacked: the gather
+    """The gather and peeling options need nothing a GeForce 6 lacked: the gather
     variant of pass 2 (`search = "gather"`: float loops bounded by a
     uniform, reads at texel centres, no blending) and depth-peeled position
     images (`layers = K`: K pass-1 draws, pass 2 into K <= 4 blended FP16

@@ -1,4 +1,4 @@
-"""Surface particles on the GPU (issue 4): the constraint pass of Eq 36-38
+"""Surface particles on the GPU: the constraint pass of Eq 36-38
 against the float64 brute-force reference (surfpart_study.reference), settling onto
 F = T, the scenario of Figures 11-12, the hard cases, and particle counts."""
 import numpy as np
@@ -28,7 +28,7 @@ def params_of(surf):
 
 def assert_finite_state(surf):
     """After every step of every test: no texel of any state texture is NaN
-    or Inf (issue 4 item 4)."""
+    or Inf."""
     st = surf.read()
     for k, v in st.items():
         assert np.all(np.isfinite(v)), f"{k} holds non-finite values"

@@ -1,4 +1,4 @@
-"""Issue 16: the GL_TIME_ELAPSED timer the benchmarks use on a hardware GPU
+"""the GL_TIME_ELAPSED timer the benchmarks use on a hardware GPU
 (csrc/timer.c): begin and end must pair, and the method is chosen by the
 renderer (glFinish on llvmpipe, whose queries miss the rasteriser)."""
 import math

@@ -1,4 +1,4 @@
-"""Atom velocities follow the atoms' actual motion (issue 14, DEVIATIONS
+"""Atom velocities follow the atoms' actual motion (DEVIATIONS
 N-VEL-1): the velocities uploaded to the hash, which enter Eq 37 (P_env)
 and Eq 36's F^q q' term (Eq 50-51), are zero for static atoms whatever the
 scene loaded, zero while the settle steps hold the atoms, the SPH's once

@@ -7,7 +7,7 @@ UNSTRUCTURED_GRID or POLYDATA, POINTS n <type>, the VTK 5.1 cell layout
 components) or FIELD array named velocity / velocities / vel / v, and a
 SCALARS or FIELD array named id (common.ID_NAMES; case ignored).
 
-Why not meshio (issue 13 asked for it): meshio 5.3.5, the pinned version,
+Why not meshio: meshio 5.3.5, the pinned version,
 rejects legacy POLYDATA (DualSPHysics writes it), fails with an
 AssertionError on VTK 5.1 files with blank lines between sections (as
 ParaView writes them, e.g. splashsurf's data/cube_8_particles.vtk), and its

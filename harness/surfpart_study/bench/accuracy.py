@@ -13,7 +13,7 @@ milliseconds per frame over the knobs of the method:
                         (DEVIATIONS N-HASH-UINT), methods A and B; plus the
                         constraint pass and the hash build timed round-robin
   approximation         the exact method B against the AMA and its lens
-                        kernel (3.8, issue 8: bench approx's points)
+                        kernel (3.8, bench approx's points)
   accumulation          pass 2's blend target RGBA16F (the Shader Model 3.0
                         setting) vs RGBA32F; plus the plane against the
                         float64 brute force and the search timed round-robin
@@ -319,7 +319,7 @@ def _knobs(R, quick):
     for res in ((128, 256) if quick else (128, 256, 512, 1024)):
         rows.append(R.static("position image", f"{res}", res=res, count=base_n // 4,
                              sprite=C.SPRITE))
-    # issue 15: pass 2's blend target, the faithful RGBA16F against RGBA32F
+    # pass 2's blend target, the faithful RGBA16F against RGBA32F
     for acc in V.ACCUMULATE:
         rows.append(R.static("accumulation", acc, res=512, count=base_n // 4, sprite=C.SPRITE, acc=acc))
     hashes = [("A", 1.5), ("A", 3.0)] if quick else [("A", c) for c in sorted(TABLE2)]
@@ -396,8 +396,8 @@ ERRORS = [("residual_mean", "mean |F-T|/T", True), ("residual_p99", "p99 |F-T|/T
 
 
 def plot_name(knob):
-    """The file-name part of a knob's plot: "approximation (issue 8)" ->
-    "approximation_issue_8"."""
+    """The file-name part of a knob's plot: "approximation (3.8)" ->
+    "approximation_3_8"."""
     return re.sub(r"[^\w-]+", "_", knob).strip("_")
 
 
@@ -431,10 +431,10 @@ def run(out, backend=None, quick=False, repeats=None):
         rows = _knobs(R, quick)
         base_n = 4096 if quick else 65536
         sprite = round(C.SPRITE * math.sqrt(65536 / base_n), 4)
-        # issue 8's approximations (bench approx's accuracy points) on the same measures
+        # approximations (bench approx's accuracy points) on the same measures
         rows += AP.accuracy_points(ctx, quick, reps, count=base_n, errors=R._errors, sprite=sprite)
         hf = hash_function_timing(ctx, x, base_n, reps, quick)
-        # issue 15: the thesis-literal mode beside the corrected one, and the fp16 plane
+        # the thesis-literal mode beside the corrected one, and the fp16 plane
         rows += V.variant_rows(R, quick, base_n // 4)
         acc_plane = V.accumulation_plane(ctx)
         acc_time = V.accumulation_timing(ctx, base_n // 4, reps)
@@ -511,7 +511,7 @@ def run(out, backend=None, quick=False, repeats=None):
             L += _accumulation_text(acc_plane, acc_time)
         if knob == "variant":
             L += _variant_text(rr)
-        if knob == "approximation (issue 8)":
+        if knob == "approximation (3.8)":
             L += ["Method B at cell 6, hash 2029 (3.8 needs each atom in one cell): the exact "
                   "walk against the Adaptive Monopole Approximation (3.8.4) with the thesis' "
                   "kernel and with the lens kernel, each settled from the seeds by itself "

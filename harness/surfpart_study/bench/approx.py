@@ -1,4 +1,4 @@
-"""`bench approx` (issue 8): the approximations of thesis 3.8 measured beside
+"""`bench approx`: the approximations of thesis 3.8 measured beside
 the exact method in one run.
 
 Methods (hash method B, cell 6 = 2 x radius 3, 2029 buckets unless named):
@@ -405,7 +405,7 @@ def accuracy_points(ctx, quick, reps, count=None, errors=None, sprite=None):
                         ("constraint", lambda s=s: s.step(1)),
                         ("render", lambda s=s: s.render_texture(cam, 512, 512))):
             parts[(label, part)] = f
-        row = {"knob": "approximation (issue 8)", "label": label, "method": "B", "hash_size": HASH,
+        row = {"knob": "approximation (3.8)", "label": label, "method": "B", "hash_size": HASH,
                "cell": CELL, "count": n, "residual_mean": r["mean"], "residual_p99": r["p99"],
                "lost_frac": r["lost_frac"], "frac_below_1e-3": r["frac_below"]}
         if errors is not None:
@@ -524,7 +524,7 @@ def run(out, backend=None, quick=False, repeats=None):
         stay = stay_table(ctx, {k: v for k, v in sets.items() if k in (("rest",) if quick else sets)}, quick, log)
         points = accuracy_points(ctx, quick, reps)
         tr = truncation_table()
-        head = C.header(ctx, "Approximations of 3.8: AMA and multipole moments (issue 8)",
+        head = C.header(ctx, "Approximations of 3.8: AMA and multipole moments",
                         f"{'quick' if quick else 'full'} run, {reps} timed repeats per method")
     write_csv(out / "approx_errors.csv", err)
     write_csv(out / "approx_lookups_time.csv", tim)

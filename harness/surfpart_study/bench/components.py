@@ -1,5 +1,5 @@
 """`bench components`: the parts of the iso-surface that no particle has found
-(issue 18; van Kooten 2006, 4.2 "Disconnected components and new holes"),
+(van Kooten 2006, 4.2 "Disconnected components and new holes"),
 with and without the probes of effects.probes (surfpart.probes, DEVIATIONS
 N-PROBE-1), side by side in one run:
 
@@ -48,7 +48,7 @@ from .common import markdown_table, write_csv
 from .pipeline import summarise
 
 EMITTER_FRAMES, EMITTER_APPEARS = 60, 10
-EMITTER_SCENE = f"""# written by surfpart_study.bench.components (issue 18): a blob at rest and,
+EMITTER_SCENE = f"""# written by surfpart_study.bench.components: a blob at rest and,
 # from frame {EMITTER_APPEARS} on, a droplet that an emitter adds beside it (the atom
 # files change their count, as SPH output with inflow does)
 [scene]
@@ -216,7 +216,7 @@ def run(out, backend=None, quick=False, repeats=None, scenes=None):
                                folder=out / "scenes")
                 rows.append(r)
                 series += s
-        L = C.header(ctx, "Surfaces no particle has found (issue 18)",
+        L = C.header(ctx, "Surfaces no particle has found",
                      "scenes " + ", ".join(names) + ", each without (fixed) and with effects.probes; "
                      "components of F = T labelled by the float64 reference on a grid of h / 6 every frame")
     for r in rows:        # the probes' frame time against the fixed count's, same scene, same run

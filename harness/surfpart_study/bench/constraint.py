@@ -4,7 +4,7 @@ settled - timed as the constraint pass alone, rendering alone and the two
 together at 512x512, beside the thesis' best frame rate (Table 3, 46.38
 fps). The render is split into a fixed per-frame part (a one-particle
 surface), the per-point part (65536 sprites of a tiny radius) and the
-fill part (the default radius minus the tiny one). Issue 16's render
+fill part (the default radius minus the tiny one). render
 candidates beside it, timed in the same round-robin: the display target in
 RGBA16F and RGBA8 instead of RGBA32F (the image compared in 8 bits).
 """
@@ -107,7 +107,7 @@ def run(out, backend=None, quick=False, repeats=None):
           f"- hash build + upload (the thesis' per-frame CPU work, 3.7.2): "
           f"{t['hash']:.2f} ms, timed on its own (the difference of the two frames above, "
           f"{t['thesis_frame'] - both:.2f} ms, mixes two medians' noise)", "",
-          "## Render candidates (issue 16)", ""] + [
+          "## Render candidates", ""] + [
           f"- {rows[k].label}: {t[k]:.2f} ms against {t['render']:.2f} ms into RGBA32F "
           f"(x{t[k] / t['render']:.2f}); the 8-bit image differs by at most {image_diff[f]} level(s)"
           for k, f in (("render_rgba16f", "rgba16f"), ("render_rgba8", "rgba8"))] + [

@@ -1,11 +1,11 @@
 """`bench distribution`: particle distribution at every particle count
-(issue 14). scenes/default.toml (the 3.7.1 rest blob) with [effects.repulsion]
+. scenes/default.toml (the 3.7.1 rest blob) with [effects.repulsion]
 added, at 4096, 16384, 65536 and 262144 particles, two ways side by side
 in one run:
 
   thesis  the fixed sizes: sprite radius 0.35, h' = 2 x 0.35 = 0.7, a
           512-pixel position image, strength 1 (the project's sizes before
-          issue 14, tuned for no particle count in particular)
+          tuned for no particle count in particular)
   auto    the sizes of surfpart.sizing's rule, multiples of the even
           spacing d of the particles on the iso-surface (DEVIATIONS N-SIZE-2)
   auto+dispersion  the same with the thesis' global distribution (3.3.3,
@@ -22,7 +22,7 @@ discs at 512 x 512 (surfpart.quality, against the iso-surface ray cast),
 the residual, and the milliseconds per frame (the Pipeline run report,
 passes fenced by glFinish, render included, readback of the PNG excluded).
 
-Targets (issue 14): with repulsion and auto sizes the cv after 300 frames
+Targets: with repulsion and auto sizes the cv after 300 frames
 <= 0.25 at every count and never worse than after settling; coverage >=
 0.99 at every count once spread. The cv and the coverage are not timings:
 they hold on a loaded machine too; the frame times do not.
@@ -198,7 +198,7 @@ def run(out, backend=None, quick=False, repeats=None, counts=None,
         sn, shd, snum = QUICK_SWEEP if quick else (SWEEP_COUNT, SWEEP_HD, SWEEP_STRENGTH)
         print(f"sweep at {sn} particles", flush=True)
         swept = sweep(ctx, sn, shd, snum, max(cps), **(QUICK_SCENE if quick else {}))
-        L = C.header(ctx, "Particle distribution at every count (issue 14)",
+        L = C.header(ctx, "Particle distribution at every count",
                      f"scenes/default.toml (100 rest atoms, 150 settle steps) with [effects.repulsion] "
                      f"(damping 1, the sizes of each row); {max(cps)} frames of one step, rendered at "
                      f"512x512; cv = std / mean of the nearest-neighbour distances (3D, lost particles "

@@ -1,4 +1,4 @@
-"""Texture-lookup microbenchmarks (issue 7): `surfpart bench lookups`.
+"""Texture-lookup microbenchmarks: `surfpart bench lookups`.
 
 What one texture lookup costs on this renderer, and what that says about
 the constraint pass of the thesis (3.6.3 counts a "hash cell lookup" and

@@ -2,7 +2,7 @@
 constraint, passes 1+2 of the image-space search, Eq 47 integration,
 dispersion, render) at 16384 and 65536 particles, with the thesis' fixed
 sizes (h' = 0.7) at position images of 256 and 512 pixels and with the
-auto sizes of issue 14 (surfpart.sizing), and the level-of-detail scenes
+auto sizes (surfpart.sizing), and the level-of-detail scenes
 of Figures 33-35, with what the passes buy after a fixed number of steps:
 the recall of the image-space search against the brute-force pairs within
 h', and the evenness (cv) of the particle density sigma (Eq 45).
@@ -23,7 +23,7 @@ from surfpart.scene import load_scene
 from surfpart import paths
 
 TARGET_FPS = 24.0
-RECALL_TARGET, RECALL_COST = 0.95, 1.5   # issue 16: recall >= 0.95 at <= 1.5 x today's search
+RECALL_TARGET, RECALL_COST = 0.95, 1.5   # recall >= 0.95 at <= 1.5 x today's search
 THESIS_FPS = 12.0       # Figure 33: 65536 particles, repulsion on
 STAGES = ("constraint", "repulsion_search", "repulsion_integrate", "dispersion", "render",
           "hash_build_and_upload", "atoms_cpu", "frame_total")
@@ -264,7 +264,7 @@ def run(out, backend=None, quick=False, repeats=None):
                      f"scenes/default.toml (100 rest atoms, method A, cell 1.5, hash 6067) with "
                      f"[effects.repulsion] (damping 1) and [effects.dispersion] (every 0.5 s, factor 0.5) "
                      f"added: sizes 'thesis' (sprite radius 0.35, h' = 0.7, strength 1, the position "
-                     f"image as in the row) or 'auto' (issue 14, surfpart.sizing: multiples of the "
+                     f"image as in the row) or 'auto' (surfpart.sizing: multiples of the "
                      f"particles' even spacing d); the level-of-detail scenes lod_1..3 (Figures 33-35, "
                      f"auto sizes, one step per frame); {steps} steps before the quality readings; "
                      f"{reps} frames timed after 2 warm-up frames (Pipeline run report, passes fenced "

@@ -1,4 +1,4 @@
-"""Time per frame against particle and atom counts (issue 7):
+"""Time per frame against particle and atom counts:
 `surfpart bench scaling`.
 
 Two sweeps, every stage timed separately:

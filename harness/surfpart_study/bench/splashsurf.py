@@ -1,4 +1,4 @@
-"""`bench splashsurf`: surface particles against splashsurf (issue 17), the
+"""`bench splashsurf`: surface particles against splashsurf, the
 marching-cubes reconstruction a user of SPH data would otherwise pick, on
 the same atom frames in one run.
 

@@ -1,5 +1,5 @@
 """`bench tangential`: the corrected default of DEVIATIONS N-REF-6 against
-Eq 47 as printed, with the auto sizes of issue 14 (surfpart.sizing).
+Eq 47 as printed, with the auto sizes (surfpart.sizing).
 
 scenes/default.toml (the 3.7.1 rest blob) with [effects.repulsion] at the
 rule's sizes, the speed limit of N-NEIGH-3 on, with and without the

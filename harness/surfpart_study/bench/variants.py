@@ -1,4 +1,4 @@
-"""`bench accuracy`'s rows for issue 15: what the Shader Model 3.0 setting
+"""`bench accuracy`'s rows for what the Shader Model 3.0 setting
 and the corrections of the thesis cost and buy.
 
   accumulation   pass 2's blend target: RGBA16F (the faithful one, a GeForce

@@ -31,7 +31,7 @@ def render_testpattern(ctx, width=256, height=256):
 
 
 @register("testpattern", tolerance={"max_diff": 0, "max_pixels": 0},
-          description="issue 2: the whole stack end to end (include, RGBA32F target, readback)")
+          description="the whole stack end to end (include, RGBA32F target, readback)")
 def testpattern(ctx):
     return render_testpattern(ctx)
 
@@ -54,15 +54,15 @@ SCENE_TOLERANCE = {"max_diff": 255, "max_pixels": 800}
 
 
 @register("default_scene", tolerance=SCENE_TOLERANCE,
-          description="issue 4: the thesis' 100 atoms at rest, 65536 particles settled (make run)")
+          description="the thesis' 100 atoms at rest, 65536 particles settled (make run)")
 def default_scene(ctx):
     return scene_frame(ctx, "default.toml")
 
 
-# One frame of every shipped scene (issue 6), at a small size so the suite
+# One frame of every shipped scene, at a small size so the suite
 # stays fast: 1/32 of the scene's particles (at least 64), 128 x 128, 10
 # settle steps, the 3rd frame. "auto" sizes follow the count by themselves
-# (issue 14); fixed ones grow as the particles get fewer (radius x
+#; fixed ones grow as the particles get fewer (radius x
 # sqrt(32), the rule of Figures 33-35: the covered area count x radius^2
 # stays the scene's), h' with them, and the position image shrinks by the
 # same factor (the same pixels per particle spacing). So the small image
@@ -93,7 +93,7 @@ def _register_scene(path):
     name = f"scene_{path.stem}"
 
     @register(name, tolerance=SMALL_TOLERANCE,
-              description=f"issue 6: scenes/{path.name}, frame 3 at 1/{SMALL_FACTOR} of its particles, 128 x 128")
+              description=f"scenes/{path.name}, frame 3 at 1/{SMALL_FACTOR} of its particles, 128 x 128")
     def producer(ctx):
         return scene_frame(ctx, path.name, frames=3, **small_overrides(load_scene(path)))
     return producer

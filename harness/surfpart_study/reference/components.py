@@ -1,5 +1,5 @@
 """Float64 reference labelling of the connected components of the
-iso-surface F = T (issue 18; van Kooten 2006, 4.2 "Disconnected components
+iso-surface F = T (van Kooten 2006, 4.2 "Disconnected components
 and new holes"), independent of the library and of the GPU's state.
 
 The thesis' open problem is a part of the surface that no particle ever

@@ -1,4 +1,4 @@
-"""Float64 references for the iso-surface F = T itself (issue 14): its area
+"""Float64 references for the iso-surface F = T itself: its area
 and the pixels where a camera sees it, independent of the library (the
 field of equations.field, brute-force over the atoms within h; no hash, no
 grid, no GPU).

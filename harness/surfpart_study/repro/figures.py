@@ -22,7 +22,7 @@ from .figure import Figure, pipe as _pipe, run_for as _run_for, scene as _scene
 from .figures_approx import fig44_45
 
 def preset_sizes(sprite_radius=0.35):
-    """The sizes the reproduction keeps (issue 14: the shipped scenes size
+    """The sizes the reproduction keeps (the shipped scenes size
     themselves from the surface, "auto"; the figures keep the project's
     thesis presets): sprite radius 0.35 (x 2 per level of detail, Figures
     33-35), h' = 2 x the sprite radius (3.7.3), a 512-pixel position image,

@@ -1,4 +1,4 @@
-"""Figures 44 and 45 (thesis 3.8.4, issue 8) for `repro figures`: the default
+"""Figures 44 and 45 (thesis 3.8.4) for `repro figures`: the default
 scene's surface with the Adaptive Monopole Approximation (the scene option
 [effects.monopole], hash method B) and without it (method B, exact),
 repulsion off, particles as point sprites. Each panel's note gives the

@@ -42,7 +42,7 @@ FORMER_MASS = 8.3            # the nearest-neighbour reading of 4.8 (the former 
 MASSES = (1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 4.0, FORMER_MASS)
 NEAR_UNIFORM = 0.25          # "close to a uniform random hash": within 25 % of its value
 
-# What each compared column tests (issue 15), shown in every table: the atom
+# What each compared column tests, shown in every table: the atom
 # mass (1.75, DEVIATIONS N-ATOMS-1) is chosen so that the blob covers the
 # thesis' unique grid cells, so those columns, and the added elements and
 # their culling (set by the same blob), agree by calibration; the nonempty
