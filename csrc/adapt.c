@@ -1,6 +1,6 @@
 /* adapt.c - probes for the parts of the iso-surface that no particle has
- * found (van Kooten 2006, 4.2 "Disconnected components and new
- * holes": "it might be the case that no surface particles will ever be
+ * found (van Kooten 2006, 4.2, on disconnected components and new
+ * holes: "it might be the case that no surface particles will ever be
  * positioned on this new surface"). Beyond the thesis, inside the Shader
  * Model 3.0 profile (DEVIATIONS N-PROBE-1):
  *
@@ -13,8 +13,8 @@
  *                    atom's sphere onto F = T and move there when it lands
  *                    where the occupancy says no particle is
  *
- * The thesis suggests searching "with particles that are not yet on the
- * surface"; a probe is such a particle, searched for and tested within one
+ * The thesis suggests "to warp surface particles to random positions
+ * inside the influence areas of fluid atoms"; a probe is such a particle, searched for and tested within one
  * fragment, so nothing but the particle that moves changes. The CPU sets
  * uniforms only; a scene without probes compiles neither. */
 #include "surface_internal.h"

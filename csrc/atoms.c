@@ -41,7 +41,7 @@
  * 100 default atoms at rho0 = 0.05 (harness/surfpart/atoms.py default_rest_atoms)
  * cover the unique grid cells of the thesis' Tables 1-4 (1807 at cell 1.5,
  * Table 1: 1704-1807), and reads 3.7.1's "average distance between two fluid
- * atoms 4.8" as the mean over pairs closer than h = 7 (4.95, seed 0). The
+ * atoms has been measured to be 4.8 units" as the mean over pairs closer than h = 7 (4.95, seed 0). The
  * mean nearest-neighbour distance is then about 1.0-1.2: the atoms pair up
  * (the nearest-neighbour reading, 4.8, needed mass 8.3 and a blob of 3.6x
  * the thesis' cells). */

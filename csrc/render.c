@@ -1,5 +1,6 @@
 /* render.c - point-sprite rendering of the surface particles for display
- * (3.6.1: the particles "can be used for rendering"): a perspective camera,
+ * (4.1: "This result can be used for rendering the fluid surface at every
+ * step of the simulation"; point sprites: 3.6.4, 3.8.4): a perspective camera,
  * sprites sized in world units, each shaded as a disc facing the surface
  * normal (the normalised gradient of F, from the constraint pass) with
  * diffuse and specular light; or the residual diagnostic |F - T| / T. */

@@ -652,7 +652,7 @@ SP_API sp_result sp_neighbours_set_bounds(sp_neighbours *n, const float centre[3
 /* Pass 1, pass 2 and the Eq 47 integration into the surface's P_repulsion
  * (xyz) and density sigma (w; -1 where the particle was hidden). */
 SP_API sp_result sp_neighbours_step(sp_neighbours *n);
-/* One global dispersion event (3.3.3, Eq 48, Figure 37), using the
+/* One global dispersion event (3.3.3, Eq 48; 3.7.4, Figure 37), using the
  * densities of the last sp_neighbours_step. Its program is built on the
  * first call, so a scene without dispersion never compiles it. */
 SP_API sp_result sp_neighbours_disperse(sp_neighbours *n);

@@ -116,7 +116,7 @@ float sp_rand(float a, float b, float c)
 #define SP_PROBE 0
 #endif
 #if SP_PROBE
-// Probes (4.2's "disconnected components and new holes", beyond the
+// Probes (4.2's disconnected components and new holes, beyond the
 // thesis: DEVIATIONS N-PROBE-1). u_occupancy counts the particles per bucket
 // of a float hash of cells of side u_occ_cell (occupancy.vert, drawn before
 // this step). A particle drawn at random with probability u_probe_rate, if

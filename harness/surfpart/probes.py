@@ -1,5 +1,5 @@
 """Probes for the parts of the iso-surface that no particle has found
-(van Kooten 2006, 4.2 "Disconnected components and new holes"):
+(van Kooten 2006, 4.2, on disconnected components and new holes):
 sp_surface_set_probe on a surfpart.surface.Surface. Beyond the thesis,
 inside the Shader Model 3.0 profile (csrc/adapt.c, DEVIATIONS N-PROBE-1).
 

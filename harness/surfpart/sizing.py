@@ -1,7 +1,7 @@
 """Sizes that follow the surface (DEVIATIONS N-SIZE-1 .. N-SIZE-3).
 
-The thesis sizes its particles so that "a good coverage is achieved when the
-particles are distributed evenly" (3.7.3, Figures 33-35) and ties the
+The thesis sizes its particles so that "a good coverage of the fluid surface is
+achieved when the particles are distributed evenly" (3.7.3, Figures 33-35) and ties the
 repulsion radius h' to the drawn disc (3.7.3: "the Smoothing Kernel should
 not be smaller than the drawn surface particle", nor much larger); it gives
 no rule for either. Ours derives every size from one length, the even

@@ -366,7 +366,7 @@ def test_default_rest_atoms():
     at rho0 (p = 0, Eq 4).
 
     Distance (N-ATOMS-1): with the default mass 1.75 the thesis' "average
-    distance between two fluid atoms 4.8" is read as the mean over pairs
+    distance between two fluid atoms has been measured to be 4.8 units" is read as the mean over pairs
     closer than h = 7: 4.95 for seed 0 (4.90-4.95 over seeds 0-5), checked
     within 5 % of 4.8 (the seed spread is 1 %; 5 % is the thesis' one
     printed digit, 4.8 for anything in [4.75, 4.85), plus the blob's seed

@@ -1,5 +1,5 @@
 """`bench components`: the parts of the iso-surface that no particle has found
-(van Kooten 2006, 4.2 "Disconnected components and new holes"),
+(van Kooten 2006, 4.2, on disconnected components and new holes),
 with and without the probes of effects.probes (surfpart.probes, DEVIATIONS
 N-PROBE-1), side by side in one run:
 

@@ -1,6 +1,6 @@
 """Float64 reference labelling of the connected components of the
-iso-surface F = T (van Kooten 2006, 4.2 "Disconnected components
-and new holes"), independent of the library and of the GPU's state.
+iso-surface F = T (van Kooten 2006, 4.2, on disconnected components
+and new holes), independent of the library and of the GPU's state.
 
 The thesis' open problem is a part of the surface that no particle ever
 reaches: a droplet that separates, a hole that opens inside a blob. To

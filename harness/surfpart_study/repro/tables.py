@@ -10,8 +10,8 @@ columns carry the thesis' value and an empty "ours" ("filled by bench
 tables"). Everything written is deterministic for a seed (no timings).
 
 Every difference above FLAG_PCT in unique grid cells or collision
-percentage gets an explanation line in report.md. The thesis' atoms "move
-around in space" (3.7.1) and its Table 1 counts vary between rows of one
+percentage gets an explanation line in report.md. The thesis' test program "moves
+them around in space" (3.7.1) and its Table 1 counts vary between rows of one
 configuration, so one relaxed blob of ours is compared with the spread over
 SPREAD_SEEDS relaxed blobs, each also in SPREAD_POSES random rigid poses
 (`spread_blobs`), and with Eq 53 on a ball of the thesis' cell count
@@ -480,7 +480,8 @@ def repro_tables(out_dir, seed=0):
              f"{geom['ball_radius']:.2f}); farthest atom {geom['max_from_centre']:.2f} from the "
              "centre.")
     L.append("")
-    L.append("The thesis' \"average distance between two fluid atoms 4.8\" has two readings, "
+    L.append("The thesis' \"average distance between two fluid atoms has been measured to be 4.8 units\" "
+             "has two readings, "
              "and the mass (which the thesis does not give) decides which one holds:")
     L.append("")
     L.append("| mass | reading of 4.8 | nearest neighbour | pairs < 7 | "
