@@ -6,7 +6,8 @@ from surfpart.cli import add_backend, out_dir
 from . import longrun
 from .bench import (accuracy, approx, components, constraint, distribution, effects, lookups, pipeline, scaling,
                     splashsurf, tables, tangential)
-from .repro import figures
+from .bench import table_frames
+from .repro import figures, run_all
 from .repro import tables as repro_tables
 
 REPORTS = {"constraint": constraint, "pipeline": pipeline, "effects": effects, "tables": tables,
@@ -17,8 +18,15 @@ REPORTS = {"constraint": constraint, "pipeline": pipeline, "effects": effects, "
 
 def _repro(args):
     out_dir(args.out)
+    if args.what == "all":
+        rows = run_all.repro_all(args.out, backend=args.backend, quick=args.quick, docs=args.docs,
+                                 seed=args.seed, figures=() if args.no_figures else None)
+        c = run_all.counts(rows)
+        print(f"wrote {args.out}/REPRODUCTION.md: " + ", ".join(f"{v} {k}" for k, v in c.items()))
+        return 0
     if args.what == "tables":
-        repro_tables.repro_tables(args.out, seed=args.seed)
+        fps = None if args.no_fps else table_frames.measure(backend=args.backend, quick=args.quick)
+        repro_tables.repro_tables(args.out, seed=args.seed, fps=fps)
     else:
         figures.repro_figures(args.out, backend=args.backend, quick=args.quick)
     print(f"wrote {args.out}/report.md")
@@ -26,12 +34,18 @@ def _repro(args):
 
 
 def register_repro(subparsers):
-    s = subparsers.add_parser("repro", help="reproduce the thesis' tables or figures")
-    s.add_argument("what", choices=["tables", "figures"])
+    s = subparsers.add_parser("repro", help="reproduce the thesis' tables or figures; all: the scorecard")
+    s.add_argument("what", choices=["tables", "figures", "all"])
     s.add_argument("--out", required=True)
     s.add_argument("--seed", type=int, default=0)
     add_backend(s)
     s.add_argument("--quick", action="store_true", help="small sizes (the test suite's smoke run)")
+    s.add_argument("--no-fps", action="store_true",
+                   help="tables: the structural columns only (no timing; deterministic output)")
+    s.add_argument("--no-figures", action="store_true",
+                   help="all: leave the figures out (their rows read 'not measured')")
+    s.add_argument("--docs", action="store_true",
+                   help="all: also write docs/REPRODUCTION.md in the repository")
     s.set_defaults(fn=_repro)
 
 

@@ -6,7 +6,8 @@ Reports (one module each):
   constraint  Table 1 set-up: constraint pass alone and with rendering
   pipeline    per pass at 16384 / 65536 particles, two position-image sizes
   effects     what each effect costs
-  tables      frame-rate columns of Tables 1-4 and the 3.7.2 controls
+  tables      frame-rate columns of Tables 1-4 and the 3.7.2 controls (the measure:
+              table_frames, shared with `repro tables` and `repro all`)
   accuracy    error against time over the knobs, with marching cubes
   lookups     texture-lookup microbenchmarks
   scaling     time against particle and atom counts

@@ -1,180 +1,43 @@
 """`bench tables`: the frame rates of every row of the thesis' Tables 1-4
-(3.7.2) beside the thesis' own, with the structural columns of
-surfpart_study.repro.tables.repro_tables, Figures 23-25 drawn again from our data, and
-the two control measurements of 3.7.2 (atom lookups removed, cell 6 and
-0.75: thesis 93.55 and 11.13 fps).
-
-A frame is the thesis' frame: the CPU builds the hash of the (static)
-atoms and sends it (3.7.2, Theorem 2), one constraint step, a render of
-the particles at 512x512. Each part is timed fenced by glFinish, and the
-whole frame once more back to back; fps = 1000 / median frame ms.
+(3.7.2) beside the thesis' own (the measure: surfpart_study.bench.table_frames,
+which `repro tables` shares), with the structural columns and the
+normalised comparison of surfpart_study.repro.tables.repro_tables, Figures
+23-25 drawn again from our data in absolute numbers, and the two control
+measurements of 3.7.2 (atom lookups removed, cell 6 and 0.75: thesis 93.55
+and 11.13 fps).
 """
-import csv
 from pathlib import Path
 
 import numpy as np
 
 from surfpart_study import plots
-from surfpart_study import thesis
 from surfpart_study.repro import tables as repro
 from . import common as C
+from . import table_frames
 from .common import markdown_table, write_csv
-from surfpart.surface import Surface
-
-CONTROL_FPS = {6.0: thesis.fact("fps_no_lookups_cell_6"),      # 3.7.2, "eliminating the atom
-               0.75: thesis.fact("fps_no_lookups_cell_0_75")}  # position lookups"
-FAR_ATOM = (200.0, 200.0, 200.0)           # inside the float hash's exact range for cells >= 0.75
-PARTS = ("build", "upload", "constraint", "render")
-
-
-def _rows():
-    out = []
-    for name, (_, method) in thesis.TABLES.items():
-        _, rr = thesis.table(name)
-        for r in rr:
-            out.append({"table": name, "method": method, "hash_size": int(r["hash_size"]),
-                        "cell_size": float(r.get("cell_size", 1.5)), "fps_thesis": r["avg_fps"]})
-    return out
-
-
-class _Config:
-    """One frame configuration: its own surface (particles copied from a
-    settled one) and hash, and the four parts of the thesis' frame."""
-
-    def __init__(self, ctx, settled, x, cam, method, hash_size, cell, steps, filt=True,
-                 constraint_surf=None):
-        self.h = C.make_hash(method, hash_size, cell)
-        self.stats = self.h.build(x)
-        self.surf = Surface(ctx, particle_count=settled.count, hash_method=method,
-                            collision_filter=filt)
-        self.surf.write(positions=settled.positions())
-        self.surf.set_hash(self.h)
-        self.surf.step(steps)
-        step_s = constraint_surf or self.surf
-        self.parts = {"build": lambda: self.h.build(x), "upload": lambda: self.surf.set_hash(self.h),
-                      "constraint": lambda: step_s.step(1),
-                      "render": lambda: self.surf.render_texture(cam, 512, 512)}
-
-    def row(self, t):
-        st = self.stats
-        row = {f"{k}_ms": t[k].median for k in PARTS}
-        row.update(frame_ms=t["frame"].median, frame_q1_ms=t["frame"].q1,
-                   frame_q3_ms=t["frame"].q3, sum_ms=t["sum"].median, fps=t["frame"].fps,
-                   fps_from_min=1e3 / min(t["frame"].samples_ms),
-                   fps_no_render=1e3 / (row["build_ms"] + row["upload_ms"] + row["constraint_ms"]),
-                   cpu_ms=row["build_ms"] + row["upload_ms"], hash_build_ms_c=st["build_ms"],
-                   added_elements=st["added_elements"], unique_grid_cells=st["unique_grid_cells"],
-                   collision_pct=st["collision_pct"],
-                   avg_elts_nonempty_hash=st["avg_elts_nonempty_hash"],
-                   repeats=len(t["frame"].samples_ms))
-        return row
-
-
-def _merge_csv(path, fps_rows):
-    """Fills avg_fps_ours and adds our timing columns to a repro table CSV."""
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    for r, m in zip(rows, fps_rows):
-        assert int(r["hash_size"]) == m["hash_size"]
-        r["avg_fps_ours"] = round(m["fps"], 2)
-        for k in ("fps_from_min", "frame_ms", "frame_q1_ms", "frame_q3_ms", "build_ms", "upload_ms", "cpu_ms",
-                  "constraint_ms", "render_ms", "sum_ms", "fps_no_render", "fps_nofilter",
-                  "constraint_ms_nofilter", "particles", "repeats"):
-            if k in m:
-                r[k] = round(m[k], 4) if isinstance(m[k], float) else m[k]
-    write_csv(Path(path), rows)
+from .table_frames import FAR_ATOM, PARTS
 
 
 def run(out, backend=None, quick=False, repeats=None):
     out = C.out_dir(out)
-    n = 16384 if quick else 65536
-    reps = C.repeats_for(quick, repeats, full=9, fast=2)
-    x = C.rest_atoms()
-    rows = _rows()
-    with C.open_context(backend) as ctx:
-        cam = C.camera_for(x)
-        settle = 40 if quick else C.SETTLE
-        base = {"A": C.settled(ctx, x, n, "A", 6067, 1.5, settle)[0],
-                "A_culled": C.settled(ctx, x, n, "A_culled", 6067, 1.5, settle)[0],
-                "B": C.settled(ctx, x, n, "B", 2029, 6.0, settle)[0]}
-        cfg = {}
-        for i, r in enumerate(rows):
-            cfg[i] = _Config(ctx, base[r["method"]], x, cam, r["method"], r["hash_size"],
-                             r["cell_size"], 5)
-            if r["table"] == "table1" and not quick:
-                # the thesis-literal lookup: colliding atoms of other cells are read too;
-                # 40 steps let the particles move to the surface of that (wrong) field
-                cfg[("nofilter", i)] = _Config(ctx, base["A"], x, cam, "A", r["hash_size"], 1.5,
-                                               40, filt=False)
-        # -- the controls of 3.7.2 (Table 2, method A): the constraint runs on a blank surface
-        controls = []
-        for cell, fps_t in CONTROL_FPS.items():
-            i = next(i for i, r in enumerate(rows) if r["table"] == "table2" and r["cell_size"] == cell)
-            blank = Surface(ctx, particle_count=n, hash_method="A")
-            e = C.make_hash("A", rows[i]["hash_size"], cell)
-            est = e.build(np.array([FAR_ATOM], np.float32))
-            blank.set_hash(e)
-            blank.write(positions=base["A"].positions())
-            blank.step(1)
-            lost = float(np.mean(blank.read(("position",))["status"] == 1))
-            cfg[("removed", i)] = _Config(ctx, base["A"], x, cam, "A", rows[i]["hash_size"], cell,
-                                          5, constraint_surf=blank)
-            cfg[("off", i)] = _Config(ctx, base["A"], x, cam, "A", rows[i]["hash_size"], cell, 5,
-                                      constraint_surf=_Nothing())
-            controls += [{"control": "atom lookups removed", "cell_size": cell, "i": i,
-                          "hash_size": rows[i]["hash_size"], "fps_thesis": fps_t,
-                          "empty_table_nonempty_buckets": est["nonempty_buckets"],
-                          "lost_after_step": lost},
-                         {"control": "surface simulation off (no constraint pass)", "i": i,
-                          "cell_size": cell, "hash_size": rows[i]["hash_size"], "fps_thesis": ""}]
-        print(f"{len(cfg)} configurations, {reps} rounds", flush=True)
-        T = C.time_frames_interleaved(ctx, {k: c.parts for k, c in cfg.items()}, reps)
-        for i, r in enumerate(rows):
-            r.update(cfg[i].row(T[i]), particles=n)
-            if ("nofilter", i) in cfg:
-                m = cfg[("nofilter", i)].row(T[("nofilter", i)])
-                r["fps_nofilter"], r["constraint_ms_nofilter"] = m["fps"], m["constraint_ms"]
-            print(f"{r['table']} hash {r['hash_size']} cell {r['cell_size']}: {r['fps']:.2f} fps "
-                  f"(thesis {r['fps_thesis']})", flush=True)
-        for c in controls:
-            i = c.pop("i")
-            key = ("removed" if c["control"] == "atom lookups removed" else "off", i)
-            c.update(fps_normal_thesis=rows[i]["fps_thesis"], fps_normal_ours=rows[i]["fps"],
-                     fps_normal_no_render=rows[i]["fps_no_render"],
-                     **cfg[key].row(T[key]))
-        L = C.header(ctx, "Tables 1-4 (3.7.2): frame rates beside the thesis'",
-                     f"{n} particles, default rest atoms (seed 0, 100 atoms), radius 3, "
-                     f"distribution off, collision filter on (default; Table 1 also off), "
-                     f"{settle} settle steps per method (positions copied into one surface per "
-                     f"row, 5 more steps with its hash), render 512x512 sprite radius {C.SPRITE}; "
-                     f"every row has its own surface and all rows are timed side by side: "
-                     f"{reps} rounds of one frame per row after 2 warm-up rounds")
-
-    # ------------------------------------------------------------ files
-    res = repro.repro_tables(out)   # table1..4.csv + report.md (structural columns)
+    m = table_frames.measure(backend=backend, quick=quick, repeats=repeats)
+    rows, controls, n = m["rows"], m["controls"], m["particles"]
+    for r in rows:   # the thesis-literal lookup's columns under their former names
+        r["fps_nofilter"], r["constraint_ms_nofilter"] = r["fps_thesis_variant"], r["constraint_ms_thesis_variant"]
+    L = list(m["header"])
+    res = repro.repro_tables(out, fps=m)   # table1..4.csv + report.md, fps columns filled, normalised
     by_table = {}
     for r in rows:
         by_table.setdefault(r["table"], []).append(r)
-    for name, rr in by_table.items():
-        _merge_csv(res["files"][name], rr)
     write_csv(out / "frames.csv", rows)
     write_csv(out / "controls.csv", controls)
     _plots(out, by_table)
     L += _shape(by_table, controls, n)
     structural = Path(res["report"]).read_text()
-    it = iter(rows)
-    structural = "\n".join(
-        line.replace(f"/ ({repro.FPS_NOTE}) |", f"/ {next(it)['fps']:.2f} |")
-        if line.endswith(f"/ ({repro.FPS_NOTE}) |") else line for line in structural.splitlines())
     structural = structural.replace("# Thesis Tables 1-4", "# Structural columns: thesis Tables 1-4")
     structural = "\n".join("#" + s if s.startswith("#") else s for s in structural.splitlines())
     (out / "report.md").write_text("\n".join(L) + "\n\n" + structural + "\n")
     return 0
-
-
-class _Nothing:
-    def step(self, n):
-        pass
 
 
 def _shape(T, controls, n):
@@ -215,7 +78,7 @@ def _shape(T, controls, n):
              f"constraint {t1[0]['constraint_ms']:.2f} ms at {t1[0]['collision_pct']:.1f} % "
              f"collisions vs {b1['constraint_ms']:.2f} ms; largest 99817: build + upload "
              f"{t1[-1]['cpu_ms']:.2f} ms vs {t1[5]['cpu_ms']:.2f} ms at 6067.")
-    if "fps_nofilter" in t1[0]:
+    if t1[0].get("fps_nofilter") is not None:
         L.append(f"  Without the collision filter (the thesis' lookup, colliding atoms read "
                  f"too) the constraint at hash 689 costs {t1[0]['constraint_ms_nofilter']:.2f} ms "
                  f"({t1[0]['fps_nofilter']:.2f} fps), at 16061 "
@@ -291,7 +154,7 @@ def _plots(out, T):
     hs = [r["hash_size"] for r in t1]
     ax.plot(hs, [r["fps"] for r in t1], "b--o", label="fps ours")
     ax.plot(hs, [r["fps_thesis"] for r in t1], "b:", alpha=0.5, label="fps thesis")
-    if "fps_nofilter" in t1[0]:
+    if t1[0].get("fps_nofilter") is not None:
         ax.plot(hs, [r["fps_nofilter"] for r in t1], "c--s", ms=3, label="fps ours, no collision filter")
     ax.plot(hs, [r["fps_no_render"] for r in t1], "g-.^", ms=3, label="fps ours without render")
     ax.set_xscale("log")

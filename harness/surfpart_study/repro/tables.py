@@ -5,9 +5,12 @@ with that row's configuration (method, hash size, cell size; radius 3.0;
 the 100 atoms of surfpart.atoms.default_rest_atoms(seed)) and the structural
 columns (added elements, unique grid cells, nonempty buckets, collision
 percentage, the two averages) are written beside the thesis' values with
-the difference in percent. Frame rates are not measured here: the fps
-columns carry the thesis' value and an empty "ours" ("filled by bench
-tables"). Everything written is deterministic for a seed (no timings).
+the difference in percent. The fps columns are filled from
+surfpart_study.bench.table_frames.measure (the measure `bench tables`
+takes) when its result is passed as `fps` (the command line does), and
+compared by shape (surfpart_study.repro.tables_fps); without it they carry
+the thesis' value beside an empty "ours" and everything written is
+deterministic for a seed (no timings).
 
 Every difference above FLAG_PCT in unique grid cells or collision
 percentage gets an explanation line in report.md. The thesis' atoms "move
@@ -29,11 +32,12 @@ from surfpart.spatial_hash import SpatialHash
 
 from .. import measures, thesis
 from ..tabular import write_csv
+from . import collisions, tables_fps
 
 RADIUS = 3.0
 THESIS_MEAN_DISTANCE = thesis.fact("atom_mean_distance")   # 3.7.1
 FLAG_PCT = 10.0              # differences above this get an explanation line
-FPS_NOTE = "filled by bench tables"
+FPS_NOTE = "not measured: pass fps=table_frames.measure()"
 SPREAD_SEEDS = 10            # relaxed blobs (seeds seed .. seed + 9) for the spread
 SPREAD_POSES = 3             # random rigid poses of each, besides the relaxed one
 SPREAD_SHIFT = 6.0           # pose translations uniform in [0, 6)^3: every sub-cell phase
@@ -424,9 +428,38 @@ def _flagged(d, t):
     return t is not None and (d is None or abs(d) > FLAG_PCT)
 
 
-def repro_tables(out_dir, seed=0):
+FPS_COLUMNS = ("build_ms", "upload_ms", "cpu_ms", "constraint_ms", "render_ms", "frame_ms", "frame_q1_ms",
+               "frame_q3_ms", "fps_no_render", "fps_from_min", "particles", "repeats")
+
+
+def _fill_fps(tables, fps):
+    """Puts the measured frame rates (both variants), each row's fps over
+    its table's best row (ours and the thesis'), and the part timings into
+    the table rows; returns tables_fps.compare's result."""
+    cmp = tables_fps.compare(fps)
+    by = {}
+    for m in fps["rows"]:
+        by.setdefault(m["table"], []).append(m)
+    for name, rows in tables.items():
+        t = cmp["tables"][name]
+        for i, (r, m) in enumerate(zip(rows, by[name])):
+            assert r["hash_size"] == m["hash_size"] and r["cell_size"] == m["cell_size"]
+            r["avg_fps_ours"] = m["fps"]
+            r["avg_fps_ours_thesis_variant"] = m.get("fps_thesis_variant")
+            r["avg_fps_norm_thesis"] = t["thesis_norm"][i]
+            r["avg_fps_norm_ours"] = t["ours_norm"]["corrected"][i]
+            nt = t["ours_norm"]["thesis"]
+            r["avg_fps_norm_ours_thesis_variant"] = nt[i] if nt else None
+            for k in FPS_COLUMNS:
+                r[k] = m.get(k)
+    return cmp
+
+
+def repro_tables(out_dir, seed=0, fps=None):
     """Writes table1.csv .. table4.csv and report.md into out_dir; returns
-    {"tables": {name: rows}, "distances": {...}, "report": path, ...}."""
+    {"tables": {name: rows}, "distances": {...}, "report": path, ...}.
+    fps: surfpart_study.bench.table_frames.measure's result (None: the fps
+    columns stay empty and the output is deterministic)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     x = atoms_mod.default_rest_atoms(seed)
@@ -440,8 +473,10 @@ def repro_tables(out_dir, seed=0):
     tables, files = {}, {}
     for name, (_, method) in thesis.TABLES.items():
         _, ref_rows = thesis.table(name)
-        rows = _table_rows(name, ref_rows, method, x, seed, blobs)
-        tables[name] = rows
+        tables[name] = _table_rows(name, ref_rows, method, x, seed, blobs)
+    cmp = _fill_fps(tables, fps) if fps is not None else None
+    causes = collisions.causes(tables, blobs)
+    for name, rows in tables.items():
         files[name] = out_dir / f"{name}.csv"
         write_csv(files[name], rows)
     readings = mass_readings(seed)
@@ -545,8 +580,10 @@ def repro_tables(out_dir, seed=0):
                 if _flagged(d, t):
                     (flagged if c in ("unique_grid_cells", "collision_pct") else other).append(
                         (name, r, c))
+            fo = (f"{r['avg_fps_ours']:.2f} (norm {r['avg_fps_norm_thesis']:.2f} / "
+                  f"{r['avg_fps_norm_ours']:.2f})" if r["avg_fps_ours"] is not None else f"({FPS_NOTE})")
             L.append(f"| {r['hash_size']} | {r['cell_size']:g} | " + " | ".join(cells) +
-                     f" | {_fmt(r['avg_fps_thesis'])} / ({FPS_NOTE}) |")
+                     f" | {_fmt(r['avg_fps_thesis'])} / {fo} |")
         L.append("")
         if name == "table3":
             bad = [r for r in rows if r.get("added_reduction_pct_thesis_recomputed") is not None
@@ -626,9 +663,17 @@ def repro_tables(out_dir, seed=0):
              f"{int(t2_15['unique_grid_cells_spread_min'])}-"
              f"{int(t2_15['unique_grid_cells_spread_max'])}).")
     L.append("")
+    L += collisions.report_lines(causes)
+    plots_written = []
+    if cmp is not None:
+        by = {name: [m for m in fps["rows"] if m["table"] == name] for name in tables}
+        L += tables_fps.report_lines(cmp, by)
+        plots_written = tables_fps.plot(out_dir, cmp, by)
+        L += [f"![Figure {n[6:8]} normalised]({n})" for n in plots_written] + [""]
     report = out_dir / "report.md"
     report.write_text("\n".join(L))
-    return {"tables": tables, "files": {k: str(v) for k, v in files.items()},
+    return {"tables": tables, "files": {k: str(v) for k, v in files.items()}, "fps": cmp,
+            "collision_causes": causes, "plots": plots_written,
             "report": str(report), "distances": {"nearest_neighbour": nn, "within_h": within,
                                                  "thesis": THESIS_MEAN_DISTANCE},
             "geometry": geom, "mass_readings": readings}
