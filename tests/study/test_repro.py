@@ -1,6 +1,7 @@
 """harness/surfpart_study/repro/tables.py: Tables 1-4 of the thesis (3.7.2) beside ours."""
 import csv
 import json
+import re
 
 import numpy as np
 import pytest
@@ -309,3 +310,18 @@ def test_collision_rows_are_the_flagged_unexplained(scorecard):
     assert collisions.shortest_offset(2029) > 2 * (3 * 18 / (4 * 3.141592653589793)) ** (1 / 3)
     t4 = next(r for r in coll if r["result"].startswith("Table 4"))
     assert "not reproducible" in t4["cause"]
+
+
+def test_tables_report_quotes_are_carried(runs):
+    """Every text the tables report puts in quotation marks is the thesis'
+    words carried in data/thesis/claims.csv (a part of one), except the
+    one it attributes to the ERRATA."""
+    (out, _), _ = runs
+    texts = [r["text"] for r in _claims_csv().values()]
+    report = (out / "report.md").read_text()
+    quotes = re.findall(r'"([^"\n]+)"', report)
+    assert quotes
+    for q in quotes:
+        if "ERRATA" in report[max(0, report.find(f"\"{q}\"") - 100):report.find(f"\"{q}\"")]:
+            continue
+        assert any(q in t for t in texts), q

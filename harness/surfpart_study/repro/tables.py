@@ -515,7 +515,8 @@ def repro_tables(out_dir, seed=0, fps=None):
              f"{geom['ball_radius']:.2f}); farthest atom {geom['max_from_centre']:.2f} from the "
              "centre.")
     L.append("")
-    L.append("The thesis' \"average distance between two fluid atoms 4.8\" has two readings, "
+    L.append("The thesis' \"average distance between two fluid atoms has been measured to be 4.8 "
+             "units\" (3.7.1) has two readings, "
              "and the mass (which the thesis does not give) decides which one holds:")
     L.append("")
     L.append("| mass | reading of 4.8 | nearest neighbour | pairs < 7 | "
@@ -589,7 +590,7 @@ def repro_tables(out_dir, seed=0, fps=None):
             bad = [r for r in rows if r.get("added_reduction_pct_thesis_recomputed") is not None
                    and abs(r["added_reduction_pct_thesis_recomputed"] - r["added_reduction_pct_thesis"]) >= 1.0]
             if bad:
-                L.append("Table 3's printed \"added elements reduction\" contradicts its own columns: "
+                L.append("Table 3's printed row \"Added elements reduction\" contradicts its own columns: "
                          "1 - (Table 3's added elements) / (Table 2's at the same cell) gives " +
                          "; ".join(f"{r['added_reduction_pct_thesis_recomputed']:.1f} % at cell "
                                    f"{r['cell_size']:g} (printed {_fmt(r['added_reduction_pct_thesis'])} %)"

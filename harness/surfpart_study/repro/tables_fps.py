@@ -261,7 +261,7 @@ def median_atoms_read(positions, atoms, cell=1.5, radius=3.0, hash_size=6067):
     pc = np.floor(p / cell).astype(np.int64)
     own = np.array([cells.get(tuple(c), 0) for c in pc])
     bucket = np.array([bucket_count.get(int(np.dot(c, primes) % hash_size), 0) for c in pc])
-    d2 = ((p[:, None, :] - a[None]) ** 2).sum(-1)
-    infl = (d2 < radius * radius).sum(1)
+    infl = np.concatenate([(((q[:, None, :] - a[None]) ** 2).sum(-1) < radius * radius).sum(1)
+                           for q in np.array_split(p, max(1, len(p) // 4096))])
     return {"read_corrected": float(np.median(own)), "read_thesis": float(np.median(bucket)),
             "influencing": float(np.median(infl)), "particles": len(p)}
