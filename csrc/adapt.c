@@ -16,8 +16,11 @@
  * The thesis suggests "to warp surface particles to random positions
  * inside the influence areas of fluid atoms"; a probe is such a particle, searched for and tested within one
  * fragment, so nothing but the particle that moves changes. The CPU sets
- * uniforms only; a scene without probes compiles neither. */
-#include "surface_internal.h"
+ * uniforms only; a scene without probes compiles neither.
+ *
+ * The surface (surface.c) owns one sp__probe and drives it through
+ * probe_internal.h; nothing here reads the surface. */
+#include "probe_internal.h"
 
 #include <stdio.h>
 #include <string.h>
@@ -44,67 +47,80 @@ void sp_probe_desc_defaults(sp_probe_desc *d, int particle_count)
     if (d->accept_below == 0.0f) d->accept_below = 1.0f;
 }
 
-void sp__probe_defines(const sp_surface *s, char *defines, size_t size)
+void sp__probe_defines(const sp_probe_desc *d, char *defines, size_t size)
 {
-    if (s->probe.probes_per_step <= 0 || size == 0) return;
+    if (d->probes_per_step <= 0 || size == 0) return;
     size_t n = strlen(defines);
     if (n < size)
-        snprintf(defines + n, size - n, "#define SP_PROBE 1\n#define SP_PROBE_NEWTON %d\n", s->probe.newton_steps);
+        snprintf(defines + n, size - n, "#define SP_PROBE 1\n#define SP_PROBE_NEWTON %d\n", d->newton_steps);
 }
 
-void sp__probe_release(sp_surface *s)
+int64_t sp__probe_walks(const sp_probe_desc *d)
 {
-    sp_texture_destroy(s->occupancy);
-    sp_program_destroy(s->occupancy_pass);
-    s->occupancy = NULL;
-    s->occupancy_pass = NULL;
+    return d->probes_per_step > 0 ? d->newton_steps + 2 : 1;
 }
 
-static void sp__occupancy_uniforms(sp_surface *s, sp_program *p)
+int sp__probe_same_program(const sp_probe_desc *a, const sp_probe_desc *b)
 {
-    float size[2] = {(float)s->occ_width, (float)s->occ_height};
-    float hash = (float)s->probe.hash_size;
+    return a->probes_per_step > 0 && b->probes_per_step > 0 && a->newton_steps == b->newton_steps &&
+           a->hash_size == b->hash_size;
+}
+
+void sp__probe_release(sp__probe *p)
+{
+    sp_texture_destroy(p->occupancy);
+    sp_program_destroy(p->pass);
+    p->occupancy = NULL;
+    p->pass = NULL;
+}
+
+static void sp__occupancy_uniforms(const sp__probe *o, sp_program *p)
+{
+    float size[2] = {(float)o->occ_width, (float)o->occ_height};
+    float hash = (float)o->desc.hash_size;
     sp_program_set_float(p, "u_occ_size", 2, size);
     sp_program_set_float(p, "u_occ_hash", 1, &hash);
-    sp_program_set_float(p, "u_occ_cell", 1, &s->probe.cell_size);
+    sp_program_set_float(p, "u_occ_cell", 1, &o->desc.cell_size);
 }
 
-sp_result sp__probe_before_step(sp_surface *s, sp_program *constraint)
+sp_result sp__probe_before_step(sp__probe *o, sp_context *ctx, sp_texture *position, const float state_size[2],
+                                int count, sp_program *constraint, sp_surface_stats *stats)
 {
-    if (s->probe.probes_per_step <= 0) return SP_OK;
-    sp_program *p = s->occupancy_pass;
-    sp__surface_state_uniforms(s, p);
-    sp__occupancy_uniforms(s, p);
-    sp_program_set_texture(p, "u_position", 0, s->position[s->cur]);
+    if (o->desc.probes_per_step <= 0) return SP_OK;
+    sp_program *p = o->pass;
+    float n = (float)count;
+    sp_program_set_float(p, "u_state_size", 2, state_size);   /* particle_state.glsl */
+    sp_program_set_float(p, "u_count", 1, &n);
+    sp__occupancy_uniforms(o, p);
+    sp_program_set_texture(p, "u_position", 0, position);
     sp_draw_desc d = {0};
     d.primitive = SP_PRIMITIVE_POINTS;
-    d.count = s->desc.particle_count;
+    d.count = count;
     d.clear = 1;
     d.blend = SP_BLEND_ADD;
-    sp_result r = sp__surface_draw(s, p, &s->occupancy, 1, &d);
+    stats->draw_calls++;
+    sp_result r = sp_draw(ctx, p, &o->occupancy, 1, &d);
     sp_program_set_texture(p, "u_position", 0, NULL);
     if (r != SP_OK) return sp__fail(r, "occupancy pass: %s", sp_last_error());
-    s->stats.passes++;
-    sp__occupancy_uniforms(s, constraint);
-    float rate = (float)s->probe.probes_per_step / (float)s->desc.particle_count;
+    stats->passes++;
+    sp__occupancy_uniforms(o, constraint);
+    float rate = (float)o->desc.probes_per_step / (float)count;
     sp_program_set_float(constraint, "u_probe_rate", 1, &rate);
-    sp_program_set_float(constraint, "u_probe_accept", 1, &s->probe.accept_below);
-    float alive = s->alive_pending ? (float)s->probe.alive : -1.0f;
-    sp_program_set_float(constraint, "u_adapt", 1, &s->probe.adapt_rate);
-    sp_program_set_float(constraint, "u_death_sigma", 1, &s->probe.death_sigma);
-    sp_program_set_float(constraint, "u_fission_sigma", 1, &s->probe.fission_sigma);
+    sp_program_set_float(constraint, "u_probe_accept", 1, &o->desc.accept_below);
+    float alive = o->alive_pending ? (float)o->desc.alive : -1.0f;
+    sp_program_set_float(constraint, "u_adapt", 1, &o->desc.adapt_rate);
+    sp_program_set_float(constraint, "u_death_sigma", 1, &o->desc.death_sigma);
+    sp_program_set_float(constraint, "u_fission_sigma", 1, &o->desc.fission_sigma);
     sp_program_set_float(constraint, "u_alive_init", 1, &alive);
-    s->alive_pending = 0;
-    sp_program_set_texture(constraint, "u_occupancy", 6, s->occupancy);
+    o->alive_pending = 0;
+    sp_program_set_texture(constraint, "u_occupancy", 6, o->occupancy);
     return SP_OK;
 }
 
-sp_result sp_surface_set_probe(sp_surface *s, const sp_probe_desc *desc)
+sp_result sp__probe_resolve(const sp_probe_desc *desc, int n, sp_probe_desc *out)
 {
-    SP_CHECK_PTR(s);
     sp_probe_desc d = {0};
     if (desc) d = *desc;
-    int n = s->desc.particle_count;
     if (d.probes_per_step < 0 || d.probes_per_step > n)
         return sp__fail(SP_ERR_OUT_OF_RANGE, "probe.probes_per_step = %d: must be in [0, particle_count = %d]",
                         d.probes_per_step, n);
@@ -136,60 +152,33 @@ sp_result sp_surface_set_probe(sp_surface *s, const sp_probe_desc *desc)
     } else {
         memset(&d, 0, sizeof d);
     }
-    SP_TRY(sp__bind(s->ctx));
-    sp_probe_desc old = s->probe;
-    /* on before and after with the same program and table (sizes that follow
-     * a moving surface change the cell only): uniforms, no rebuild */
-    s->alive_pending = d.adapt_rate > 0.0f && d.alive > 0;
-    if (old.probes_per_step > 0 && d.probes_per_step > 0 && old.newton_steps == d.newton_steps &&
-        old.hash_size == d.hash_size) {
-        s->probe = d;
-        return SP_OK;
-    }
-    s->probe = d;
-    if (s->have_hash) {
-        sp_result r = sp__check_loop_budget(s, &s->approx, s->max_bucket);
-        if (r != SP_OK) {
-            s->probe = old;
-            return r;
-        }
-    }
-    sp_result r = sp__rebuild_constraint(s);
-    if (r != SP_OK) {
-        s->probe = old;
-        return r;
-    }
-    sp__probe_release(s);
-    if (d.probes_per_step == 0) return SP_OK;
-    int max_tex = s->ctx->info.max_texture_size;
-    int w = 1;
-    while ((long long)w * w < d.hash_size) ++w;
-    if (w > max_tex) w = max_tex;
-    s->occ_width = w;
-    s->occ_height = (d.hash_size + w - 1) / w;
-    if (s->occ_height > max_tex) {
-        s->probe = old;
-        return sp__fail(SP_ERR_LIMIT, "probe.hash_size = %d: needs %d x %d texels, beyond GL_MAX_TEXTURE_SIZE %d",
-                        d.hash_size, w, s->occ_height, max_tex);
-    }
-    r = sp_texture_create(s->ctx, s->occ_width, s->occ_height, SP_FORMAT_RGBA16F, &s->occupancy);
-    if (r == SP_OK) r = sp_program_create(s->ctx, "occupancy.vert", "occupancy.frag", "", &s->occupancy_pass);
-    if (r == SP_OK) s->stats.program_builds++;
-    if (r != SP_OK) {
-        char msg[2048];
-        snprintf(msg, sizeof msg, "%s", sp_last_error());
-        sp__probe_release(s);
-        s->probe.probes_per_step = 0;
-        sp__rebuild_constraint(s);
-        return sp__fail(r, "%s", msg);
-    }
+    *out = d;
     return SP_OK;
 }
 
-sp_result sp_surface_get_probe(sp_surface *s, sp_probe_desc *out)
+sp_result sp__probe_allocate(sp__probe *o, sp_context *ctx, sp_surface_stats *stats)
 {
-    SP_CHECK_PTR(s);
-    SP_CHECK_PTR(out);
-    *out = s->probe;
+    sp__probe_release(o);
+    const sp_probe_desc *d = &o->desc;
+    if (d->probes_per_step <= 0) return SP_OK;
+    int max_tex = ctx->info.max_texture_size;
+    int w = 1;
+    while ((long long)w * w < d->hash_size) ++w;
+    if (w > max_tex) w = max_tex;
+    int h = (d->hash_size + w - 1) / w;
+    if (h > max_tex)
+        return sp__fail(SP_ERR_LIMIT, "probe.hash_size = %d: needs %d x %d texels, beyond GL_MAX_TEXTURE_SIZE %d",
+                        d->hash_size, w, h, max_tex);
+    o->occ_width = w;
+    o->occ_height = h;
+    sp_result r = sp_texture_create(ctx, w, h, SP_FORMAT_RGBA16F, &o->occupancy);
+    if (r == SP_OK) r = sp_program_create(ctx, "occupancy.vert", "occupancy.frag", "", &o->pass);
+    if (r == SP_OK) stats->program_builds++;
+    if (r != SP_OK) {
+        char msg[2048];
+        snprintf(msg, sizeof msg, "%s", sp_last_error());
+        sp__probe_release(o);
+        return sp__fail(r, "%s", msg);
+    }
     return SP_OK;
 }

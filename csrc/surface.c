@@ -100,7 +100,7 @@ static void sp__constraint_defines(const sp_surface *s, char *defines, size_t si
                  "#define SP_AMA_KERNEL %d\n#define SP_AMA_FIXED_GRADIENT %d\n#define SP_COUNT_LOOKUPS %d\n",
                  a->mode, a->order, a->no_fallback ? 0 : 1, a->ama_kernel, a->fixed_atom_gradient,
                  a->count_lookups);
-    sp__probe_defines(s, defines, size);
+    sp__probe_defines(&s->probe.desc, defines, size);
 }
 
 static sp_result sp__build_programs(sp_surface *s)
@@ -167,7 +167,7 @@ void sp_surface_destroy(sp_surface *s)
     sp_texture_destroy(s->pool_pos);
     sp_texture_destroy(s->pool_vel);
     sp_texture_destroy(s->records);
-    sp__probe_release(s);
+    sp__probe_release(&s->probe);
     sp_program_destroy(s->constraint);
     sp_program_destroy(s->sprite);
     free(s->staging);
@@ -204,14 +204,14 @@ static sp_result sp__upload_sized(sp_surface *s, sp_texture **tex, int w, int h,
  * corners x walks x the largest bucket + a margin for the fixed loops
  * bounds what one invocation can need. Refuse beyond the budget. */
 #define SP_LOOP_MARGIN 64
-sp_result sp__check_loop_budget(const sp_surface *s, const sp_approx_desc *approx, int64_t largest)
+static sp_result sp__check_loop_budget(const sp_surface *s, const sp_approx_desc *approx, int64_t largest)
 {
     int budget = s->ctx->info.loop_budget;
     if (budget <= 0) return SP_OK;
     int64_t corners = s->desc.hash_method == SP_HASH_B ? 8 : 1;
     int64_t walks = approx->mode != SP_APPROX_EXACT ? 2 : 1;
     /* a probe evaluates F at newton_steps + 1 more points (adapt.c) */
-    int64_t probe = s->probe.probes_per_step > 0 ? s->probe.newton_steps + 2 : 1;
+    int64_t probe = sp__probe_walks(&s->probe.desc);
     walks *= probe;
     int64_t need = corners * walks * largest + SP_LOOP_MARGIN;
     if (need <= budget) return SP_OK;
@@ -376,7 +376,7 @@ static void sp__set_approx_uniforms(sp_surface *s, sp_program *p)
     sp_program_set_texture(p, "u_records", 5, s->records);
 }
 
-sp_result sp__rebuild_constraint(sp_surface *s)
+static sp_result sp__rebuild_constraint(sp_surface *s)
 {
     char defines[512];
     sp__constraint_defines(s, defines, sizeof defines);
@@ -434,6 +434,45 @@ sp_result sp_surface_get_approx(sp_surface *s, sp_approx_desc *out)
     return SP_OK;
 }
 
+/* The probes of csrc/adapt.c: validated there, the constraint program
+ * (its SP_PROBE defines) and the loop budget here. */
+sp_result sp_surface_set_probe(sp_surface *s, const sp_probe_desc *desc)
+{
+    SP_CHECK_PTR(s);
+    sp_probe_desc d;
+    SP_TRY(sp__probe_resolve(desc, s->desc.particle_count, &d));
+    SP_TRY(sp__bind(s->ctx));
+    sp_probe_desc old = s->probe.desc;
+    s->probe.alive_pending = d.adapt_rate > 0.0f && d.alive > 0;
+    /* on before and after with the same program and table (sizes that follow
+     * a moving surface change the cell only): uniforms, no rebuild */
+    s->probe.desc = d;
+    if (sp__probe_same_program(&old, &d)) return SP_OK;
+    sp_result r = s->have_hash ? sp__check_loop_budget(s, &s->approx, s->max_bucket) : SP_OK;
+    if (r == SP_OK) r = sp__rebuild_constraint(s);
+    if (r != SP_OK) {
+        s->probe.desc = old;
+        return r;
+    }
+    r = sp__probe_allocate(&s->probe, s->ctx, &s->stats);
+    if (r != SP_OK) {
+        char msg[2048];
+        snprintf(msg, sizeof msg, "%s", sp_last_error());
+        s->probe.desc.probes_per_step = 0;
+        sp__rebuild_constraint(s);
+        return sp__fail(r, "%s", msg);
+    }
+    return SP_OK;
+}
+
+sp_result sp_surface_get_probe(sp_surface *s, sp_probe_desc *out)
+{
+    SP_CHECK_PTR(s);
+    SP_CHECK_PTR(out);
+    *out = s->probe.desc;
+    return SP_OK;
+}
+
 void sp__surface_state_uniforms(sp_surface *s, sp_program *p)
 {
     float v2[2] = {(float)s->width, (float)s->height};
@@ -484,6 +523,7 @@ sp_result sp_surface_step(sp_surface *s, int steps)
     sp_program_set_float(p, "u_trap_residual", 1, &d->trap_residual);
     sp_draw_desc dd = {0};
     dd.primitive = SP_PRIMITIVE_FULLSCREEN;
+    const float state_size[2] = {(float)s->width, (float)s->height};
     for (int i = 0; i < steps; ++i) {
         sp_program_set_texture(p, "u_position", 0, s->position[s->cur]);
         sp_texture *targets[3] = {s->position[1 - s->cur], s->velocity, s->normal};
@@ -491,7 +531,8 @@ sp_result sp_surface_step(sp_surface *s, int steps)
          * distribution passes, never in this draw. */
         float step_no = (float)(s->stats.steps % 65536);
         sp_program_set_float(p, "u_step", 1, &step_no);
-        SP_TRY(sp__probe_before_step(s, p));   /* nothing when the probes are off */
+        SP_TRY(sp__probe_before_step(&s->probe, s->ctx, s->position[s->cur], state_size, d->particle_count, p,
+                                     &s->stats));   /* nothing when the probes are off */
         sp_result r = sp__surface_draw(s, p, targets, 3, &dd);
         if (r != SP_OK) return sp__fail(r, "constraint pass: %s", sp_last_error());
         s->cur = 1 - s->cur;

@@ -1,9 +1,12 @@
 /* surface_internal.h - the surface-particle state shared by surface.c
- * (seeding, constraint pass) and render.c (point sprites). */
+ * (seeding, constraint pass) and the passes over it (render.c, raycast.c,
+ * dispersion.c, neighbours.c). The probes (adapt.c) sit below it, behind
+ * probe_internal.h. */
 #ifndef SURFPART_SURFACE_INTERNAL_H
 #define SURFPART_SURFACE_INTERNAL_H
 
 #include "gl.h"
+#include "probe_internal.h"
 
 struct sp_surface {
     sp_context *ctx;
@@ -29,11 +32,7 @@ struct sp_surface {
     int cells_uploaded;           /* the table's z, w and the records match the last hash */
     float sphere_radius, cell_volume, cells_merged;
     /* probes for components no particle has found (csrc/adapt.c) */
-    sp_probe_desc probe;          /* probes_per_step 0: off */
-    sp_texture *occupancy;        /* particles per occupancy bucket, RGBA16F */
-    sp_program *occupancy_pass;
-    int occ_width, occ_height;
-    int alive_pending;            /* adapt: probe.alive is applied at the next step */
+    sp__probe probe;              /* probe.desc.probes_per_step 0: off */
 };
 
 /* u_state_size and u_count of particle_state.glsl. */
@@ -43,15 +42,4 @@ sp_result sp__surface_staging(sp_surface *s, size_t floats);
 void sp__set_hash_uniforms(sp_surface *s, sp_program *p);
 /* Runs one fullscreen or points draw and counts it in the stats. */
 sp_result sp__surface_draw(sp_surface *s, sp_program *p, sp_texture **t, int n, const sp_draw_desc *d);
-/* csrc/adapt.c: the constraint program's SP_PROBE defines (appended at
- * `defines`, at most `size` bytes), the occupancy pass before one
- * constraint step and its uniforms on the constraint program, and release. */
-void sp__probe_defines(const sp_surface *s, char *defines, size_t size);
-sp_result sp__probe_before_step(sp_surface *s, sp_program *constraint);
-void sp__probe_release(sp_surface *s);
-/* surface.c: rebuilds the constraint program from the current desc, approx
- * and probe settings; the loop budget check of a bucket of `largest` atoms. */
-sp_result sp__rebuild_constraint(sp_surface *s);
-sp_result sp__check_loop_budget(const sp_surface *s, const sp_approx_desc *approx, int64_t largest);
-
 #endif
