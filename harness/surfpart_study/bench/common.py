@@ -316,3 +316,40 @@ def out_dir(out):
 
 
 # ---------------------------------------------------------------- the report
+
+
+def grid(ctx, keys, settings, one, label="{} particles, {}"):
+    """The counts x settings loop of a report: one(ctx, key, setting) ->
+    (a row or a list of rows, a list of series rows) for every key (a
+    particle count, a scene) and setting in turn, progress printed by
+    `label`. settings: a sequence, or a function of the key giving one.
+    Returns (rows, series)."""
+    rows, series = [], []
+    for k in keys:
+        for s in (settings(k) if callable(settings) else settings):
+            print(label.format(k, s), flush=True)
+            r, ser = one(ctx, k, s)
+            rows += r if isinstance(r, list) else [r]
+            series += ser
+    return rows, series
+
+
+def report(out, backend, title, what, measure, write, plot=None):
+    """The skeleton of a benchmark report, in order: a context
+    (open_context), results = measure(ctx), the header (while the context is
+    open and after the measurement, so it carries the renderer and the load
+    at the end); then write(results) -> ({CSV file name: rows}, the
+    Markdown lines after the header), each CSV and report.md written; then
+    plot(results) -> [(figure, PNG file name, dpi)], each saved with
+    plots.save. Returns 0 (the command's exit code)."""
+    out = out_dir(out)
+    with open_context(backend) as ctx:
+        results = measure(ctx)
+        lines = header(ctx, title, what)
+    csvs, body = write(results)
+    for name, rows in csvs.items():
+        write_csv(out / name, rows)
+    (out / "report.md").write_text("\n".join(lines + body))
+    for fig, name, dpi in (plot(results) if plot else ()):
+        plots.save(fig, out / name, dpi=dpi)
+    return 0

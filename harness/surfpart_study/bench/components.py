@@ -44,7 +44,7 @@ from surfpart_study.reference import SurfaceParams
 from surfpart_study.reference import components as rc
 
 from . import common as C
-from .common import markdown_table, write_csv
+from .common import markdown_table
 from .pipeline import summarise
 
 EMITTER_FRAMES, EMITTER_APPEARS = 60, 10
@@ -205,74 +205,74 @@ def run_one(ctx, name, config, overrides, every=EVERY, log=print, folder=None):
 
 
 def run(out, backend=None, quick=False, repeats=None, scenes=None):
-    out = C.out_dir(out)
     names = tuple(scenes or (QUICK_SCENES if quick else SCENES))
-    rows, series = [], []
-    with C.open_context(backend) as ctx:
-        for name in names:
-            for config in (QUICK_CONFIGS if quick else SCENES[name][2] or CONFIGS):
-                print(f"{name}, {config}", flush=True)
-                r, s = run_one(ctx, name, config, QUICK if quick else {}, every=1 if quick else EVERY,
-                               folder=out / "scenes")
-                rows.append(r)
-                series += s
-        L = C.header(ctx, "Surfaces no particle has found",
-                     "scenes " + ", ".join(names) + ", each without (fixed) and with effects.probes; "
-                     "components of F = T labelled by the float64 reference on a grid of h / 6 every frame")
-    for r in rows:        # the probes' frame time against the fixed count's, same scene, same run
-        base = next(b for b in rows if b["scene"] == r["scene"] and b["config"] == "fixed")
-        if "passes_ms" in r and "passes_ms" in base:
-            r["passes_ratio"] = r["passes_ms"] / base["passes_ms"]
-    write_csv(out / "components.csv", rows)
-    write_csv(out / "series.csv", series)
-    keys = ["scene", "config", "particles", "frames", "alive_first", "even_first", "alive_last", "even_last",
-            "max_present", "longest_miss", "frames_all_found", "unfound_last", "least_last", "missing_area_last", "coverage_min", "cv_max", "constraint_ms", "passes_ms", "passes_ratio"]
-    L += ["## Components found", "", markdown_table(rows, keys), "",
-          f"present: components with an area above {AREA_PER_D2:g} d^2; longest_miss: the longest run of "
-          "frames with one of them holding no particle; frames_all_found: frames (of frames + 1, frame 0 "
-          "after settling) with every one found; unfound_last: components without particles at the last "
-          "frame; least_last: the fewest particles on a present component then; coverage_min, cv_max over "
-          "the frames from 10 on (quick: the last), every "
-          f"{EVERY} frames; particles: the budget (adapt: {BUDGET_FACTOR} x the scene's count, which is "
-          "alive at the start); alive: neither lost nor dead, at frame 0 and the last; even: the count "
-          "that covers the reference's area at the spacing d; passes_ms: the frame's passes, median; "
-          "passes_ratio: against fixed, the same scene in the same run.", "", "## Targets", ""]
-    for r in rows:
-        ok = r["longest_miss"] <= MISS_TARGET and r["unfound_last"] == 0
-        ok_q = r["coverage_min"] >= COVERAGE_TARGET and r["cv_max"] <= CV_TARGET
-        L.append(f"- {r['scene']}, {r['config']}: longest miss {r['longest_miss']} frames, "
-                 f"{r['unfound_last']} component(s) without particles at the last frame "
-                 f"({'met' if ok else 'missed'}: every one found within {MISS_TARGET} frames); coverage "
-                 f"min {r['coverage_min']:.4f}, cv max {r['cv_max']:.3f} from frame {SPREAD_FRAMES} on "
-                 f"({'met' if ok_q else 'missed'}: >= {COVERAGE_TARGET}, <= {CV_TARGET})")
-    L.append("")
-    (out / "report.md").write_text("\n".join(L))
+    folder = C.out_dir(out) / "scenes"
 
-    plt = C.plt()
-    fig, axes = plt.subplots(2, len(names), figsize=(4.5 * len(names), 7.0), squeeze=False)
-    for ax, name in zip(axes[1], names):      # the count against the one that covers the area at d
-        for config, ls in (("fixed", "--"), ("probes", "-"), ("probes+fill", ":"), ("adapt", "-.")):
-            s = [x for x in series if x["scene"] == name and x["config"] == config]
+    def measure(ctx):
+        return C.grid(ctx, names, lambda name: QUICK_CONFIGS if quick else SCENES[name][2] or CONFIGS,
+                      lambda ctx, name, config: run_one(ctx, name, config, QUICK if quick else {},
+                                                        every=1 if quick else EVERY, folder=folder),
+                      label="{}, {}")
+
+    def write(results):
+        rows, series = results
+        for r in rows:        # the probes' frame time against the fixed count's, same scene, same run
+            base = next(b for b in rows if b["scene"] == r["scene"] and b["config"] == "fixed")
+            if "passes_ms" in r and "passes_ms" in base:
+                r["passes_ratio"] = r["passes_ms"] / base["passes_ms"]
+        keys = ["scene", "config", "particles", "frames", "alive_first", "even_first", "alive_last", "even_last",
+                "max_present", "longest_miss", "frames_all_found", "unfound_last", "least_last", "missing_area_last", "coverage_min", "cv_max", "constraint_ms", "passes_ms", "passes_ratio"]
+        L = ["## Components found", "", markdown_table(rows, keys), "",
+              f"present: components with an area above {AREA_PER_D2:g} d^2; longest_miss: the longest run of "
+              "frames with one of them holding no particle; frames_all_found: frames (of frames + 1, frame 0 "
+              "after settling) with every one found; unfound_last: components without particles at the last "
+              "frame; least_last: the fewest particles on a present component then; coverage_min, cv_max over "
+              "the frames from 10 on (quick: the last), every "
+              f"{EVERY} frames; particles: the budget (adapt: {BUDGET_FACTOR} x the scene's count, which is "
+              "alive at the start); alive: neither lost nor dead, at frame 0 and the last; even: the count "
+              "that covers the reference's area at the spacing d; passes_ms: the frame's passes, median; "
+              "passes_ratio: against fixed, the same scene in the same run.", "", "## Targets", ""]
+        for r in rows:
+            ok = r["longest_miss"] <= MISS_TARGET and r["unfound_last"] == 0
+            ok_q = r["coverage_min"] >= COVERAGE_TARGET and r["cv_max"] <= CV_TARGET
+            L.append(f"- {r['scene']}, {r['config']}: longest miss {r['longest_miss']} frames, "
+                     f"{r['unfound_last']} component(s) without particles at the last frame "
+                     f"({'met' if ok else 'missed'}: every one found within {MISS_TARGET} frames); coverage "
+                     f"min {r['coverage_min']:.4f}, cv max {r['cv_max']:.3f} from frame {SPREAD_FRAMES} on "
+                     f"({'met' if ok_q else 'missed'}: >= {COVERAGE_TARGET}, <= {CV_TARGET})")
+        L.append("")
+        return {"components.csv": rows, "series.csv": series}, L
+
+    def plot(results):
+        rows, series = results
+        plt = C.plt()
+        fig, axes = plt.subplots(2, len(names), figsize=(4.5 * len(names), 7.0), squeeze=False)
+        for ax, name in zip(axes[1], names):      # the count against the one that covers the area at d
+            for config, ls in (("fixed", "--"), ("probes", "-"), ("probes+fill", ":"), ("adapt", "-.")):
+                s = [x for x in series if x["scene"] == name and x["config"] == config]
+                if s:
+                    ax.plot([x["frame"] for x in s], [x["alive"] for x in s], ls, label=f"{config} alive")
+            s = [x for x in series if x["scene"] == name and x["config"] == "fixed"]
             if s:
-                ax.plot([x["frame"] for x in s], [x["alive"] for x in s], ls, label=f"{config} alive")
-        s = [x for x in series if x["scene"] == name and x["config"] == "fixed"]
-        if s:
-            ax.plot([x["frame"] for x in s], [x["even_count"] for x in s], "k", lw=0.8, label="even count at d")
-        ax.set_xlabel("frame")
-        ax.set_ylabel("particles")
-        ax.legend(fontsize=7)
-    for ax, name in zip(axes[0], names):
-        for config, ls in (("fixed", "--"), ("probes", "-"), ("probes+fill", ":"), ("adapt", "-.")):
-            s = [x for x in series if x["scene"] == name and x["config"] == config]
-            if not s:
-                continue
-            ax.plot([x["frame"] for x in s], [x["present"] - x["found"] for x in s], ls, label=config)
-        ax.set_title(name)
-        ax.set_xlabel("frame")
-        ax.set_ylabel("components without particles")
-        ax.legend()
-    fig.tight_layout()
-    fig.savefig(out / "components.png", dpi=110)
-    plt.close(fig)
-    print(f"wrote {out}/report.md")
+                ax.plot([x["frame"] for x in s], [x["even_count"] for x in s], "k", lw=0.8, label="even count at d")
+            ax.set_xlabel("frame")
+            ax.set_ylabel("particles")
+            ax.legend(fontsize=7)
+        for ax, name in zip(axes[0], names):
+            for config, ls in (("fixed", "--"), ("probes", "-"), ("probes+fill", ":"), ("adapt", "-.")):
+                s = [x for x in series if x["scene"] == name and x["config"] == config]
+                if not s:
+                    continue
+                ax.plot([x["frame"] for x in s], [x["present"] - x["found"] for x in s], ls, label=config)
+            ax.set_title(name)
+            ax.set_xlabel("frame")
+            ax.set_ylabel("components without particles")
+            ax.legend()
+        return [(fig, "components.png", 110)]
+
+    C.report(out, backend, "Surfaces no particle has found",
+             "scenes " + ", ".join(names) + ", each without (fixed) and with effects.probes; "
+             "components of F = T labelled by the float64 reference on a grid of h / 6 every frame",
+             measure, write, plot)
+    print(f"wrote {C.out_dir(out)}/report.md")
     return 0

@@ -31,11 +31,9 @@ import time
 
 import numpy as np
 
-from surfpart_study import plots
-
 from . import common as C
 from .pipeline import summarise
-from .common import markdown_table, write_csv
+from .common import markdown_table
 from surfpart import paths, quality, sizing
 from surfpart.pipeline import Pipeline
 from surfpart.scene import load_scene
@@ -184,91 +182,89 @@ def sweep(ctx, n, hds, numbers, frames, log=print, **extra):
 
 def run(out, backend=None, quick=False, repeats=None, counts=None,
         configs=("constraint", "thesis", "auto", "auto+dispersion")):
-    out = C.out_dir(out)
     counts = tuple(counts or (QUICK_COUNTS if quick else COUNTS))
     cps = QUICK_CHECKPOINTS if quick else CHECKPOINTS
-    rows, series = [], []
-    with C.open_context(backend) as ctx:
-        for n in counts:
-            for config in configs:
-                print(f"{n} particles, {config}", flush=True)
-                r, s = run_one(ctx, n, config, cps, **(QUICK_SCENE if quick else {}))
-                rows.append(r)
-                series += s
-        sn, shd, snum = QUICK_SWEEP if quick else (SWEEP_COUNT, SWEEP_HD, SWEEP_STRENGTH)
-        print(f"sweep at {sn} particles", flush=True)
-        swept = sweep(ctx, sn, shd, snum, max(cps), **(QUICK_SCENE if quick else {}))
-        L = C.header(ctx, "Particle distribution at every count",
-                     f"scenes/default.toml (100 rest atoms, 150 settle steps) with [effects.repulsion] "
-                     f"(damping 1, the sizes of each row); {max(cps)} frames of one step, rendered at "
-                     f"512x512; cv = std / mean of the nearest-neighbour distances (3D, lost particles "
-                     f"out); coverage of the visible iso-surface pixels (GPU ray cast of F = T)")
-    write_csv(out / "distribution.csv", rows)
-    write_csv(out / "series.csv", series)
-    write_csv(out / "sweep.csv", swept)
-    last = max(cps)
-    keys = ["particles", "config", "sprite_radius", "repulsion_radius", "resolution", "strength",
-            "cv_settled", "cv_100", "cv_last", "nn_mean_settled", "nn_mean_last", "coverage_last",
-            "within_1pct_last", "stored_fraction", "splat_point_size_px", "passes_ms", "fps"]
-    L += [f"## Evenness, coverage and frame time after {last} frames", "",
-          markdown_table(rows, keys), "",
-          f"cv_settled: after the settle steps; cv_100, cv_last: after 100 and {last} frames. "
-          "passes_ms / fps: the frame's passes (constraint, passes 1 and 2, Eq 47, render) as the run "
-          "report times them, median over the frames after the first; stored_fraction: particles "
-          "front-most in their pass-1 pixel; splat_point_size_px: pass 2's sprite side.", ""]
-    auto_rows = [r for r in rows if r["config"] == "auto"]
-    if auto_rows:
-        ck = [f"coverage_{k:g}d" for k in SPRITE_MULTIPLES]
-        L += [f"## Coverage against the sprite multiple (auto sizes, after {last} frames)", "",
-              "The sprite radius k d for each k, the same particles (the run's, drawn with h' and "
-              "the image of the rule); this chooses sizing.SPRITE_PER_D.", "",
-              markdown_table(auto_rows, ["particles", "spacing_d"] + ck), ""]
-        ok = [k for k in SPRITE_MULTIPLES if all(r[f"coverage_{k:g}d"] >= COVERAGE_TARGET for r in auto_rows)]
-        L += [f"Smallest multiple with coverage >= {COVERAGE_TARGET} at every count: "
-              f"{ok[0] if ok else 'none'}; the rule uses {sizing.SPRITE_PER_D:g}.", ""]
-    L += [f"## h' / d against the strength number ({sn} particles, {max(cps)} frames, no render)", "",
-          f"c = number x h'^5 / dt^2 with h' = (h'/d) d, the rule's image and sprite; this chose "
-          f"sizing.REPULSION_PER_D = {sizing.REPULSION_PER_D:g} and STRENGTH_NUMBER = "
-          f"{sizing.STRENGTH_NUMBER:g} (the thesis' own c = 1 at h' = 0.7, dt = 0.05 is 0.0149): an even "
-          "distribution (cv) with the particles kept on the surface (within 1 % of T).", "",
-          markdown_table(swept, ["hp_over_d", "strength_number", "cv_settled", "cv_last", "within_1pct_last"]), ""]
-    L += ["## Targets", ""]
-    auto = [r for r in rows if r["config"].startswith("auto")]
-    for r in auto:
-        ok_cv = r["cv_last"] <= CV_TARGET and r["cv_last"] <= r["cv_settled"]
-        ok_cov = r["coverage_last"] >= COVERAGE_TARGET
-        L.append(f"- {r['particles']} particles, {r['config']} (d = {r['spacing_d']:.4g}): cv {r['cv_settled']:.3f} "
-                 f"-> {r['cv_last']:.3f} ({'met' if ok_cv else 'missed'}: <= {CV_TARGET} and not worse than "
-                 f"after settling); coverage {r['coverage_last']:.4f} ({'met' if ok_cov else 'missed'}: >= "
-                 f"{COVERAGE_TARGET}); {r.get('fps', float('nan')):.2f} fps")
-    for r in rows:
-        if r["config"] == "thesis" and r["cv_last"] > r["cv_settled"]:
-            L.append(f"- thesis sizes at {r['particles']}: repulsion makes the distribution worse "
-                     f"({r['cv_settled']:.3f} -> {r['cv_last']:.3f}, mean nearest distance "
-                     f"{r['nn_mean_settled']:.4f} -> {r['nn_mean_last']:.4f}: the particles clump)")
-    L.append("")
-    L += [f"The rule (surfpart.sizing): sprite radius {sizing.SPRITE_PER_D:g} d, h' {sizing.REPULSION_PER_D:g} d, "
-          f"{sizing.PIXELS_PER_D:g} pixels per d across the pass-1 box, strength "
-          f"{sizing.STRENGTH_NUMBER:.4g} h'^5 / dt^2; d from the iso-surface's area (marching cubes "
-          f"of F on a grid of h / {sizing.VOXELS_PER_RADIUS}).", ""]
-    (out / "report.md").write_text("\n".join(L))
+    extra = QUICK_SCENE if quick else {}
+    sn, shd, snum = QUICK_SWEEP if quick else (SWEEP_COUNT, SWEEP_HD, SWEEP_STRENGTH)
 
-    plt = C.plt()
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    for n in counts:
-        for config, ls in (("thesis", "--"), ("auto", "-"), ("auto+dispersion", "-."), ("constraint", ":")):
-            s = [x for x in series if x["particles"] == n and x["config"] == config]
-            if not s:
-                continue
-            f = [x["frame"] for x in s]
-            ax[0].plot(f, [x["cv"] for x in s], ls, marker="o", ms=3, label=f"{n} {config}")
-            ax[1].plot(f, [x["coverage"] for x in s], ls, marker="o", ms=3, label=f"{n} {config}")
-    ax[0].axhline(CV_TARGET, color="k", lw=0.8)
-    ax[1].axhline(COVERAGE_TARGET, color="k", lw=0.8)
-    ax[0].set_xlabel("frames after settling")
-    ax[0].set_ylabel("nearest-neighbour cv")
-    ax[1].set_xlabel("frames after settling")
-    ax[1].set_ylabel("coverage of visible iso-surface pixels")
-    ax[0].legend(fontsize=6)
-    plots.save(fig, out / "distribution.png", dpi=100)
-    return 0
+    def measure(ctx):
+        rows, series = C.grid(ctx, counts, configs, lambda ctx, n, config: run_one(ctx, n, config, cps, **extra))
+        print(f"sweep at {sn} particles", flush=True)
+        return rows, series, sweep(ctx, sn, shd, snum, max(cps), **extra)
+
+    def write(results):
+        rows, series, swept = results
+        last = max(cps)
+        keys = ["particles", "config", "sprite_radius", "repulsion_radius", "resolution", "strength",
+                "cv_settled", "cv_100", "cv_last", "nn_mean_settled", "nn_mean_last", "coverage_last",
+                "within_1pct_last", "stored_fraction", "splat_point_size_px", "passes_ms", "fps"]
+        L = [f"## Evenness, coverage and frame time after {last} frames", "",
+              markdown_table(rows, keys), "",
+              f"cv_settled: after the settle steps; cv_100, cv_last: after 100 and {last} frames. "
+              "passes_ms / fps: the frame's passes (constraint, passes 1 and 2, Eq 47, render) as the run "
+              "report times them, median over the frames after the first; stored_fraction: particles "
+              "front-most in their pass-1 pixel; splat_point_size_px: pass 2's sprite side.", ""]
+        auto_rows = [r for r in rows if r["config"] == "auto"]
+        if auto_rows:
+            ck = [f"coverage_{k:g}d" for k in SPRITE_MULTIPLES]
+            L += [f"## Coverage against the sprite multiple (auto sizes, after {last} frames)", "",
+                  "The sprite radius k d for each k, the same particles (the run's, drawn with h' and "
+                  "the image of the rule); this chooses sizing.SPRITE_PER_D.", "",
+                  markdown_table(auto_rows, ["particles", "spacing_d"] + ck), ""]
+            ok = [k for k in SPRITE_MULTIPLES if all(r[f"coverage_{k:g}d"] >= COVERAGE_TARGET for r in auto_rows)]
+            L += [f"Smallest multiple with coverage >= {COVERAGE_TARGET} at every count: "
+                  f"{ok[0] if ok else 'none'}; the rule uses {sizing.SPRITE_PER_D:g}.", ""]
+        L += [f"## h' / d against the strength number ({sn} particles, {max(cps)} frames, no render)", "",
+              f"c = number x h'^5 / dt^2 with h' = (h'/d) d, the rule's image and sprite; this chose "
+              f"sizing.REPULSION_PER_D = {sizing.REPULSION_PER_D:g} and STRENGTH_NUMBER = "
+              f"{sizing.STRENGTH_NUMBER:g} (the thesis' own c = 1 at h' = 0.7, dt = 0.05 is 0.0149): an even "
+              "distribution (cv) with the particles kept on the surface (within 1 % of T).", "",
+              markdown_table(swept, ["hp_over_d", "strength_number", "cv_settled", "cv_last", "within_1pct_last"]), ""]
+        L += ["## Targets", ""]
+        auto = [r for r in rows if r["config"].startswith("auto")]
+        for r in auto:
+            ok_cv = r["cv_last"] <= CV_TARGET and r["cv_last"] <= r["cv_settled"]
+            ok_cov = r["coverage_last"] >= COVERAGE_TARGET
+            L.append(f"- {r['particles']} particles, {r['config']} (d = {r['spacing_d']:.4g}): cv {r['cv_settled']:.3f} "
+                     f"-> {r['cv_last']:.3f} ({'met' if ok_cv else 'missed'}: <= {CV_TARGET} and not worse than "
+                     f"after settling); coverage {r['coverage_last']:.4f} ({'met' if ok_cov else 'missed'}: >= "
+                     f"{COVERAGE_TARGET}); {r.get('fps', float('nan')):.2f} fps")
+        for r in rows:
+            if r["config"] == "thesis" and r["cv_last"] > r["cv_settled"]:
+                L.append(f"- thesis sizes at {r['particles']}: repulsion makes the distribution worse "
+                         f"({r['cv_settled']:.3f} -> {r['cv_last']:.3f}, mean nearest distance "
+                         f"{r['nn_mean_settled']:.4f} -> {r['nn_mean_last']:.4f}: the particles clump)")
+        L.append("")
+        L += [f"The rule (surfpart.sizing): sprite radius {sizing.SPRITE_PER_D:g} d, h' {sizing.REPULSION_PER_D:g} d, "
+              f"{sizing.PIXELS_PER_D:g} pixels per d across the pass-1 box, strength "
+              f"{sizing.STRENGTH_NUMBER:.4g} h'^5 / dt^2; d from the iso-surface's area (marching cubes "
+              f"of F on a grid of h / {sizing.VOXELS_PER_RADIUS}).", ""]
+        return {"distribution.csv": rows, "series.csv": series, "sweep.csv": swept}, L
+
+    def plot(results):
+        rows, series, swept = results
+        plt = C.plt()
+        fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+        for n in counts:
+            for config, ls in (("thesis", "--"), ("auto", "-"), ("auto+dispersion", "-."), ("constraint", ":")):
+                s = [x for x in series if x["particles"] == n and x["config"] == config]
+                if not s:
+                    continue
+                f = [x["frame"] for x in s]
+                ax[0].plot(f, [x["cv"] for x in s], ls, marker="o", ms=3, label=f"{n} {config}")
+                ax[1].plot(f, [x["coverage"] for x in s], ls, marker="o", ms=3, label=f"{n} {config}")
+        ax[0].axhline(CV_TARGET, color="k", lw=0.8)
+        ax[1].axhline(COVERAGE_TARGET, color="k", lw=0.8)
+        ax[0].set_xlabel("frames after settling")
+        ax[0].set_ylabel("nearest-neighbour cv")
+        ax[1].set_xlabel("frames after settling")
+        ax[1].set_ylabel("coverage of visible iso-surface pixels")
+        ax[0].legend(fontsize=6)
+        return [(fig, "distribution.png", 100)]
+
+    return C.report(out, backend, "Particle distribution at every count",
+                    f"scenes/default.toml (100 rest atoms, 150 settle steps) with [effects.repulsion] "
+                    f"(damping 1, the sizes of each row); {max(cps)} frames of one step, rendered at "
+                    f"512x512; cv = std / mean of the nearest-neighbour distances (3D, lost particles "
+                    f"out); coverage of the visible iso-surface pixels (GPU ray cast of F = T)",
+                    measure, write, plot)

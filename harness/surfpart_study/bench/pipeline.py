@@ -12,11 +12,10 @@ thesis' 12 fps at the highest level of detail, Figure 33).
 """
 import numpy as np
 
-from surfpart_study import plots
 from surfpart_study import reference as ref
 from surfpart_study.measures import density_cv
 from . import common as C
-from .common import markdown_table, write_csv
+from .common import markdown_table
 from surfpart.neighbours import project_pixels
 from surfpart.pipeline import Pipeline
 from surfpart.scene import load_scene
@@ -225,7 +224,8 @@ def run(out, backend=None, quick=False, repeats=None):
     resolutions = (256, 512)
     steps = 20 if quick else 100      # 100 x 0.05 s = 5 s (the thesis: about 10 s to even out, 3.7.4)
     rows = []
-    with C.open_context(backend) as ctx:
+
+    def measure(ctx):
         for n in counts:
             base = default_scene(**{"surface.particle_count": n, "scene.settle_steps": steps})
             with Pipeline(ctx, base) as pipe:        # distribution off: the reference evenness
@@ -260,23 +260,26 @@ def run(out, backend=None, quick=False, repeats=None):
             print(f"{name}: {r['fps']:.2f} fps (thesis {thesis_fps:g})", flush=True)
         search_counts = counts[:1] if quick else counts
         searched = search_rows(ctx, search_counts, reps, steps)
-        L = C.header(ctx, "The full pipeline per pass (Figure 16)",
-                     f"scenes/default.toml (100 rest atoms, method A, cell 1.5, hash 6067) with "
-                     f"[effects.repulsion] (damping 1) and [effects.dispersion] (every 0.5 s, factor 0.5) "
-                     f"added: sizes 'thesis' (sprite radius 0.35, h' = 0.7, strength 1, the position "
-                     f"image as in the row) or 'auto' (surfpart.sizing: multiples of the "
-                     f"particles' even spacing d); the level-of-detail scenes lod_1..3 (Figures 33-35, "
-                     f"auto sizes, one step per frame); {steps} steps before the quality readings; "
-                     f"{reps} frames timed after 2 warm-up frames (Pipeline run report, passes fenced "
-                     f"by glFinish in C); render 512x512")
-    write_csv(out / "pipeline.csv", rows)
-    write_csv(out / "search.csv", searched)
+        return searched, search_counts
 
+    return C.report(out, backend, "The full pipeline per pass (Figure 16)",
+                    f"scenes/default.toml (100 rest atoms, method A, cell 1.5, hash 6067) with "
+                    f"[effects.repulsion] (damping 1) and [effects.dispersion] (every 0.5 s, factor 0.5) "
+                    f"added: sizes 'thesis' (sprite radius 0.35, h' = 0.7, strength 1, the position "
+                    f"image as in the row) or 'auto' (surfpart.sizing: multiples of the "
+                    f"particles' even spacing d); the level-of-detail scenes lod_1..3 (Figures 33-35, "
+                    f"auto sizes, one step per frame); {steps} steps before the quality readings; "
+                    f"{reps} frames timed after 2 warm-up frames (Pipeline run report, passes fenced "
+                    f"by glFinish in C); render 512x512",
+                    measure, lambda res: _write(rows, *res, counts), lambda res: _plot(rows))
+
+
+def _write(rows, searched, search_counts, counts):
     keys = ["particles", "sizes", "resolution", "effects", "sprite_radius", "h_p", "constraint_ms",
             "repulsion_search_ms", "repulsion_integrate_ms", "dispersion_ms", "render_ms",
             "hash_build_and_upload_ms", "passes_ms", "fps", "readback_ms", "fps_with_readback", "recall",
             "stored_fraction", "density_cv"]
-    L += ["## Milliseconds per pass (median over frames; dispersion: mean per frame)", "",
+    L = ["## Milliseconds per pass (median over frames; dispersion: mean per frame)", "",
           markdown_table(rows, keys), "",
           "fps = 1000 / passes_ms, the sum of the passes (and the hash upload, none: static atoms) "
           "as a display would run them; readback_ms is the rest of the Pipeline frame (reading "
@@ -324,8 +327,10 @@ def run(out, backend=None, quick=False, repeats=None):
                  f"{1e3 / (r['passes_ms'] - r['render_ms']):.1f} fps.")
     L.append("")
     L += search_report(searched, max(search_counts))
-    (out / "report.md").write_text("\n".join(L))
+    return {"pipeline.csv": rows, "search.csv": searched}, L
 
+
+def _plot(rows):
     plt = C.plt()
     fig, ax = plt.subplots(figsize=(8, 4))
     lab = [f"{r['particles']}\n{r['sizes'] or 'off'}\n{r['resolution']}" for r in rows]
@@ -339,8 +344,7 @@ def run(out, backend=None, quick=False, repeats=None):
     ax.set_ylabel("ms per frame")
     ax.set_xlabel("particles / position image (off: distribution off)")
     ax.legend(fontsize=7)
-    plots.save(fig, out / "pipeline.png", dpi=100)
-    return 0
+    return [(fig, "pipeline.png", 100)]
 
 
 def search_report(rows, big):

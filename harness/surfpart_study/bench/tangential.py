@@ -21,7 +21,7 @@ over the frames; the render is left out (it is the same for both).
 import numpy as np
 
 from . import common as C
-from .common import markdown_table, write_csv
+from .common import markdown_table
 from .distribution import scene_for
 from surfpart.pipeline import Pipeline
 
@@ -82,39 +82,37 @@ def run_pair(ctx, n, dispersion, checkpoints, log=print, **extra):
 
 
 def run(out, backend=None, quick=False, repeats=None, counts=None):
-    out = C.out_dir(out)
     counts = tuple(counts or (QUICK_COUNTS if quick else COUNTS))
     cps = QUICK_CHECKPOINTS if quick else CHECKPOINTS
-    rows, series = [], []
-    with C.open_context(backend) as ctx:
+    extra = QUICK_SCENE if quick else {}
+
+    def measure(ctx):
+        return C.grid(ctx, counts, (False, True), lambda ctx, n, disp: run_pair(ctx, n, disp, cps, **extra),
+                      label="{} particles, dispersion {}")
+
+    def write(results):
+        rows, series = results
+        keys = ["particles", "dispersion", "setting", "h_p", "resolution", "residual_mean_settled",
+                "residual_mean", "residual_p99", "within_1pct", "nn_cv_settled", "nn_cv", "coverage", "lost",
+                "ms_per_step"]
+        L = [f"## After {max(cps)} frames", "", markdown_table(rows, keys), "",
+             "residual: |F - T| / T at the particles (mean, p99; within_1pct the fraction below 1 %); nn_cv: "
+             "std / mean of the nearest-neighbour distances; coverage of the visible iso-surface pixels; "
+             "ms_per_step: constraint + passes 1-2 + Eq 47 + dispersion (median; the render left out).", "",
+             "## Side by side (raw / tangential)", ""]
         for n in counts:
             for disp in (False, True):
-                print(f"{n} particles, dispersion {disp}", flush=True)
-                r, s = run_pair(ctx, n, disp, cps, **(QUICK_SCENE if quick else {}))
-                rows += r
-                series += s
-        L = C.header(ctx, "N-REF-6: tangential P_repulsion against the raw force of Eq 47 (auto sizes)",
-                     f"scenes/default.toml (100 rest atoms) with [effects.repulsion] at the sizes of "
-                     f"surfpart.sizing (speed limit on), dispersion off / on (every 0.5 s, factor 0.5); "
-                     f"the two settings stepped in turn, {max(cps)} frames of one step after the settle "
-                     f"steps, rendered at the scene's camera")
-    write_csv(out / "tangential.csv", rows)
-    write_csv(out / "series.csv", series)
-    keys = ["particles", "dispersion", "setting", "h_p", "resolution", "residual_mean_settled", "residual_mean",
-            "residual_p99", "within_1pct", "nn_cv_settled", "nn_cv", "coverage", "lost", "ms_per_step"]
-    L += [f"## After {max(cps)} frames", "", markdown_table(rows, keys), "",
-          "residual: |F - T| / T at the particles (mean, p99; within_1pct the fraction below 1 %); nn_cv: "
-          "std / mean of the nearest-neighbour distances; coverage of the visible iso-surface pixels; "
-          "ms_per_step: constraint + passes 1-2 + Eq 47 + dispersion (median; the render left out).", "",
-          "## Side by side (raw / tangential)", ""]
-    for n in counts:
-        for disp in (False, True):
-            t, r = ([x for x in rows if x["particles"] == n and x["dispersion"] == disp and x["setting"] == k][0]
-                    for k in ("tangential", "raw"))
-            L.append(f"- {n} particles, dispersion {'on' if disp else 'off'}: residual {t['residual_mean']:.3g} "
-                     f"-> {r['residual_mean']:.3g} (x{r['residual_mean'] / max(t['residual_mean'], 1e-30):.2f}), "
-                     f"nn cv {t['nn_cv']:.3f} -> {r['nn_cv']:.3f}, coverage {t['coverage']:.4f} -> "
-                     f"{r['coverage']:.4f}, ms per step {t['ms_per_step']:.2f} -> {r['ms_per_step']:.2f}")
-    L.append("")
-    (out / "report.md").write_text("\n".join(L))
-    return 0
+                t, r = ([x for x in rows if x["particles"] == n and x["dispersion"] == disp and x["setting"] == k][0]
+                        for k in ("tangential", "raw"))
+                L.append(f"- {n} particles, dispersion {'on' if disp else 'off'}: residual {t['residual_mean']:.3g} "
+                         f"-> {r['residual_mean']:.3g} (x{r['residual_mean'] / max(t['residual_mean'], 1e-30):.2f}), "
+                         f"nn cv {t['nn_cv']:.3f} -> {r['nn_cv']:.3f}, coverage {t['coverage']:.4f} -> "
+                         f"{r['coverage']:.4f}, ms per step {t['ms_per_step']:.2f} -> {r['ms_per_step']:.2f}")
+        L.append("")
+        return {"tangential.csv": rows, "series.csv": series}, L
+
+    return C.report(out, backend, "N-REF-6: tangential P_repulsion against the raw force of Eq 47 (auto sizes)",
+                    f"scenes/default.toml (100 rest atoms) with [effects.repulsion] at the sizes of "
+                    f"surfpart.sizing (speed limit on), dispersion off / on (every 0.5 s, factor 0.5); "
+                    f"the two settings stepped in turn, {max(cps)} frames of one step after the settle "
+                    f"steps, rendered at the scene's camera", measure, write)
