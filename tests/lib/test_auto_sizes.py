@@ -12,8 +12,6 @@ from surfpart.neighbours import Neighbours
 from surfpart.pipeline import Pipeline
 from surfpart.run import run_scene
 from surfpart.scene import load_scene
-from surfpart.spatial_hash import SpatialHash
-from surfpart.surface import Surface
 
 AUTO = {"camera.sprite_radius": "auto", "effects.repulsion.enabled": True}
 
@@ -119,13 +117,8 @@ def test_run_reports_quality_in_stats_json(ctx, tmp_path):
     assert summary["total"]["frames"] == 3
 
 
-def test_neighbours_set_sizes(ctx, rest_atoms):
-    with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as h:
-        h.build(rest_atoms)
-        s = Surface(ctx, particle_count=1024)
-        s.set_hash(h)
-        s.seed(rest_atoms, seed=2)
-        s.step(20)
+def test_neighbours_set_sizes(settled, rest_atoms):
+    with settled(rest_atoms, 1024, seed=2, steps=20) as s:
         nb = Neighbours(s, resolution=128, radius=0.7, strength=1.0)
         nb.set_bounds_from_atoms(rest_atoms, margin=4.0)
         nb.step()

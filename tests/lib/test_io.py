@@ -138,18 +138,20 @@ def test_hypothesis_round_trip_exact(tmp_path, x, data):
 
 # ---------------------------------------------------------------- other writers' files
 
-def test_ply_ascii_with_extra_properties_and_faces():
-    d = read_points(DATA / "mesh_ascii.ply")
+def assert_five_points(d):
+    """The five points (and velocities) every file in tests/data holds."""
     np.testing.assert_array_equal(d["positions"], X5)
     np.testing.assert_array_equal(d["velocities"], V5)
+
+
+def test_ply_ascii_with_extra_properties_and_faces():
+    assert_five_points(read_points(DATA / "mesh_ascii.ply"))
 
 
 def test_ply_binary_big_endian_list_element_before_vertices():
     # a 'camera' element with a list property precedes the vertices (skipped
     # record by record), x y z are doubles, velocity_x.. names, faces after
-    d = read_points(DATA / "mesh_binary_be.ply")
-    np.testing.assert_array_equal(d["positions"], X5)
-    np.testing.assert_array_equal(d["velocities"], V5)
+    assert_five_points(read_points(DATA / "mesh_binary_be.ply"))
 
 
 def test_ply_any_scalar_type(tmp_path):
@@ -163,15 +165,11 @@ def test_ply_any_scalar_type(tmp_path):
 
 
 def test_vtk_splishsplash_field_data_binary():
-    d = read_points(DATA / "splishsplash_field.vtk")
-    np.testing.assert_array_equal(d["positions"], X5)
-    np.testing.assert_array_equal(d["velocities"], V5)
+    assert_five_points(read_points(DATA / "splishsplash_field.vtk"))
 
 
 def test_vtk_polydata_ascii_double_scalars_normals_vectors():
-    d = read_points(DATA / "polydata_ascii.vtk")
-    np.testing.assert_array_equal(d["positions"], X5)
-    np.testing.assert_array_equal(d["velocities"], V5)     # VECTORS named "v", not the NORMALS
+    assert_five_points(read_points(DATA / "polydata_ascii.vtk"))     # VECTORS named "v", not the NORMALS
 
 
 def test_vtk_51_offsets_connectivity():

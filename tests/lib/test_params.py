@@ -116,12 +116,8 @@ def test_zero_is_a_value_where_the_table_says_so(ctx):
     assert list(c.background) == [0.0, 0.0, 0.0] and c.zero_is_value
 
 
-def test_black_background_renders_black(ctx, rest_atoms):
-    with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as h:
-        h.build(rest_atoms)
-        s = Surface(ctx, particle_count=256)
-        s.set_hash(h)
-        s.seed(rest_atoms, seed=1)
+def test_black_background_renders_black(settled, rest_atoms):
+    with settled(rest_atoms, 256) as s:
         img = s.render(Camera(eye=(0, 0, 300), target=(0, 0, 0), background=(0, 0, 0)), 32, 32)
         assert (img[0, 0] == 0).all()
         img = s.render(Camera(eye=(0, 0, 300), target=(0, 0, 0)), 32, 32)

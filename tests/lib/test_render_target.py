@@ -7,18 +7,12 @@ import pytest
 
 from surfpart import errors
 from surfpart.image import to_uint8
-from surfpart.spatial_hash import SpatialHash
 from surfpart.surface import Camera, Surface
 
 
 @pytest.mark.parametrize("mode", ["shaded", "residual"])
-def test_rgba8_render_equals_the_float_render_in_8_bits(ctx, rest_atoms, mode):
-    with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as h:
-        h.build(rest_atoms)
-        surf = Surface(ctx, particle_count=4096, hash_method="A")
-        surf.set_hash(h)
-        surf.seed(rest_atoms, seed=2)
-        surf.step(20)
+def test_rgba8_render_equals_the_float_render_in_8_bits(settled, rest_atoms, mode):
+    with settled(rest_atoms, 4096, seed=2, steps=20) as surf:
         cam = Camera(eye=(0, 0, 40), mode=mode)
         ref = to_uint8(surf.render_texture(cam, 256, 256).read())
         img = surf.render(cam, 256, 256)

@@ -18,6 +18,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import random_scene
 from surfpart import approx as approx_gpu
 from surfpart_study.reference import approx as A
 from surfpart import errors
@@ -30,15 +31,7 @@ CELL, R, H = 6.0, 3.0, 2029
 
 def scene(seed=0, m=60, n=600, spread=7.0, speed=1.0):
     """Random atoms around the origin with velocities, particles near them."""
-    rng = np.random.default_rng(seed)
-    atoms = rng.uniform(-spread, spread, (m, 3)).astype(np.float32)
-    vel = rng.normal(0, speed, (m, 3)).astype(np.float32)
-    k = rng.integers(0, m, n)
-    d = rng.normal(size=(n, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    p = (atoms[k] + d * rng.uniform(0.2, 4.5, (n, 1))).astype(np.float32)
-    prep = rng.normal(0, 0.3, (n, 3)).astype(np.float32)
-    return atoms, vel, p, prep
+    return random_scene(seed, m, n, spread, speed, near=(0.2, 4.5), jitter=0.3)
 
 
 def make_hash(atoms, vel=None, hash_size=H, merge=False, cells=True, sphere=None):

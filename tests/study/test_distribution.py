@@ -8,6 +8,7 @@ from surfpart import errors
 from surfpart_study import measures
 from surfpart_study.measures import plane_particles
 from surfpart_study import reference as ref
+from conftest import settled_surface
 from surfpart.neighbours import Neighbours, project_pixels
 from surfpart.spatial_hash import SpatialHash
 from surfpart.surface import Surface
@@ -82,17 +83,12 @@ def _sigma_cv(positions):
     return measures.density_evenness(sigma)["cv"]
 
 
-def test_repulsion_halves_the_density_variation(ctx, rest_atoms):
+def test_repulsion_halves_the_density_variation(settled, rest_atoms):
     """On the default scene, the coefficient of variation of sigma after a
     fixed number of repulsion steps is at most half of what it is after
     random seeding (3.3.2, Figures 26-28)."""
     n = 4096
-    with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as h:
-        h.build(rest_atoms)
-        surf = Surface(ctx, particle_count=n, hash_method="A")
-        surf.set_hash(h)
-        surf.seed(rest_atoms, seed=3)
-        surf.step(60)   # on the surface, randomly spread
+    with settled(rest_atoms, n, seed=3, steps=60) as surf:   # on the surface, randomly spread
         cv0 = _sigma_cv(surf.positions())
         nb = Neighbours(surf, resolution=512, radius=H_P, strength=2.0, damping=1.0)
         nb.set_bounds_from_atoms(rest_atoms, margin=4.0)
@@ -114,12 +110,7 @@ def two_blobs():
 
 
 def _steps_to_cv(ctx, atoms, dispersion, target, max_steps=300, interval=5):
-    with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as h:
-        h.build(atoms)
-        surf = Surface(ctx, particle_count=3000, hash_method="A")
-        surf.set_hash(h)
-        surf.seed(atoms, seed=5)
-        surf.step(40)
+    with settled_surface(ctx, atoms, 3000, seed=5, steps=40) as surf:
         nb = Neighbours(surf, resolution=512, radius=H_P, strength=2.0, damping=1.0,
                         dispersion_factor=0.5, seed=9)
         nb.set_bounds_from_atoms(atoms, margin=4.0)
@@ -244,16 +235,11 @@ def test_bad_neighbour_parameters(ctx):
     nb.release(); surf.release(); h.release()
 
 
-def test_recall_measure_shows_hidden_particles(ctx, rest_atoms):
+def test_recall_measure_shows_hidden_particles(settled, rest_atoms):
     """The recall of the image-space search against brute-force pairs
     within h' (3.6.4): a pair (i, j) is found for j when j is front-most in
     its pixel. Reported, and hidden particles are what it misses."""
-    with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as h:
-        h.build(rest_atoms)
-        surf = Surface(ctx, particle_count=8192, hash_method="A")
-        surf.set_hash(h)
-        surf.seed(rest_atoms, seed=3)
-        surf.step(60)
+    with settled(rest_atoms, 8192, seed=3, steps=60) as surf:
         nb = Neighbours(surf, resolution=512, radius=H_P)
         nb.set_bounds_from_atoms(rest_atoms, margin=4.0)
         nb.step()

@@ -12,8 +12,6 @@ from surfpart import errors, paths
 from surfpart.neighbours import Neighbours, project_pixels
 from surfpart.pipeline import Pipeline
 from surfpart.scene import SceneError, load_scene
-from surfpart.spatial_hash import SpatialHash
-from surfpart.surface import Surface
 from surfpart_study import reference as ref
 from surfpart_study.measures import plane_particles
 from test_distribution import H_P, _surface_with, assert_finite
@@ -92,18 +90,13 @@ def test_gather_gives_hidden_particles_a_force(ctx):
     assert abs(sigma - s_ref[hidden]) <= 1e-4 * s_ref[hidden]
 
 
-def test_gather_finds_every_stored_neighbour_on_a_blob(ctx, rest_atoms):
+def test_gather_finds_every_stored_neighbour_on_a_blob(settled, rest_atoms):
     """On the settled 3.7.1 blob (8192 particles, many pixel collisions) the
     gather pass sums exactly the directed pairs (i receives from j) within h'
     whose j is front-most in its pass-1 pixel: force and density equal the
     float64 sums over those pairs within a relative 1e-4 of the sum of the
     terms' magnitudes (float32 summation), for every particle."""
-    with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as h:
-        h.build(rest_atoms)
-        surf = Surface(ctx, particle_count=8192, hash_method="A")
-        surf.set_hash(h)
-        surf.seed(rest_atoms, seed=3)
-        surf.step(30)
+    with settled(rest_atoms, 8192, seed=3, steps=30) as surf:
         p0 = surf.read(("position",))["position"].astype(np.float64)
         dt = surf.params()["dt"]
         nb = Neighbours(surf, resolution=256, radius=0.5, strength=1.0, damping=0.0, tangential=False,

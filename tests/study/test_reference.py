@@ -21,6 +21,18 @@ def one(x):
     return np.asarray(x, dtype=float).reshape(1, 3)
 
 
+def central_gradient(f, x, e=1e-6):
+    """The gradient of the scalar field f (one value per row of x) by central
+    differences of step e along each axis."""
+    fd = np.zeros_like(x)
+    for k in range(3):
+        xp, xm = x.copy(), x.copy()
+        xp[:, k] += e
+        xm[:, k] -= e
+        fd[:, k] = (f(xp) - f(xm)) / (2 * e)
+    return fd
+
+
 # =========================================================================== kernels
 
 @pytest.mark.parametrize("name", KERNEL_NAMES)
@@ -103,13 +115,7 @@ def test_grad_vector(name):
     rng = np.random.default_rng(1)
     d = rng.normal(size=(40, 3))
     d *= (rng.uniform(0.1, 0.9, 40) * h / np.linalg.norm(d, axis=1))[:, None]
-    e = 1e-6
-    fd = np.zeros_like(d)
-    for k in range(3):
-        dp, dm = d.copy(), d.copy()
-        dp[:, k] += e
-        dm[:, k] -= e
-        fd[:, k] = (K.W(np.linalg.norm(dp, axis=1), h) - K.W(np.linalg.norm(dm, axis=1), h)) / (2 * e)
+    fd = central_gradient(lambda q: K.W(np.linalg.norm(q, axis=1), h), d)
     np.testing.assert_allclose(K.grad(d, h), fd, rtol=1e-5, atol=1e-8)
     g0 = R.grad_W(np.zeros((3, 3)), h, name)
     assert np.all(g0 == 0) and np.all(np.isfinite(g0))
@@ -162,13 +168,7 @@ def test_field_gradient_finite_difference(kernel):
     h = 3.0
     c = R.default_c(h, kernel)
     F, G = R.field(x, atoms, h, c, kernel)
-    e = 1e-6
-    fd = np.zeros_like(x)
-    for k in range(3):
-        xp, xm = x.copy(), x.copy()
-        xp[:, k] += e
-        xm[:, k] -= e
-        fd[:, k] = (R.field(xp, atoms, h, c, kernel)[0] - R.field(xm, atoms, h, c, kernel)[0]) / (2 * e)
+    fd = central_gradient(lambda q: R.field(q, atoms, h, c, kernel)[0], x)
     np.testing.assert_allclose(G, fd, rtol=1e-6, atol=1e-7)
     # and the brute force over every atom gives the same numbers as the k-d tree path
     Fd, Gd = R.field(x, atoms, h, c, kernel, dense=True)

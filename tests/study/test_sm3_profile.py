@@ -14,6 +14,7 @@ C loader compiles and on the draw state the library records:
 import numpy as np
 import pytest
 
+from conftest import settled_surface
 from surfpart import approx, paths
 from surfpart.neighbours import Neighbours
 from surfpart.pipeline import Pipeline
@@ -127,12 +128,7 @@ def _build_option(ctx, name, rest_atoms):
             s.release()
     elif name in ("fp32 accumulation", "rgba16f state"):
         fmt = "rgba16f" if name == "rgba16f state" else "rgba32f"
-        with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as h:
-            h.build(rest_atoms)
-            s = Surface(ctx, particle_count=256, fmt=fmt)
-            s.set_hash(h)
-            s.seed(rest_atoms)
-            s.step(1)
+        with settled_surface(ctx, rest_atoms, 256, steps=1, fmt=fmt) as s:
             nb = Neighbours(s, resolution=64, accumulate="fp32" if fmt == "rgba32f" else "fp16")
             nb.set_bounds_from_atoms(rest_atoms, margin=4.0)
             nb.step()

@@ -4,6 +4,7 @@ F = T, the scenario of Figures 11-12, the hard cases, and particle counts."""
 import numpy as np
 import pytest
 
+from conftest import random_scene
 from surfpart import errors
 from surfpart_study import reference as ref
 from surfpart.spatial_hash import SpatialHash
@@ -33,19 +34,6 @@ def assert_finite_state(surf):
     for k, v in st.items():
         assert np.all(np.isfinite(v)), f"{k} holds non-finite values"
     return st
-
-
-def random_scene(seed=0, m=40, n=3000, speed=2.0):
-    rng = np.random.default_rng(seed)
-    atoms = rng.uniform(-6, 6, (m, 3)).astype(np.float32)
-    vel = rng.normal(0, speed, (m, 3)).astype(np.float32)
-    # particles near atoms, some on, some off the surface
-    k = rng.integers(0, m, n)
-    d = rng.normal(size=(n, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    p = (atoms[k] + d * rng.uniform(0.3, 2.95, (n, 1))).astype(np.float32)
-    prep = rng.normal(0, 0.5, (n, 3)).astype(np.float32)
-    return atoms, vel, p, prep
 
 
 @pytest.mark.parametrize("hash_function", ["float", "uint32"])
