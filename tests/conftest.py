@@ -39,7 +39,7 @@ def pytest_configure(config):
 
 GL_FIXTURES = {"ctx", "fresh_ctx", "settled"}
 # what makes a context, asks for the backend or starts a child (which may make one)
-GL_SOURCE = re.compile(r"\bContext\(|backend_name|SURFPART_BACKEND|open_context|\bPipeline\(|subproc|subprocess"
+GL_SOURCE = re.compile(r"\bContext\(|backend_name|SURFPART_BACKEND|open_context|\bPipeline\(|\bsubproc\b|sys\.executable"
                        r"|\bcli\.main\b|\brun_scene\b")
 
 
@@ -94,6 +94,7 @@ def _in_tests(func):
     return os.path.abspath(inspect.getsourcefile(func) or "").startswith(TESTS)
 
 
+@pytest.hookimpl(tryfirst=True)    # before -m deselects by the marker
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if uses_gl(item):

@@ -45,12 +45,14 @@ def c_layout(structs, workdir):
     src.write_text("\n".join(lines) + "\n")
     exe = workdir / "layout"
     cc = os.environ.get("CC") or shutil.which("cc") or "cc"
+    # the compiler and the probe are not under test: no sanitizer runtime preloaded (make test-asan)
+    env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
     build = subprocess.run([cc, "-std=c11", f"-I{HEADER.parent}", "-o", str(exe), str(src)],
-                           capture_output=True, text=True)
+                           capture_output=True, text=True, env=env)
     if build.returncode != 0:
         return None, build.stderr
     out = {}
-    for line in subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.splitlines():
+    for line in subprocess.run([str(exe)], capture_output=True, text=True, check=True, env=env).stdout.splitlines():
         kind, name, *rest = line.split()
         if kind == "S":
             out[name] = (int(rest[0]), {})
