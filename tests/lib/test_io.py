@@ -202,25 +202,30 @@ def test_ply_truncated_binary(tmp_path):
     assert "truncated" in msg and "header says 10 vertices, file holds 7" in msg
 
 
+def _edited(tmp_path, write, x, edit, name, **kw):
+    """A file `write` makes of the points x, with edit(bytes) applied, as
+    tmp_path / name."""
+    p = tmp_path / ("orig" + Path(name).suffix)
+    write(p, x, **kw)
+    q = tmp_path / name
+    q.write_bytes(edit(p.read_bytes()))
+    return q
+
+
 def test_ply_truncated_mid_record(tmp_path):
     x, _ = _points(10)
-    p = tmp_path / "a.ply"
-    write_ply(p, x)
-    q = tmp_path / "t.ply"
-    q.write_bytes(p.read_bytes()[:-5])
+    q = _edited(tmp_path, write_ply, x, lambda b: b[:-5], "t.ply")
     assert "header says 10 vertices, file holds 9 and 7 bytes of a partial one" in _error(q)
 
 
 @pytest.mark.parametrize("binary", [False, True])
 def test_ply_count_mismatch(tmp_path, binary):
     x, _ = _points(57)
-    p = tmp_path / "a.ply"
-    write_ply(p, x, binary=binary)
-    big = tmp_path / "big.ply"
-    big.write_bytes(p.read_bytes().replace(b"element vertex 57", b"element vertex 100"))
+    big = _edited(tmp_path, write_ply, x, lambda b: b.replace(b"element vertex 57", b"element vertex 100"),
+                  "big.ply", binary=binary)
     assert "header says 100 vertices, file holds 57" in _error(big)
-    small = tmp_path / "small.ply"
-    small.write_bytes(p.read_bytes().replace(b"element vertex 57", b"element vertex 40"))
+    small = _edited(tmp_path, write_ply, x, lambda b: b.replace(b"element vertex 57", b"element vertex 40"),
+                    "small.ply", binary=binary)
     msg = _error(small)
     assert "count mismatch" in msg and "header says 40 vertices, file holds 57" in msg
 
@@ -267,20 +272,20 @@ def test_vtk_bad_header(tmp_path):
 @pytest.mark.parametrize("binary", [False, True])
 def test_vtk_short_points(tmp_path, binary):
     x, v = _points(7)
-    p = tmp_path / "a.vtk"
-    write_vtk(p, x, binary=binary)
-    q = tmp_path / "short.vtk"
-    q.write_bytes(p.read_bytes().replace(b"POINTS 7 float", b"POINTS 10 float")
-                  .split(b"CELLS")[0])   # the points and nothing after
+    def points(n, rest=True):
+        """POINTS n in the header; rest False: the points and nothing after."""
+        def edit(b):
+            b = b.replace(b"POINTS 7 float", b"POINTS %d float" % n)
+            return b if rest else b.split(b"CELLS")[0]
+        return edit
+
+    q = _edited(tmp_path, write_vtk, x, points(10, rest=False), "short.vtk", binary=binary)
     assert "truncated: POINTS 10 float: header says 10 points, file holds 7" in _error(q)
     # a count larger than the data, with more sections after it
-    r = tmp_path / "more.vtk"
-    r.write_bytes(p.read_bytes().replace(b"POINTS 7 float", b"POINTS 10 float"))
-    msg = _error(r)
+    msg = _error(_edited(tmp_path, write_vtk, x, points(10), "more.vtk", binary=binary))
     assert "POINTS 10 float" in msg and ("truncated" in msg or "count mismatch" in msg)
     # a count smaller than the data
-    s = tmp_path / "less.vtk"
-    s.write_bytes(p.read_bytes().replace(b"POINTS 7 float", b"POINTS 5 float"))
+    s = _edited(tmp_path, write_vtk, x, points(5), "less.vtk", binary=binary)
     assert "count mismatch: POINTS 5 float" in _error(s)
 
 
