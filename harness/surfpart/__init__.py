@@ -17,7 +17,10 @@ Modules, bottom up (one concept each):
   neighbours    the image-space neighbour search, repulsion, dispersion (3.6.4)
   approx        the approximations of 3.8 (AMA, multipoles)
   io            atom files (npy, npz, PLY, VTK)
-  scene         scene files: validation, defaults and bounds
+  scene         scene files (a package): validation, defaults and bounds
+  sph_scale     the sizes a simulation's particle radius derives (N-SCALE-1)
+  camera_framing  the atoms' bounding sphere and a camera that frames it
+  sequence      SPH atoms for a scene, atom-file sequences and their velocities
   sizing        the iso-surface's area, the even spacing d, the sizing rule
   quality       coverage (GPU ray cast of F = T), evenness, residual
   pipeline      the passes a scene's effects call for, the run report

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from . import errors
 from .gl import Context
-from .frames import write_atom_frames
+from .sequence import write_atom_frames
 from .io import WRITABLE, AtomFileError
 from .run import main as run_main
 from .scene import SceneError, load_scene, parse_overrides
@@ -107,7 +107,7 @@ def build_parser(plugins=True):
     s = sub.add_parser("run", help="run a scene, or play a folder of atom files: PNG frames, stats.json")
     s.add_argument("scene", help="a scene file (scenes/*.toml), or a folder of atom files (one per frame), "
                                  "a {frame} pattern or one atom file, played with the defaults of "
-                                 "surfpart.frames.SEQUENCE_SCENE")
+                                 "surfpart.sequence.SEQUENCE_SCENE")
     s.add_argument("--particle-radius", type=positive_float, default=None, metavar="R",
                    help="the simulation's particle radius (atoms.particle_radius): derives the sizes")
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

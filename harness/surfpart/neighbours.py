@@ -15,7 +15,7 @@ import numpy as np
 from . import _lib
 from ._lib import call, fptr
 from .errors import InvalidArgumentError
-from .framing import bounding_sphere
+from .camera_framing import bounding_sphere
 from .params import param, set_field
 
 

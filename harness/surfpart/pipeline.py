@@ -34,11 +34,11 @@ import time
 
 import numpy as np
 
-from . import _lib, approx, frames, probes, quality, sizing
-from .framing import frame_camera
+from . import _lib, approx, params, probes, quality, sequence, sizing
+from .camera_framing import bounding_sphere, frame_camera
 from .neighbours import Neighbours
 from .spatial_hash import SpatialHash
-from .scene import AUTO, atom_frame_data, initial_atoms, sm3_departures
+from .scene import AUTO, atom_frame_data, initial_atoms, repulsion_radius, sm3_departures
 from .surface import Camera, Surface
 
 # Moving atoms: the surface area is measured again at most this often (surface
@@ -46,6 +46,16 @@ from .surface import Camera, Surface
 # SIZE_TOLERANCE (DEVIATIONS N-SIZE-3).
 SIZING_INTERVAL = 0.5
 SIZE_TOLERANCE = 0.02
+# Where F = T has no surface to size by, an "auto" size is the library's
+# default (surfpart.params: the thesis' values, 3.7.1-3.7.3).
+_FALLBACK = {"sprite_radius": ("sp_camera", "sprite_radius"), "radius": ("sp_neighbours_desc", "radius"),
+             "resolution": ("sp_neighbours_desc", "resolution"), "strength": ("sp_neighbours_desc", "strength")}
+
+
+def fallback_size(key):
+    """The size `key` ("sprite_radius", "radius", "resolution", "strength")
+    where there is no surface to size by: the library's default."""
+    return params.param(*_FALLBACK[key]).default
 
 
 def _now():
@@ -67,7 +77,7 @@ class Pipeline(_lib.Releasable):
         self.effects = sorted(fx)
         pos, vel = initial_atoms(scene)
         self._file_frame = None
-        if scene.atoms.get("sequence"):
+        if scene.atoms["sequence"]:
             self._file_frame = atom_frame_data(scene, 0)   # the first frame() sets its velocities
         self.atom_positions = np.ascontiguousarray(pos, np.float32)
         self.atom_positions0 = self.atom_positions.copy()
@@ -76,9 +86,9 @@ class Pipeline(_lib.Releasable):
 
         # -- atoms: an SPH object only when an atom effect is on and steps them
         steps_atoms = scene.atom_steps_per_frame > 0
-        self.atoms = frames.atoms_for_scene(scene, self.atom_positions, vel) if steps_atoms else None
+        self.atoms = sequence.atoms_for_scene(scene, self.atom_positions, vel) if steps_atoms else None
         self.scripted = fx.get("scripted_motion") if steps_atoms else None
-        self.sequence = bool(scene.atoms.get("sequence")) and scene.frames > 1
+        self.sequence = scene.atoms["sequence"] and scene.frames > 1
         self.atoms_dynamic = bool(self.atoms is not None or self.scripted or self.sequence)
 
         # -- hash (always: the constraint and the bounds need the atoms)
@@ -86,7 +96,7 @@ class Pipeline(_lib.Releasable):
         radius = scene.surface["radius"]
         size = hs["hash_size"]
         if size is None:          # atoms.particle_radius without hash.hash_size: sized from the atoms
-            size = frames.scene_hash_size(scene, self.atom_positions, radius if hs["method"] != "B" else 0.0,
+            size = sequence.scene_hash_size(scene, self.atom_positions, radius if hs["method"] != "B" else 0.0,
                                           hs["cell_size"])
         self.hash_size = size
         self.hash = SpatialHash(method=hs["method"], hash_size=size, cell_size=hs["cell_size"],
@@ -96,12 +106,11 @@ class Pipeline(_lib.Releasable):
         sp = scene.surface
         params = {k: sp[k] for k in ("radius", "threshold", "feedback", "dt", "max_step")}
         self.surface = Surface(ctx, particle_count=sp["particle_count"], hash_method=hs["method"],
-                               kernel=sp.get("kernel", "poly6"), fmt=sp.get("format", "rgba32f"),
-                               collision_filter=sp.get("collision_filter", True),
-                               reseed_lost=sp.get("reseed_lost", False), seed=self.seed,
-                               use_environment=fx.get("constraint", {}).get("environment", True),
-                               timing=timing, hash_function=hs.get("function", "float"),
-                               atoms_at_rest=bool(sp.get("atoms_at_rest") or scene.atoms.get("sequence")),
+                               kernel=sp["kernel"], fmt=sp["format"], collision_filter=sp["collision_filter"],
+                               reseed_lost=sp["reseed_lost"], seed=self.seed,
+                               use_environment=fx["constraint"]["environment"] if "constraint" in fx else True,
+                               timing=timing, hash_function=hs["function"],
+                               atoms_at_rest=sp["atoms_at_rest"] or scene.atoms["sequence"],
                                **params)
         self.dt = self.surface.params()["dt"]
         if "monopole" in fx:   # the Adaptive Monopole Approximation (3.8.4), hash method B
@@ -123,14 +132,14 @@ class Pipeline(_lib.Releasable):
         self.disperse_every = None
         if "repulsion" in fx:
             r = fx["repulsion"]
-            disp = fx.get("dispersion", {})
+            disp = fx.get("dispersion")      # None: off (no dispersion pass, the library's factor)
             self.neighbours = Neighbours(
                 self.surface, resolution=self._resolved("resolution"), radius=self._resolved("radius"),
                 strength=self._resolved("strength"), damping=r["damping"], tangential=r["tangential"],
-                rotate_projection=r["rotate_projection"], dispersion_factor=disp.get("factor"), seed=self.seed,
+                rotate_projection=r["rotate_projection"], dispersion_factor=disp["factor"] if disp else None, seed=self.seed,
                 accumulate=r["accumulate"], speed_limit=r["speed_limit"], own_pixel=r["own_pixel"],
                 search=r["search"], layers=r["layers"],
-                dispersion_tangent_plane=not disp.get("tilt_inward", True))
+                dispersion_tangent_plane=bool(disp) and not disp["tilt_inward"])
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
         # -- probes for components no particle has found (N-PROBE-1)
@@ -143,9 +152,9 @@ class Pipeline(_lib.Releasable):
 
         self._upload_atoms(force=True)
         self.surface.seed(self.atom_positions, seed=self.seed)
-        r = scene.atoms.get("particle_radius")
+        r = scene.atoms["particle_radius"]
         if r is not None:     # a volume of SPH atoms: start the particles at its surface
-            near = frames.surface_seeds(self.atom_positions, radius, self.surface.count, r, seed=self.seed)
+            near = sequence.surface_seeds(self.atom_positions, radius, self.surface.count, r, seed=self.seed)
             if near is not None:
                 self.surface.write(positions=near)
         self._last_stats = self._gpu_counters()
@@ -161,15 +170,14 @@ class Pipeline(_lib.Releasable):
         if r is not None:
             keys |= {k for k in ("radius", "resolution", "strength") if r[k] == AUTO}
             if r["radius"] == 0.0 and "sprite_radius" in keys:
-                keys.add("radius")      # 2 x an auto sprite radius
+                keys.add("radius")      # follows an auto sprite radius (scene.repulsion_radius)
         return keys
 
     def _bounds(self):
         """The sphere of pass 1 (3.6.4): the atoms' bounding sphere grown by
         h + 1 (Neighbours.set_bounds_from_atoms)."""
-        a = self.atom_positions.astype(np.float64)
-        lo, hi = a.min(axis=0), a.max(axis=0)
-        return (lo + hi) / 2, max(float(np.linalg.norm(hi - lo) / 2 + self.scene.surface["radius"] + 1.0), 1e-3)
+        centre, radius = bounding_sphere(self.atom_positions, self.scene.surface["radius"] + 1.0)
+        return centre, max(radius, 1e-3)
 
     def _measure_sizes(self):
         """The iso-surface's area (surfpart.sizing.surface_area, from the
@@ -177,10 +185,11 @@ class Pipeline(_lib.Releasable):
         warning) when F = T has no surface."""
         p = self.surface.params()
         area = sizing.surface_area(self.atom_positions, p["radius"], p["threshold"], p["scale"],
-                                   self.scene.surface.get("kernel", "poly6"))
+                                   self.scene.surface["kernel"])
         if area <= 0.0:
-            w = ("auto sizes: F = T has no surface (F < T everywhere), so the thesis' sizes are used "
-                 "(sprite radius 0.35, h' 0.7, resolution 512, strength 1)")
+            w = (f"auto sizes: F = T has no surface (F < T everywhere), so the thesis' sizes are used "
+                 f"(sprite radius {fallback_size('sprite_radius'):g}, h' {fallback_size('radius'):g}, "
+                 f"resolution {fallback_size('resolution')}, strength {fallback_size('strength'):g})")
             if w not in self.warnings:
                 self.warnings.append(w)
             return None
@@ -189,7 +198,7 @@ class Pipeline(_lib.Releasable):
 
     def adaptive(self):
         """True when effects.probes adapts the count (N-ADAPT-1)."""
-        return bool(self.scene.effects.get("probes", {}).get("adapt"))
+        return "probes" in self.scene.effects and self.scene.effects["probes"]["adapt"]
 
     def size_count(self):
         """The count the sizes are made for: the particle count, or with an
@@ -201,17 +210,16 @@ class Pipeline(_lib.Releasable):
     def _resolved(self, key):
         """The value of a size: the scene's number, or the rule's for "auto"
         (the thesis' defaults when there is no surface to size by)."""
-        fallback = {"sprite_radius": 0.35, "radius": 0.7, "resolution": 512, "strength": 1.0}
         if key == "sprite_radius":
             v = self.scene.camera["sprite_radius"]
         else:
             v = self.scene.effects["repulsion"][key]
-        if key == "radius" and v == 0.0:
-            return 2.0 * self._resolved("sprite_radius")
+        if key == "radius" and v != AUTO:
+            return repulsion_radius(v, self._resolved("sprite_radius"))
         if v != AUTO:
             return v
         if self.sizes is None:
-            return fallback[key]
+            return fallback_size(key)
         if key == "resolution":
             # and pass 2's sprite of side 2 ceil(h' R / (2 bound)) + 2 within the
             # point size limit, whatever h' is (an explicit one may be large)
@@ -288,7 +296,7 @@ class Pipeline(_lib.Releasable):
             self.atom_velocities = self.atoms.velocities
             return True
         if s and n_steps > 0:
-            dt = s.get("dt", self.dt) * n_steps
+            dt = s["dt"] * n_steps
             t = self.time
             kind = s["kind"]
             if kind == "velocity":
@@ -324,7 +332,7 @@ class Pipeline(_lib.Releasable):
 
     def _next_file_frame(self):
         """The atoms of this frame of a sequence and the velocities the hash
-        carries for them (frames.frame_velocities): the files', or the
+        carries for them (sequence.frame_velocities): the files', or the
         difference of positions from the last frame (matched by id where the
         files carry ids). The atoms rest during a frame and jump between
         frames (DEVIATIONS N-SEQ-VELOCITY), so frame 0, which no jump led
@@ -333,7 +341,7 @@ class Pipeline(_lib.Releasable):
         sc, k = self.scene, self.frame_index
         a = sc.atoms
         cur = self._file_frame if k == 0 else atom_frame_data(sc, k)
-        vel, matched = frames.frame_velocities(None if k == 0 else self._file_frame, cur, a["velocities_from"],
+        vel, matched = sequence.frame_velocities(None if k == 0 else self._file_frame, cur, a["velocities_from"],
                                                a["frame_time"], sc.seconds_per_frame)
         self._file_frame = cur
         self.atom_positions = np.ascontiguousarray(cur["positions"], np.float32)
@@ -410,7 +418,7 @@ class Pipeline(_lib.Releasable):
         matched = None
         if self.sequence:
             # one file per frame: the count may change; velocities
-            # from the files or from differences, matched by id (frames.py)
+            # from the files or from differences, matched by id (surfpart.sequence)
             matched = self._next_file_frame()
             moved = True
         t1 = _now()

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .frames import sequence_scene
+from .sequence import sequence_scene
 from .gl import Context
 from .image import write_png
 from .io import SUFFIXES
@@ -80,7 +80,7 @@ def _write_mp4(path, frames):
 
 def open_scene(path, overrides=None):
     """A scene file, or atom files to play (a folder, a {frame} pattern, one
-    file) as frames.sequence_scene."""
+    file) as sequence.sequence_scene."""
     p = str(path)
     if os.path.isdir(p) or os.path.splitext(p.replace("{", "").replace("}", ""))[1].lower() in SUFFIXES:
         return sequence_scene(p, overrides=overrides)

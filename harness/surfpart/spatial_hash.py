@@ -23,7 +23,8 @@ from .params import set_field
 
 METHODS = {"a": 0, "a_culled": 1, "b": 2}
 P1, P2, P3 = 11113, 12979, 13513
-FLOAT_EXACT_INT = 1 << 24
+FLOAT_EXACT_INT = 1 << 24          # csrc SP_FLOAT_EXACT_INT: cells, elements and indices stay float-exact
+SCAN_LIMIT = 1 << 28               # csrc/hash.c SP_HASH_SCAN_LIMIT: cells A_culled may scan
 HASH_FUNCTIONS = {"float": 0, "uint32": 1}
 
 
@@ -54,6 +55,51 @@ def points_array(points):
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"points: shape {p.shape}, expected (N, 3)")
     return p
+
+
+def check_positions(points, method="A", cell_size=1.5, radius=3.0, offset=0.0, what="positions"):
+    """The checks sp_hash_build makes of the atoms before it builds (pass 1
+    of csrc/hash.c), in the same float32 arithmetic, for the Python passes
+    that read the atoms before the library does (hash sizing, the area of
+    the sizes, camera framing, seeding): every position finite; on every
+    axis the cells of [x - radius, x + radius] (method B: the cell of x),
+    floor((x +- radius + offset) / cell_size), within +-2^24; the elements
+    (cells summed over the atoms) < 2^24 for A and B, the scanned cells
+    <= 2^28 for A_culled. Raises InvalidArgumentError (not finite),
+    OutOfRangeError (a cell out of range) or LimitError naming `what`, the
+    first bad atom and the bound; returns the element (scanned cell) count."""
+    x = points_array(points)
+    bad = ~np.isfinite(x).all(axis=1)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise errors.InvalidArgumentError(f"{what}[{i}] = {tuple(float(c) for c in x[i])}: must be finite")
+    if not len(x):
+        return 0
+    m = _method(method)
+    f32 = np.float32
+    cell, off, r = f32(cell_size), f32(offset), f32(radius)
+    with np.errstate(over="ignore", invalid="ignore"):
+        if m == METHODS["b"]:
+            lo = hi = np.floor((x + off) / cell)
+        else:
+            lo, hi = np.floor(((x - r) + off) / cell), np.floor(((x + r) + off) / cell)
+        out = ~((np.abs(lo) < f32(FLOAT_EXACT_INT)) & (np.abs(hi) < f32(FLOAT_EXACT_INT)))
+    if out.any():
+        i, k = (int(j) for j in np.argwhere(out)[0])
+        raise errors.OutOfRangeError(
+            f"{what}[{i}][{k}] = {float(x[i, k]):g}: its cells must lie within +-2^24 of the origin "
+            f"(|(x +- radius + offset) / cell_size| < {FLOAT_EXACT_INT} with radius = {float(r):g}, "
+            f"offset = {float(off):g}, cell_size = {float(cell):g})")
+    cells = float(np.prod(hi.astype(np.float64) - lo + 1.0, axis=1).sum())
+    if m == METHODS["a_culled"]:
+        if cells > SCAN_LIMIT:
+            raise errors.LimitError(f"{what}: culled insertion would scan {cells:.0f} cells: must be <= "
+                                    f"{SCAN_LIMIT} (raise cell_size)")
+    elif cells >= FLOAT_EXACT_INT:
+        raise errors.LimitError(f"{what}: added elements = {cells:.0f}: must be < {FLOAT_EXACT_INT} (pool "
+                                f"offsets are floats; {len(x)} atoms, cell_size = {float(cell):g}, "
+                                f"radius = {float(r):g})")
+    return cells
 
 
 def resolved_desc(method="A", **fields):

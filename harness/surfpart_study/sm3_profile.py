@@ -73,7 +73,7 @@ GATHER_PASS = ("fullscreen.vert", "repulsion_gather.frag")
 
 # option -> where it is switched, the file that marks it "outside the Shader
 # Model 3.0 profile", and the rules it breaks: the measured options outside
-# the profile. Their scene keys are surfpart.scene.OUTSIDE_SM3_PROFILE.
+# the profile. Their scene keys are surfpart.scene.variants.OUTSIDE_SM3_PROFILE.
 OPTIONS = {
     "uint32 hash": {"switch": "[hash] function = \"uint32\" (DEVIATIONS N-HASH-UINT)",
                     "scene": ("hash.function", "uint32"), "code": "glsl/hash.glsl",

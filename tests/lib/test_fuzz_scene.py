@@ -39,7 +39,8 @@ from hypothesis import given, note, strategies as st
 from fuzzing import counts_reporter, fuzz_decorator, hypothesis_settings
 from surfpart import scene as sc
 from surfpart.io import AtomFileError, SUFFIXES, read_points
-from surfpart.scene import SceneError, parse_scene
+from surfpart.scene import SceneError, build_atoms, parse_scene
+from surfpart.scene import lattice as lattice_module
 
 ROOT = Path(__file__).resolve().parents[2]
 N_FUZZ_TESTS = 6
@@ -485,21 +486,20 @@ def test_read_points_structured(tmp_path_factory, kind, data):
 def test_huge_lattice_is_rejected_without_building_it(shape, size, monkeypatch):
     """1.8e7 (cube 260), 1.9e7 and 6.5e7 (balls of 330, 500) points: over
     2^24 - 1, rejected without the lattice being built (building the cube
-    took 10 s and 1.3 GB before): scene._lattice is made to fail if called."""
-    from surfpart import scene as S
-
+    took 10 s and 1.3 GB before): scene.lattice.lattice is made to fail if called."""
     def no_build(*a, **k):
         raise AssertionError("the lattice was built before it was counted")
-    monkeypatch.setattr(S, "_lattice", no_build)
+    monkeypatch.setattr(lattice_module, "lattice", no_build)
+    monkeypatch.setattr(build_atoms, "lattice", no_build)
     with pytest.raises(SceneError, match="at most 16777215"):
         parse_scene(f'[atoms]\nshape = "{shape}"\nsize = {size}\nspacing = 1.0\n')
 
 
 def test_lattice_count_equals_the_built_lattice():
-    """The count made without building (scene._lattice_size) is the length
-    of the lattice _lattice builds, for random sizes and spacings, exact
-    multiples (points on the ball's surface) included."""
-    from surfpart.scene import _lattice, _lattice_size
+    """The count made without building (scene.lattice.lattice_size) is the
+    length of the lattice `lattice` builds, for random sizes and spacings,
+    exact multiples (points on the ball's surface) included."""
+    _lattice, _lattice_size = lattice_module.lattice, lattice_module.lattice_size
     rng = np.random.default_rng(0)
     for i in range(200):
         size = float(rng.uniform(0.1, 40.0))

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from surfpart import atoms, errors, params, scene
+from surfpart.scene import specs as scene_specs
 from surfpart.neighbours import Neighbours, neighbours_defaults
 from surfpart.spatial_hash import SpatialHash, resolved_desc
 from surfpart.surface import Camera, Surface, surface_defaults
@@ -49,7 +50,7 @@ def test_table_defaults_are_the_defaults_functions():
 def _c_specs():
     for section, sch in list(scene.SCHEMA.items()) + [(f"effects.{e}", s) for e, s in scene.EFFECTS.items()]:
         for key, spec in sch.items():
-            if isinstance(spec, scene._FromC):
+            if isinstance(spec, scene_specs.FromC):
                 yield f"{section}.{key}", spec
 
 
@@ -59,7 +60,7 @@ def test_scene_schema_takes_defaults_and_bounds_from_the_library():
             "effects.repulsion.damping", "effects.repulsion.resolution"} <= set(specs)
     for key, spec in specs.items():
         p = params.param(spec.c_desc, spec.c_name)
-        if not isinstance(spec, (scene.COptFloat, scene._Auto)):
+        if not isinstance(spec, (scene_specs.COptFloat, scene_specs.Auto)):
             want = list(p.default) if p.type == "float3" else p.default
             assert spec.default == want, key
         if isinstance(spec, scene.Float):

@@ -1,4 +1,4 @@
-"""A simulation's own scale (surfpart.scale): the sizes the
+"""A simulation's own scale (surfpart.sph_scale): the sizes the
 particle radius r derives, and the slab rule for the threshold, checked
 against an independent root-finding computation, against splashsurf's own
 mesh of a slab, and against the GPU's particles on the same slab."""
@@ -9,8 +9,8 @@ import pysplashsurf
 import pytest
 from scipy.optimize import brentq
 
-from surfpart import scale
-from surfpart.frames import hash_size_for
+from surfpart import sph_scale
+from surfpart.sequence import hash_size_for
 from surfpart.pipeline import Pipeline
 from surfpart.scene import parse_scene
 
@@ -29,31 +29,31 @@ def test_slab_rule_against_root_finding():
     H, h = 4.0, 4.0
     deep = _slab_lattice(4, 20)
     top = _slab_lattice(4, 6)
-    vol = [1.0 / scale.cubic_spline(np.linalg.norm(deep - [0, 0, -2.0 * k], axis=1), H).sum() for k in range(6)]
+    vol = [1.0 / sph_scale.cubic_spline(np.linalg.norm(deep - [0, 0, -2.0 * k], axis=1), H).sum() for k in range(6)]
     w = np.array(vol)[np.round(-top[:, 2] / 2).astype(int)]
     offs = [(u, v) for u in (0.1, 0.5, 0.9) for v in (0.1, 0.5, 0.9)]
 
     def phi(x):
-        return (w * scale.cubic_spline(np.linalg.norm(top - x, axis=1), H)).sum()
+        return (w * sph_scale.cubic_spline(np.linalg.norm(top - x, axis=1), H)).sum()
 
     def F(x, T):
-        return scale.surface_kernel(((top - x) ** 2).sum(1), h).sum() - T
+        return sph_scale.surface_kernel(((top - x) ** 2).sum(1), h).sum() - T
 
     z_ss = np.mean([brentq(lambda z: phi(np.array([u, v, z])) - 0.6, 0, 3) for u, v in offs])
-    T = scale.slab_threshold()
+    T = sph_scale.slab_threshold()
     z_ours = np.mean([brentq(lambda z: F(np.array([u, v, z]), T), 0, 4) for u, v in offs])
-    assert z_ss == pytest.approx(scale.slab_heights()[0], abs=2e-3)
+    assert z_ss == pytest.approx(sph_scale.slab_heights()[0], abs=2e-3)
     assert z_ours == pytest.approx(z_ss, abs=5e-3)
     assert 0.9 < z_ss < 1.05            # about one radius above the top atoms' centres
     assert T == pytest.approx(2.593, abs=2e-3)
 
 
 def test_slab_threshold_grows_with_the_radius_and_checks_its_bound():
-    ts = [scale.slab_threshold(h) for h in (3.0, 4.0, 5.0)]
+    ts = [sph_scale.slab_threshold(h) for h in (3.0, 4.0, 5.0)]
     assert ts[0] < ts[1] < ts[2]
-    assert scale.slab_threshold(4.0, "spiky") < ts[1]
+    assert sph_scale.slab_threshold(4.0, "spiky") < ts[1]
     with pytest.raises(ValueError, match="must be in"):
-        scale.slab_threshold(0.5)
+        sph_scale.slab_threshold(0.5)
 
 
 def test_splashsurf_mesh_of_a_slab_lies_at_the_computed_height():
@@ -66,7 +66,7 @@ def test_splashsurf_mesh_of_a_slab_lies_at_the_computed_height():
     v = np.asarray(rec.mesh.vertices)
     mid = (np.abs(v[:, 0]) < 12 * r) & (np.abs(v[:, 1]) < 12 * r) & (v[:, 2] > 0)
     assert mid.sum() > 1000
-    assert np.mean(v[mid, 2]) / r == pytest.approx(scale.slab_heights()[0], abs=0.03)
+    assert np.mean(v[mid, 2]) / r == pytest.approx(sph_scale.slab_heights()[0], abs=0.03)
 
 
 def test_gpu_particles_on_a_slab_lie_at_splashsurf_height(ctx):
@@ -98,18 +98,18 @@ feedback = 20.0
     T = sc.surface["threshold"]
     assert np.median(np.abs(st["F"][mid] - T) / T) < 1e-3
     # the lattice is jittered by 1 % of a spacing, so allow 0.05 r
-    assert np.mean(x[mid, 2] - top) / r == pytest.approx(scale.slab_heights()[0], abs=0.05)
+    assert np.mean(x[mid, 2] - top) / r == pytest.approx(sph_scale.slab_heights()[0], abs=0.05)
 
 
 def test_derived_sizes_are_the_documented_multiples():
-    d = scale.derived(0.025, method="A", rest_density=1000.0)
+    d = sph_scale.derived(0.025, method="A", rest_density=1000.0)
     assert d["spacing"] == pytest.approx(0.05) and d["kernel_radius"] == pytest.approx(0.1)
     assert d["surface_radius"] == pytest.approx(0.1) and d["cell_size"] == pytest.approx(0.05)
     assert d["max_step"] == pytest.approx(0.1 / 6) and d["mass"] == pytest.approx(0.125)
-    assert scale.derived(0.025, method="B")["cell_size"] == pytest.approx(0.2)
-    assert scale.derived(0.025, surface_radius=0.075)["threshold"] == pytest.approx(scale.slab_threshold(3.0))
+    assert sph_scale.derived(0.025, method="B")["cell_size"] == pytest.approx(0.2)
+    assert sph_scale.derived(0.025, surface_radius=0.075)["threshold"] == pytest.approx(sph_scale.slab_threshold(3.0))
     with pytest.raises(ValueError, match="particle radius"):
-        scale.derived(-1.0)
+        sph_scale.derived(-1.0)
 
 
 def test_scene_particle_radius_derives_what_is_not_set():
@@ -119,7 +119,7 @@ def test_scene_particle_radius_derives_what_is_not_set():
     assert sc.atoms["kernel_radius"] == pytest.approx(0.08)
     assert sc.atoms["mass"] == pytest.approx(sc.atoms["rest_density"] * 0.04 ** 3)
     assert sc.surface["radius"] == pytest.approx(0.08) and sc.surface["max_step"] == pytest.approx(0.08 / 6)
-    assert sc.surface["threshold"] == pytest.approx(scale.slab_threshold())
+    assert sc.surface["threshold"] == pytest.approx(sph_scale.slab_threshold())
     assert sc.hash["cell_size"] == pytest.approx(0.04) and sc.hash["hash_size"] is None
     assert not sc.warnings
     # every derived value can be set by hand
@@ -129,7 +129,7 @@ def test_scene_particle_radius_derives_what_is_not_set():
     assert sc.hash["hash_size"] == 101 and sc.atoms["kernel_radius"] == 0.1 and sc.atoms["count"] == 64
     # the threshold follows a hand-set radius
     sc = parse_scene(base, overrides={"surface.radius": 0.06})
-    assert sc.surface["threshold"] == pytest.approx(scale.slab_threshold(3.0))
+    assert sc.surface["threshold"] == pytest.approx(sph_scale.slab_threshold(3.0))
 
 
 def test_hash_size_follows_the_atoms():

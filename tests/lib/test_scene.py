@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from surfpart import scene as S
+from surfpart.scene.lattice import lattice
 from surfpart.io import write_ply, write_vtk
 from surfpart.scene import EFFECTS, VARIANTS, SceneError, atom_frame, initial_atoms, load_scene, parse_overrides, parse_scene, scripted_motion
 
@@ -379,7 +380,7 @@ def test_cube_lattice():
                 "[scene]\nseed = 4\n")
     x, v = initial_atoms(sc)
     assert x.shape == (125, 3) and not v.any()
-    ideal = S._lattice("cube", 20.0, 4.8) + [1, 2, 3]
+    ideal = lattice("cube", 20.0, 4.8) + [1, 2, 3]
     # jitter below 1 % of the spacing, and not zero
     d = np.abs(x.astype(np.float64) - ideal)
     assert d.max() <= 0.01 * 4.8 + 1e-5 and d.max() > 0

@@ -1,4 +1,4 @@
-"""Atom-file sequences played as one run (surfpart.frames): a
+"""Atom-file sequences played as one run (surfpart.sequence): a
 folder as a sequence, velocities from files or differences matched by id,
 frames whose atom count changes, the measured run report, the dam break
 scene and the `atoms` / `run FOLDER` commands."""
@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from surfpart.frames import frame_velocities, sequence_scene, surface_seeds, write_atom_frames
+from surfpart.sequence import frame_velocities, sequence_scene, surface_seeds, write_atom_frames
 from surfpart.io import read_points, write_points
 from surfpart.pipeline import Pipeline
 from surfpart.scene import SceneError, atom_frame_data, load_scene, parse_scene

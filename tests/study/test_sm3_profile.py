@@ -8,7 +8,7 @@ C loader compiles and on the draw state the library records:
 - the approximations of 3.8 keep it too;
 - each measured option outside the profile breaks exactly the rules the
   checker names for it, is marked in the code and, where a scene selects it,
-  in surfpart.scene.OUTSIDE_SM3_PROFILE;
+  in surfpart.scene.variants.OUTSIDE_SM3_PROFILE;
 - the checker fails on a deliberately bad fixture, naming each rule at its
   line, and not on what sits in comments or under #if 0."""
 import numpy as np
@@ -17,7 +17,8 @@ import pytest
 from surfpart import approx, paths
 from surfpart.neighbours import Neighbours
 from surfpart.pipeline import Pipeline
-from surfpart.scene import OUTSIDE_SM3_PROFILE, load_scene, sm3_departures
+from surfpart.scene import load_scene
+from surfpart.scene.variants import OUTSIDE_SM3_PROFILE, sm3_departures
 from surfpart.spatial_hash import SpatialHash
 from surfpart.surface import Camera, Surface
 from surfpart_study import sm3_profile as P

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from surfpart.atoms import default_rest_atoms
-from surfpart.framing import frame_camera
+from surfpart.camera_framing import frame_camera
 from surfpart.gl import Context
 from surfpart.spatial_hash import SpatialHash
 from surfpart.surface import Surface

@@ -3,7 +3,7 @@ marching-cubes reconstruction a user of SPH data would otherwise pick, on
 the same atom frames in one run.
 
 The frames: scenes/dam_break.toml (20,000 SPH atoms of radius r = 2.5 cm,
-100 frames) written by surfpart.frames.write_atom_frames and cached under
+100 frames) written by surfpart.sequence.write_atom_frames and cached under
 out/cache/ (regenerated deterministically when the scene changes; --quick:
 a 288-atom block, 8 frames). Both tools read the same files:
 
@@ -11,7 +11,7 @@ a 288-atom block, 8 frames). Both tools read the same files:
   documentation recommends: smoothing length 2 r, iso value 0.6, cube size
   0.5 r and 0.75 r; its parameters in multiples of r) reconstructs every
   frame from scratch.
-* surface particles play the frames as one run (surfpart.frames
+* surface particles play the frames as one run (surfpart.sequence
   .sequence_scene: 65,536 particles, constraint and repulsion, the sizes
   from r), with the fewest steps per frame of STEPS that hold the mean
   residual |F - T| / T below 1e-3 over the first frames; the first two
@@ -39,8 +39,8 @@ from scipy.spatial import cKDTree
 
 from . import common as C
 from .common import markdown_table, write_csv
-from surfpart import paths, scale
-from surfpart.frames import sequence_scene, write_atom_frames
+from surfpart import paths, sph_scale
+from surfpart.sequence import sequence_scene, write_atom_frames
 from surfpart.image import write_png
 from surfpart.io import read_points
 from surfpart.mesh import Mesh
@@ -90,8 +90,8 @@ def splashsurf_mesh(x, r, cube):
     x = np.ascontiguousarray(x, np.float32)
     t = time.perf_counter()
     rec = pysplashsurf.reconstruct_surface(x, particle_radius=r, rest_density=1000.0,
-                                           smoothing_length=scale.SPLASHSURF_SMOOTHING, cube_size=cube,
-                                           iso_surface_threshold=scale.SPLASHSURF_ISO, multi_threading=True)
+                                           smoothing_length=sph_scale.SPLASHSURF_SMOOTHING, cube_size=cube,
+                                           iso_surface_threshold=sph_scale.SPLASHSURF_ISO, multi_threading=True)
     dt = time.perf_counter() - t
     m = rec.mesh
     return dt, np.asarray(m.vertices), np.asarray(m.triangles, np.int64)
@@ -101,7 +101,7 @@ def lone_atoms(x, r, T):
     """Atoms whose own F (Eq 43 at the atom, c = 1 / W(0, h), h = 4 r) is
     below T: no surface of ours around them, where splashsurf draws a
     droplet (its colour field peaks at 1 > 0.6 on a lone particle)."""
-    h = scale.SURFACE_RADIUS * r
+    h = sph_scale.SURFACE_RADIUS * r
     tree = cKDTree(x)
     pairs = tree.sparse_distance_matrix(tree, h, output_type="coo_matrix")
     F = np.ones(len(x))
@@ -148,7 +148,7 @@ def run(out, backend=None, quick=False, repeats=None):
     sweep_frames = n_frames if quick else 20
     agree_every = 2 if quick else 5
     shown = sorted({0, n_frames // 4, n_frames // 2, n_frames - 1})
-    T = scale.slab_threshold()
+    T = sph_scale.slab_threshold()
     with C.open_context(backend) as ctx:
         # -- steps per frame: the fewest that hold the residual
         sweep = []
@@ -196,7 +196,7 @@ def run(out, backend=None, quick=False, repeats=None):
         header = C.header(ctx, "Surface particles against splashsurf on the same frames",
                           f"dam break (scenes/dam_break.toml{' at the --quick size' if quick else ''}): "
                           f"{dam.atoms['count']} atoms of r = {r} m, {n_frames} frames; {count} particles "
-                          f"(frames.sequence_scene: constraint + repulsion, h = 4 r, T = {T:.4f}); "
+                          f"(sequence.sequence_scene: constraint + repulsion, h = 4 r, T = {T:.4f}); "
                           f"pysplashsurf {getattr(pysplashsurf, '__version__', '0.14.1')} multithreaded")
     for f, (ours, theirs) in images.items():
         write_png(out / f"frame_{f:04d}.png", side_by_side(ours, theirs))
@@ -256,7 +256,7 @@ def _report(out, header, rows, sweep, steps, held, first, r, shown):
         f"{first['settle_ms']:.0f} ms) before frame 0, {first['settle_ms'] / ss[0.5]:.1f} x splashsurf's "
         f"frame; splashsurf needs nothing from the previous frame.",
         f"- Splashes and thin sheets: an atom whose own F is below T has no surface of ours (T = "
-        f"{scale.slab_threshold():.3f} > 1, the peak of a lone atom), where splashsurf draws a droplet: up to "
+        f"{sph_scale.slab_threshold():.3f} > 1, the peak of a lone atom), where splashsurf draws a droplet: up to "
         f"{lone['lone_atoms']} of {lone['atoms']} atoms in frame {lone['frame']}. The least covered measured "
         f"frame is {worst_area['frame']}: {100 * (1 - worst_area['area_within_r']):.1f} % of splashsurf's mesh "
         f"has no particle within r.",

@@ -21,24 +21,21 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import io, scale
+from . import io, params, sph_scale
 from .atoms import Atoms
-from .scene import SceneError, atom_frame, initial_atoms, parse_scene
-
-ATOM_EFFECTS = ("sph", "gravity", "walls", "bullet")
-MAX_HASH = (1 << 24) - 1
+from .scene import SPH_EFFECTS, SceneError, atom_frame, initial_atoms, parse_scene
 
 
 def atoms_for_scene(scene, positions, velocities):
     """The SPH object (csrc/atoms.c) for the scene's atom effects, or None
     when none is on."""
     fx = scene.effects
-    on = [e for e in ATOM_EFFECTS if e in fx]
+    on = [e for e in SPH_EFFECTS if e in fx]
     if not on:
         return None
     a = scene.atoms
     kw = {k: a[k] for k in ("kernel_radius", "rest_density", "mass", "stiffness", "viscosity", "dt")}
-    if a.get("integrator") == "semi_implicit":
+    if a["integrator"] == "semi_implicit":
         kw["integrator"] = 1
     if "gravity" in fx:
         kw["gravity"] = fx["gravity"]["g"]
@@ -50,7 +47,7 @@ def atoms_for_scene(scene, positions, velocities):
         b = fx["bullet"]
         # start_frame: the C bullet's clock starts with the atoms, so a
         # later start is the same flight begun further back
-        t0 = b.get("start_frame", 0) * scene.atom_dt * scene.atom_steps_per_frame
+        t0 = b["start_frame"] * scene.atom_dt * scene.atom_steps_per_frame
         kw["bullet_position"] = [p - v * t0 for p, v in zip(b["position"], b["velocity"])]
         kw["bullet_velocity"] = b["velocity"]
         kw["bullet_radius"] = b["radius"]
@@ -69,7 +66,7 @@ def write_atom_frames(scene, out, fmt=".vtk", frames=None, progress=False, binar
         raise SceneError(f"--format {fmt}: must be one of {', '.join(io.WRITABLE)}")
     if "scripted_motion" in scene.effects:
         raise SceneError(f"{scene.path}: effects.scripted_motion: atom frames are written for the SPH "
-                         f"effects only ({', '.join(ATOM_EFFECTS)})", scene.path, "effects.scripted_motion")
+                         f"effects only ({', '.join(SPH_EFFECTS)})", scene.path, "effects.scripted_motion")
     n = scene.frames if frames is None else int(frames)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -176,8 +173,7 @@ def surface_seeds(positions, radius, count, r, seed=1):
     if len(x) < 8:
         return None
     tree = cKDTree(x)
-    counts = tree.query_ball_point(x, radius, return_length=True)
-    idx = np.flatnonzero(counts < SURFACE_ATOM_FRACTION * np.percentile(counts, 90))
+    idx = _surface_atom_indices(tree, x, radius)
     if len(idx) < 2:
         return None
     nb = tree.query_ball_point(x[idx], radius)
@@ -188,9 +184,9 @@ def surface_seeds(positions, radius, count, r, seed=1):
     k = rng.integers(0, len(idx), count)
     side = rng.normal(size=(count, 3))
     side -= (side * out[k]).sum(1, keepdims=True) * out[k]
-    side *= (scale.SPACING * r * np.sqrt(rng.random((count, 1)))
+    side *= (sph_scale.SPACING * r * np.sqrt(rng.random((count, 1)))
              / np.maximum(np.linalg.norm(side, axis=1, keepdims=True), 1e-30))
-    z = scale.slab_heights()[0] * r
+    z = sph_scale.slab_heights()[0] * r
     return (x[idx][k] + out[k] * z + side).astype(np.float32)
 
 
@@ -213,7 +209,7 @@ def hash_size_for(position_sets, cell, reach):
         c = np.stack([rest // dims[1], rest % dims[1], cz], 1)
         ok = (c[:, None, :] + off[None, :, :]).reshape(-1, 3)
         most = max(most, len(np.unique((ok[:, 0] * dims[1] + ok[:, 1]) * dims[2] + ok[:, 2])))
-    return min(_next_prime(2 * most), MAX_HASH)
+    return min(_next_prime(2 * most), int(params.param("sp_hash_desc", "hash_size").max))
 
 
 def _next_prime(n):
@@ -264,7 +260,7 @@ def scene_hash_size(scene, positions, reach, cell):
     of a sequence (a spreading fluid touches more cells later), else the
     initial atoms `positions`."""
     sets = [positions]
-    if scene.atoms.get("sequence"):
+    if scene.atoms["sequence"]:
         last = scene.frames - 1
         sets += [atom_frame(scene, f) for f in sorted({last // 2, last}) if f > 0]
     return hash_size_for(sets, cell, reach)
