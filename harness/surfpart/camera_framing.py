@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from .errors import InvalidArgumentError
 from .surface import Camera
 
 
@@ -26,4 +27,11 @@ def frame_camera(points, margin, view=(0.0, 0.0, 1.0), fov_y_degrees=40.0, **cam
     v = np.asarray(view, np.float64)
     v = v / (np.linalg.norm(v) or 1.0)
     dist = rad / math.tan(math.radians(fov_y_degrees) / 2) * 1.05
-    return Camera(eye=tuple(centre + v * dist), target=tuple(centre), fov_y_degrees=fov_y_degrees, **camera)
+    eye = centre + v * dist
+    if not np.any(np.float32(eye).astype(np.float64) - np.float32(centre)):
+        # the library's camera check (csrc/render.c sp__check_camera), on the float32 struct it gets
+        raise InvalidArgumentError(
+            f"camera: eye and target coincide in float32: the atoms' bounding sphere (centre "
+            f"{tuple(float(c) for c in centre)}, radius {rad:g}) framed from {dist:g} away, less than the float32 "
+            f"spacing at {float(np.abs(centre).max()):g} from the origin")
+    return Camera(eye=tuple(eye), target=tuple(centre), fov_y_degrees=fov_y_degrees, **camera)

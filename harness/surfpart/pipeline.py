@@ -36,9 +36,10 @@ import numpy as np
 
 from . import _lib, approx, params, probes, quality, sequence, sizing
 from .camera_framing import bounding_sphere, frame_camera
+from .errors import InvalidArgumentError
 from .neighbours import Neighbours
 from .spatial_hash import SpatialHash
-from .scene import AUTO, atom_frame_data, initial_atoms, repulsion_radius, sm3_departures
+from .scene import AUTO, SceneError, atom_frame_data, initial_atoms, repulsion_radius, sm3_departures
 from .surface import Camera, Surface
 
 # Moving atoms: the surface area is measured again at most this often (surface
@@ -46,16 +47,19 @@ from .surface import Camera, Surface
 # SIZE_TOLERANCE (DEVIATIONS N-SIZE-3).
 SIZING_INTERVAL = 0.5
 SIZE_TOLERANCE = 0.02
-# Where F = T has no surface to size by, an "auto" size is the library's
-# default (surfpart.params: the thesis' values, 3.7.1-3.7.3).
-_FALLBACK = {"sprite_radius": ("sp_camera", "sprite_radius"), "radius": ("sp_neighbours_desc", "radius"),
-             "resolution": ("sp_neighbours_desc", "resolution"), "strength": ("sp_neighbours_desc", "strength")}
+# The library's row (surfpart.params) of each size that may be "auto": its
+# default (the thesis' value, 3.7.1-3.7.3) stands in where F = T has no
+# surface to size by, and its bounds hold the rule's value.
+_SIZE_ROWS = {"sprite_radius": ("sp_camera", "sprite_radius"), "radius": ("sp_neighbours_desc", "radius"),
+              "resolution": ("sp_neighbours_desc", "resolution"), "strength": ("sp_neighbours_desc", "strength")}
+_SIZE_KEYS = {"sprite_radius": "camera.sprite_radius", "radius": "effects.repulsion.radius",
+              "resolution": "effects.repulsion.resolution", "strength": "effects.repulsion.strength"}
 
 
 def fallback_size(key):
     """The size `key` ("sprite_radius", "radius", "resolution", "strength")
     where there is no surface to size by: the library's default."""
-    return params.param(*_FALLBACK[key]).default
+    return params.param(*_SIZE_ROWS[key]).default
 
 
 def _now():
@@ -81,6 +85,7 @@ class Pipeline(_lib.Releasable):
             self._file_frame = atom_frame_data(scene, 0)   # the first frame() sets its velocities
         self.atom_positions = np.ascontiguousarray(pos, np.float32)
         self.atom_positions0 = self.atom_positions.copy()
+        self._check_framing()
         # what the hash carries: the atoms are held until the first frame moves them
         self.atom_velocities = np.zeros_like(self.atom_positions)
 
@@ -159,6 +164,21 @@ class Pipeline(_lib.Releasable):
                 self.surface.write(positions=near)
         self._last_stats = self._gpu_counters()
 
+    def _check_framing(self):
+        """An auto-framed camera the library would refuse (eye and target
+        one float32 apart: a small atom set far from the origin), refused
+        before any pass reads the atoms: SceneError naming camera.auto_frame."""
+        c = self.scene.camera
+        if not c["auto_frame"]:
+            return
+        view = np.asarray(c["eye"], np.float64) - np.asarray(c["target"], np.float64)
+        try:
+            frame_camera(self.atom_positions0, self.scene.surface["radius"], view=view,
+                         fov_y_degrees=c["fov_y_degrees"])
+        except InvalidArgumentError as exc:
+            raise SceneError(f"{self.scene.path}: camera.auto_frame = true: {exc}", self.scene.path,
+                             "camera.auto_frame") from None
+
     # ------------------------------------------------------------------ sizes
 
     def _auto_keys(self):
@@ -220,6 +240,22 @@ class Pipeline(_lib.Releasable):
             return v
         if self.sizes is None:
             return fallback_size(key)
+        return self._within_bounds(key, self._rule_size(key))
+
+    def _within_bounds(self, key, v):
+        """An "auto" size the rule gave, checked against the library's bounds
+        before any object takes it: SceneError naming the scene key."""
+        p = params.param(*_SIZE_ROWS[key])
+        if not p.contains(v):
+            name, sz = _SIZE_KEYS[key], self.sizes
+            raise SceneError(f"{self.scene.path}: {name} = \"auto\": the sizing rule (N-SIZE-2) gives {v:.6g} "
+                             f"for this surface (area {sz.area:.6g}, even spacing d = {sz.spacing:.6g} for "
+                             f"{sz.count} particles), which {p.bound_text()}: give {name} a number",
+                             self.scene.path, name)
+        return v
+
+    def _rule_size(self, key):
+        """The sizing rule's value of an "auto" size (self.sizes)."""
         if key == "resolution":
             # and pass 2's sprite of side 2 ceil(h' R / (2 bound)) + 2 within the
             # point size limit, whatever h' is (an explicit one may be large)

@@ -57,7 +57,7 @@ def points_array(points):
     return p
 
 
-def check_positions(points, method="A", cell_size=1.5, radius=3.0, offset=0.0, what="positions"):
+def check_positions(points, method="A", cell_size=1.5, radius=3.0, offset=0.0, what="positions", names=None):
     """The checks sp_hash_build makes of the atoms before it builds (pass 1
     of csrc/hash.c), in the same float32 arithmetic, for the Python passes
     that read the atoms before the library does (hash sizing, the area of
@@ -67,7 +67,10 @@ def check_positions(points, method="A", cell_size=1.5, radius=3.0, offset=0.0, w
     (cells summed over the atoms) < 2^24 for A and B, the scanned cells
     <= 2^28 for A_culled. Raises InvalidArgumentError (not finite),
     OutOfRangeError (a cell out of range) or LimitError naming `what`, the
-    first bad atom and the bound; returns the element (scanned cell) count."""
+    first bad atom and the bound (names: what to call radius, offset and
+    cell_size in it, e.g. the scene keys); returns the element (scanned
+    cell) count."""
+    n = {"radius": "radius", "offset": "offset", "cell_size": "cell_size", **(names or {})}
     x = points_array(points)
     bad = ~np.isfinite(x).all(axis=1)
     if bad.any():
@@ -88,17 +91,17 @@ def check_positions(points, method="A", cell_size=1.5, radius=3.0, offset=0.0, w
         i, k = (int(j) for j in np.argwhere(out)[0])
         raise errors.OutOfRangeError(
             f"{what}[{i}][{k}] = {float(x[i, k]):g}: its cells must lie within +-2^24 of the origin "
-            f"(|(x +- radius + offset) / cell_size| < {FLOAT_EXACT_INT} with radius = {float(r):g}, "
-            f"offset = {float(off):g}, cell_size = {float(cell):g})")
+            f"(|(x +- {n['radius']} + {n['offset']}) / {n['cell_size']}| < {FLOAT_EXACT_INT} with "
+            f"{n['radius']} = {float(r):g}, {n['offset']} = {float(off):g}, {n['cell_size']} = {float(cell):g})")
     cells = float(np.prod(hi.astype(np.float64) - lo + 1.0, axis=1).sum())
     if m == METHODS["a_culled"]:
         if cells > SCAN_LIMIT:
             raise errors.LimitError(f"{what}: culled insertion would scan {cells:.0f} cells: must be <= "
-                                    f"{SCAN_LIMIT} (raise cell_size)")
+                                    f"{SCAN_LIMIT} (raise {n['cell_size']})")
     elif cells >= FLOAT_EXACT_INT:
         raise errors.LimitError(f"{what}: added elements = {cells:.0f}: must be < {FLOAT_EXACT_INT} (pool "
-                                f"offsets are floats; {len(x)} atoms, cell_size = {float(cell):g}, "
-                                f"radius = {float(r):g})")
+                                f"offsets are floats; {len(x)} atoms, {n['cell_size']} = {float(cell):g}, "
+                                f"{n['radius']} = {float(r):g})")
     return cells
 
 

@@ -11,7 +11,12 @@ surfpart.scene.SCHEMA / EFFECTS, values of the right type, the wrong type,
 NaN / inf, out of range, wrong array lengths, unknown keys); the shipped
 scenes with random edits; random overrides; random bytes under every atom
 file suffix; PLY / VTK / NPY / NPZ / BGEO / VTU files with random headers, counts, types
-and truncated or overlong bodies.
+and truncated or overlong bodies; atom sets at the edges (coordinates
+1e30, -1e30, 3e38, just beyond the hash's 2^24 cells, spacing 1e-30, NaN /
+Inf, all coincident, one atom, collinear, empty) through the Python passes
+before the library (hash sizing, the sizes' area, camera framing, seeding),
+via load_scene + Pipeline and via the command line: exit code 2 and the
+parameter named, never a traceback.
 
 There is no parser in C (the library takes numbers and arrays only), so no
 libFuzzer target: docs/HARD_CASES.md.
@@ -37,13 +42,15 @@ import tomli_w
 from hypothesis import given, note, strategies as st
 
 from fuzzing import counts_reporter, fuzz_decorator, hypothesis_settings
+from surfpart import cli, errors
 from surfpart import scene as sc
 from surfpart.io import AtomFileError, SUFFIXES, read_points
+from surfpart.pipeline import Pipeline
 from surfpart.scene import SceneError, build_atoms, parse_scene
 from surfpart.scene import lattice as lattice_module
 
 ROOT = Path(__file__).resolve().parents[2]
-N_FUZZ_TESTS = 6
+N_FUZZ_TESTS = 7
 COUNTS = Counter()
 # Under make test-asan every malloc goes through ASan, which aborts the
 # process on a request as large as the 11 TiB np.load would make for an .npz
@@ -540,3 +547,158 @@ def test_npz_member_that_is_not_an_array_raises_atomfileerror(tmp_path):
         z.writestr("positions.npy", b"")
     with pytest.raises(AtomFileError, match="atoms.npz"):
         read_points(p)
+
+
+# ---------------------------------------------------------------- atom sets at the edges, through the pre-passes
+
+# kinds the library refuses: the key the error names, and a word of the bound
+REFUSED = {"far": ("atoms.file", "2^24"), "one_far": ("atoms.file", "2^24"), "nan": ("atoms.file", "not finite"),
+           "inf": ("atoms.file", "not finite"), "empty": ("atoms.file", "no atoms")}
+ACCEPTED = ("tiny_spacing", "coincident", "one", "collinear", "cloud")
+FAR = (1e30, -1e30, 3e38, -3.4e38, 2.6e7, 1.7e10)
+
+
+def edge_atoms(kind, far=1e30, n=40, seed=0):
+    """float32 (n, 3) atoms of one edge kind."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, 3)) * 2.0
+    if kind == "far":
+        x = x + far
+    elif kind == "one_far":
+        x[n // 2, seed % 3] = far
+    elif kind in ("nan", "inf"):
+        x[n // 3, 1] = np.nan if kind == "nan" else -np.inf
+    elif kind == "empty":
+        x = x[:0]
+    elif kind == "tiny_spacing":
+        x = x * 1e-30
+    elif kind == "coincident":
+        x = np.broadcast_to(x[0], x.shape)
+    elif kind == "one":
+        x = x[:1]
+    elif kind == "collinear":
+        x = np.outer(np.linspace(-5.0, 5.0, n), [1.0, 2.0, -0.5])
+    return np.ascontiguousarray(x, np.float32)
+
+
+EDGE_SCENE = ('[scene]\nframes = 1\nsettle_steps = 2\n[atoms]\nshape = "file"\nfile = "atoms.npy"\n{extra}'
+              '[surface]\nparticle_count = 64\n[camera]\nwidth = 32\nheight = 32\n'
+              '[effects.constraint]\n[effects.repulsion]\n')
+
+
+def _edge_files(d, x, extra=""):
+    d.mkdir(parents=True, exist_ok=True)
+    np.save(d / "atoms.npy", x)
+    (d / "edge.toml").write_text(EDGE_SCENE.format(extra=extra))
+    return d / "edge.toml"
+
+
+def _through_pipeline(ctx, path):
+    """load_scene + Pipeline + one frame: the state (finite) or SceneError."""
+    scene = sc.load_scene(path)
+    with Pipeline(ctx, scene) as pipe:
+        pipe.settle()
+        pipe.frame(render=True)
+        st = pipe.state()
+    assert all(np.isfinite(st[k]).all() for k in ("position", "atom_positions")), "NaN leaked into a buffer"
+    return st
+
+
+def _through_cli(capsys, path, out):
+    rc = cli.main(["run", str(path), "--out", str(out), "--quiet", "--frames", "1"])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return rc, err
+
+
+@pytest.mark.parametrize("kind,far", [("far", 1e30), ("far", -1e30), ("far", 3e38), ("far", 2.6e7),
+                                      ("one_far", -1e30), ("one_far", 1.7e10), ("nan", 0), ("inf", 0),
+                                      ("empty", 0)])
+def test_refused_atom_sets_name_the_file_and_the_bound(ctx, capsys, tmp_path, kind, far):
+    """Atoms the library's hash refuses (cells beyond +-2^24: 2.6e7 at cell
+    1.5 is just beyond), non-finite or none: SceneError naming atoms.file,
+    the file and the bound before any Python pass reads them (was: a
+    ValueError traceback from sizing.field_grid, exit 1, for 1e30); on the
+    command line exit code 2 and the same message."""
+    path = _edge_files(tmp_path, edge_atoms(kind, far))
+    key, bound = REFUSED[kind]
+    with pytest.raises(SceneError) as exc:
+        _through_pipeline(ctx, path)
+    assert exc.value.key == key and bound in str(exc.value) and "atoms.npy" in str(exc.value), exc.value
+    if kind in ("far", "one_far"):
+        assert f"{np.float32(far):g}" in str(exc.value)
+    rc, err = _through_cli(capsys, path, tmp_path / "out")
+    assert rc == 2 and key in err and bound in err, err
+    assert not (tmp_path / "out" / "stats.json").exists()
+
+
+@pytest.mark.parametrize("kind", ACCEPTED)
+@pytest.mark.parametrize("particle_radius", [None, 0.5])
+def test_degenerate_atom_sets_run(ctx, capsys, tmp_path, kind, particle_radius):
+    """Degenerate but valid atom sets (all coincident, one atom, collinear,
+    spacing 1e-30), with the thesis' sizes or at a particle radius (hash
+    sizing and surface seeding from the atoms): the pipeline runs, nothing
+    NaN; the command line exits 0."""
+    extra = "" if particle_radius is None else f"particle_radius = {particle_radius}\n"
+    path = _edge_files(tmp_path, edge_atoms(kind), extra)
+    _through_pipeline(ctx, path)
+    rc, err = _through_cli(capsys, path, tmp_path / "out")
+    assert rc == 0, err
+
+
+@pytest.mark.parametrize("extra,key,bound", [
+    ("particle_radius = 1e-30\n", "atoms.particle_radius", "must be in [0.001, 10000]"),
+    ("particle_radius = 1e30\n", "atoms.particle_radius", "must be in [0.001, 10000]"),
+    ("[hash]\ncell_size = 0.001\n", "atoms.file", "must be < 16777216"),
+])
+def test_sizes_beyond_the_library_bounds_are_refused_at_load(capsys, tmp_path, extra, key, bound):
+    """A particle radius whose derived sizes leave the library's bounds, and
+    a cell so small that the hash would add more than 2^24 elements (what
+    sp_hash_build refuses; the hash sizing pass would have allocated them
+    first): SceneError at load naming the key and the bound; exit code 2."""
+    path = _edge_files(tmp_path, edge_atoms("cloud"), extra if extra.startswith("p") else "")
+    if not extra.startswith("p"):
+        path.write_text(path.read_text() + extra)
+    with pytest.raises(SceneError) as exc:
+        sc.load_scene(path)
+    assert exc.value.key == key and bound in str(exc.value), exc.value
+    rc, err = _through_cli(capsys, path, tmp_path / "out")
+    assert rc == 2 and key in err, err
+
+
+@fuzz
+@given(kind=st.sampled_from(sorted(REFUSED) + list(ACCEPTED)), far=st.sampled_from(FAR),
+       n=st.integers(2, 60), seed=st.integers(0, 2 ** 16), scale=st.sampled_from([1.0, 1e-30, 1e-3, 1e3]),
+       particle_radius=st.sampled_from([None, 0.5, 1e-30, 1e30]), cell=st.sampled_from([None, 1e-3, 0.5, 1e6]))
+def test_edge_atom_sets_through_the_pre_passes(ctx, tmp_path_factory, kind, far, n, seed, scale,
+                                               particle_radius, cell):
+    """Random edge atom sets, scaled, with a particle radius and a cell size
+    drawn from the ends of their ranges, through load_scene and a Pipeline
+    frame: a finite state or a SceneError naming a scene key and a bound,
+    never another exception. One runtime failure is allowed and counted:
+    GL_OUT_OF_MEMORY for the position image, when a stray atom far from
+    the others makes the auto resolution (2.5 pixels per d across the
+    bounding sphere, N-SIZE-2) reach GL_MAX_TEXTURE_SIZE (exit code 1, the
+    driver's message; found by this test)."""
+    x = edge_atoms(kind, far, n, seed)
+    with np.errstate(over="ignore", invalid="ignore"):
+        x = (x.astype(np.float64) * scale).astype(np.float32)
+    d = tmp_path_factory.getbasetemp() / "edge_atoms"
+    extra = "" if particle_radius is None else f"particle_radius = {particle_radius!r}\n"
+    path = _edge_files(d, x, extra)
+    if cell is not None:
+        path.write_text(path.read_text() + f"[hash]\ncell_size = {cell!r}\n")
+    note(path.read_text())
+    try:
+        _through_pipeline(ctx, path)
+    except SceneError as exc:
+        assert exc.key and exc.key.split(".")[0] in ("atoms", "hash", "surface", "camera", "effects"), exc
+        assert any(w in str(exc) for w in ("must", "no atoms", "not finite", "coincide")), exc
+        COUNTS[f"edge.{kind}.rejected"] += 1
+        return
+    except errors.GLError as exc:
+        assert "OUT_OF_MEMORY" in str(exc), exc
+        COUNTS[f"edge.{kind}.gl_out_of_memory"] += 1
+        return
+    assert kind not in ("nan", "inf", "empty"), kind      # refused whatever the scale and the cell
+    COUNTS[f"edge.{kind}.ran"] += 1

@@ -42,11 +42,13 @@ def check_atom_range(ctx, key, positions, hash_table, surface_radius, source):
     value and the bound."""
     try:
         check_positions(positions, method=hash_table["method"], cell_size=hash_table["cell_size"],
-                        radius=surface_radius, offset=hash_table["offset"], what="positions")
+                        radius=surface_radius, offset=hash_table["offset"],
+                        what="positions", names=_HASH_KEYS)
     except (errors.InvalidArgumentError, errors.OutOfRangeError, errors.LimitError) as exc:
-        raise ctx.error(key, f"{key}: {source}: {exc} (hash.method = \"{hash_table['method']}\", "
-                             f"hash.cell_size = {fmt(hash_table['cell_size'])}, surface.radius = "
-                             f"{fmt(surface_radius)})") from None
+        raise ctx.error(key, f"{key}: {source}: {exc} (hash.method = \"{hash_table['method']}\")") from None
+
+
+_HASH_KEYS = {"radius": "surface.radius", "offset": "hash.offset", "cell_size": "hash.cell_size"}
 
 
 def resolve_pattern(ctx, res, a, f, full):

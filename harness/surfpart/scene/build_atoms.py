@@ -42,7 +42,9 @@ def resolve_atoms(ctx, res, given, effects, base_dir, warnings, scene_given=()):
             raise ctx.error("atoms.count", f"atoms.count = {a['count']}: {why} holds {n} atoms "
                                            f"(leave count out, or make them agree)")
         if n < 1:
-            raise ctx.error("atoms.count", f"{why} holds no atoms")
+            key = {"file": "atoms.file", "inline": "atoms.positions"}.get(shape, "atoms.count")
+            raise ctx.error(key, f"{why} holds no atoms" + ("" if why.startswith(key) else
+                                                             f" ({key}: at least 1 atom)"))
         if n > MAX_COUNT:
             raise ctx.error("atoms.count", f"{why} holds {n} atoms: at most {MAX_COUNT}")
         a["count"] = n

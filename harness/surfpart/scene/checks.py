@@ -53,12 +53,13 @@ def surface_stability(ctx, res, given, warnings, **_):
 
 
 def camera_view(ctx, res, **_):
-    """A view direction, and an up vector not along it."""
+    """A view direction (eye and target differ as the library gets them, in
+    float32: csrc/render.c), and an up vector not along it."""
     cam = res["camera"]
     eye, tgt, up = (np.asarray(cam[k]) for k in ("eye", "target", "up"))
     view = tgt - eye
-    if not np.any(view):
-        raise ctx.bad("camera.target", cam["target"], "must differ from camera.eye")
+    if not np.any(np.float32(tgt).astype(np.float64) - np.float32(eye)):
+        raise ctx.bad("camera.target", cam["target"], "must differ from camera.eye (in float32)")
     if np.linalg.norm(np.cross(view, up)) <= 1e-6 * np.linalg.norm(view) * np.linalg.norm(up):
         raise ctx.bad("camera.up", cam["up"], "must not be parallel to camera.target - camera.eye")
 
