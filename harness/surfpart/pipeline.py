@@ -39,7 +39,8 @@ from .camera_framing import bounding_sphere, frame_camera
 from .errors import InvalidArgumentError
 from .neighbours import Neighbours
 from .spatial_hash import SpatialHash
-from .scene import AUTO, SceneError, atom_frame_data, initial_atoms, repulsion_radius, sm3_departures
+from .scene import (AUTO, SceneError, atom_frame_data, initial_atoms, repulsion_radius, scripted_motion,
+                    sm3_departures)
 from .surface import Camera, Surface
 
 # Moving atoms: the surface area is measured again at most this often (surface
@@ -332,37 +333,9 @@ class Pipeline(_lib.Releasable):
             self.atom_velocities = self.atoms.velocities
             return True
         if s and n_steps > 0:
-            dt = s["dt"] * n_steps
-            t = self.time
-            kind = s["kind"]
-            if kind == "velocity":
-                v = np.asarray(s["velocity"], np.float32)
-                self.atom_positions = self.atom_positions + v * dt
-                self.atom_velocities = np.broadcast_to(v, self.atom_positions.shape).copy()
-            elif kind == "orbit":
-                axis = np.asarray(s["axis"], np.float64)
-                axis /= np.linalg.norm(axis)
-                c = np.asarray(s["center"], np.float64)
-                w = float(s["angular_speed"])
-                ang = w * (t + dt)
-                x0 = self.atom_positions0.astype(np.float64) - c
-                # Rodrigues' rotation of the initial positions about the axis
-                cos, sin = math.cos(ang), math.sin(ang)
-                cr = np.cross(axis, x0)
-                x = x0 * cos + cr * sin + np.outer(x0 @ axis, axis) * (1 - cos)
-                self.atom_positions = (x + c).astype(np.float32)
-                self.atom_velocities = (w * np.cross(axis, x)).astype(np.float32)
-            elif kind == "keyframes":
-                kf = s["keyframes"]
-                times = np.array([k["time"] for k in kf])
-                offs = np.array([k["offset"] for k in kf], np.float64)
-                tt = t + dt
-                off = np.array([np.interp(tt, times, offs[:, i]) for i in range(3)])
-                i = int(np.clip(np.searchsorted(times, tt) - 1, 0, len(times) - 2)) if len(times) > 1 else 0
-                vel = ((offs[i + 1] - offs[i]) / (times[i + 1] - times[i])
-                       if len(times) > 1 and times[0] <= tt <= times[-1] else np.zeros(3))
-                self.atom_positions = (self.atom_positions0 + off).astype(np.float32)
-                self.atom_velocities = np.broadcast_to(vel, self.atom_positions.shape).astype(np.float32)
+            # the script's formula at the end of these steps (scene.scripted_motion)
+            t = self.time + s["dt"] * n_steps
+            self.atom_positions, self.atom_velocities = scripted_motion(self.scene, self.atom_positions0, t)
             return True
         return False
 

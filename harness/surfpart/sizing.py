@@ -32,12 +32,16 @@ import numpy as np
 from skimage.measure import marching_cubes, mesh_surface_area
 
 __all__ = ["surface_area", "field_grid", "even_spacing", "auto_sizes", "Sizes", "SPRITE_PER_D",
-           "REPULSION_PER_D", "PIXELS_PER_D", "STRENGTH_NUMBER", "VOXELS_PER_RADIUS", "MAX_VOXELS",
+           "REPULSION_PER_D", "REPULSION_PER_SPRITE", "PIXELS_PER_D", "STRENGTH_NUMBER", "VOXELS_PER_RADIUS", "MAX_VOXELS",
            "MIN_RESOLUTION"]
 
 # The rule's multiples of d (DEVIATIONS N-SIZE-2; chosen from bench distribution).
 SPRITE_PER_D = 0.9
-REPULSION_PER_D = 2.0 * SPRITE_PER_D
+# h' is the drawn disc's diameter, twice the sprite radius (3.7.3: the kernel
+# no smaller than the drawn particle): the rule's multiple of d, and what
+# effects.repulsion.radius = 0 means (surfpart.scene.repulsion_radius)
+REPULSION_PER_SPRITE = 2.0
+REPULSION_PER_D = REPULSION_PER_SPRITE * SPRITE_PER_D
 PIXELS_PER_D = 2.5
 # Eq 46's force per neighbour is c dW/dr ~ c / h'^4 at r ~ h' / 2: with c =
 # STRENGTH_NUMBER h'^5 / dt^2 a displacement of x h' changes a particle's

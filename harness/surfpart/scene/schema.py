@@ -2,7 +2,8 @@
 range; surfpart.scene.specs), the effects, the atom shapes, and the few
 rules that more than one place applies (which effects move the atoms, the
 atoms' time step, the repulsion radius that follows the sprite)."""
-from .specs import (AUTO, MAX_COUNT, AutoFloat, Bool, CAutoFloat, CAutoInt, CFloat, CInt, Choice, COptFloat,
+from ..sizing import REPULSION_PER_SPRITE
+from .specs import (MAX_COUNT, AutoFloat, Bool, CAutoFloat, CAutoInt, CFloat, CInt, Choice, COptFloat,
                     CVec3, Float, Int, OptFloat, OptInt, OptStr, Str, Tables, Vec3, Points)
 from .variants import VARIANTS
 
@@ -203,15 +204,10 @@ ALL_KEYS = [f"{s}.{k}" for s, sch in SCHEMA.items() for k in sch] + \
 
 # ---------------------------------------------------------------- rules used in more than one place
 
-# effects.repulsion.radius = 0: h' is the drawn disc's diameter, twice the
-# sprite radius (3.7.3: the kernel no smaller than the drawn particle)
-REPULSION_PER_SPRITE = 2.0
-
-
 def repulsion_radius(radius, sprite_radius):
-    """effects.repulsion.radius as used: a number, or for 0
-    REPULSION_PER_SPRITE x the sprite radius (both numbers here: an "auto"
-    one is resolved by the pipeline first)."""
+    """effects.repulsion.radius as used: a number, or for 0 the drawn disc's
+    diameter, sizing.REPULSION_PER_SPRITE x the sprite radius (3.7.3; both
+    numbers here: an "auto" one is resolved by the pipeline first)."""
     return REPULSION_PER_SPRITE * sprite_radius if radius == 0.0 else radius
 
 

@@ -11,7 +11,7 @@ import math
 
 from .. import params
 from ..spatial_hash import FLOAT_EXACT_INT
-from .messages import bnum, fmt, typename, unknown_key
+from .messages import bnum, typename, unknown_key
 
 __all__ = ["AUTO", "MAX_COUNT", "Spec", "Int", "Float", "OptFloat", "FromC", "CFloat", "COptFloat", "CInt",
            "OptInt", "Auto", "AutoFloat", "CAutoFloat", "CAutoInt", "Bool", "Str", "OptStr", "Choice", "Vec3",
