@@ -166,6 +166,13 @@ static sp_result sp__finish_setup(sp_context *ctx)
      * bucket of 10^5 entries). */
     if (strstr(in->gl_renderer, "llvmpipe") || strstr(in->gl_renderer, "softpipe"))
         in->loop_budget = SP_GALLIVM_LOOP_LIMIT;
+    /* What the compute options need (csrc/compute.c): GL 4.3 core; a 3.3
+     * request caps it, whatever the driver returned. */
+    in->gl_version_number = major * 10 + minor;
+    if (ctx->req_version == 33 && in->gl_version_number > 33) in->gl_version_number = 33;
+    in->compute = in->gl_version_number >= 43;
+    in->int64_atomics = in->compute && sp__has_extension(ctx, "GL_ARB_gpu_shader_int64") &&
+                        sp__has_extension(ctx, "GL_NV_shader_atomic_int64");
 
     gl->GenVertexArrays(1, &ctx->vao);
     gl->BindVertexArray(ctx->vao);
@@ -184,6 +191,17 @@ static sp_result sp__finish_setup(sp_context *ctx)
     /* Legacy-faithful: no sRGB, no dithering in float targets. */
     gl->Disable(GL_DITHER);
     return sp__gl_check(ctx, "context setup");
+}
+
+int sp__gl_versions_to_try(int req, int out[SP_GL_VERSION_TRIES])
+{
+    static const int all[SP_GL_VERSION_TRIES] = {46, 45, 44, 43, 33};
+    if (req != 0) {
+        out[0] = req;
+        return 1;
+    }
+    memcpy(out, all, sizeof all);
+    return SP_GL_VERSION_TRIES;
 }
 
 static int sp__parse_backend_env(int *out)
@@ -206,6 +224,9 @@ sp_result sp_context_create(const sp_context_desc *desc, sp_context **out)
     if (d.backend < SP_BACKEND_AUTO || d.backend > SP_BACKEND_OSMESA)
         return sp__fail(SP_ERR_INVALID_ARGUMENT,
                         "backend = %d: must be 0 (auto), 1 (egl) or 2 (osmesa)", d.backend);
+    if (d.gl_version != 0 && d.gl_version != 33 && !(d.gl_version >= 43 && d.gl_version <= 46))
+        return sp__fail(SP_ERR_INVALID_ARGUMENT,
+                        "gl_version = %d: must be 0 (the highest), 33, 43, 44, 45 or 46", d.gl_version);
     if (d.backend == SP_BACKEND_AUTO && !sp__parse_backend_env(&d.backend))
         return sp__fail(SP_ERR_INVALID_ARGUMENT,
                         "SURFPART_BACKEND = '%s': must be one of egl, osmesa, auto",
@@ -229,6 +250,7 @@ sp_result sp_context_create(const sp_context_desc *desc, sp_context **out)
         ctx->backend = order[i];
         ctx->backend_id = ids[i];
         ctx->debug = d.debug != 0;
+        ctx->req_version = d.gl_version;
         sp__find_glsl_dir(d.glsl_dir, ctx->glsl_dir, sizeof ctx->glsl_dir);
         char why[512] = "";
         int ok = order[i]->create(ctx, ctx->debug, why, sizeof why);
@@ -257,7 +279,7 @@ sp_result sp_context_create(const sp_context_desc *desc, sp_context **out)
         size_t len = strlen(tried);
         snprintf(tried + len, sizeof tried - len, "%s%s: %s", len ? "; " : "", order[i]->name, why);
     }
-    return sp__fail(SP_ERR_BACKEND_UNAVAILABLE, "no GL 3.3 core context could be created (tried %s)",
+    return sp__fail(SP_ERR_BACKEND_UNAVAILABLE, "no GL 3.3+ core context could be created (tried %s)",
                     tried);
 }
 

@@ -210,15 +210,23 @@ static int sp__egl_create(sp_context *ctx, int debug, char *why, size_t n)
             return 0;
         }
     }
-    const EGLint attr[] = {EGL_CONTEXT_MAJOR_VERSION, 3,
-                           EGL_CONTEXT_MINOR_VERSION, 3,
-                           EGL_CONTEXT_OPENGL_PROFILE_MASK, EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT,
-                           EGL_CONTEXT_OPENGL_DEBUG, debug ? EGL_TRUE : EGL_FALSE,
-                           EGL_NONE};
-    EGLContext ec = sp__egl.CreateContext(dpy, config, EGL_NO_CONTEXT, attr);
+    /* The highest core version the backend gives (the compute options need
+     * 4.3), or the one asked for; the faithful path's #version 330 core
+     * shaders run unchanged in any of them. */
+    EGLContext ec = EGL_NO_CONTEXT;
+    int vers[SP_GL_VERSION_TRIES];
+    int nv = sp__gl_versions_to_try(ctx->req_version, vers);
+    for (int i = 0; i < nv && ec == EGL_NO_CONTEXT; ++i) {
+        const EGLint attr[] = {EGL_CONTEXT_MAJOR_VERSION, vers[i] / 10,
+                               EGL_CONTEXT_MINOR_VERSION, vers[i] % 10,
+                               EGL_CONTEXT_OPENGL_PROFILE_MASK, EGL_CONTEXT_OPENGL_CORE_PROFILE_BIT,
+                               EGL_CONTEXT_OPENGL_DEBUG, debug ? EGL_TRUE : EGL_FALSE,
+                               EGL_NONE};
+        ec = sp__egl.CreateContext(dpy, config, EGL_NO_CONTEXT, attr);
+    }
     if (ec == EGL_NO_CONTEXT) {
-        snprintf(why, n, "%s: eglCreateContext(GL 3.3 core) failed (0x%04x)", platform,
-                 sp__egl.GetError());
+        snprintf(why, n, "%s: eglCreateContext(GL %d.%d core) failed (0x%04x)", platform,
+                 vers[nv - 1] / 10, vers[nv - 1] % 10, sp__egl.GetError());
         sp__display_unref(dpy);
         return 0;
     }

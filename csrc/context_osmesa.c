@@ -67,17 +67,23 @@ static int sp__os_load(char *why, size_t n)
 static int sp__os_create(sp_context *ctx, int debug, char *why, size_t n)
 {
     if (!sp__os_load(why, n)) return 0;
-    const int attr[] = {SP_OSMESA_FORMAT, GL_RGBA,
-                        SP_OSMESA_DEPTH_BITS, 24,
-                        SP_OSMESA_STENCIL_BITS, 0,
-                        SP_OSMESA_ACCUM_BITS, 0,
-                        SP_OSMESA_PROFILE, SP_OSMESA_CORE_PROFILE,
-                        SP_OSMESA_CONTEXT_MAJOR_VERSION, 3,
-                        SP_OSMESA_CONTEXT_MINOR_VERSION, 3,
-                        0};
-    sp__OSMesaContext c = sp__os.CreateContextAttribs(attr, NULL);
+    /* as context_egl.c: the highest core version, or the one asked for */
+    sp__OSMesaContext c = NULL;
+    int vers[SP_GL_VERSION_TRIES];
+    int nv = sp__gl_versions_to_try(ctx->req_version, vers);
+    for (int i = 0; i < nv && !c; ++i) {
+        const int attr[] = {SP_OSMESA_FORMAT, GL_RGBA,
+                            SP_OSMESA_DEPTH_BITS, 24,
+                            SP_OSMESA_STENCIL_BITS, 0,
+                            SP_OSMESA_ACCUM_BITS, 0,
+                            SP_OSMESA_PROFILE, SP_OSMESA_CORE_PROFILE,
+                            SP_OSMESA_CONTEXT_MAJOR_VERSION, vers[i] / 10,
+                            SP_OSMESA_CONTEXT_MINOR_VERSION, vers[i] % 10,
+                            0};
+        c = sp__os.CreateContextAttribs(attr, NULL);
+    }
     if (!c) {
-        snprintf(why, n, "OSMesaCreateContextAttribs(GL 3.3 core) failed");
+        snprintf(why, n, "OSMesaCreateContextAttribs(GL %d.%d core) failed", vers[nv - 1] / 10, vers[nv - 1] % 10);
         return 0;
     }
     sp__os_ctx *o = calloc(1, sizeof *o);

@@ -45,6 +45,7 @@ struct sp_context {
     char platform[64];
     sp_gl gl;
     int debug;
+    int req_version;       /* sp_context_desc.gl_version (0: the highest the backend gives) */
     int has_khr_debug;
     char glsl_dir[512];
     sp_context_info info;
@@ -81,6 +82,11 @@ struct sp_program {
     sp_texture *units[SP_MAX_TEXTURE_UNITS];
     int record;            /* index into ctx->records, -1 if not recorded */
 };
+
+/* The core versions (major * 10 + minor) a backend asks for, in order, for
+ * sp_context_desc.gl_version `req` (0: 46, 45, 44, 43, 33); returns how many. */
+#define SP_GL_VERSION_TRIES 5
+int sp__gl_versions_to_try(int req, int out[SP_GL_VERSION_TRIES]);
 
 /* Makes ctx current if it is not (one context may be current per thread). */
 sp_result sp__bind(sp_context *ctx);

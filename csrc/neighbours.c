@@ -15,6 +15,7 @@
  * set: with one direction, particles hidden in pass 1 never receive a force
  * (ERRATA; DEVIATIONS N-NEIGH-2). */
 #include "neighbours_internal.h"
+#include "compute.h"
 
 #include <stdio.h>
 #include <stdlib.h>
@@ -73,6 +74,10 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
     if (d.search == SP_SEARCH_GATHER && d.front_particle_reads)
         return sp__fail(SP_ERR_INVALID_ARGUMENT,
                         "front_particle_reads = 1 with search = 1 (gather): every particle sums its own terms");
+    if (d.pass1 != SP_PASS1_POINTS && d.pass1 != SP_PASS1_COMPUTE)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "pass1 = %d: must be 0 (SP_PASS1_POINTS) or 1 (SP_PASS1_COMPUTE)",
+                        d.pass1);
+    if (d.pass1 == SP_PASS1_COMPUTE) SP_TRY(sp__compute_require(ctx, "pass1 = 1 (compute)"));
     const int gather = d.search == SP_SEARCH_GATHER;
     sp_neighbours *n = calloc(1, sizeof *n);
     if (!n) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_neighbours_create: out of memory");
@@ -99,7 +104,7 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
                                   d.accumulate_fp32 ? SP_FORMAT_RGBA32F : SP_FORMAT_RGBA16F, &n->accum[k]);
         char peel[300];
         snprintf(peel, sizeof peel, "%s#define SP_PEEL %d\n", defines, k);
-        if (r == SP_OK)
+        if (r == SP_OK && d.pass1 == SP_PASS1_POINTS)
             r = sp_program_create(ctx, k ? "positions_peel.vert" : "positions.vert",
                                   k ? "positions_peel.frag" : "positions.frag",
                                   k ? peel : defines, &n->positions[k]);
@@ -113,13 +118,14 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
         r = sp_program_create(ctx, "fullscreen.vert", "repulsion_integrate.frag", ldef, &n->integrate);
     if (r == SP_OK && gather)
         r = sp_program_create(ctx, "fullscreen.vert", "repulsion_gather.frag", ldef, &n->gather);
+    if (r == SP_OK && d.pass1 == SP_PASS1_COMPUTE) r = sp__pass1_compute_create(n);
     if (r != SP_OK) {
         char msg[2048];
         snprintf(msg, sizeof msg, "%s", sp_last_error());
         sp_neighbours_destroy(n);
         return sp__fail(r, "%s", msg);
     }
-    surface->stats.program_builds += K + (gather ? 1 : 2);
+    surface->stats.program_builds += (d.pass1 == SP_PASS1_POINTS ? K : 0) + (gather ? 1 : 2);
     *out = n;
     return SP_OK;
 }
@@ -137,6 +143,7 @@ void sp_neighbours_destroy(sp_neighbours *n)
     sp_program_destroy(n->integrate);
     sp_program_destroy(n->gather);
     sp_program_destroy(n->dispersion);
+    sp__pass1_compute_destroy(n);
     free(n);
 }
 
@@ -302,7 +309,11 @@ sp_result sp_neighbours_step(sp_neighbours *n)
      * layers 0..k-1 did not store at the pixel (positions_peel.frag) */
     const int K = n->desc.layers;
     sp_result r = SP_OK;
-    for (int k = 0; k < K; ++k) {
+    if (n->pass1_cs) {
+        r = sp__pass1_compute_run(n, pos);
+        if (r != SP_OK) return sp__fail(r, "pass 1 (compute): %s", sp_last_error());
+    }
+    for (int k = 0; k < K && !n->pass1_cs; ++k) {
         static const char *layers[SP_MAX_LAYERS - 1] = {"u_layer0", "u_layer1", "u_layer2"};
         sp_program *p1 = n->positions[k];
         sp__common_uniforms(n, p1);

@@ -4,6 +4,7 @@
  * normal (the normalised gradient of F, from the constraint pass) with
  * diffuse and specular light; or the residual diagnostic |F - T| / T. */
 #include "surface_internal.h"
+#include "compute.h"
 
 #include <string.h>
 
@@ -113,6 +114,9 @@ sp_result sp__check_camera(const sp_camera *c)
     if (c->mode < 0 || c->mode > 2)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "camera.mode = %d: must be 0 (shaded), 1 (residual) or 2 (density)",
                         c->mode);
+    if (c->rasteriser != SP_RASTER_SPRITES && c->rasteriser != SP_RASTER_COMPUTE)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "camera.rasteriser = %d: must be 0 (sprites) or 1 (compute)",
+                        c->rasteriser);
     return SP_OK;
 }
 
@@ -125,6 +129,10 @@ sp_result sp_surface_render(sp_surface *s, const sp_camera *camera, sp_texture *
     sp_camera c = *camera;
     sp_camera_defaults(&c);
     SP_TRY(sp__check_camera(&c));
+    if (c.rasteriser == SP_RASTER_COMPUTE) {
+        sp_result r = sp__render_compute(s, &c, target);
+        return r == SP_OK ? r : sp__fail(r, "render pass (compute): %s", sp_last_error());
+    }
     double t0 = sp__now_ms();
     sp_program *p = s->sprite;
     sp__surface_state_uniforms(s, p);

@@ -5,6 +5,7 @@
  * Per step the CPU sets a handful of uniforms and issues one draw; no
  * particle data crosses the bus unless sp_surface_read is called. */
 #include "surface_internal.h"
+#include "compute.h"
 #include "approx_internal.h"
 
 #include <float.h>
@@ -168,6 +169,7 @@ void sp_surface_destroy(sp_surface *s)
     sp_texture_destroy(s->pool_vel);
     sp_texture_destroy(s->records);
     sp__probe_release(s);
+    sp__render_compute_destroy(s);
     sp_program_destroy(s->constraint);
     sp_program_destroy(s->sprite);
     free(s->staging);

@@ -34,6 +34,7 @@ struct sp_surface {
     sp_program *occupancy_pass;
     int occ_width, occ_height;
     int alive_pending;            /* adapt: probe.alive is applied at the next step */
+    struct sp__render_cs *render_cs; /* camera.rasteriser = compute (csrc/compute_render.c); else NULL */
 };
 
 /* u_state_size and u_count of particle_state.glsl. */

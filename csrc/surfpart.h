@@ -145,6 +145,13 @@ typedef struct sp_context_desc {
     const char *glsl_dir;   /* folder of the .glsl/.vert/.frag files; NULL:
                                $SURFPART_GLSL_DIR, else the glsl/ folder
                                beside the library's build folder */
+    int gl_version;         /* the core version asked for, major * 10 + minor: 0 (default) the
+                               highest the backend gives (4.6, 4.5, 4.4, 4.3, then 3.3 are
+                               tried); 33 a 3.3 context whose compute options are refused
+                               (sp_context_info.compute = 0, even where the driver returns
+                               more); 43..46 at least that version, else the backend fails.
+                               The faithful path's shaders are #version 330 core in any of
+                               them. */
 } sp_context_desc;
 
 typedef struct sp_context_info {
@@ -163,6 +170,11 @@ typedef struct sp_context_info {
                                   no limit is known: 65535 on llvmpipe and softpipe (gallivm's
                                   loop limiter); sp_surface_set_hash refuses a hash whose
                                   buckets could need more (HARD_CASES BUG-LOOP-LIMIT) */
+    int gl_version_number;     /* GL_MAJOR_VERSION * 10 + GL_MINOR_VERSION (capped at the request) */
+    int compute;               /* 1: GL 4.3 compute shaders, SSBOs and image stores: the compute
+                                  options (csrc/compute*.c) may run; 0: they are refused */
+    int int64_atomics;         /* 1: GL_ARB_gpu_shader_int64 + GL_NV_shader_atomic_int64 (64-bit
+                                  atomicMin on SSBOs): the one-pass 64-bit key of the compute pass 1 */
 } sp_context_info;
 
 /* Live GL objects created through this library in one context (leak checks). */
@@ -535,7 +547,18 @@ typedef struct sp_camera {
     float light_dir[3];      /* towards the light, default (0.4, 0.7, 0.6) */
     float density_ref;       /* mode 2: the density shown as red, default 1 */
     unsigned zero_is_value;  /* SP_CAMERA_ZERO_* bits: those fields hold a real 0 */
+    int rasteriser;          /* sp_rasteriser: 0 point sprites (the faithful default), 1 compute
+                                rasterisation (GL 4.3; outside the SM 3.0 profile, N-COMPUTE-RENDER) */
 } sp_camera;
+
+/* sp_camera.rasteriser: how the display render draws the discs */
+typedef enum sp_rasteriser {
+    SP_RASTER_SPRITES = 0,   /* one point sprite per particle (glsl/sprite.*), inside the profile */
+    SP_RASTER_COMPUTE = 1    /* compute: per-pixel atomicMin of depth, then of the index at equal
+                                depth, then a shading pass (glsl/raster.comp); needs GL 4.3
+                                (sp_context_info.compute), else sp_surface_render fails with
+                                SP_ERR_LIMIT naming camera.rasteriser */
+} sp_rasteriser;
 
 typedef struct sp_surface sp_surface;
 
@@ -622,7 +645,19 @@ typedef struct sp_neighbours_desc {
                                 (the SM 3.0 limit of 4), the gather pass reads them all (
                                 DEVIATIONS N-NEIGH-PEEL) */
     unsigned zero_is_value;  /* SP_NEIGHBOURS_ZERO_* bits: those fields hold a real 0 */
+    int pass1;               /* sp_pass1: 0 the point pass of 3.6.4 (default), 1 by compute
+                                (GL 4.3; outside the SM 3.0 profile, N-COMPUTE-PASS1; layers = 1) */
 } sp_neighbours_desc;
+
+/* sp_neighbours_desc.pass1: how pass 1 builds the position image */
+typedef enum sp_pass1 {
+    SP_PASS1_POINTS = 0,     /* GL_POINTS with the depth test (glsl/positions.*): 3.6.4, inside the profile */
+    SP_PASS1_COMPUTE = 1     /* compute: atomicMin of the 24-bit depth per pixel, then of the index at
+                                equal depth, then a resolve pass into the same RGBA32F image
+                                (glsl/pass1.comp): the same map, ties to the lowest index as the point
+                                pass; needs GL 4.3 (sp_context_info.compute), else sp_neighbours_create
+                                fails with SP_ERR_LIMIT naming pass1 */
+} sp_pass1;
 
 typedef struct sp_neighbours_stats {
     int64_t steps;
@@ -636,6 +671,7 @@ typedef struct sp_neighbours_stats {
     double pass1_ms;         /* pass 1 alone */
     double pass2_ms;         /* pass 2 alone: the scatter sprites, or the gather pass (Eq 47 included) */
     int window;              /* gather: the most pixels one row or column of the window can hold */
+    double pass1_stage_ms[3];/* pass1 = compute, with timing: the depth, index and resolve dispatches */
 } sp_neighbours_stats;
 
 typedef struct sp_neighbours sp_neighbours;

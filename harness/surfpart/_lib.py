@@ -30,7 +30,7 @@ c_int32_p = C.POINTER(C.c_int32)
 
 
 class ContextDesc(C.Structure):
-    _fields_ = [("backend", C.c_int), ("debug", C.c_int), ("glsl_dir", C.c_char_p)]
+    _fields_ = [("backend", C.c_int), ("debug", C.c_int), ("glsl_dir", C.c_char_p), ("gl_version", C.c_int)]
 
 
 class ContextInfo(C.Structure):
@@ -47,6 +47,9 @@ class ContextInfo(C.Structure):
         ("glsl_version", C.c_char * 64),
         ("glsl_dir", C.c_char * 512),
         ("loop_budget", C.c_int),
+        ("gl_version_number", C.c_int),
+        ("compute", C.c_int),
+        ("int64_atomics", C.c_int),
     ]
 
 
@@ -190,6 +193,7 @@ class Camera(C.Structure):
         ("light_dir", C.c_float * 3),
         ("density_ref", C.c_float),
         ("zero_is_value", C.c_uint),
+        ("rasteriser", C.c_int),
     ]
 
 
@@ -211,6 +215,7 @@ class NeighboursDesc(C.Structure):
         ("search", C.c_int),
         ("layers", C.c_int),
         ("zero_is_value", C.c_uint),
+        ("pass1", C.c_int),
     ]
 
 
@@ -226,6 +231,7 @@ class NeighboursStats(C.Structure):
         ("pass1_ms", C.c_double),
         ("pass2_ms", C.c_double),
         ("window", C.c_int),
+        ("pass1_stage_ms", C.c_double * 3),
     ]
 
 

@@ -154,15 +154,24 @@ class Context(_lib.Releasable):
     backend: "egl", "osmesa", "auto" or None ($SURFPART_BACKEND, else auto).
     debug: KHR_debug error reporting (default on; $SURFPART_DEBUG=0 turns it
     off), so every GL error becomes an exception at the call that made it.
+    gl_version: None (the highest core version the backend gives), "3.3"
+    (a context whose compute options are refused) or "4.3".."4.6" (at least
+    that one); the faithful path runs the same in any of them.
     """
 
-    def __init__(self, backend=None, debug=None, glsl_dir=None):
+    GL_VERSIONS = {None: 0, "3.3": 33, "4.3": 43, "4.4": 44, "4.5": 45, "4.6": 46}
+
+    def __init__(self, backend=None, debug=None, glsl_dir=None, gl_version=None):
+        if gl_version not in self.GL_VERSIONS:
+            raise InvalidArgumentError(
+                f"gl_version = {gl_version!r}: must be one of {[v for v in self.GL_VERSIONS if v]} or None")
         self._h = C.c_void_p()
         self._objects = []
         desc = _lib.ContextDesc(
             backend=_backend_id(backend),
             debug=int(_debug_default() if debug is None else bool(debug)),
             glsl_dir=str(glsl_dir or GLSL_DIR).encode(),
+            gl_version=self.GL_VERSIONS[gl_version],
         )
         call("sp_context_create", C.byref(desc), C.byref(self._h))
         info = _lib.ContextInfo()

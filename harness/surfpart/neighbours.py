@@ -50,18 +50,25 @@ class Neighbours(_lib.Releasable):
     image itself and integrates Eq 47 in the same pass; no
     pass-2 accumulation to read); layers: K depth-peeled pass-1 layers in
     [1, 4] (1: 3.6.4's single image; layer k holds the front-most particle
-    of each pixel that the layers before it did not store)."""
+    of each pixel that the layers before it did not store); pass1: "points"
+    (3.6.4's GL_POINTS pass, the faithful default) or "compute" (the same
+    image by compute atomics, GL 4.3, outside the Shader Model 3.0 profile:
+    DEVIATIONS N-COMPUTE-PASS1; layers 1)."""
 
     ACCUMULATE = ("fp16", "fp32")
     SEARCH = ("scatter", "gather")
+    PASS1 = ("points", "compute")
 
     def __init__(self, surface, resolution=None, radius=None, strength=None, damping=None, tangential=True,
                  rotate_projection=True, dispersion_factor=None, max_speed=None, seed=1, accumulate="fp16",
-                 speed_limit=True, own_pixel=True, dispersion_tangent_plane=False, search="scatter", layers=None):
+                 speed_limit=True, own_pixel=True, dispersion_tangent_plane=False, search="scatter", layers=None,
+                 pass1="points"):
         if accumulate not in self.ACCUMULATE:
             raise InvalidArgumentError(f"accumulate = {accumulate!r}: must be one of {self.ACCUMULATE}")
         if search not in self.SEARCH:
             raise InvalidArgumentError(f"search = {search!r}: must be one of {self.SEARCH}")
+        if pass1 not in self.PASS1:
+            raise InvalidArgumentError(f"pass1 = {pass1!r}: must be one of {self.PASS1}")
         if layers is not None:
             param("sp_neighbours_desc", "layers").check(layers)   # an int field: 0.5 would truncate to 0
         d = _lib.NeighboursDesc()
@@ -78,6 +85,8 @@ class Neighbours(_lib.Releasable):
         d.front_particle_reads = int(not own_pixel)
         d.tangent_plane_dispersion = int(bool(dispersion_tangent_plane))
         d.search = self.SEARCH.index(search)
+        d.pass1 = self.PASS1.index(pass1)
+        self.pass1 = pass1
         self.search = search
         self.surface = surface
         self._h = C.c_void_p()
@@ -88,7 +97,7 @@ class Neighbours(_lib.Releasable):
         self.resolution = self.desc["resolution"]
         k = self.desc["layers"]
         # the passes one step draws, as the run report names them
-        self.passes = ["positions"] + ["positions_peel"] * (k - 1) + \
+        self.passes = ["positions" if pass1 == "points" else "positions_compute"] + ["positions_peel"] * (k - 1) + \
             (["repulsion_gather"] if search == "gather" else ["repulsion", "repulsion_integrate"])
         surface.ctx._objects.append(self)
 

@@ -61,6 +61,9 @@ class Camera:
     colour: tuple = None
     light_dir: tuple = None
     density_ref: float = None
+    rasteriser: str = "sprites"     # "compute": GL 4.3 compute rasterisation (N-COMPUTE-RENDER)
+
+    RASTERISERS = ("sprites", "compute")
 
     def __post_init__(self):
         for name in _CAMERA_FIELDS:
@@ -75,6 +78,9 @@ class Camera:
         if self.mode not in modes:
             raise InvalidArgumentError(f"camera.mode = {self.mode!r}: must be 'shaded', 'residual' or 'density'")
         c.mode = modes[self.mode]
+        if self.rasteriser not in self.RASTERISERS:
+            raise InvalidArgumentError(f"camera.rasteriser = {self.rasteriser!r}: must be one of {self.RASTERISERS}")
+        c.rasteriser = self.RASTERISERS.index(self.rasteriser)
         return c
 
 

@@ -1,0 +1,226 @@
+/* compute.c - what the compute options share (csrc/compute.h): the GL 4.3
+ * check, the entry points, the programs (#version 430 core, one file, the
+ * stage chosen by SP_STAGE) and the per-pixel key buffers. */
+#include "compute.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+sp_result sp__compute_require(sp_context *ctx, const char *option)
+{
+    if (ctx->info.compute) return SP_OK;
+    return sp__fail(SP_ERR_LIMIT,
+                    "%s: needs GL 4.3 compute shaders with storage buffers and image stores; this %s context "
+                    "is GL %d.%d (%s): use the default point passes",
+                    option, ctx->backend->name, ctx->info.gl_version_number / 10, ctx->info.gl_version_number % 10,
+                    ctx->info.gl_version);
+}
+
+static char *sp__cs_read(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return NULL;
+    fseek(f, 0, SEEK_END);
+    long n = ftell(f);
+    fseek(f, 0, SEEK_SET);
+    char *b = n >= 0 ? malloc((size_t)n + 1) : NULL;
+    if (b && fread(b, 1, (size_t)n, f) != (size_t)n) {
+        free(b);
+        b = NULL;
+    }
+    if (b) b[n] = '\0';
+    fclose(f);
+    return b;
+}
+
+static sp_result sp__cs_build(sp__cs *cs, const char *file, const char *src, const char *defines, int stage,
+                              GLuint *out)
+{
+    sp_gl *gl = &cs->ctx->gl;
+    char head[1024];
+    int local_y = stage == 2 ? SP_CS_GROUP_2D : 1, local_x = stage == 2 ? SP_CS_GROUP_2D : SP_CS_GROUP_1D;
+    snprintf(head, sizeof head, "#version 430 core\n#define SP_STAGE %d\n#define SP_LOCAL_X %d\n"
+             "#define SP_LOCAL_Y %d\n%s\n#line 1\n", stage, local_x, local_y, defines ? defines : "");
+    const GLchar *parts[2] = {head, src};
+    GLuint sh = gl->CreateShader(GL_COMPUTE_SHADER);
+    gl->ShaderSource(sh, 2, parts, NULL);
+    gl->CompileShader(sh);
+    GLint ok = 0;
+    gl->GetShaderiv(sh, GL_COMPILE_STATUS, &ok);
+    if (!ok) {
+        char log[4096] = "";
+        gl->GetShaderInfoLog(sh, sizeof log, NULL, log);
+        gl->DeleteShader(sh);
+        return sp__fail(SP_ERR_SHADER, "compiling compute shader %s (SP_STAGE %d) failed:\n%s", file, stage, log);
+    }
+    GLuint p = gl->CreateProgram();
+    gl->AttachShader(p, sh);
+    gl->LinkProgram(p);
+    gl->DeleteShader(sh);
+    gl->GetProgramiv(p, GL_LINK_STATUS, &ok);
+    if (!ok) {
+        char log[4096] = "";
+        gl->GetProgramInfoLog(p, sizeof log, NULL, log);
+        gl->DeleteProgram(p);
+        return sp__fail(SP_ERR_SHADER, "linking compute shader %s (SP_STAGE %d) failed:\n%s", file, stage, log);
+    }
+    cs->ctx->counts.programs++;
+    *out = p;
+    return SP_OK;
+}
+
+sp_result sp__cs_create(sp_context *ctx, const char *file, const char *defines, sp__cs *cs)
+{
+    memset(cs, 0, sizeof *cs);
+    cs->ctx = ctx;
+#define SP__CS_LOAD(name)                                                                   \
+    *(void **)&cs->gl.name = ctx->backend->get_proc(ctx, "gl" #name);                        \
+    if (!cs->gl.name) return sp__fail(SP_ERR_LIMIT, "%s: GL function gl%s not found", file, #name);
+    SP__CS_LOAD(DispatchCompute)
+    SP__CS_LOAD(MemoryBarrier)
+    SP__CS_LOAD(BindBufferBase)
+    SP__CS_LOAD(BindImageTexture)
+    SP__CS_LOAD(Uniform2i)
+#undef SP__CS_LOAD
+    char path[1100];
+    snprintf(path, sizeof path, "%s/%s", ctx->glsl_dir, file);
+    char *src = sp__cs_read(path);
+    if (!src) return sp__fail(SP_ERR_IO, "%s: cannot read the compute shader", path);
+    sp_result r = SP_OK;
+    for (int k = 0; k < 3 && r == SP_OK; ++k) r = sp__cs_build(cs, file, src, defines, k, &cs->stage[k]);
+    free(src);
+    if (r != SP_OK) {
+        char msg[4096];
+        snprintf(msg, sizeof msg, "%s", sp_last_error());
+        sp__cs_release(cs);
+        return sp__fail(r, "%s", msg);
+    }
+    return sp__gl_check(ctx, file);
+}
+
+void sp__cs_release(sp__cs *cs)
+{
+    if (!cs->ctx || sp__bind(cs->ctx) != SP_OK) return;
+    sp_gl *gl = &cs->ctx->gl;
+    for (int k = 0; k < 3; ++k)
+        if (cs->stage[k]) {
+            gl->DeleteProgram(cs->stage[k]);
+            cs->ctx->counts.programs--;
+            cs->stage[k] = 0;
+        }
+    if (cs->buffers[0]) {
+        gl->DeleteBuffers(2, cs->buffers);
+        cs->ctx->counts.buffers -= 2;
+        cs->buffers[0] = cs->buffers[1] = 0;
+    }
+    cs->pixels = 0;
+}
+
+sp_result sp__cs_keys(sp__cs *cs, int pixels)
+{
+    if (cs->pixels >= pixels) return SP_OK;
+    sp_gl *gl = &cs->ctx->gl;
+    if (!cs->buffers[0]) {
+        gl->GenBuffers(2, cs->buffers);
+        cs->ctx->counts.buffers += 2;
+    }
+    uint32_t *fill = malloc((size_t)pixels * sizeof *fill);
+    if (!fill) return sp__fail(SP_ERR_OUT_OF_MEMORY, "compute key buffers of %d pixels: out of memory", pixels);
+    memset(fill, 0xff, (size_t)pixels * sizeof *fill);
+    for (int k = 0; k < 2; ++k) {
+        gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, cs->buffers[k]);
+        gl->BufferData(GL_SHADER_STORAGE_BUFFER, (GLsizeiptr)pixels * 4, fill, GL_DYNAMIC_COPY);
+    }
+    gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, 0);
+    free(fill);
+    cs->pixels = pixels;
+    return sp__gl_check(cs->ctx, "compute key buffers");
+}
+
+GLenum sp__cs_format(int format)
+{
+    return format == SP_FORMAT_RGBA16F ? GL_RGBA16F : format == SP_FORMAT_RGBA8 ? GL_RGBA8 : GL_RGBA32F;
+}
+
+sp_result sp__cs_run(sp__cs *cs, int count, int w, int h, GLuint image, GLenum format, int timing)
+{
+    sp_gl *gl = &cs->ctx->gl;
+    SP_TRY(sp__cs_keys(cs, w * h));
+    cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, cs->buffers[0]);
+    cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, cs->buffers[1]);
+    cs->gl.BindImageTexture(0, image, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
+    const GLuint groups[3][2] = {{(GLuint)(count + SP_CS_GROUP_1D - 1) / SP_CS_GROUP_1D, 1},
+                                 {(GLuint)(count + SP_CS_GROUP_1D - 1) / SP_CS_GROUP_1D, 1},
+                                 {(GLuint)(w + SP_CS_GROUP_2D - 1) / SP_CS_GROUP_2D,
+                                  (GLuint)(h + SP_CS_GROUP_2D - 1) / SP_CS_GROUP_2D}};
+    for (int k = 0; k < 3; ++k) {
+        double t0 = timing ? sp__now_ms() : 0;
+        gl->UseProgram(cs->stage[k]);
+        if (groups[k][0] > 0) cs->gl.DispatchCompute(groups[k][0], groups[k][1], 1);
+        /* the next stage reads the keys; after the resolve, texture reads,
+         * draws and read-backs see the image */
+        cs->gl.MemoryBarrier(k < 2 ? GL_SHADER_STORAGE_BARRIER_BIT
+                                   : GL_TEXTURE_FETCH_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT |
+                                         GL_TEXTURE_UPDATE_BARRIER_BIT | GL_SHADER_IMAGE_ACCESS_BARRIER_BIT |
+                                         GL_SHADER_STORAGE_BARRIER_BIT);
+        if (timing) {
+            gl->Finish();
+            cs->dispatch_ms[k] += sp__now_ms() - t0;
+        }
+    }
+    cs->gl.BindImageTexture(0, 0, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
+    cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, 0);
+    cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, 0);
+    for (int u = 0; u < 4; ++u) {
+        gl->ActiveTexture(GL_TEXTURE0 + u);
+        gl->BindTexture(GL_TEXTURE_2D, 0);
+    }
+    gl->ActiveTexture(GL_TEXTURE0);
+    return sp__gl_check(cs->ctx, "compute rasteriser");
+}
+
+void sp__cs_set_int2(sp__cs *cs, GLuint p, const char *name, int x, int y)
+{
+    cs->ctx->gl.UseProgram(p);
+    GLint loc = cs->ctx->gl.GetUniformLocation(p, name);
+    if (loc >= 0) cs->gl.Uniform2i(loc, x, y);
+}
+
+void sp__cs_set_int(sp__cs *cs, GLuint p, const char *name, int v)
+{
+    cs->ctx->gl.UseProgram(p);
+    GLint loc = cs->ctx->gl.GetUniformLocation(p, name);
+    if (loc >= 0) cs->ctx->gl.Uniform1i(loc, v);
+}
+
+void sp__cs_set_float(sp__cs *cs, GLuint p, const char *name, int n, const float *v)
+{
+    sp_gl *gl = &cs->ctx->gl;
+    gl->UseProgram(p);
+    GLint loc = gl->GetUniformLocation(p, name);
+    if (loc < 0) return;
+    if (n == 1) gl->Uniform1fv(loc, 1, v);
+    else if (n == 2) gl->Uniform2fv(loc, 1, v);
+    else if (n == 3) gl->Uniform3fv(loc, 1, v);
+    else gl->Uniform4fv(loc, 1, v);
+}
+
+void sp__cs_set_mat4(sp__cs *cs, GLuint p, const char *name, const float *m)
+{
+    cs->ctx->gl.UseProgram(p);
+    GLint loc = cs->ctx->gl.GetUniformLocation(p, name);
+    if (loc >= 0) cs->ctx->gl.UniformMatrix4fv(loc, 1, GL_FALSE, m);
+}
+
+void sp__cs_set_texture(sp__cs *cs, GLuint p, const char *name, int unit, const sp_texture *t)
+{
+    sp_gl *gl = &cs->ctx->gl;
+    gl->UseProgram(p);
+    GLint loc = gl->GetUniformLocation(p, name);
+    if (loc < 0) return;
+    gl->Uniform1i(loc, unit);
+    gl->ActiveTexture(GL_TEXTURE0 + unit);
+    gl->BindTexture(GL_TEXTURE_2D, t ? t->id : 0);
+    gl->ActiveTexture(GL_TEXTURE0);
+}

@@ -1,0 +1,72 @@
+/* compute.h - the compute-shader options beside the faithful point passes
+ * (outside the Shader Model 3.0 profile, docs/SM3_PROFILE.md): pass 1 of
+ * 3.6.4 (compute_pass1.c) and the display render (compute_render.c) by
+ * closest-point compute rasterisation (Schuetz, Kerbl and Wimmer 2021):
+ * an atomicMin of a 24-bit depth per pixel, an atomicMin of the index at
+ * equal depth, then a resolve pass. Shared pieces here (compute.c). Not
+ * installed. */
+#ifndef SURFPART_COMPUTE_H
+#define SURFPART_COMPUTE_H
+
+#include "gl.h"
+
+#define SP_CS_GROUP_1D 64   /* invocations per work group over the particles */
+#define SP_CS_GROUP_2D 8    /* 8 x 8 per work group over the pixels */
+
+/* The GL 4.3 entry points the compute options call, loaded when one is
+ * made (a 3.3 context never needs them). */
+typedef struct sp__cs_gl {
+    void(APIENTRYP DispatchCompute)(GLuint x, GLuint y, GLuint z);
+    void(APIENTRYP MemoryBarrier)(GLbitfield barriers);
+    void(APIENTRYP BindBufferBase)(GLenum target, GLuint index, GLuint buffer);
+    void(APIENTRYP BindImageTexture)(GLuint unit, GLuint texture, GLint level, GLboolean layered, GLint layer,
+                                     GLenum access, GLenum format);
+    void(APIENTRYP Uniform2i)(GLint loc, GLint x, GLint y);
+} sp__cs_gl;
+
+/* Two per-pixel key buffers (depth, index) and the three programs of one
+ * compute rasteriser (stages 0, 1, 2 of pass1.comp or raster.comp). */
+typedef struct sp__cs {
+    sp_context *ctx;
+    sp__cs_gl gl;
+    GLuint buffers[2];
+    int pixels;             /* capacity of each buffer, in uint32 */
+    GLuint stage[3];
+    double dispatch_ms[3];  /* with timing: glFinish-fenced time of each stage, summed */
+} sp__cs;
+
+/* SP_ERR_LIMIT naming `option` unless the context has GL 4.3 compute
+ * (sp_context_info.compute). */
+sp_result sp__compute_require(sp_context *ctx, const char *option);
+/* Loads the entry points and builds the three stages of `file` with `defines`. */
+sp_result sp__cs_create(sp_context *ctx, const char *file, const char *defines, sp__cs *cs);
+void sp__cs_release(sp__cs *cs);
+/* Grows both key buffers to `pixels` entries, filled with 0xffffffff (empty). */
+sp_result sp__cs_keys(sp__cs *cs, int pixels);
+/* Runs stages 0 and 1 over `count` particles and stage 2 over w x h pixels,
+ * writing `image` (format: GL_RGBA32F, GL_RGBA16F or GL_RGBA8); uniforms are
+ * set by the caller on all three programs first. `timing`: glFinish after
+ * each stage. */
+sp_result sp__cs_run(sp__cs *cs, int count, int w, int h, GLuint image, GLenum format, int timing);
+/* Uniform helpers on one program (the location is looked up each call: a
+ * handful per frame). */
+void sp__cs_set_int2(sp__cs *cs, GLuint p, const char *name, int x, int y);
+void sp__cs_set_int(sp__cs *cs, GLuint p, const char *name, int v);
+void sp__cs_set_float(sp__cs *cs, GLuint p, const char *name, int n, const float *v);
+void sp__cs_set_mat4(sp__cs *cs, GLuint p, const char *name, const float *m);
+void sp__cs_set_texture(sp__cs *cs, GLuint p, const char *name, int unit, const sp_texture *t);
+/* The GL internal format of an sp_format. */
+GLenum sp__cs_format(int format);
+
+/* compute_pass1.c: the option sp_neighbours_desc.pass1 = SP_PASS1_COMPUTE. */
+struct sp_neighbours;
+sp_result sp__pass1_compute_create(struct sp_neighbours *n);
+sp_result sp__pass1_compute_run(struct sp_neighbours *n, sp_texture *pos);
+void sp__pass1_compute_destroy(struct sp_neighbours *n);
+
+/* compute_render.c: sp_camera.rasteriser = SP_RASTER_COMPUTE. */
+struct sp_surface;
+sp_result sp__render_compute(struct sp_surface *s, const sp_camera *c, sp_texture *target);
+void sp__render_compute_destroy(struct sp_surface *s);
+
+#endif
