@@ -12,7 +12,7 @@ sp_result sp__compute_require(sp_context *ctx, const char *option)
     if (ctx->info.compute) return SP_OK;
     return sp__fail(SP_ERR_LIMIT,
                     "%s: needs GL 4.3 compute shaders with storage buffers and image stores; this %s context "
-                    "is GL %d.%d (%s): use the default point passes",
+                    "is GL %d.%d (driver: %s): use the default point passes",
                     option, ctx->backend->name, ctx->info.gl_version_number / 10, ctx->info.gl_version_number % 10,
                     ctx->info.gl_version);
 }

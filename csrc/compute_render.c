@@ -39,7 +39,8 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
         static const char *fmt[3] = {"rgba32f", "rgba16f", "rgba8"};
         char defines[64];
         snprintf(defines, sizeof defines, "#define SP_TARGET_FORMAT %s\n", fmt[target->format]);
-        SP_TRY(sp__cs_create(ctx, "raster.comp", defines, cs));
+        sp_result r = sp__cs_create(ctx, "raster.comp", defines, cs);
+        if (r != SP_OK) return r;
         s->stats.program_builds += 3;
     }
     double t0 = sp__now_ms();

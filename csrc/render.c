@@ -130,8 +130,7 @@ sp_result sp_surface_render(sp_surface *s, const sp_camera *camera, sp_texture *
     sp_camera_defaults(&c);
     SP_TRY(sp__check_camera(&c));
     if (c.rasteriser == SP_RASTER_COMPUTE) {
-        sp_result r = sp__render_compute(s, &c, target);
-        return r == SP_OK ? r : sp__fail(r, "render pass (compute): %s", sp_last_error());
+        return sp__render_compute(s, &c, target);   /* its messages name camera.rasteriser */
     }
     double t0 = sp__now_ms();
     sp_program *p = s->sprite;

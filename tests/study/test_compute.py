@@ -1,0 +1,193 @@
+"""the compute options beside the faithful point passes (GL 4.3, outside
+the Shader Model 3.0 profile; DEVIATIONS N-COMPUTE-PASS1, N-COMPUTE-RENDER):
+
+- pass1 = "compute" stores at every pixel the front-most particle the
+  float64 projection puts there (ties to the lowest index), as the point
+  pass does, and the same image as the point pass, pixel for pixel;
+- camera.rasteriser = "compute" draws the image of the point sprites within
+  a stated tolerance (fraction of pixels off by more than 8/255 in a
+  channel, and SSIM), in every mode and target format;
+- a context without compute (a 3.3 context on either backend) refuses both
+  options, naming them (SP_ERR_LIMIT)."""
+import numpy as np
+import pytest
+from skimage.metrics import structural_similarity
+
+from surfpart import errors
+from surfpart.gl import Context
+from surfpart.neighbours import Neighbours, project_pixels
+from surfpart.spatial_hash import SpatialHash
+from surfpart.surface import Camera, Surface
+
+H_P = 0.5
+N = 8192
+RES = 256
+# the render tolerance: pixels off by more than OFF / 255 in some channel
+OFF, MAX_FRACTION, MIN_SSIM = 8, 0.002, 0.99
+
+
+@pytest.fixture(scope="module")
+def settled(ctx, rest_atoms):
+    if not ctx.info()["compute"]:
+        pytest.skip("the context has no GL 4.3 compute")
+    h = SpatialHash(method="A", hash_size=6067, cell_size=1.5)
+    h.build(rest_atoms)
+    surf = Surface(ctx, particle_count=N, hash_method="A")
+    surf.set_hash(h)
+    surf.seed(rest_atoms, seed=3)
+    surf.step(30)
+    yield surf
+    surf.release()
+    h.release()
+
+
+def _image(surf, atoms, pass1, seed=1):
+    nb = Neighbours(surf, resolution=RES, radius=H_P, pass1=pass1, search="gather", seed=seed)
+    nb.set_bounds_from_atoms(atoms, margin=4.0)
+    nb.step()
+    out = nb.read()
+    nb.release()
+    return out
+
+
+@pytest.mark.parametrize("seed", [1, 7])
+def test_compute_pass1_keeps_the_front_most_particle_of_each_pixel(settled, rest_atoms, seed):
+    """Against the float64 projection: every pixel no edge particle may reach
+    (within 1/256 px of a pixel edge: the rasteriser's snap) holds the
+    particle of least depth the projection puts there, the lowest index
+    among equal 24-bit depths; and the whole image equals the point pass's
+    (positions.*) exactly."""
+    img = _image(settled, rest_atoms, "compute", seed)
+    ref_img = _image(settled, rest_atoms, "points", seed)
+    p = settled.read(("position",))["position"].astype(np.float64)
+    px, clip = project_pixels(p, img["matrix"], RES)
+    w = (clip[:, :2] * 0.5 + 0.5) * RES
+    snap = 1.0 / 256.0
+    safe = np.all(np.abs(w - np.round(w)) > snap, axis=1)
+    key = px[:, 1] * RES + px[:, 0]
+    depth24 = np.round((clip[:, 2] * 0.5 + 0.5) * 16777215.0)
+    reach = {int(np.floor(y) * RES + np.floor(x)) for i in np.nonzero(~safe)[0]
+             for x in (w[i, 0] - snap, w[i, 0] + snap) for y in (w[i, 1] - snap, w[i, 1] + snap)}
+    order = np.lexsort((np.arange(N), depth24, key))
+    ks = key[order]
+    first = np.r_[True, ks[1:] != ks[:-1]]
+    winner = dict(zip(ks[first].tolist(), order[first].tolist()))
+    idx = img["image"][..., 3].reshape(-1)
+    clean = [k for k in winner if k not in reach and all(safe[j] for j in np.nonzero(key == k)[0])]
+    assert len(clean) > 0.9 * len(winner)
+    got = np.array([idx[k] for k in clean])
+    want = np.array([winner[k] for k in clean])
+    assert np.array_equal(got, want)
+    stored = idx >= 0
+    assert np.array_equal(img["image"].reshape(-1, 4)[stored, :3], p[idx[stored].astype(int)].astype(np.float32))
+    # the point pass's image, pixel for pixel, but where a particle lies
+    # within 1e-4 px of the rasteriser's rounding point (1/512 px off a
+    # 1/256 px grid line), which float rounding may put either side
+    a, b = ref_img["image"].reshape(-1, 4), img["image"].reshape(-1, 4)
+    differ = np.nonzero(np.any(a != b, axis=1))[0]
+    grid = w * 256.0
+    edge = np.any(np.abs(grid - np.floor(grid) - 0.5) < 256.0 * 1e-4, axis=1)
+    for k in differ:
+        who = [int(v) for v in (a[k, 3], b[k, 3]) if v >= 0]
+        assert any(edge[j] for j in who), (k, who)
+    assert len(differ) <= 1e-3 * max(1, (a[:, 3] >= 0).sum())
+
+
+def test_compute_pass1_feeds_the_same_forces(settled, rest_atoms):
+    """Pass 2 and Eq 47 run unchanged on the compute image: the gather
+    search gives the same P_repulsion and sigma bit for bit."""
+    out = {}
+    for pass1 in ("points", "compute"):
+        settled.clear_repulsion()
+        nb = Neighbours(settled, resolution=RES, radius=H_P, pass1=pass1, search="gather")
+        nb.set_bounds_from_atoms(rest_atoms, margin=4.0)
+        nb.step(2)
+        out[pass1] = settled.read(("repulsion",))["repulsion"]
+        nb.release()
+    settled.clear_repulsion()
+    assert np.array_equal(out["points"], out["compute"])
+
+
+def _render_pair(surf, mode, fmt, size=(320, 240)):
+    ims = []
+    for r in ("sprites", "compute"):
+        tex = surf.ctx.texture(size[0], size[1], fmt)
+        surf.render_into(Camera(eye=(8.0, 6.0, 38.0), mode=mode, rasteriser=r), tex)
+        ims.append(tex.read())
+        tex.release()
+    return ims
+
+
+@pytest.mark.parametrize("mode, fmt", [("shaded", "rgba8"), ("shaded", "rgba32f"), ("residual", "rgba8"),
+                                       ("density", "rgba8")])
+def test_compute_render_equals_the_sprite_render(settled, mode, fmt):
+    """The compute rasteriser against the point sprites (the independent
+    path through the GL rasteriser): at most 0.2 % of the pixels differ by
+    more than 8/255 in a channel (a disc edge the rasteriser snaps the other
+    way), SSIM >= 0.99 on the RGB image, and the covered pixel counts agree
+    to 0.5 %."""
+    a, b = _render_pair(settled, mode, fmt)
+    a8 = np.round(np.clip(a, 0, 1) * 255).astype(np.int16)
+    b8 = np.round(np.clip(b, 0, 1) * 255).astype(np.int16)
+    off = np.abs(a8 - b8).max(axis=-1) > OFF
+    assert off.mean() <= MAX_FRACTION
+    covered_a, covered_b = (a[..., 3] > 0).sum(), (b[..., 3] > 0).sum()
+    assert covered_a > 0.1 * a[..., 3].size
+    assert abs(int(covered_a) - int(covered_b)) <= 0.005 * covered_a
+    ssim = structural_similarity(a8[..., :3].astype(np.float64), b8[..., :3].astype(np.float64),
+                                 channel_axis=-1, data_range=255)
+    assert ssim >= MIN_SSIM
+
+
+def test_compute_options_bad_values(settled):
+    with pytest.raises(errors.InvalidArgumentError, match="pass1"):
+        Neighbours(settled, pass1="fragment")
+    with pytest.raises(errors.InvalidArgumentError, match="layers"):
+        Neighbours(settled, pass1="compute", layers=2)
+    with pytest.raises(errors.InvalidArgumentError, match="rasteriser"):
+        Camera(rasteriser="mesh").to_c()
+
+
+@pytest.mark.parametrize("backend", ["egl", "osmesa"])
+def test_a_context_without_compute_refuses_the_options(backend, rest_atoms):
+    """A 3.3 context (sp_context_desc.gl_version = 33) refuses pass1 =
+    compute at sp_neighbours_create and rasteriser = compute at the render,
+    each with SP_ERR_LIMIT naming the option; the faithful passes run."""
+    try:
+        c = Context(backend=backend, gl_version="3.3")
+    except errors.BackendUnavailableError as exc:
+        pytest.skip(f"{backend}: {exc}")
+    with c:
+        assert c.info()["compute"] == 0 and c.info()["gl_version_number"] == 33
+        with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as h:
+            h.build(rest_atoms)
+            surf = Surface(c, particle_count=256)
+            surf.set_hash(h)
+            surf.seed(rest_atoms)
+            with pytest.raises(errors.LimitError, match=r"pass1 = 1 \(compute\).*GL 4\.3"):
+                Neighbours(surf, pass1="compute")
+            nb = Neighbours(surf, resolution=64)
+            nb.set_bounds_from_atoms(rest_atoms, margin=4.0)
+            nb.step()
+            with pytest.raises(errors.LimitError, match=r"camera\.rasteriser = 1 \(compute\)"):
+                surf.render(Camera(eye=(0, 0, 40), rasteriser="compute"), 32, 32)
+            assert surf.render(Camera(eye=(0, 0, 40)), 32, 32).shape == (32, 32, 3)
+            nb.release()
+            surf.release()
+
+
+@pytest.mark.parametrize("backend", ["egl", "osmesa"])
+def test_the_highest_core_version_is_asked_for(backend):
+    """By default the backend gives its highest core version; on llvmpipe
+    (GL 4.5) that has compute, on both EGL and OSMesa."""
+    try:
+        c = Context(backend=backend)
+    except errors.BackendUnavailableError as exc:
+        pytest.skip(f"{backend}: {exc}")
+    with c:
+        info = c.info()
+        major, minor = (int(x) for x in info["gl_version"].split()[0].split(".")[:2])
+        assert info["gl_version_number"] == 10 * major + minor
+        assert info["compute"] == int(10 * major + minor >= 43)
+        if "llvmpipe" in info["gl_renderer"]:
+            assert info["gl_version_number"] >= 45
