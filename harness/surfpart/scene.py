@@ -468,7 +468,8 @@ VARIANTS = {
 # Scene values that leave the Shader Model 3.0 profile of the faithful path
 # (docs/SM3_PROFILE.md; surfpart_study.sm3_profile.OPTIONS checks them).
 OUTSIDE_SM3_PROFILE = {"hash.function": "uint32", "surface.format": "rgba16f",
-                       "effects.repulsion.accumulate": "fp32"}
+                       "effects.repulsion.accumulate": "fp32", "effects.repulsion.pass1": "compute",
+                       "camera.rasteriser": "compute"}
 
 
 def _apply_variant(raw, overrides):
@@ -609,6 +610,9 @@ SCHEMA = {
                        doc="density: the repulsion density sigma (Eq 45, Figure 36); needs effects.repulsion"),
         "density_ref": CFloat("sp_camera", "density_ref", doc="mode density: the sigma drawn red"),
         "background": CVec3("sp_camera", "background", doc="RGB; [0, 0, 0] is black"),
+        "rasteriser": Choice("sprites", ("sprites", "compute"),
+                             doc="the render: sprites (point sprites, the faithful one) or compute (GL 4.3 "
+                                 "compute rasterisation, outside the Shader Model 3.0 profile; N-COMPUTE-RENDER)"),
         "auto_frame": Bool(True, doc="point the camera at the atoms' bounding sphere"),
     },
 }
@@ -648,7 +652,11 @@ EFFECTS = {
                   "search": Choice("scatter", ("scatter", "gather"),
                                    doc="pass 2: scatter (3.6.4's blended sprites, the faithful one) or "
                                        "gather (each particle sums its neighbours in the pass-1 image "
-                                       "itself, Eq 47 in the same pass; N-NEIGH-GATHER)")},
+                                       "itself, Eq 47 in the same pass; N-NEIGH-GATHER)"),
+                  "pass1": Choice("points", ("points", "compute"),
+                                  doc="pass 1: points (3.6.4's GL_POINTS pass, the faithful one) or compute "
+                                      "(the same image by GL 4.3 compute atomics, outside the Shader Model 3.0 "
+                                      "profile; N-COMPUTE-PASS1; layers = 1)")},
     "dispersion": {**_ON, "interval": Float(0.5, **_POS),
                    "factor": CFloat("sp_neighbours_desc", "dispersion_factor", doc="Eq 48 (Figure 36)"),
                    "tilt_inward": Bool(True, doc="the new place tilted into the surface (N-DISP-1); "
