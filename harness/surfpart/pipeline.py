@@ -129,7 +129,7 @@ class Pipeline(_lib.Releasable):
                 strength=self._resolved("strength"), damping=r["damping"], tangential=r["tangential"],
                 rotate_projection=r["rotate_projection"], dispersion_factor=disp.get("factor"), seed=self.seed,
                 accumulate=r["accumulate"], speed_limit=r["speed_limit"], own_pixel=r["own_pixel"],
-                search=r["search"], layers=r["layers"],
+                search=r["search"], layers=r["layers"], pass1=r.get("pass1", "points"),
                 dispersion_tangent_plane=not disp.get("tilt_inward", True))
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
@@ -391,7 +391,8 @@ class Pipeline(_lib.Releasable):
     def camera(self):
         c = self.scene.camera
         look = dict(up=tuple(c["up"]), sprite_radius=self.sprite_radius, mode=c["mode"],
-                    background=tuple(c["background"]), density_ref=c["density_ref"])
+                    background=tuple(c["background"]), density_ref=c["density_ref"],
+                    rasteriser=c.get("rasteriser", "sprites"))
         if c["auto_frame"]:
             view = np.asarray(c["eye"], np.float64) - np.asarray(c["target"], np.float64)
             return frame_camera(self.atom_positions0, self.scene.surface["radius"], view=view,
