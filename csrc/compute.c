@@ -39,7 +39,7 @@ static sp_result sp__cs_build(sp__cs *cs, const char *file, const char *src, con
 {
     sp_gl *gl = &cs->ctx->gl;
     char head[1024];
-    int local_y = stage == 2 ? SP_CS_GROUP_2D : 1, local_x = stage == 2 ? SP_CS_GROUP_2D : SP_CS_GROUP_1D;
+    int local_y = 1, local_x = SP_CS_GROUP_1D;
     snprintf(head, sizeof head, "#version 430 core\n#define SP_STAGE %d\n#define SP_LOCAL_X %d\n"
              "#define SP_LOCAL_Y %d\n%s\n#line 1\n", stage, local_x, local_y, defines ? defines : "");
     const GLchar *parts[2] = {head, src};
@@ -82,6 +82,7 @@ sp_result sp__cs_create(sp_context *ctx, const char *file, const char *defines, 
     SP__CS_LOAD(BindBufferBase)
     SP__CS_LOAD(BindImageTexture)
     SP__CS_LOAD(Uniform2i)
+    SP__CS_LOAD(ClearTexImage)
 #undef SP__CS_LOAD
     char path[1100];
     snprintf(path, sizeof path, "%s/%s", ctx->glsl_dir, file);
@@ -143,22 +144,31 @@ GLenum sp__cs_format(int format)
     return format == SP_FORMAT_RGBA16F ? GL_RGBA16F : format == SP_FORMAT_RGBA8 ? GL_RGBA8 : GL_RGBA32F;
 }
 
-sp_result sp__cs_run(sp__cs *cs, int count, int w, int h, GLuint image, GLenum format, int timing)
+sp_result sp__cs_prepare(sp__cs *cs, sp_texture *target, const float clear[4])
+{
+    cs->t_prepare = sp__now_ms();
+    SP_TRY(sp__cs_keys(cs, target->width * target->height));
+    /* the pixels no particle wins keep the clear (a fast fill; stage 2 writes only the won pixels) */
+    /* glClearTexImage (GL 4.4, in every context llvmpipe gives): a clear
+     * through the framebuffer followed by a dispatch left most of a fresh
+     * texture unwritten on llvmpipe (Mesa 22.3), even with glFinish between */
+    cs->gl.ClearTexImage(target->id, 0, GL_RGBA, GL_FLOAT, clear);
+    return sp__gl_check(cs->ctx, "compute target clear");
+}
+
+sp_result sp__cs_run(sp__cs *cs, int count, sp_texture *target, int timing)
 {
     sp_gl *gl = &cs->ctx->gl;
-    SP_TRY(sp__cs_keys(cs, w * h));
+    double t0 = cs->t_prepare;
+    GLenum format = sp__cs_format(target->format);
     cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, cs->buffers[0]);
     cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, cs->buffers[1]);
-    cs->gl.BindImageTexture(0, image, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
-    const GLuint groups[3][2] = {{(GLuint)(count + SP_CS_GROUP_1D - 1) / SP_CS_GROUP_1D, 1},
-                                 {(GLuint)(count + SP_CS_GROUP_1D - 1) / SP_CS_GROUP_1D, 1},
-                                 {(GLuint)(w + SP_CS_GROUP_2D - 1) / SP_CS_GROUP_2D,
-                                  (GLuint)(h + SP_CS_GROUP_2D - 1) / SP_CS_GROUP_2D}};
+    cs->gl.BindImageTexture(0, target->id, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
+    const GLuint groups = (GLuint)(count + SP_CS_GROUP_1D - 1) / SP_CS_GROUP_1D;
     for (int k = 0; k < 3; ++k) {
-        double t0 = timing ? sp__now_ms() : 0;
         gl->UseProgram(cs->stage[k]);
-        if (groups[k][0] > 0) cs->gl.DispatchCompute(groups[k][0], groups[k][1], 1);
-        /* the next stage reads the keys; after the resolve, texture reads,
+        if (groups > 0) cs->gl.DispatchCompute(groups, 1, 1);
+        /* the next stage reads the keys; after stage 2, texture reads,
          * draws and read-backs see the image */
         cs->gl.MemoryBarrier(k < 2 ? GL_SHADER_STORAGE_BARRIER_BIT
                                    : GL_TEXTURE_FETCH_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT |
@@ -166,7 +176,9 @@ sp_result sp__cs_run(sp__cs *cs, int count, int w, int h, GLuint image, GLenum f
                                          GL_SHADER_STORAGE_BARRIER_BIT);
         if (timing) {
             gl->Finish();
-            cs->dispatch_ms[k] += sp__now_ms() - t0;
+            double t1 = sp__now_ms();
+            cs->dispatch_ms[k] += t1 - t0;
+            t0 = t1;
         }
     }
     cs->gl.BindImageTexture(0, 0, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);

@@ -11,7 +11,6 @@
 #include "gl.h"
 
 #define SP_CS_GROUP_1D 64   /* invocations per work group over the particles */
-#define SP_CS_GROUP_2D 8    /* 8 x 8 per work group over the pixels */
 
 /* The GL 4.3 entry points the compute options call, loaded when one is
  * made (a 3.3 context never needs them). */
@@ -22,6 +21,7 @@ typedef struct sp__cs_gl {
     void(APIENTRYP BindImageTexture)(GLuint unit, GLuint texture, GLint level, GLboolean layered, GLint layer,
                                      GLenum access, GLenum format);
     void(APIENTRYP Uniform2i)(GLint loc, GLint x, GLint y);
+    void(APIENTRYP ClearTexImage)(GLuint texture, GLint level, GLenum format, GLenum type, const void *data);
 } sp__cs_gl;
 
 /* Two per-pixel key buffers (depth, index) and the three programs of one
@@ -33,6 +33,7 @@ typedef struct sp__cs {
     int pixels;             /* capacity of each buffer, in uint32 */
     GLuint stage[3];
     double dispatch_ms[3];  /* with timing: glFinish-fenced time of each stage, summed */
+    double t_prepare;       /* when sp__cs_prepare began */
 } sp__cs;
 
 /* SP_ERR_LIMIT naming `option` unless the context has GL 4.3 compute
@@ -43,11 +44,14 @@ sp_result sp__cs_create(sp_context *ctx, const char *file, const char *defines, 
 void sp__cs_release(sp__cs *cs);
 /* Grows both key buffers to `pixels` entries, filled with 0xffffffff (empty). */
 sp_result sp__cs_keys(sp__cs *cs, int pixels);
-/* Runs stages 0 and 1 over `count` particles and stage 2 over w x h pixels,
- * writing `image` (format: GL_RGBA32F, GL_RGBA16F or GL_RGBA8); uniforms are
- * set by the caller on all three programs first. `timing`: glFinish after
- * each stage. */
-sp_result sp__cs_run(sp__cs *cs, int count, int w, int h, GLuint image, GLenum format, int timing);
+/* First: grows the keys to the target's pixels and clears `target` to
+ * `clear` (it binds textures: call it before setting the programs' units). */
+sp_result sp__cs_prepare(sp__cs *cs, sp_texture *target, const float clear[4]);
+/* Then, the uniforms set on all three programs: runs the three stages over
+ * `count` particles, stage 2 writing the pixels each particle won into
+ * `target` (RGBA32F, RGBA16F or RGBA8). `timing`: glFinish after each stage
+ * (the prepare counted in stage 0). */
+sp_result sp__cs_run(sp__cs *cs, int count, sp_texture *target, int timing);
 /* Uniform helpers on one program (the location is looked up each call: a
  * handful per frame). */
 void sp__cs_set_int2(sp__cs *cs, GLuint p, const char *name, int x, int y);

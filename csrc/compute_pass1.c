@@ -38,6 +38,8 @@ sp_result sp__pass1_compute_run(sp_neighbours *n, sp_texture *pos)
     sp__cs *cs = n->pass1_cs;
     sp_surface *s = n->surface;
     int R = n->desc.resolution;
+    static const float empty[4] = {0.0f, 0.0f, 0.0f, -1.0f};   /* index -1: empty pixel */
+    SP_TRY(sp__cs_prepare(cs, n->image[0], empty));
     for (int k = 0; k < 3; ++k) {
         GLuint p = cs->stage[k];
         sp__cs_set_int2(cs, p, "u_state_size", s->width, s->height);
@@ -47,7 +49,7 @@ sp_result sp__pass1_compute_run(sp_neighbours *n, sp_texture *pos)
         sp__cs_set_texture(cs, p, "u_position", 0, pos);
     }
     double before[3] = {cs->dispatch_ms[0], cs->dispatch_ms[1], cs->dispatch_ms[2]};
-    SP_TRY(sp__cs_run(cs, s->desc.particle_count, R, R, n->image[0]->id, GL_RGBA32F, s->desc.timing));
+    SP_TRY(sp__cs_run(cs, s->desc.particle_count, n->image[0], s->desc.timing));
     for (int k = 0; k < 3; ++k) n->stats.pass1_stage_ms[k] += cs->dispatch_ms[k] - before[k];
     return SP_OK;
 }

@@ -54,6 +54,7 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
     float mode = (float)c->mode;
     float bg[4] = {c->background[0], c->background[1], c->background[2], 0.0f};
     float maxps = ctx->info.max_point_size;
+    SP_TRY(sp__cs_prepare(cs, target, bg));
     for (int k = 0; k < 3; ++k) {
         GLuint p = cs->stage[k];
         sp__cs_set_int2(cs, p, "u_state_size", s->width, s->height);
@@ -69,14 +70,12 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
         sp__cs_set_float(cs, p, "u_mode", 1, &mode);
         sp__cs_set_float(cs, p, "u_threshold", 1, &s->desc.threshold);
         sp__cs_set_float(cs, p, "u_density_ref", 1, &c->density_ref);
-        sp__cs_set_float(cs, p, "u_background", 4, bg);
         sp__cs_set_texture(cs, p, "u_position", 0, s->position[s->cur]);
         sp__cs_set_texture(cs, p, "u_normal", 1, s->normal);
         sp__cs_set_texture(cs, p, "u_velocity", 2, s->velocity);
         sp__cs_set_texture(cs, p, "u_repulsion", 3, s->repulsion);
     }
-    SP_TRY(sp__cs_run(cs, s->desc.particle_count, target->width, target->height, target->id,
-                      sp__cs_format(target->format), 0));
+    SP_TRY(sp__cs_run(cs, s->desc.particle_count, target, 0));
     s->stats.passes++;
     if (s->desc.timing) {
         ctx->gl.Finish();

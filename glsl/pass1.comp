@@ -10,9 +10,10 @@
 //   SP_STAGE 1: a particle at its pixel's minimum depth offers its index by
 //               atomicMin: at equal depth the lowest index wins, as the point
 //               pass drawn in index order under GL_LESS keeps the first;
-//   SP_STAGE 2: per pixel, the winner's position and index (or w = -1) into
-//               the RGBA32F image, and both buffers back to empty for the
-//               next step (no clear pass).
+//   SP_STAGE 2: the particle that won its pixel writes its position and
+//               index into the RGBA32F image (cleared to w = -1 before
+//               stage 0) and sets both keys of the pixel back to empty for
+//               the next step: work per particle, none per empty pixel.
 layout(local_size_x = SP_LOCAL_X, local_size_y = SP_LOCAL_Y) in;
 
 uniform sampler2D u_position;
@@ -27,7 +28,6 @@ layout(rgba32f, binding = 0) uniform writeonly image2D u_image;
 
 const uint EMPTY = 0xffffffffu;
 
-#if SP_STAGE < 2
 void main()
 {
     int i = int(gl_GlobalInvocationID.x);
@@ -46,25 +46,14 @@ void main()
     uint key = uint(round(clamp(c.z / c.w * 0.5 + 0.5, 0.0, 1.0) * 16777215.0));
     uint at = uint(px.y * u_image_size.x + px.x);
 #if SP_STAGE == 0
-    atomicMin(depth_key[at], key);
-#else
+    if (key < depth_key[at]) atomicMin(depth_key[at], key);   // an atomic only where it may win
+#elif SP_STAGE == 1
     if (depth_key[at] == key) atomicMin(index_key[at], uint(i));
-#endif
-}
 #else
-void main()
-{
-    ivec2 px = ivec2(gl_GlobalInvocationID.xy);
-    if (any(greaterThanEqual(px, u_image_size))) return;
-    uint at = uint(px.y * u_image_size.x + px.x);
-    uint i = index_key[at];
-    vec4 o = vec4(0.0, 0.0, 0.0, -1.0);                // index -1: empty pixel
-    if (i != EMPTY) {
-        int k = int(i);
-        o = vec4(texelFetch(u_position, ivec2(k % u_state_size.x, k / u_state_size.x), 0).xyz, float(k));
+    if (index_key[at] == uint(i)) {
+        imageStore(u_image, px, vec4(p.xyz, float(i)));
+        depth_key[at] = EMPTY;
+        index_key[at] = EMPTY;
     }
-    imageStore(u_image, px, o);
-    depth_key[at] = EMPTY;
-    index_key[at] = EMPTY;
-}
 #endif
+}

@@ -9,8 +9,12 @@
 //               24-bit depth per pixel by atomicMin (GL_LESS);
 //   SP_STAGE 1: a particle at a pixel's minimum depth offers its index
 //               (atomicMin: the lowest index wins, as the draw order does);
-//   SP_STAGE 2: per pixel, the winner shaded as sprite.frag does (or the
-//               background), into the target; the buffers back to empty.
+//   SP_STAGE 2: each particle shades its disc once as sprite.frag does
+//               (the normal and the eye direction are the point's: one
+//               colour a disc) and writes it to the pixels it won; the
+//               target was cleared to the background before stage 0; the
+//               keys of those pixels back to empty. Work per disc pixel,
+//               none per empty pixel.
 layout(local_size_x = SP_LOCAL_X, local_size_y = SP_LOCAL_Y) in;
 
 uniform sampler2D u_position;
@@ -30,7 +34,6 @@ uniform vec3 u_colour;
 uniform float u_mode;
 uniform float u_threshold;
 uniform float u_density_ref;
-uniform vec4 u_background;
 
 layout(std430, binding = 0) buffer Depth { uint depth_key[]; };
 layout(std430, binding = 1) buffer Index { uint index_key[]; };
@@ -40,14 +43,40 @@ const uint EMPTY = 0xffffffffu;
 
 ivec2 texel(int i) { return ivec2(i % u_state_size.x, i / u_state_size.x); }
 
-#if SP_STAGE < 2
+vec3 residual_colour(float r)
+{
+    float t = clamp((log(max(r, 1e-6)) / log(10.0) + 6.0) / 6.0, 0.0, 1.0);
+    return mix(vec3(0.1, 0.2, 0.9), vec3(0.95, 0.1, 0.1), t);
+}
+
+// sprite.frag's colour of particle i's disc
+vec4 shade(ivec2 t, vec3 v_normal, vec3 v_to_eye)
+{
+    if (u_mode > 1.5) {
+        float F = texelFetch(u_repulsion, t, 0).w;
+        return F < 0.0 ? vec4(0.6, 0.6, 0.6, 1.0)
+                       : vec4(mix(vec3(0.1, 0.2, 0.9), vec3(0.95, 0.1, 0.1), clamp(F / u_density_ref, 0.0, 1.0)), 1.0);
+    }
+    if (u_mode > 0.5) {
+        float F = texelFetch(u_velocity, t, 0).w;
+        return vec4(residual_colour(abs(F - u_threshold) / u_threshold), 1.0);
+    }
+    vec3 n = dot(v_normal, v_normal) > 0.0 ? normalize(v_normal) : v_to_eye;
+    if (dot(n, v_to_eye) < 0.0) n = -n;
+    float diff = max(dot(n, u_light_dir), 0.0);
+    vec3 hv = normalize(u_light_dir + v_to_eye);
+    float spec = pow(max(dot(n, hv), 0.0), 32.0);
+    return vec4(u_colour * (0.25 + 0.75 * diff) + vec3(0.35 * spec), 1.0);
+}
+
 void main()
 {
     int i = int(gl_GlobalInvocationID.x);
     if (i >= u_count) return;
     vec4 p = texelFetch(u_position, texel(i), 0);
     if (mod(p.w, 4.0) == 1.0) return;                          // lost
-    vec3 n = texelFetch(u_normal, texel(i), 0).xyz;
+    ivec2 t = texel(i);
+    vec3 n = texelFetch(u_normal, t, 0).xyz;
     vec3 to_eye = normalize(u_eye - p.xyz);
     if (dot(n, n) > 0.0 && dot(n, to_eye) < -0.2) return;      // back-facing (sprite.vert)
     vec4 c = u_projection * u_view * vec4(p.xyz, 1.0);
@@ -63,56 +92,25 @@ void main()
     ivec2 lo = max(ivec2(floor(w - half_size - 0.5)) + 1, ivec2(0));
     ivec2 hi = min(ivec2(floor(w + half_size - 0.5)), u_target_size - 1);
     float r2 = half_size * half_size;
+#if SP_STAGE == 2
+    vec4 colour = shade(t, n, to_eye);
+#endif
     for (int y = lo.y; y <= hi.y; ++y) {
         for (int x = lo.x; x <= hi.x; ++x) {
             vec2 d = vec2(x, y) + 0.5 - w;
             if (dot(d, d) > r2) continue;                      // sprite.frag's discard
             uint at = uint(y * u_target_size.x + x);
 #if SP_STAGE == 0
-            atomicMin(depth_key[at], key);
-#else
+            if (key < depth_key[at]) atomicMin(depth_key[at], key);   // an atomic only where it may win
+#elif SP_STAGE == 1
             if (depth_key[at] == key) atomicMin(index_key[at], uint(i));
-#endif
-        }
-    }
-}
 #else
-vec3 residual_colour(float r)
-{
-    float t = clamp((log(max(r, 1e-6)) / log(10.0) + 6.0) / 6.0, 0.0, 1.0);
-    return mix(vec3(0.1, 0.2, 0.9), vec3(0.95, 0.1, 0.1), t);
-}
-
-void main()
-{
-    ivec2 px = ivec2(gl_GlobalInvocationID.xy);
-    if (any(greaterThanEqual(px, u_target_size))) return;
-    uint at = uint(px.y * u_target_size.x + px.x);
-    uint idx = index_key[at];
-    vec4 result = u_background;
-    if (idx != EMPTY) {
-        ivec2 t = texel(int(idx));
-        vec3 p = texelFetch(u_position, t, 0).xyz;
-        vec3 v_normal = texelFetch(u_normal, t, 0).xyz;
-        vec3 v_to_eye = normalize(u_eye - p);
-        if (u_mode > 1.5) {
-            float F = texelFetch(u_repulsion, t, 0).w;
-            result = F < 0.0 ? vec4(0.6, 0.6, 0.6, 1.0)
-                             : vec4(mix(vec3(0.1, 0.2, 0.9), vec3(0.95, 0.1, 0.1), clamp(F / u_density_ref, 0.0, 1.0)), 1.0);
-        } else if (u_mode > 0.5) {
-            float F = texelFetch(u_velocity, t, 0).w;
-            result = vec4(residual_colour(abs(F - u_threshold) / u_threshold), 1.0);
-        } else {
-            vec3 n = dot(v_normal, v_normal) > 0.0 ? normalize(v_normal) : v_to_eye;
-            if (dot(n, v_to_eye) < 0.0) n = -n;
-            float diff = max(dot(n, u_light_dir), 0.0);
-            vec3 hv = normalize(u_light_dir + v_to_eye);
-            float spec = pow(max(dot(n, hv), 0.0), 32.0);
-            result = vec4(u_colour * (0.25 + 0.75 * diff) + vec3(0.35 * spec), 1.0);
+            if (index_key[at] == uint(i)) {
+                imageStore(u_target, ivec2(x, y), colour);
+                depth_key[at] = EMPTY;
+                index_key[at] = EMPTY;
+            }
+#endif
         }
     }
-    imageStore(u_target, px, result);
-    depth_key[at] = EMPTY;
-    index_key[at] = EMPTY;
 }
-#endif
