@@ -47,6 +47,7 @@ options that leave it, each with the rules it breaks.
 """
 import io
 import re
+from pathlib import Path
 from dataclasses import dataclass
 
 import pcpp
@@ -83,6 +84,16 @@ OPTIONS = {
                           "rules": {"blend-fp16"}},
     "rgba16f state": {"switch": "[surface] format = \"rgba16f\"", "scene": ("surface.format", "rgba16f"),
                       "code": "csrc/surfpart.h", "rules": {"vertex-texture-format"}},
+    # compute shaders (GL 4.3): not a vs_3_0/ps_3_0 stage at all; the checker
+    # reads their text (every SP_STAGE) for the source rules they break
+    "compute pass 1": {"switch": "[effects.repulsion] pass1 = \"compute\" (DEVIATIONS N-COMPUTE-PASS1)",
+                       "scene": ("effects.repulsion.pass1", "compute"), "code": "glsl/pass1.comp",
+                       "compute": "pass1.comp",
+                       "rules": {"integer-ops", "integer-types", "integer-texture-access"}},
+    "compute render": {"switch": "[camera] rasteriser = \"compute\" (DEVIATIONS N-COMPUTE-RENDER)",
+                       "scene": ("camera.rasteriser", "compute"), "code": "glsl/raster.comp",
+                       "compute": "raster.comp",
+                       "rules": {"integer-ops", "integer-types", "integer-texture-access"}},
     "lookup benchmark": {"switch": "bench lookups (glsl/bench_lookup.frag; SP_FETCH 1: texelFetch)",
                          "scene": None, "code": "glsl/bench_lookup.frag",
                          "rules": {"integer-ops", "integer-types", "integer-texture-access"}},
@@ -277,6 +288,14 @@ def _loop_depths(toks, funcs):
         return best
 
     return depth_of("main")
+
+
+def compute_source(ctx, name, stage, defines=""):
+    """The text csrc/compute.c compiles for stage `stage` of a compute
+    shader (its header, then the file; compute shaders take no #include)."""
+    head = (f"#version 430 core\n#define SP_STAGE {stage}\n#define SP_LOCAL_X 64\n#define SP_LOCAL_Y 1\n"
+            f"{defines}\n#line 1\n")
+    return head + (Path(ctx.info()["glsl_dir"]) / name).read_text()
 
 
 def check_source(source, stage):

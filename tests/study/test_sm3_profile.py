@@ -145,6 +145,23 @@ def _build_option(ctx, name, rest_atoms):
     return ctx.programs()
 
 
+def _build_compute_option(ctx, name, rest_atoms):
+    """Runs a compute option for real (pass 1 or the render)."""
+    with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as h:
+        h.build(rest_atoms)
+        s = Surface(ctx, particle_count=256)
+        s.set_hash(h)
+        s.seed(rest_atoms)
+        s.step(1)
+        nb = Neighbours(s, resolution=64, pass1="compute" if name == "compute pass 1" else "points")
+        nb.set_bounds_from_atoms(rest_atoms, margin=4.0)
+        nb.step()
+        s.render_texture(Camera(eye=(0, 0, 45), rasteriser="compute" if name == "compute render" else "sprites"),
+                         32, 32)
+        nb.release()
+        s.release()
+
+
 @pytest.mark.parametrize("name", list(P.OPTIONS))
 def test_each_option_outside_the_profile_breaks_its_rules(fresh_ctx, rest_atoms, name):
     """Each measured option outside the profile is built for real and breaks
@@ -153,8 +170,16 @@ def test_each_option_outside_the_profile_breaks_its_rules(fresh_ctx, rest_atoms,
     the departure."""
     opt = P.OPTIONS[name]
     found = []
-    for r in _build_option(fresh_ctx, name, rest_atoms):
-        found += P.check_record(fresh_ctx, r)
+    if opt.get("compute"):
+        if not fresh_ctx.info()["compute"]:
+            pytest.skip("the context has no GL 4.3 compute")
+        _build_compute_option(fresh_ctx, name, rest_atoms)
+        for stage in range(3):
+            found += P.check_source(P.compute_source(fresh_ctx, opt["compute"], stage,
+                                                     "#define SP_TARGET_FORMAT rgba8"), "frag")
+    else:
+        for r in _build_option(fresh_ctx, name, rest_atoms):
+            found += P.check_record(fresh_ctx, r)
     assert _rules(found) == opt["rules"], [str(v) for v in found]
     assert P.MARK in (paths.ROOT / opt["code"]).read_text()
     if opt["scene"]:
