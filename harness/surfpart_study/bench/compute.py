@@ -36,6 +36,11 @@ RENDER_TARGET = 1.0 / 3.0     # the compute render at most 1/3 of the sprite ren
 PIPELINE_TARGET_FPS = 24.0
 TABLE1_TARGET_FPS = 46.38     # Table 3's best, the Table-1 set-up
 
+def counts_for(quick):
+    """The particle counts of the side-by-side rows."""
+    return (4096,) if quick else (16384, 65536, 262144)
+
+
 # (label, overrides): the paths of the pipeline side by side
 PATHS = (
     ("faithful (scatter, points, sprites)", {"effects.repulsion.search": "scatter"}),
@@ -219,11 +224,11 @@ def pipeline_rows(ctx, base_scene, counts, reps, steps, sizes, quality, summaris
                 rows.append(row)
             for r in rows[-len(paths):]:
                 r["point_floor_ms"] = r["point_passes"] * (floor1 or 0.0)
-                r["ceiling_fps"] = 1e3 / r["point_floor_ms"] if r["point_floor_ms"] > 0 else float("inf")
+                r["ceiling_fps"] = 1e3 / r["point_floor_ms"] if r["point_floor_ms"] > 0 else ""   # no point pass
                 r["ratio_to_floor"] = r["passes_ms"] / r["point_floor_ms"] if r["point_floor_ms"] > 0 else ""
                 log(f"{n} particles, {r['path']}: {r['fps']:.2f} fps ({r['passes_ms']:.1f} ms; pass 1 "
                     f"{r['pass1_ms']:.1f}, pass 2 {r['pass2_ms']:.1f}, render {r['render_ms']:.1f}), recall "
-                    f"{r['recall']:.3f}, density cv {r['density_cv']:.3f}; {r['point_passes']} point passes, "
+                    f"{r['recall']:.3f}, density cv {r['density_cv']:.3f}; {r['point_passes']} point pass(es), "
                     f"floor {r['point_floor_ms']:.1f} ms", flush=True)
         finally:
             for p in pipes.values():

@@ -14,6 +14,7 @@ import numpy as np
 
 from surfpart.image import to_uint8
 from surfpart_study import plots
+from . import compute
 from .common import (SETTLE, SPRITE, camera_for, header, markdown_table, open_context, out_dir, plt, renderer_line,
                      repeats_for, rest_atoms, settled, time_interleaved, write_csv)
 
@@ -53,6 +54,10 @@ def run(out, backend=None, quick=False, repeats=None):
                   "render_rgba16f": "render into RGBA16F",
                   "render_rgba8": "render into RGBA8",
                   "both_rgba8": "constraint + render into RGBA8"}
+        if ctx.info()["compute"]:       # the render by compute (bench/compute.py; N-COMPUTE-RENDER)
+            cfns, clabels = compute.constraint_fns(surf, cam, targets["rgba8"])
+            fns.update(cfns)
+            labels.update(clabels)
         rows = time_interleaved(ctx, fns, reps)
         for k, v in rows.items():
             v.label = labels[k]
@@ -66,6 +71,8 @@ def run(out, backend=None, quick=False, repeats=None):
         ref8 = to_uint8(render(cam).read())
         image_diff = {f: int(np.abs(to_uint8(surf.render_into(cam, t).read()).astype(int) - ref8).max())
                       for f, t in targets.items()}
+        compute_lines = compute.constraint_report(surf, cam, targets["rgba8"], {k: v.median for k, v in rows.items()}) \
+            if "render_compute_rgba8" in rows else []
 
     t = {k: v.median for k, v in rows.items()}
     csv_rows = []
@@ -121,6 +128,7 @@ def run(out, backend=None, quick=False, repeats=None):
           "point sprite, which llvmpipe does on the CPU, not the vertex shader (see DEVIATIONS "
           "N-RENDER-1 for quads instead of points). The constraint pass is a fragment shader "
           "over a 256x256 state texture.", ""]
+    L += compute_lines
     (out / "report.md").write_text("\n".join(L))
 
     p = plt()

@@ -16,6 +16,7 @@ from surfpart_study import plots
 from surfpart_study import reference as ref
 from surfpart_study.measures import density_cv
 from . import common as C
+from . import compute
 from .common import markdown_table, write_csv
 from surfpart.neighbours import project_pixels
 from surfpart.pipeline import Pipeline
@@ -260,6 +261,12 @@ def run(out, backend=None, quick=False, repeats=None):
             print(f"{name}: {r['fps']:.2f} fps (thesis {thesis_fps:g})", flush=True)
         search_counts = counts[:1] if quick else counts
         searched = search_rows(ctx, search_counts, reps, steps)
+        # the compute options side by side (bench/compute.py; N-COMPUTE-*): GL 4.3 contexts only
+        compute_lines = compute.pipeline_section(
+            ctx, out, lambda n, s: default_scene(**{"surface.particle_count": n, "scene.settle_steps": s}),
+            compute.counts_for(quick), reps, steps,
+            {**AUTO_SIZES, "effects.repulsion.enabled": True, "effects.dispersion": True},
+            lambda pipe: _quality_row(pipe, pipe.scene), summarise) if ctx.info()["compute"] else []
         L = C.header(ctx, "The full pipeline per pass (Figure 16)",
                      f"scenes/default.toml (100 rest atoms, method A, cell 1.5, hash 6067) with "
                      f"[effects.repulsion] (damping 1) and [effects.dispersion] (every 0.5 s, factor 0.5) "
@@ -324,6 +331,7 @@ def run(out, backend=None, quick=False, repeats=None):
                  f"{1e3 / (r['passes_ms'] - r['render_ms']):.1f} fps.")
     L.append("")
     L += search_report(searched, max(search_counts))
+    L += compute_lines
     (out / "report.md").write_text("\n".join(L))
 
     plt = C.plt()
