@@ -153,7 +153,7 @@ def test_effect_defaults_filled_and_only_enabled_kept():
     r = sc.effects["repulsion"]
     assert r == {"enabled": True, "strength": 2.0, "radius": "auto", "damping": 1.0, "resolution": "auto",
                  "tangential": True, "rotate_projection": True, "speed_limit": True, "own_pixel": True,
-                 "accumulate": "fp16", "layers": 1, "search": "scatter"}
+                 "accumulate": "fp16", "layers": 1, "search": "scatter", "pass1": "points"}
     assert sc.effects["gravity"]["g"] == [0.0, -9.8, 0.0]
     assert not sc.enabled("sph")
 
