@@ -33,6 +33,7 @@ struct sp_surface {
     float sphere_radius, cell_volume, cells_merged;
     /* probes for components no particle has found (csrc/adapt.c) */
     sp__probe probe;              /* probe.desc.probes_per_step 0: off */
+    struct sp__render_cs *render_cs; /* camera.rasteriser = compute (csrc/compute_render.c); else NULL */
 };
 
 /* u_state_size and u_count of particle_state.glsl. */

@@ -15,6 +15,7 @@ import numpy as np
 from surfpart_study import reference as ref
 from surfpart_study.measures import density_cv
 from . import common as C
+from . import compute
 from .common import markdown_table
 from surfpart.neighbours import project_pixels
 from surfpart.pipeline import Pipeline
@@ -260,7 +261,13 @@ def run(out, backend=None, quick=False, repeats=None):
             print(f"{name}: {r['fps']:.2f} fps (thesis {thesis_fps:g})", flush=True)
         search_counts = counts[:1] if quick else counts
         searched = search_rows(ctx, search_counts, reps, steps)
-        return searched, search_counts
+        # the compute options side by side (bench/compute.py; N-COMPUTE-*): GL 4.3 contexts only
+        compute_lines = compute.pipeline_section(
+            ctx, out, lambda n, s: default_scene(**{"surface.particle_count": n, "scene.settle_steps": s}),
+            compute.counts_for(quick), reps, steps,
+            {**AUTO_SIZES, "effects.repulsion.enabled": True, "effects.dispersion": True},
+            lambda pipe: _quality_row(pipe, pipe.scene), summarise) if ctx.info()["compute"] else []
+        return searched, search_counts, compute_lines
 
     return C.report(out, backend, "The full pipeline per pass (Figure 16)",
                     f"scenes/default.toml (100 rest atoms, method A, cell 1.5, hash 6067) with "
@@ -274,7 +281,7 @@ def run(out, backend=None, quick=False, repeats=None):
                     measure, lambda res: _write(rows, *res, counts), lambda res: _plot(rows))
 
 
-def _write(rows, searched, search_counts, counts):
+def _write(rows, searched, search_counts, compute_lines, counts):
     keys = ["particles", "sizes", "resolution", "effects", "sprite_radius", "h_p", "constraint_ms",
             "repulsion_search_ms", "repulsion_integrate_ms", "dispersion_ms", "render_ms",
             "hash_build_and_upload_ms", "passes_ms", "fps", "readback_ms", "fps_with_readback", "recall",
@@ -327,6 +334,7 @@ def _write(rows, searched, search_counts, counts):
                  f"{1e3 / (r['passes_ms'] - r['render_ms']):.1f} fps.")
     L.append("")
     L += search_report(searched, max(search_counts))
+    L += compute_lines
     return {"pipeline.csv": rows, "search.csv": searched}, L
 
 
