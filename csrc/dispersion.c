@@ -37,6 +37,9 @@ sp_result sp_neighbours_disperse(sp_neighbours *n)
      * j's normal (0: Figure 37's tangent plane, as printed) */
     float tilt = n->desc.tangent_plane_dispersion ? 0.0f : SP_DISPERSION_TILT;
     sp_program_set_float(p, "u_tilt", 1, &tilt);
+    /* 1: onto j itself (3.3.3's original placement, Figure 37's comparison) */
+    float exact = n->desc.dispersion_exact ? 1.0f : 0.0f;
+    sp_program_set_float(p, "u_exact", 1, &exact);
     sp_program_set_texture(p, "u_position", 0, s->position[s->cur]);
     sp_program_set_texture(p, "u_normal", 1, s->normal);
     sp_program_set_texture(p, "u_repulsion", 2, s->repulsion);

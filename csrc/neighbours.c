@@ -56,7 +56,8 @@ sp_result sp_neighbours_create(sp_surface *surface, const sp_neighbours_desc *de
         {"keep_normal", d.keep_normal}, {"fixed_projection", d.fixed_projection},
         {"accumulate_fp32", d.accumulate_fp32}, {"no_speed_limit", d.no_speed_limit},
         {"front_particle_reads", d.front_particle_reads},
-        {"tangent_plane_dispersion", d.tangent_plane_dispersion}};
+        {"tangent_plane_dispersion", d.tangent_plane_dispersion},
+        {"dispersion_exact", d.dispersion_exact}};
     for (size_t i = 0; i < sizeof flags / sizeof *flags; ++i)
         if (flags[i].v != 0 && flags[i].v != 1)
             return sp__fail(SP_ERR_INVALID_ARGUMENT, "%s = %d: must be 0 or 1", flags[i].name, flags[i].v);

@@ -615,6 +615,10 @@ typedef struct sp_neighbours_desc {
                                 pass 1 stored there (3.6.4 as printed); 0: only its own (N-NEIGH-1) */
     int tangent_plane_dispersion; /* 1: a dispersed particle goes to j's tangent plane at h'
                                 (Figure 37 as printed); 0: tilted into the surface (N-DISP-1) */
+    int dispersion_exact;    /* 1: a dispersed particle goes exactly onto its comparison particle j
+                                (the original method of 3.3.3 that Figure 37 improves on, for
+                                Figure 37's comparison; inside the Shader Model 3.0 profile);
+                                0: onto j's influence boundary, the default (Figure 37, N-DISP-1) */
     int search;              /* sp_neighbour_search; default 0, the scatter pass of 3.6.4 */
     int layers;              /* depth-peeled pass-1 layers K in [1, 4], default 1 (3.6.4's single
                                 image): layer k holds the front-most particle of each pixel that

@@ -6,7 +6,8 @@
 // The offset from j is a random tangent direction tilted into the surface
 // (-u_tilt n_j, 0.5 by default), so the new place has F > 0 and the
 // constraint pulls it back onto the surface (DEVIATIONS N-DISP-1); u_tilt 0
-// is Figure 37 as printed (j's tangent plane at h'). A particle whose
+// is Figure 37 as printed (j's tangent plane at h'); u_exact 1 puts i exactly
+// onto j (3.3.3's original placement, the comparison of Figure 37). A particle whose
 // density is unknown (hidden in pass 1), or that draws itself, stays.
 // Random numbers: a float hash of (index, event, seed), the same on every
 // run on one renderer (determinism), no integer operations.
@@ -22,6 +23,7 @@ uniform float u_factor;      // of c W(0, h')
 uniform float u_event;       // event counter
 uniform float u_seed;
 uniform float u_tilt;        // of -n_j in the offset direction (N-DISP-1)
+uniform float u_exact;       // 1: onto j itself (the original placement Figure 37 improves on)
 
 layout(location = 0) out vec4 o_position;
 layout(location = 1) out vec4 o_repulsion;
@@ -54,6 +56,7 @@ void main()
     vec3 t1 = dot(nj, nj) > 0.0 ? normalize(cross(nj, a)) : vec3(1.0, 0.0, 0.0);
     vec3 t2 = cross(nj, t1);
     vec3 dir = normalize(cos(phi) * t1 + sin(phi) * t2 - u_tilt * nj);
-    o_position = vec4(pj.xyz + u_radius * dir, 0.0);
+    // u_exact 1: exactly onto j (the offset scaled by 0, float only: no branch on an int)
+    o_position = vec4(pj.xyz + (1.0 - u_exact) * u_radius * dir, 0.0);
     o_repulsion = vec4(0.0, 0.0, 0.0, -1.0);
 }

@@ -208,6 +208,7 @@ class NeighboursDesc(C.Structure):
         ("no_speed_limit", C.c_int),
         ("front_particle_reads", C.c_int),
         ("tangent_plane_dispersion", C.c_int),
+        ("dispersion_exact", C.c_int),
         ("search", C.c_int),
         ("layers", C.c_int),
         ("zero_is_value", C.c_uint),

@@ -45,6 +45,9 @@ class Neighbours(_lib.Releasable):
     front particle's where another hides it, 3.6.4 as printed);
     dispersion_tangent_plane: a dispersed particle goes to j's tangent plane
     (Figure 37 as printed) instead of a place tilted into the surface;
+    dispersion_placement: "boundary" (on j's influence boundary, Figure 37:
+    the default) or "exact" (exactly onto j, the original placement of 3.3.3
+    that Figure 37 improves on);
     search: "scatter" (pass 2 of 3.6.4, blended sprites: the faithful
     default) or "gather" (each particle sums its neighbours in the pass-1
     image itself and integrates Eq 47 in the same pass; no
@@ -54,12 +57,17 @@ class Neighbours(_lib.Releasable):
 
     ACCUMULATE = ("fp16", "fp32")
     SEARCH = ("scatter", "gather")
+    PLACEMENT = ("boundary", "exact")   # dispersion's new place (Figure 37)
 
     def __init__(self, surface, resolution=None, radius=None, strength=None, damping=None, tangential=True,
                  rotate_projection=True, dispersion_factor=None, max_speed=None, seed=1, accumulate="fp16",
-                 speed_limit=True, own_pixel=True, dispersion_tangent_plane=False, search="scatter", layers=None):
+                 speed_limit=True, own_pixel=True, dispersion_tangent_plane=False, search="scatter", layers=None,
+                 dispersion_placement="boundary"):
         if accumulate not in self.ACCUMULATE:
             raise InvalidArgumentError(f"accumulate = {accumulate!r}: must be one of {self.ACCUMULATE}")
+        if dispersion_placement not in self.PLACEMENT:
+            raise InvalidArgumentError(f"dispersion_placement = {dispersion_placement!r}: must be one of "
+                                       f"{self.PLACEMENT}")
         if search not in self.SEARCH:
             raise InvalidArgumentError(f"search = {search!r}: must be one of {self.SEARCH}")
         if layers is not None:
@@ -77,6 +85,7 @@ class Neighbours(_lib.Releasable):
         d.no_speed_limit = int(not speed_limit)
         d.front_particle_reads = int(not own_pixel)
         d.tangent_plane_dispersion = int(bool(dispersion_tangent_plane))
+        d.dispersion_exact = int(dispersion_placement == "exact")
         d.search = self.SEARCH.index(search)
         self.search = search
         self.surface = surface

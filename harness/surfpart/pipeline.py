@@ -130,7 +130,8 @@ class Pipeline(_lib.Releasable):
                 rotate_projection=r["rotate_projection"], dispersion_factor=disp.get("factor"), seed=self.seed,
                 accumulate=r["accumulate"], speed_limit=r["speed_limit"], own_pixel=r["own_pixel"],
                 search=r["search"], layers=r["layers"],
-                dispersion_tangent_plane=not disp.get("tilt_inward", True))
+                dispersion_tangent_plane=not disp.get("tilt_inward", True),
+                dispersion_placement=disp.get("placement", "boundary"))
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
         # -- probes for components no particle has found (N-PROBE-1)
