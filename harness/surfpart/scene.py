@@ -652,7 +652,11 @@ EFFECTS = {
     "dispersion": {**_ON, "interval": Float(0.5, **_POS),
                    "factor": CFloat("sp_neighbours_desc", "dispersion_factor", doc="Eq 48 (Figure 36)"),
                    "tilt_inward": Bool(True, doc="the new place tilted into the surface (N-DISP-1); "
-                                                 "false: j's tangent plane, Figure 37 as printed")},
+                                                 "false: j's tangent plane, Figure 37 as printed"),
+                   "placement": Choice("boundary", ("boundary", "exact"),
+                                       doc="the new place: on the comparison particle's influence boundary "
+                                           "(Figure 37, the default) or exactly onto it (3.3.3's original "
+                                           "placement that Figure 37 improves on)")},
     "monopole": dict(_ON),
     # 4.2, beyond the thesis: probes for the parts of the surface
     # no particle has found (surfpart.probes, csrc/adapt.c, N-PROBE-1)
