@@ -26,7 +26,8 @@ from surfpart_study.reference import SurfaceParams
 
 __all__ = [
     "surface_residual", "density_evenness", "recall", "ortho", "clip_matrix",
-    "front_most", "hidden_fraction", "surface_samples", "coverage",
+    "front_most", "hidden_fraction", "surface_samples", "coverage", "tangential_speed", "density_at",
+    "dispersion_change",
 ]
 
 
@@ -344,3 +345,81 @@ def plane_particles(n_side=24, spacing=0.31, jitter=0.05, seed=0):
     p[:, 2] = rng.uniform(-0.02, 0.02, len(p))
     return p.astype(np.float32)
 
+
+
+# =========================================================================== 3.7.3-3.7.4: motion
+
+def tangential_speed(p0, p1, normals, dt, status=None, drift=None):
+    """Restlessness (3.7.3: a high repulsion force "makes particles restless"):
+    the mean speed of the particles along the surface between two states,
+    |(I - n n^T)(p1 - p0 - drift)| / dt per particle, n the unit normal at p0
+    (the particle's own, from the constraint pass), drift the common motion
+    (the atoms' mean displacement over the same dt; none by default).
+    Particles lost (status 1) or non-finite in either state are left out.
+    Returns dict(mean, median, p90, n) in units per second (NaN if none)."""
+    a = np.asarray(p0, np.float64).reshape(-1, 3)
+    b = np.asarray(p1, np.float64).reshape(-1, 3)
+    nrm = np.asarray(normals, np.float64).reshape(-1, 3)
+    d = b - a - (0.0 if drift is None else np.asarray(drift, np.float64).reshape(-1, 3))
+    ln = np.linalg.norm(nrm, axis=1)
+    ok = np.isfinite(d).all(axis=1) & np.isfinite(nrm).all(axis=1) & (ln > 0)
+    if status is not None:
+        for s in (status if isinstance(status, (tuple, list)) else (status,)):
+            ok &= np.asarray(s) != 1
+    if not ok.any():
+        nan = float("nan")
+        return dict(mean=nan, median=nan, p90=nan, n=0)
+    n = nrm[ok] / ln[ok, None]
+    dk = d[ok]
+    t = dk - np.einsum("nd,nd->n", dk, n)[:, None] * n
+    v = np.linalg.norm(t, axis=1) / float(dt)
+    return dict(mean=float(v.mean()), median=float(np.median(v)), p90=float(np.percentile(v, 90)),
+                n=int(ok.sum()))
+
+
+def density_at(points, particles, h_p, strength=1.0, exclude=None, self_term=True):
+    """sigma of Eq 45 at arbitrary points (float64, exact pair search): c
+    sum_k W_spiky(|z - p_k|, h') over the particles, the particle indices in
+    `exclude` (one per point, -1 for none) left out, plus the self term c W(0,
+    h') of a particle standing at z (N-REF-2) when self_term."""
+    z = np.asarray(points, np.float64).reshape(-1, 3)
+    p = np.asarray(particles, np.float64).reshape(-1, 3)
+    lists = cKDTree(p).query_ball_point(z, float(h_p))
+    out = np.zeros(len(z))
+    ex = np.full(len(z), -1) if exclude is None else np.asarray(exclude).reshape(-1)
+    for i, js in enumerate(lists):
+        js = np.asarray([j for j in js if j != ex[i]], np.int64)
+        if js.size:
+            r = np.linalg.norm(p[js] - z[i], axis=1)
+            out[i] = float(ref.W_spiky(r, h_p).sum())
+    w0 = float(ref.W_spiky(0.0, h_p)) if self_term else 0.0
+    return float(strength) * (out + w0)
+
+
+def dispersion_change(before, after, h_p, strength=1.0, moved_tol=1e-6):
+    """Figure 37's measure of one dispersion event: for each particle i that
+    the event moved from x (its place in `before`) to y (in `after`), the
+    density difference Delta sigma(x, y) = sigma(x) - sigma(y) before the move
+    and sigma(y) - sigma(x) after it, each sigma the density a particle at
+    that place has (Eq 45 with its self term, i itself left out: at x before
+    and at y after that is i's own density), the other particles as in
+    `before` or `after`. 3.7.4: placing i exactly onto
+    its comparison particle can leave a larger difference after the move
+    than before; the influence boundary less. Returns dict(moved, before
+    (mean Delta), after (mean |Delta after|), ratio (mean of |after| /
+    before), worse (fraction with |after| > before))."""
+    a = np.asarray(before, np.float64).reshape(-1, 3)
+    b = np.asarray(after, np.float64).reshape(-1, 3)
+    mv = np.nonzero(np.linalg.norm(b - a, axis=1) > moved_tol)[0]
+    if mv.size == 0:
+        nan = float("nan")
+        return dict(moved=0, before=nan, after=nan, ratio=nan, worse=nan)
+    x, y = a[mv], b[mv]
+    # i itself is excluded everywhere: the self term stands for it
+    d0 = density_at(x, a, h_p, strength, exclude=mv) - density_at(y, a, h_p, strength, exclude=mv)
+    d1 = density_at(y, b, h_p, strength, exclude=mv) - density_at(x, b, h_p, strength, exclude=mv)
+    keep = d0 > 0
+    r = np.abs(d1[keep]) / d0[keep]
+    return dict(moved=int(mv.size), before=float(d0.mean()), after=float(np.abs(d1).mean()),
+                ratio=float(r.mean()) if r.size else float("nan"),
+                worse=float(np.mean(np.abs(d1) > d0)))
