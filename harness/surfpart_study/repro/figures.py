@@ -13,6 +13,7 @@ Figure 29 4096, Figures 33-35 the level-of-detail scenes' own 65536 / 16384
 / 4096. --quick shrinks all of them for the test suite's smoke run.
 """
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,7 @@ from surfpart.gl import Context
 from surfpart.image import write_png
 from surfpart_study import measures
 from surfpart_study import reference as ref
+from surfpart_study.bench.common import load_average, machine_line
 
 from .figure import Figure, pipe as _pipe, run_for as _run_for, scene as _scene
 from .figures_approx import fig44_45
@@ -135,16 +137,21 @@ FIGURES = (fig22, fig26_28, fig29_30, fig31_32_38_39, fig33_35, fig36_37, fig44_
 def repro_figures(out, backend=None, quick=False, only=None):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    figs = []
+    figs, took = [], {}
     with Context(backend=backend) as ctx:
         for fn in FIGURES:
             if only and fn.__name__ not in only:
                 continue
+            t0 = time.perf_counter()
             r = fn(ctx, out, quick)
             figs.extend(r if isinstance(r, list) else [r])
+            took[fn.__name__] = time.perf_counter() - t0
+            print(f"{fn.__name__}: {took[fn.__name__]:.0f} s", flush=True)
         renderer = ctx.renderer
     lines = ["# Thesis figures, reproduced", "",
-             f"Renderer: {renderer}. {'Quick (reduced) sizes.' if quick else ''}", ""]
+             f"Renderer: {renderer}. {'Quick (reduced) sizes.' if quick else ''}", "",
+             "Run time: " + ", ".join(f"{k} {v:.0f} s" for k, v in took.items())
+             + f" (total {sum(took.values()):.0f} s; {machine_line()}, load average {load_average()} at the end)", ""]
     rows = []
     for f in sorted(figs, key=lambda f: int(f.number)):
         lines += [f"## Figure {f.number}", "", f"> {f.caption}", "",
