@@ -24,6 +24,7 @@ from surfpart_study import measures
 from surfpart_study import reference as ref
 from surfpart_study.bench.common import load_average, machine_line
 
+from . import verdicts
 from .figure import Figure, pipe as _pipe, run_for as _run_for, scene as _scene
 from .figures_approx import fig44_45
 from .figures_bullet import fig31_32_38_39
@@ -134,6 +135,29 @@ def fig29_30(ctx, out, q):
 FIGURES = (fig22, fig26_28, fig29_30, fig31_32_38_39, fig33_35, fig36_37, fig44_45)
 
 
+# The corrections (docs/DEVIATIONS.md, "The two variants") that bound the
+# motion each dynamic figure shows: where the thesis variant reproduces a
+# claim better than the corrected default, the report names them.
+CORRECTIONS = {
+    "Figure 26": "N-NEIGH-3 (|P_repulsion| clamped to 0.25 h' / dt), N-REF-5 (damping 1/s), N-REF-6 (tangential part)",
+    "Figure 27": "N-NEIGH-3, N-REF-5, N-REF-6", "Figure 28": "N-NEIGH-3, N-REF-5, N-REF-6",
+    "Figure 31": "N-REF-4 (the correction bounded to 0.5 units a step), N-NEIGH-3",
+    "Figure 32": "N-REF-4, N-NEIGH-3", "Figure 36": "N-DISP-1 (the new place tilted into the surface), N-NEIGH-3",
+    "Figure 37": "N-DISP-1, N-NEIGH-3", "Figure 38": "N-DISP-1, N-NEIGH-3, N-REF-5",
+    "Figure 39": "N-DISP-1, N-NEIGH-3, N-REF-5"}
+
+
+def variant_note(row):
+    """A line for a row whose thesis variant reproduces more than the
+    corrected default (from the row's per-variant verdicts)."""
+    by = dict(x.split(": ", 1) for x in row["ours"].get("verdicts", "").split(", ") if ": " in x)
+    order = verdicts.VERDICTS
+    if "thesis" in by and "corrected" in by and order.index(by["thesis"]) < order.index(by["corrected"]):
+        return (f"The thesis variant shows this ({by['thesis']}; corrected: {by['corrected']}): the corrections "
+                f"that bound it are {CORRECTIONS.get(row['result'], 'those of docs/DEVIATIONS.md')}.")
+    return ""
+
+
 def repro_figures(out, backend=None, quick=False, only=None):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -164,6 +188,9 @@ def repro_figures(out, backend=None, quick=False, only=None):
         for r in f.rows:
             lines += [f"Scorecard ({r['result']}, {r['section']}): **{r['verdict']}**"
                       + (f"; {r['cause']}" if r["cause"] else ""), ""]
+            note = variant_note(r)
+            if note:
+                lines += [note, ""]
         rows += f.rows
         if f.notes:
             lines += [f.notes, ""]

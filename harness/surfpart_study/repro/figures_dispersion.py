@@ -109,9 +109,13 @@ def fig36_37(ctx, out, q):
         rest = {t: res[v, t][0].mean("restless", 0.5) for t, _, _ in RUNS}
         o36[v] = (f"density cv at 2 s: off {cv['off']:.3f}, 1.0 {cv['1.0']:.3f}, 0.5 {cv['0.5']:.3f} (start "
                   f"{res[v, 'off'][0].rows[0]['density_cv']:.3f}); restless off {rest['off']:.3g}/s, 0.5 "
-                  f"{rest['0.5']:.3g}/s")
+                  f"{rest['0.5']:.3g}/s; moves at 1.0: {res[v, '1.0'][1]['moves']}, at 0.5: "
+                  f"{res[v, '0.5'][1]['moves']}")
+        # c W(0, h') "too high; the density is not distributed much better than
+        # without": in full, cv(1.0) stays above 0.8 cv(off); in direction, above cv(0.5)
+        near_off = max(1.0, 0.8 * cv["off"] / cv["0.5"]) if cv["0.5"] > 0 else 1.0
         c36[v] = [("density cv off / at 0.5", cv["off"], cv["0.5"], 1.25),
-                  ("density cv at 1.0 / at 0.5", cv["1.0"], cv["0.5"], 1.1),
+                  ("density cv at 1.0 / at 0.5 (1.0 near off: 0.8 cv off)", cv["1.0"], cv["0.5"], near_off),
                   ("restlessness at 0.5 / off", rest["0.5"], rest["off"], 1.0)]
         b, e = res[v, "0.5"][1], res[v, "0.5_exact"][1]
         o37[v] = (f"|Delta sigma after| / Delta sigma before, mean over the moves: boundary {b['ratio']:.3f} "
@@ -120,11 +124,14 @@ def fig36_37(ctx, out, q):
                   f"{rest['0.5_exact']:.3g}/s")
         c37[v] = [("Delta sigma change exact / boundary", e["ratio"], b["ratio"], 1.25),
                   ("restlessness exact / boundary", rest["0.5_exact"], rest["0.5"], 1.0)]
+    cause36 = ("from the seeded clusters the threshold c W(0, h') already moves many particles (the moves "
+               "at 1.0 above): the clusters' density differences exceed c W(0, h'), so 1.0 is not 'too high' "
+               "here")
     f36.rows.append(verdicts.row(
-        "Figure 36", "3.7.4", "Choosing half the threshold eliminates that problem, the particles distribute much "
-        "better in this case. However, the surface is more restless now", True,
+        "Figure 36", "3.7.4", "The threshold c W(0, h') is too high (hardly better than no dispersion); half of it "
+        "distributes the particles much better, with a more restless surface", False,
         "density cv (Eq 45, float64) after 2 s from the clustered seeds: off, c W(0, h'), 0.5 c W(0, h'); "
-        "restlessness (mean tangential speed) after 0.5 s", o36, c36))
+        "restlessness (mean tangential speed) after 0.5 s", o36, c36, cause=cause36))
     f37.rows.append(verdicts.row(
         "Figure 37", "3.7.4", "It causes less of a change in density difference between position x and y than "
         "the original method of moving the particle at x to position y", True,
