@@ -50,16 +50,17 @@ def fig22(ctx, out, q):
     return f
 
 
-def _repulsion_scene(q, strength, **extra):
-    n = 1024 if q else 4096      # 0.35 x sqrt(65536 / n): the thesis' coverage at 65536
-    ov = {"surface.particle_count": n, "surface.reseed_lost": True,
-          "camera.sprite_radius": 0.35 * (8.0 if q else 4.0)}
+def _repulsion_scene(q, **extra):
+    """scenes/default.toml with repulsion at the size rule's sizes
+    (surfpart.sizing: sprite, h', image and strength follow the even
+    spacing d of the count; the thesis' 0.35 / 0.7 at 4096 particles would
+    splat pass-2 discs 16x the area of 65536's)."""
+    n = 1024 if q else 4096
+    ov = {"surface.particle_count": n, "surface.reseed_lost": True, "camera.sprite_radius": "auto"}
     ov.update(extra)
     sc = _scene("default.toml", **ov)
-    # add the repulsion effect to the default scene
     # damping stays the scene's (1/s corrected, 0 in the thesis variant)
-    return _with_effects(sc, {"repulsion": {"strength": strength, "radius": 0.0,
-                                             "resolution": 256 if q else 512}})
+    return _with_effects(sc, {"repulsion": {"strength": "auto", "radius": "auto", "resolution": "auto"}})
 
 
 def _evenness(p):
@@ -98,7 +99,7 @@ def fig29_30(ctx, out, q):
     secs = 2.0 if q else 10.0
     # left: random motion at a fixed speed (P_repulsion set to random vectors;
     # the constraint keeps the particles on the surface)
-    sc = _repulsion_scene(q, 1.0)
+    sc = _repulsion_scene(q)
     sc_rand = _with_effects(sc, {}, drop=("repulsion",))
     with _pipe(ctx, sc_rand) as p:
         p.settle()
@@ -109,7 +110,7 @@ def fig29_30(ctx, out, q):
             p.surface.write(p.surface.positions(), v)
             p.step_particles(10)
         write_png(out / "fig29_random.png", p.render())
-    with _pipe(ctx, _repulsion_scene(q, 1.0, **{"scene.variant": "thesis"})) as p:
+    with _pipe(ctx, _repulsion_scene(q, **{"scene.variant": "thesis"})) as p:
         p.settle()
         _run_for(p, secs)
         write_png(out / "fig29_repulsion_thesis.png", p.render())
