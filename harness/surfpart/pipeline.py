@@ -145,7 +145,8 @@ class Pipeline(_lib.Releasable):
                 rotate_projection=r["rotate_projection"], dispersion_factor=disp["factor"] if disp else None, seed=self.seed,
                 accumulate=r["accumulate"], speed_limit=r["speed_limit"], own_pixel=r["own_pixel"],
                 search=r["search"], layers=r["layers"], pass1=r["pass1"],
-                dispersion_tangent_plane=bool(disp) and not disp["tilt_inward"])
+                dispersion_tangent_plane=bool(disp) and not disp["tilt_inward"],
+                dispersion_placement=disp["placement"] if disp else "boundary")
             if "dispersion" in fx:
                 self.disperse_every = max(1, int(round(disp["interval"] / self.dt)))
         # -- probes for components no particle has found (N-PROBE-1)

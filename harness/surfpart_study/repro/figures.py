@@ -1,12 +1,18 @@
 """`surfpart repro figures --out DIR`: regenerates the thesis
 figures the project can reproduce, and writes report.md that puts each image
-beside the thesis' caption and the configuration that made it.
+beside the thesis' caption, the configuration that made it and, for the
+figures of a moving or distributing surface (3.7.3-3.7.4), its measures, a
+time series (CSV + plot) and scorecard rows (also DIR/scorecard_rows.json,
+for `repro all`; repro.verdicts).
 
 Sizes: the constraint-only figures use the thesis' 65536 particles; the
-figures with repulsion use 16384 (the image-space search costs ~0.5 s a step
-at 65536 particles on llvmpipe; see `bench pipeline`). --quick shrinks all
-of them for the test suite's smoke run.
+measured dynamic figures 4096 (Figures 26-28, 31-32, 36-39: each runs in
+both variants and samples its measures while it runs, the image-space
+search costs ~0.1 s a step at 4096 particles on a loaded 2-core llvmpipe),
+Figure 29 4096, Figures 33-35 the level-of-detail scenes' own 65536 / 16384
+/ 4096. --quick shrinks all of them for the test suite's smoke run.
 """
+import json
 import time
 from pathlib import Path
 
@@ -16,19 +22,15 @@ from surfpart.gl import Context
 from surfpart.image import write_png
 from surfpart_study import measures
 from surfpart_study import reference as ref
-from surfpart_study.reference import W_spiky
+from surfpart_study.bench.common import load_average, machine_line
 
+from . import verdicts
 from .figure import Figure, pipe as _pipe, run_for as _run_for, scene as _scene
 from .figures_approx import fig44_45
-
-def preset_sizes(sprite_radius=0.35):
-    """The sizes the reproduction keeps (the shipped scenes size
-    themselves from the surface, "auto"; the figures keep the project's
-    thesis presets): sprite radius 0.35 (x 2 per level of detail, Figures
-    33-35), h' = 2 x the sprite radius (3.7.3), a 512-pixel position image,
-    strength 1."""
-    return {"camera.sprite_radius": sprite_radius, "effects.repulsion.radius": 0.0,
-            "effects.repulsion.resolution": 512, "effects.repulsion.strength": 1.0}
+from .figures_bullet import fig31_32_38_39
+from .figures_dispersion import fig36_37
+from .figures_lod import fig33_35
+from .figures_repulsion import fig26_28
 
 
 def fig22(ctx, out, q):
@@ -48,16 +50,17 @@ def fig22(ctx, out, q):
     return f
 
 
-def _repulsion_scene(q, strength, **extra):
-    n = 4096 if q else 16384
-    ov = {"surface.particle_count": n, "surface.reseed_lost": True,
-          "camera.sprite_radius": 0.35 * (2.0 if q else 1.0)}
+def _repulsion_scene(q, **extra):
+    """scenes/default.toml with repulsion at the size rule's sizes
+    (surfpart.sizing: sprite, h', image and strength follow the even
+    spacing d of the count; the thesis' 0.35 / 0.7 at 4096 particles would
+    splat pass-2 discs 16x the area of 65536's)."""
+    n = 1024 if q else 4096
+    ov = {"surface.particle_count": n, "surface.reseed_lost": True, "camera.sprite_radius": "auto"}
     ov.update(extra)
     sc = _scene("default.toml", **ov)
-    # add the repulsion effect to the default scene
     # damping stays the scene's (1/s corrected, 0 in the thesis variant)
-    return _with_effects(sc, {"repulsion": {"strength": strength, "radius": 0.0,
-                                             "resolution": 256 if q else 512}})
+    return _with_effects(sc, {"repulsion": {"strength": "auto", "radius": "auto", "resolution": "auto"}})
 
 
 def _evenness(p):
@@ -89,27 +92,6 @@ def _with_effects(scene, add, drop=()):
     return scene.with_overrides(ov)
 
 
-def fig26_28(ctx, out, q):
-    figs = []
-    caps = {"26": "A high repulsion force causes a restless fluid surface, with particles moving quickly.",
-            "27": "A lower repulsion force than Figure 26; after five and after fifteen seconds.",
-            "28": "The lowest repulsion force of the three; after five and after fifteen seconds."}
-    for num, strength in (("26", 8.0), ("27", 1.0), ("28", 0.15)):
-        f = Figure(num, caps[num])
-        with _pipe(ctx, _repulsion_scene(q, strength)) as p:
-            p.settle()
-            t = 0.0
-            for when in ((1.0, 3.0) if q else (5.0, 15.0)):
-                _run_for(p, when - t)
-                t = when
-                name = f"fig{num}_{when:g}s.png"
-                write_png(out / name, p.render())
-                f.images.append((name, f"{when:g} s"))
-        f.config = f"default scene + repulsion strength {strength}, h' = 0.7, damping 1/s"
-        figs.append(f)
-    return figs
-
-
 def fig29_30(ctx, out, q):
     f29 = Figure("29", "Left: particles moving at random speed across the surface. Right: particles "
                        "distributed evenly by repulsion. The fluid atoms do not move.")
@@ -117,7 +99,7 @@ def fig29_30(ctx, out, q):
     secs = 2.0 if q else 10.0
     # left: random motion at a fixed speed (P_repulsion set to random vectors;
     # the constraint keeps the particles on the surface)
-    sc = _repulsion_scene(q, 1.0)
+    sc = _repulsion_scene(q)
     sc_rand = _with_effects(sc, {}, drop=("repulsion",))
     with _pipe(ctx, sc_rand) as p:
         p.settle()
@@ -128,7 +110,7 @@ def fig29_30(ctx, out, q):
             p.surface.write(p.surface.positions(), v)
             p.step_particles(10)
         write_png(out / "fig29_random.png", p.render())
-    with _pipe(ctx, _repulsion_scene(q, 1.0, **{"scene.variant": "thesis"})) as p:
+    with _pipe(ctx, _repulsion_scene(q, **{"scene.variant": "thesis"})) as p:
         p.settle()
         _run_for(p, secs)
         write_png(out / "fig29_repulsion_thesis.png", p.render())
@@ -151,117 +133,68 @@ def fig29_30(ctx, out, q):
     return [f29, f30]
 
 
-def fig31_32_38_39(ctx, out, q):
-    f31 = Figure("31", "The fluid surface after a bullet has hit the fluid.")
-    f32 = Figure("32", "The fluid surface moving away from the viewer.")
-    f38 = Figure("38", "A bullet hitting the surface, 1 s and 2.5 s after impact, global distribution off.")
-    f39 = Figure("39", "The same, global distribution on.")
-    n = 4096 if q else 16384
-    base = _scene("bullet.toml", **{"surface.particle_count": n, "scene.settle_steps": 60 if q else 300,
-                                    **preset_sizes()})
-    impact = 0.4  # s: the bullet's front reaches the blob (scenes/bullet.toml)
-    for fig, disp in ((f38, False), (f39, True)):
-        sc = base if disp else _with_effects(base, {}, drop=("dispersion",))
-        with _pipe(ctx, sc) as p:
-            p.settle()
-            frame_dt = p.dt * sc.steps_per_frame
-            t = 0.0
-            for when in (impact + 1.0, impact + 2.5):
-                while t < when - 1e-9:
-                    p.frame(render=False)
-                    t += frame_dt
-                name = f"fig{fig.number}_{when - impact:g}s.png"
-                write_png(out / name, p.render())
-                fig.images.append((name, f"{when - impact:g} s after impact"))
-        fig.config = f"scenes/bullet.toml, {n} particles, dispersion {'on' if disp else 'off'}"
-    f31.images = [f38.images[0]]
-    f32.images = [f38.images[1]]
-    f31.config = f32.config = f38.config
-    return [f31, f32, f38, f39]
+FIGURES = (fig22, fig26_28, fig29_30, fig31_32_38_39, fig33_35, fig36_37, fig44_45)
 
 
-def fig33_35(ctx, out, q):
-    figs = []
-    for k, (num, name) in enumerate((("33", "lod_1.toml"), ("34", "lod_2.toml"), ("35", "lod_3.toml"))):
-        sizes = preset_sizes(0.35 * 2 ** k)     # 4x fewer particles, 2x the size (3.7.3)
-        sc = _scene(name, **sizes)
-        if q:
-            sc = _scene(name, **{"surface.particle_count": max(1024, sc.surface["particle_count"] // 16),
-                                 "scene.settle_steps": 40, **sizes})
-        with _pipe(ctx, sc) as p:
-            p.settle()
-            p.frame(render=False)
-            ctx.finish()
-            t0 = time.perf_counter()
-            frames = 3
-            for _ in range(frames):
-                img, _ = p.frame(render=True)
-            ctx.finish()
-            fps = frames / (time.perf_counter() - t0)
-        fname = f"fig{num}.png"
-        write_png(out / fname, img)
-        thesis_fps = {"33": 12, "34": 22, "35": 30}[num]
-        f = Figure(num, f"Level of detail {int(num) - 32}: 4x fewer, larger particles each step. "
-                        f"The thesis' frame rate: {thesis_fps} fps.", [(fname, f"ours: {fps:.1f} fps")])
-        f.config = f"scenes/{name}, {sc.surface['particle_count']} particles, sprite radius {sc.camera['sprite_radius']}"
-        figs.append(f)
-    return figs
+# The corrections (docs/DEVIATIONS.md, "The two variants") that bound the
+# motion each dynamic figure shows: where the thesis variant reproduces a
+# claim better than the corrected default, the report names them.
+CORRECTIONS = {
+    "Figure 26": "N-NEIGH-3 (|P_repulsion| clamped to 0.25 h' / dt), N-REF-5 (damping 1/s), N-REF-6 (tangential part)",
+    "Figure 27": "N-NEIGH-3, N-REF-5, N-REF-6", "Figure 28": "N-NEIGH-3, N-REF-5, N-REF-6",
+    "Figure 31": "N-REF-4 (the correction bounded to 0.5 units a step), N-NEIGH-3",
+    "Figure 32": "N-REF-4, N-NEIGH-3", "Figure 36": "N-DISP-1 (the new place tilted into the surface), N-NEIGH-3",
+    "Figure 37": "N-DISP-1, N-NEIGH-3", "Figure 38": "N-DISP-1, N-NEIGH-3, N-REF-5",
+    "Figure 39": "N-DISP-1, N-NEIGH-3, N-REF-5"}
 
 
-def fig36(ctx, out, q):
-    f = Figure("36", "Density of the fluid after two seconds of distribution: global distribution off; "
-                     "on with the threshold c W(0, h'); on with 0.5 c W(0, h').")
-    ref_density = [None]
-    for label, factor, variant in (("off", None, "corrected"), ("1.0", 1.0, "corrected"),
-                                   ("0.5", 0.5, "corrected"), ("0.5_thesis", 0.5, "thesis")):
-        sc = _repulsion_scene(q, 1.0, **{"scene.variant": variant})
-        if factor is not None:
-            sc = _with_effects(sc, {"dispersion": {"interval": 0.25, "factor": factor}})
-        with _pipe(ctx, sc) as p:
-            p.settle()
-            _run_for(p, 2.0)
-            cam = p.camera()
-            cam.mode = "density"
-            sigma = p.surface.read(("repulsion",))["sigma"]
-            known = sigma[sigma >= 0]
-            # red at twice the median density of the dispersion-off run: clusters
-            # show red, sparse areas blue (the same scale for all three panels)
-            if ref_density[0] is None:
-                ref_density[0] = float(2.0 * np.median(known)) if known.size else float(W_spiky(0.0, 0.7))
-            cam.density_ref = ref_density[0]
-            name = f"fig36_{label}.png"
-            write_png(out / name, p.surface.render(cam, p.scene.camera["width"], p.scene.camera["height"]))
-            what = "dispersion off" if factor is None else f"threshold {factor} c W(0, h')"
-            f.images.append((name, f"{what}{', thesis variant' if variant == 'thesis' else ''}: "
-                                   f"{_evenness(p)}"))
-    f.config = ("default scene + repulsion (+ dispersion every 0.25 s); colour: sigma from 0 (blue) to twice "
-                "the median sigma without dispersion (red); grey: hidden in pass 1 (density unknown); the "
-                "last panel is the thesis variant of the third")
-    f.notes = VARIANT_NOTE
-    return f
-
-
-FIGURES = (fig22, fig26_28, fig29_30, fig31_32_38_39, fig33_35, fig36, fig44_45)
+def variant_note(row):
+    """A line for a row whose thesis variant reproduces more than the
+    corrected default (from the row's per-variant verdicts)."""
+    by = dict(x.split(": ", 1) for x in row["ours"].get("verdicts", "").split(", ") if ": " in x)
+    order = verdicts.VERDICTS
+    if "thesis" in by and "corrected" in by and order.index(by["thesis"]) < order.index(by["corrected"]):
+        return (f"The thesis variant shows this ({by['thesis']}; corrected: {by['corrected']}): the corrections "
+                f"that bound it are {CORRECTIONS.get(row['result'], 'those of docs/DEVIATIONS.md')}.")
+    return ""
 
 
 def repro_figures(out, backend=None, quick=False, only=None):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    figs = []
+    figs, took = [], {}
     with Context(backend=backend) as ctx:
         for fn in FIGURES:
             if only and fn.__name__ not in only:
                 continue
+            t0 = time.perf_counter()
             r = fn(ctx, out, quick)
             figs.extend(r if isinstance(r, list) else [r])
+            took[fn.__name__] = time.perf_counter() - t0
+            print(f"{fn.__name__}: {took[fn.__name__]:.0f} s", flush=True)
         renderer = ctx.renderer
     lines = ["# Thesis figures, reproduced", "",
-             f"Renderer: {renderer}. {'Quick (reduced) sizes.' if quick else ''}", ""]
+             f"Renderer: {renderer}. {'Quick (reduced) sizes.' if quick else ''}", "",
+             "Run time: " + ", ".join(f"{k} {v:.0f} s" for k, v in took.items())
+             + f" (total {sum(took.values()):.0f} s; {machine_line()}, load average {load_average()} at the end)", ""]
+    rows = []
     for f in sorted(figs, key=lambda f: int(f.number)):
         lines += [f"## Figure {f.number}", "", f"> {f.caption}", "",
                   " ".join(f"![{lab}]({name})" for name, lab in f.images), "",
                   " | ".join(lab for _, lab in f.images), "", f"Configuration: {f.config}", ""]
+        if f.measures:
+            lines += ["Measured:", ""] + [f"- {m}" for m in f.measures] + [""]
+        for csv_name, png in f.series:
+            lines += [f"Time series: [{csv_name}]({csv_name}), ![{png}]({png})", ""]
+        for r in f.rows:
+            lines += [f"Scorecard ({r['result']}, {r['section']}): **{r['verdict']}**"
+                      + (f"; {r['cause']}" if r["cause"] else ""), ""]
+            note = variant_note(r)
+            if note:
+                lines += [note, ""]
+        rows += f.rows
         if f.notes:
             lines += [f.notes, ""]
     (out / "report.md").write_text("\n".join(lines))
+    (out / "scorecard_rows.json").write_text(json.dumps(rows, indent=1))
     return figs
