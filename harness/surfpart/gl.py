@@ -162,7 +162,9 @@ class Context(_lib.Releasable):
         desc = _lib.ContextDesc(
             backend=_backend_id(backend),
             debug=int(_debug_default() if debug is None else bool(debug)),
-            glsl_dir=str(glsl_dir or GLSL_DIR).encode(),
+            # $SURFPART_GLSL_DIR (as the C library reads it) overrides the
+            # repository's glsl/: a study runs a modified copy of the shaders
+            glsl_dir=str(glsl_dir or os.environ.get("SURFPART_GLSL_DIR") or GLSL_DIR).encode(),
         )
         call("sp_context_create", C.byref(desc), C.byref(self._h))
         info = _lib.ContextInfo()

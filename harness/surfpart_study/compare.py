@@ -26,6 +26,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from skimage.metrics import structural_similarity as _ssim
+
 from surfpart.image import atomic_write_bytes, read_png, write_png
 
 __all__ = [
@@ -34,6 +36,8 @@ __all__ = [
     "write_png",
     "compare_exact",
     "compare_fuzzy",
+    "compare_over",
+    "ssim",
     "compare_float",
     "psnr",
     "write_failure",
@@ -254,6 +258,71 @@ def compare_fuzzy(actual, expected, max_diff: int, max_pixels: int) -> Result:
            f"{what}: pixel ({x}, {y}) channel {ch}: expected {_px(e[y, x])}, "
            f"observed {_px(a[y, x])}")
     return Result(False, worst, n_diff, p, (x, y), msg, channel=ch, mask=differs)
+
+
+def compare_over(actual, expected, threshold, max_pixels=None) -> Result:
+    """Counts of pixels over thresholds, for images whose renderers differ
+    in rounding and at disc rims (the render goldens, docs/GOLDENS.md).
+
+    compare_over(a, e, threshold, max_pixels), or compare_over(a, e, levels)
+    with levels [(threshold, max_pixels), ...]: a pixel is over a threshold
+    when any channel differs by more than it; the compare passes when, for
+    every level, at most max_pixels pixels are over its threshold. A low
+    threshold (2) drops rounding and catches a colour change over many
+    pixels; a high one (64) counts only what flips between a disc and the
+    background or a much darker disc (a disc too large, a cull, a lost
+    particle drawn), which the renderers' rim differences rarely do. The
+    Result's diff_pixels is the count over the first level's threshold,
+    max_diff the largest channel difference, mask the pixels over the first
+    failing (else the first) level; the message gives every level's count
+    and the SSIM (scikit-image, reported, not tested)."""
+    levels = [(threshold, max_pixels)] if max_pixels is not None else list(threshold)
+    if not levels:
+        raise ValueError("compare_over needs at least one (threshold, max_pixels) level")
+    for t, n in levels:
+        if int(t) != t or not 0 <= t <= 255:
+            raise ValueError(f"threshold must be an integer 0..255, got {t!r}")
+        if int(n) != n or n < 0:
+            raise ValueError(f"max_pixels must be an integer >= 0, got {n!r}")
+    levels = [(int(t), int(n)) for t, n in levels]
+    kind = "over(" + "; ".join(f"{t}, {n}" for t, n in levels) + ")"
+    a = _as_hwc(actual, "actual")
+    e = _as_hwc(expected, "expected")
+    _check_int_image(a, "actual")
+    _check_int_image(e, "expected")
+    bad = _shape_mismatch(a, e, kind)
+    if bad is not None:
+        return bad
+    d = _abs_diff_int(a, e)
+    per_pixel = d.max(axis=2) if d.size else np.zeros(a.shape[:2], np.int64)
+    worst = int(per_pixel.max()) if per_pixel.size else 0
+    p = psnr(a, e)
+    total = a.shape[0] * a.shape[1]
+    counts = [int(np.count_nonzero(per_pixel > t)) for t, _ in levels]
+    fails = [i for i, ((_, n), c) in enumerate(zip(levels, counts)) if c > n]
+    passed = not fails
+    parts = [f"{c} over {t} {'>' if c > n else '<='} {n}" for (t, n), c in zip(levels, counts)]
+    summary = (f"of {total} pixels: {', '.join(parts)} (max channel difference {worst}, "
+               f"PSNR {p:.2f} dB, SSIM {ssim(a, e):.5f})")
+    lvl = fails[0] if fails else 0
+    mask = per_pixel > levels[lvl][0]
+    if passed:
+        return Result(True, worst, counts[0], p, None, f"{kind} compare passed: {summary}", mask=mask)
+    x, y = _first_index(mask)
+    ch = int(np.argmax(d[y, x]))
+    msg = (f"{kind} compare failed: {summary}; first pixel over {levels[lvl][0]}: ({x}, {y}) "
+           f"channel {ch}: expected {_px(e[y, x])}, observed {_px(a[y, x])}")
+    return Result(False, worst, counts[0], p, (x, y), msg, channel=ch, mask=mask)
+
+
+def ssim(actual, expected) -> float:
+    """Mean structural similarity of two 8-bit images (scikit-image, one
+    value over the colour channels); 1.0 for identical images."""
+    a = _as_hwc(actual, "actual")
+    e = _as_hwc(expected, "expected")
+    if a.shape != e.shape:
+        return float("nan")
+    return float(_ssim(a, e, channel_axis=2, data_range=255))
 
 
 def compare_exact(actual, expected) -> Result:

@@ -9,6 +9,8 @@ import pytest
 
 from surfpart_study import compare as C
 from surfpart_study.golden import cli as golden_cli
+from surfpart_study.golden import mutants as M
+from surfpart_study.golden import pipeline_cases as P
 from surfpart_study.golden import store as G
 
 INFO = {"gl_renderer": "llvmpipe (LLVM 19.1.7, 256 bits)", "gl_version": "3.3 (Core Profile) Mesa 25.0.7",
@@ -355,3 +357,93 @@ def test_cli_list_update_check(store):
     assert rc == 2 and "no display" in err
     rc, out, err = _run(["list", "--bogus"])
     assert rc == 2
+
+
+# ------------------------------------------------ render and pipeline kinds
+
+def test_compare_over_counts_pixels_over_the_threshold():
+    exp = _image()
+    act = _perturb(exp, [(1, 1), (2, 2)], by=2)          # rounding: under the threshold
+    act = _perturb(act, [(3, 3), (4, 4), (5, 5)], by=40)  # three flipped pixels
+    r = C.compare_over(act, exp, 2, 3)
+    assert r.passed and r.diff_pixels == 3 and r.max_diff == 40
+    r = C.compare_over(act, exp, 2, 2)
+    assert not r.passed and r.first_bad == (3, 3) and "SSIM" in r.message
+    assert C.compare_over(act, exp, 1, 4).diff_pixels == 5
+    # levels: both must hold
+    assert C.compare_over(act, exp, [(1, 5), (30, 3)]).passed
+    r = C.compare_over(act, exp, [(1, 5), (30, 2)])
+    assert not r.passed and r.diff_pixels == 5 and "3 over 30 > 2" in r.message
+    assert C.ssim(exp, exp) == pytest.approx(1.0) and C.ssim(act, exp) < 1.0
+    with pytest.raises(ValueError):
+        C.compare_over(act, exp, 300, 0)
+
+
+def test_over_tolerance_is_stored_and_applied(store):
+    gdir, _ = store
+    exp = _image()
+    tol = {"metric": "over", "threshold": 2, "max_pixels": 1}
+    G.update("r-a", exp, INFO, tol, "cmd", kind="render")
+    meta = json.loads((gdir / "r-a.json").read_text())
+    assert meta["tolerance"] == {"metric": "over", "levels": [{"threshold": 2, "max_pixels": 1}]}
+    assert meta["kind"] == "render"
+    assert meta["known_renderers"] == [G.renderer_label(INFO)]
+    assert G.check("r-a", _perturb(exp, [(0, 0), (1, 1)], by=2), INFO)      # rounding only
+    assert G.check("r-a", _perturb(exp, [(0, 0)], by=9), INFO)              # one pixel over
+    r = G.check("r-a", _perturb(exp, [(0, 0), (1, 1)], by=9), INFO)
+    assert not r and "over threshold=2 max_pixels=1" in r.message
+    with pytest.raises(ValueError):
+        G.normalize_tolerance({"metric": "over", "threshold": 2})
+    with pytest.raises(ValueError):
+        G.normalize_tolerance({"metric": "over", "levels": []})
+
+
+def test_record_pass_adds_a_renderer_once(store):
+    gdir, _ = store
+    G.update("k-a", _image(), INFO, (0, 0), "cmd")
+    assert G.record_pass("k-a", OTHER)
+    assert not G.record_pass("k-a", OTHER)
+    known = json.loads((gdir / "k-a.json").read_text())["known_renderers"]
+    assert known == [G.renderer_label(INFO), G.renderer_label(OTHER)]
+    # new pixels: only the renderer that made them is known
+    G.update("k-a", _perturb(_image(), [(0, 0)]), INFO, (0, 0), "cmd")
+    assert json.loads((gdir / "k-a.json").read_text())["known_renderers"] == [G.renderer_label(INFO)]
+
+
+def test_cli_check_writes_the_report_page(store):
+    gdir, odir = store
+    _register_two()
+    assert _run(["update"], make_context=FakeCtx)[0] == 0
+    rc, out, err = _run(["check"], make_context=lambda: FakeCtx(seed=9))
+    assert rc == 1
+    page = odir / "report.html"
+    assert str(page) in out and page.is_file()
+    text = page.read_text()
+    for name in ("reg-a", "reg-b"):
+        assert f"id={name}>" in text
+        for key in ("expected", "actual", "diff"):
+            assert f"{name}-{key}.png" in text and (odir / f"{name}-{key}.png").is_file()
+    assert "max_diff=1 max_pixels=3" in text
+    assert json.loads((odir / "results.json").read_text()) == {
+        "reg-a": {"kind": "image", "passed": False}, "reg-b": {"kind": "image", "passed": False}}
+    rc, out, err = _run(["check", "--record"], make_context=FakeCtx)
+    assert rc == 0 and "2 passed, 0 failed" in out and "id=reg-a>" not in page.read_text()
+    assert G.renderer_label(INFO) in json.loads((gdir / "reg-a.json").read_text())["known_renderers"]
+
+
+def test_pipeline_bounds():
+    bounds = {"residual_p99_max": 1e-3, "cv_margin": 0.01}
+    ok = P.evaluate({"residual_p99": 5e-4, "cv": 0.305}, {"cv": 0.3}, bounds)
+    assert all(c[3] for c in ok) and len(ok) == 2
+    bad = P.evaluate({"residual_p99": 2e-3, "cv": 0.32}, {"cv": 0.3}, bounds)
+    assert not any(c[3] for c in bad)
+    # a missing metric is NaN and fails
+    assert not P.evaluate({}, {"cv": 0.3}, {"cv_margin": 1.0})[0][3]
+
+
+def test_mutants_file_is_well_formed():
+    ms = M.load_mutants()
+    assert len(ms) >= 12
+    for m in ms:
+        assert m["find"] != m["replace"] and m["breaks"] and m["path"] in ("render", "simulation")
+        assert m["file"].startswith(("glsl/", "csrc/"))

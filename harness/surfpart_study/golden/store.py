@@ -70,7 +70,8 @@ __all__ = [
     "GoldenUpdateError", "GoldenResult", "GoldenChange", "Producer",
     "check", "update", "load", "list_goldens", "golden_paths",
     "register", "producers", "update_all", "format_changes",
-    "assert_golden", "renderer_info_from",
+    "assert_golden", "renderer_info_from", "renderer_label", "record_pass",
+    "normalize_tolerance", "tolerance_text", "compare_with",
 ]
 
 
@@ -140,10 +141,12 @@ class GoldenChange:
     tolerance: dict = field(default_factory=dict)
     png: Path | None = None
     json: Path | None = None
+    text: str | None = None      # a non-image golden's own description
 
     def describe(self) -> str:
-        t = self.tolerance
-        tol = f"tolerance max_diff={t.get('max_diff')} max_pixels={t.get('max_pixels')}"
+        if self.text is not None:
+            return f"{self.name}: {self.status}, {self.text}"
+        tol = f"tolerance {tolerance_text(self.tolerance)}"
         if self.status == "new":
             s = f"{self.name}: new golden ({tol}) on {self.renderer!r}"
         elif self.status == "unchanged":
@@ -172,6 +175,7 @@ class Producer:
     tolerance: dict | None
     description: str
     module: str
+    kind: str = "image"      # "image" (end to end), "render" (stored state), "pipeline" (state space)
 
 
 # ---------------------------------------------------------------- helpers
@@ -199,8 +203,31 @@ def golden_paths(name: str, root=None) -> tuple[Path, Path]:
 
 
 def normalize_tolerance(tol) -> dict:
-    """{"max_diff": int 0..255, "max_pixels": int >= 0} from a dict or a
-    (max_diff, max_pixels) pair."""
+    """The two image tolerances:
+
+    * fuzzy (end-to-end image goldens): {"max_diff": int 0..255,
+      "max_pixels": int >= 0} from a dict or a (max_diff, max_pixels) pair
+      (compare_fuzzy, WPT's convention);
+    * over (render goldens): {"metric": "over", "levels": [{"threshold": int
+      0..255, "max_pixels": int >= 0}, ...]}: for each level at most
+      max_pixels pixels differ by more than threshold (compare_over); a
+      single {"threshold", "max_pixels"} is one level.
+    """
+    if isinstance(tol, dict) and tol.get("metric") == "over":
+        levels = tol.get("levels")
+        if levels is None and "threshold" in tol:
+            levels = [{"threshold": tol["threshold"], "max_pixels": tol.get("max_pixels")}]
+        out = []
+        for lv in levels or []:
+            th, mp = (lv.get("threshold"), lv.get("max_pixels")) if isinstance(lv, dict) else (None, None)
+            ok = all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in (th, mp))
+            if not ok or not 0 <= th <= 255 or mp < 0:
+                raise ValueError(f"bad tolerance {tol!r}: each level has threshold (int 0..255) "
+                                 "and max_pixels (int >= 0)")
+            out.append({"threshold": int(th), "max_pixels": int(mp)})
+        if not out:
+            raise ValueError(f"bad tolerance {tol!r}: 'over' needs levels")
+        return {"metric": "over", "levels": out}
     if isinstance(tol, dict):
         try:
             md, mp = tol["max_diff"], tol["max_pixels"]
@@ -216,6 +243,21 @@ def normalize_tolerance(tol) -> dict:
         raise ValueError(f"bad tolerance {tol!r}: max_diff is an int 0..255, "
                          "max_pixels an int >= 0")
     return {"max_diff": int(md), "max_pixels": int(mp)}
+
+
+def tolerance_text(tol: dict) -> str:
+    if tol.get("metric") == "over":
+        return "over " + ", ".join(f"threshold={lv['threshold']} max_pixels={lv['max_pixels']}"
+                                   for lv in tol["levels"])
+    return f"max_diff={tol.get('max_diff')} max_pixels={tol.get('max_pixels')}"
+
+
+def compare_with(image, expected, tol: dict):
+    """The compare a tolerance names."""
+    if tol.get("metric") == "over":
+        return _cmp.compare_over(image, expected,
+                                 [(lv["threshold"], lv["max_pixels"]) for lv in tol["levels"]])
+    return _cmp.compare_fuzzy(image, expected, tol["max_diff"], tol["max_pixels"])
 
 
 def _get(obj, *keys):
@@ -340,7 +382,10 @@ def list_goldens(root=None) -> list[dict]:
                 entry["error"] = str(exc)
         else:
             entry["error"] = f"no metadata {js.name}"
-        if not png.is_file():
+        if entry.get("kind") == "pipeline":
+            if not (r / f"{n}.npz").is_file():
+                entry["error"] = f"no state {n}.npz"
+        elif not png.is_file():
             entry["error"] = f"no image {png.name}"
         out.append(entry)
     return out
@@ -388,7 +433,7 @@ def check(name: str, image, renderer_info: dict | None = None, default_tolerance
     else:
         tol, tol_src = {"max_diff": 0, "max_pixels": 0}, "exact (no tolerance stored)"
 
-    r = _cmp.compare_fuzzy(img, expected, tol["max_diff"], tol["max_pixels"])
+    r = compare_with(img, expected, tol)
 
     stored_renderer = meta.get("renderer")
     mismatch = None
@@ -397,8 +442,7 @@ def check(name: str, image, renderer_info: dict | None = None, default_tolerance
                     f"(backend {meta.get('backend')}, GL {meta.get('gl_version')}), "
                     f"now {cur['renderer']!r} (backend {cur['backend']}, GL {cur['gl_version']})")
 
-    head = (f"golden {name!r} ({png}), tolerance max_diff={tol['max_diff']} "
-            f"max_pixels={tol['max_pixels']} from {tol_src}")
+    head = f"golden {name!r} ({png}), tolerance {tolerance_text(tol)} from {tol_src}"
     lines = [f"{head}: {r.message}"]
     if mismatch:
         lines.append(mismatch)
@@ -428,8 +472,29 @@ def check(name: str, image, renderer_info: dict | None = None, default_tolerance
     return res
 
 
+def renderer_label(info) -> str:
+    """One renderer as known_renderers names it: GL_RENDERER, backend and
+    GL_VERSION (llvmpipe's EGL and OSMesa contexts have the same GL_RENDERER)."""
+    i = normalize_renderer_info(info)
+    return f"{i['renderer']} | {i['backend']} | {i['gl_version']}"
+
+
+def record_pass(name: str, renderer_info, *, root=None) -> bool:
+    """Add the renderer to NAME.json's known_renderers (after a passing
+    check: `surfpart golden check --record`). True when it was added."""
+    js = _root(root) / f"{_check_name(name)}.json"
+    meta = _read_meta(js)
+    label = renderer_label(renderer_info)
+    known = list(meta.get("known_renderers") or [])
+    if label in known:
+        return False
+    meta["known_renderers"] = known + [label]
+    _cmp.atomic_write_bytes(js, _dump_meta(meta).encode("utf-8"))
+    return True
+
+
 def update(name: str, image, renderer_info: dict | None, tolerance, command: str,
-           note: str = "", *, root=None) -> GoldenChange:
+           note: str = "", *, root=None, kind: str = "image") -> GoldenChange:
     """Write golden NAME (png + json), explicitly.  Returns a GoldenChange
     that compares the new image with the old golden (if any).  When pixels
     and metadata (apart from `created`) are unchanged nothing is written."""
@@ -441,6 +506,7 @@ def update(name: str, image, renderer_info: dict | None, tolerance, command: str
     channels = 1 if img.ndim == 2 else img.shape[2]
     meta = {
         "name": name,
+        "kind": kind,
         "renderer": info["renderer"],
         "backend": info["backend"],
         "gl_version": info["gl_version"],
@@ -450,6 +516,7 @@ def update(name: str, image, renderer_info: dict | None, tolerance, command: str
         "created": _today(),
         "command": str(command),
         "note": str(note or ""),
+        "known_renderers": [renderer_label(info)],
     }
     if "platform" in info:
         meta["platform"] = info["platform"]
@@ -482,6 +549,9 @@ def update(name: str, image, renderer_info: dict | None, tolerance, command: str
             change.max_diff, change.diff_pixels, change.psnr = r.max_diff, r.diff_pixels, r.psnr
             if r.passed:
                 write_png = False
+                if old_meta is not None:   # the same pixels pass where they passed
+                    meta["known_renderers"] = list(dict.fromkeys(
+                        list(old_meta.get("known_renderers") or []) + meta["known_renderers"]))
                 same_meta = old_meta is not None and \
                     {k: v for k, v in old_meta.items() if k != "created"} == \
                     {k: v for k, v in meta.items() if k != "created"}
@@ -511,9 +581,17 @@ def _chan(img: np.ndarray) -> int:
 # ------------------------------------------------------------- registry
 
 _REGISTRY: dict[str, Producer] = {}
+# kind -> (check(name, output, info, root=) -> result with .passed/.message,
+#          update(name, output, info, command, note, root=) -> GoldenChange):
+# goldens that are not images (pipeline_cases registers "pipeline").
+KIND_HANDLERS: dict[str, tuple[Callable, Callable]] = {}
 
 
-def register(name: str, tolerance=None, description: str = ""):
+def register_kind(kind: str, check_fn: Callable, update_fn: Callable) -> None:
+    KIND_HANDLERS[kind] = (check_fn, update_fn)
+
+
+def register(name: str, tolerance=None, description: str = "", kind: str = "image"):
     """Decorator: register fn(ctx) -> uint8 image as the producer of golden
     NAME, with the tolerance update_all() stores (None: keep the stored one,
     else exact).  Registering a different function under a taken name is a
@@ -530,7 +608,7 @@ def register(name: str, tolerance=None, description: str = ""):
             raise ValueError(f"golden producer {name!r} is already registered by "
                              f"{old.module}.{getattr(old.fn, '__qualname__', old.fn)}")
         doc = description or (fn.__doc__ or "").strip().split("\n")[0]
-        _REGISTRY[name] = Producer(name, fn, tol, doc, qual[0] or "?")
+        _REGISTRY[name] = Producer(name, fn, tol, doc, qual[0] or "?", kind)
         return fn
 
     return deco
@@ -569,10 +647,15 @@ def update_all(ctx, names=None, renderer_info: dict | None = None, *, root=None,
         p = regs[n]
         try:
             img = p.fn(ctx)
+            if p.kind in KIND_HANDLERS:
+                changes.append(KIND_HANDLERS[p.kind][1](
+                    n, img, info, command or CLI_UPDATE.format(name=n), note or p.description,
+                    root=root))
+                continue
             tol = p.tolerance or _stored_tolerance(n, root) or {"max_diff": 0, "max_pixels": 0}
             changes.append(update(n, img, info, tol,
                                   command or CLI_UPDATE.format(name=n),
-                                  note or p.description, root=root))
+                                  note or p.description, root=root, kind=p.kind))
         except Exception as exc:  # noqa: BLE001 - reported below
             errors[n] = exc
     if errors:
@@ -609,6 +692,11 @@ def _update_requested(request) -> bool:
         return False
 
 
+# (name, kind, result or None, error text) of every assert_golden check in
+# this process: the pytest golden tests write report.html from it.
+SESSION_RESULTS: list = []
+
+
 def assert_golden(name: str, image, renderer_info: dict | None, request=None, *,
                   default_tolerance=None, root=None, out_dir=None, note: str = ""):
     """For tests: check() and raise GoldenMismatch (an AssertionError) with
@@ -630,8 +718,14 @@ def assert_golden(name: str, image, renderer_info: dict | None, request=None, *,
         change = update(name, image, renderer_info, tol, cmd, note, root=root)
         print(f"[golden] {change.describe()}")
         return change
-    res = check(name, image, renderer_info, default_tolerance, out_dir, root=root,
-                nodeid=nodeid)
+    kind = producers()[name].kind if name in _REGISTRY else "image"
+    try:
+        res = check(name, image, renderer_info, default_tolerance, out_dir, root=root,
+                    nodeid=nodeid)
+    except GoldenError as exc:
+        SESSION_RESULTS.append((name, kind, None, str(exc)))
+        raise
+    SESSION_RESULTS.append((name, kind, res, None))
     if not res.passed:
         raise GoldenMismatch(res.message, res)
     return res
