@@ -11,7 +11,7 @@ PY      = .venv/bin/python
 SURFPART = .venv/bin/surfpart
 BACKENDS ?= egl osmesa
 
-.PHONY: all asan setup run test test-asan test-quick clean golden-update bench repro
+.PHONY: all asan setup run test test-asan test-quick test-softpipe clean golden-update bench repro
 
 all: build/libsurfpart.so
 
@@ -66,6 +66,13 @@ test-asan: setup asan
 	    if grep -l -e "ERROR: " -e "runtime error" test-output/asan/* >/dev/null 2>&1; then \
 	        cat test-output/asan/*; exit 1; fi; \
 	done
+
+# The render and pipeline goldens on a second renderer, Mesa's softpipe
+# (docs/GOLDENS.md): one stored image or state holds on llvmpipe and
+# softpipe. A few minutes; the failure report is test-output/golden/report.html.
+test-softpipe: setup all
+	GALLIUM_DRIVER=softpipe SURFPART_BACKEND=osmesa $(PY) -m pytest -q tests/study/test_render.py \
+	    -k "render_golden or pipeline_golden or testpattern or lost_particles" $(PYTEST_ARGS)
 
 golden-update: setup all
 	$(SURFPART) golden update
