@@ -103,10 +103,13 @@ def side_view(meta):
     return {"eye": tuple(float(x) for x in t + np.array([v[2], v[1], -v[0]]))}
 
 
-def render_state(ctx, name, target="rgba8", mode="shaded", size=SIZE, view="front"):
+def render_state(ctx, name, target="rgba8", mode="shaded", size=SIZE, view="front", density_ref=None):
     surf, meta = states.state_surface(ctx, name)
     try:
-        cam = states.camera_of(meta, mode=mode, **(side_view(meta) if view == "side" else {}))
+        look = dict(side_view(meta) if view == "side" else {})
+        if density_ref is not None:
+            look["density_ref"] = density_ref
+        cam = states.camera_of(meta, mode=mode, **look)
         if target == "rgba8":
             return surf.render(cam, size, size)
         return to_uint8(surf.render_texture(cam, size, size).read())
@@ -132,7 +135,7 @@ def render_mesh(ctx, size=SIZE):
 THRESHOLDS = (2, 64)
 SPREAD = {"render_default_rgba8": (1445, 412), "render_default_rgba32f": (1360, 428),
           "render_default_residual": (1295, 163), "render_blobs_rgba8": (1330, 447),
-          "render_blobs_density": (620, 620), "render_mesh": (41, 4)}
+          "render_blobs_density": (1242, 620), "render_mesh": (41, 4)}
 MARGIN = 1.5
 
 
@@ -146,7 +149,10 @@ RENDER_PATHS = {
     "rgba8": dict(target="rgba8", mode="shaded"),
     "rgba32f": dict(target="rgba32f", mode="shaded", view="side"),
     "residual": dict(target="rgba8", mode="residual"),
-    "density": dict(target="rgba8", mode="density"),
+    # the blobs state's sigma (Eq 45) is 18.5 at the median, 25.8 at p95:
+    # density_ref 40 spreads it over the colour scale (the scene's 1.0
+    # would saturate every disc red and hide a wrong scale)
+    "density": dict(target="rgba8", mode="density", density_ref=40.0),
 }
 # which paths each state is drawn through
 STATE_PATHS = {"default": ("rgba8", "rgba32f", "residual"), "blobs": ("rgba8", "density")}
