@@ -23,7 +23,7 @@ ASAN_TESTS = tests/lib tests/hard_cases $(addprefix tests/study/test_,$(addsuffi
              distribution))
 ASAN_LATER_TESTS = tests/lib
 
-.PHONY: all asan setup run test test-asan test-asan-full test-quick clean golden-update bench repro
+.PHONY: all asan setup run test test-asan test-asan-full test-quick test-softpipe clean golden-update bench repro
 
 all: build/libsurfpart.so
 
@@ -94,6 +94,13 @@ test-asan: setup asan
 # The whole suite (later backends: the gl-marked tests).
 test-asan-full: setup asan
 	$(call asan_pytest,tests,tests)
+
+# The render and pipeline goldens on a second renderer, Mesa's softpipe
+# (docs/GOLDENS.md): one stored image or state holds on llvmpipe and
+# softpipe. A few minutes; the failure report is test-output/golden/report.html.
+test-softpipe: setup all
+	GALLIUM_DRIVER=softpipe SURFPART_BACKEND=osmesa $(PY) -m pytest -q tests/study/test_render.py \
+	    -k "render_golden or pipeline_golden or testpattern or lost_particles" $(PYTEST_ARGS)
 
 golden-update: setup all
 	$(SURFPART) golden update
