@@ -448,8 +448,12 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
         if (cnt > largest) largest = cnt;
         /* equal cells always share a bucket: count the distinct cells of each */
         float *cells = hs->sorted_cells + 3 * (size_t)off;
-        qsort(cells, (size_t)cnt, 3 * sizeof(float), cmp_cell);
         ++unique;
+        /* most buckets hold one cell (collisions are a few %): sort only the others */
+        int one = 1;
+        for (int k = 1; k < cnt && one; ++k) one = cmp_cell(cells, cells + 3 * k) == 0;
+        if (one) continue;
+        qsort(cells, (size_t)cnt, 3 * sizeof(float), cmp_cell);
         for (int k = 1; k < cnt; ++k) unique += cmp_cell(cells + 3 * (k - 1), cells + 3 * k) != 0;
     }
     sp_hash_stats *st = &hs->stats;

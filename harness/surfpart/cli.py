@@ -20,6 +20,7 @@ from pathlib import Path
 
 from . import errors
 from .gl import Context
+from .export import FORMATS
 from .frames import write_atom_frames
 from .io import WRITABLE, AtomFileError
 from .run import main as run_main
@@ -81,7 +82,8 @@ def _cmd_run(args):
     if args.particle_radius is not None:
         overrides["atoms.particle_radius"] = args.particle_radius
     return run_main(args.scene, args.out, overrides=overrides, backend=args.backend, frames=args.frames,
-                    dump=args.dump, quiet=args.quiet, mp4=args.mp4)
+                    dump=args.dump or args.dump_format is not None, quiet=args.quiet, mp4=args.mp4,
+                    dump_format=args.dump_format or "npy")
 
 
 def _cmd_atoms(args):
@@ -117,6 +119,9 @@ def build_parser(plugins=True):
     add_backend(s)
     s.add_argument("--seed", type=int, default=None, help="scene.seed")
     s.add_argument("--dump", action="store_true", help="write particle and atom arrays as .npy per frame")
+    s.add_argument("--dump-format", choices=FORMATS, default=None,
+                   help="the particles' file format (implies --dump): npy (position, status), ply or vtk "
+                        "(position, outward normal, density; ParaView, Blender, MeshLab)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--mp4", action="store_true", help="also write frames.mp4")
     s.set_defaults(fn=_cmd_run)

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import io, scale
+from . import io, scale, sizing
 from .atoms import Atoms
 from .scene import SceneError, atom_frame, initial_atoms, parse_scene
 
@@ -119,7 +119,53 @@ def sequence_scene(path, particle_radius=None, overrides=None, base_dir=None):
                          f"(--particle-radius R): it sets the sizes of the surface", path,
                          "atoms.particle_radius")
     text = SEQUENCE_SCENE.replace("@FILE@", path.replace("\\", "\\\\").replace('"', '\\"'))
-    return parse_scene(text, path=path, overrides=ov, base_dir=base_dir or os.path.dirname(path))
+    base = base_dir or os.path.dirname(path)
+    sc = parse_scene(text, path=path, overrides=ov, base_dir=base)
+    extra = {}
+    if "scene.quality_every" not in ov:
+        extra["scene.quality_every"] = QUALITY_EVERY if sc.frames > 1 else 0
+    if "surface.particle_count" not in ov:
+        counts = surface_counts(sc)
+        extra["surface.particle_count"] = counts["budget"]
+        if counts["budget"] > counts["count"]:     # the area changes: the adaptive count follows it
+            text += ADAPT_SCENE.replace("@COUNT@", str(counts["count"]))
+    if not extra:
+        return sc
+    return parse_scene(text, path=path, overrides={**ov, **extra}, base_dir=base)
+
+
+def count_for_area(area, r):
+    """The particle count of the count rule (DEVIATIONS N-COUNT-AREA): n
+    particles at the even spacing d = SPACING_PER_R r cover the area A,
+    A = n (sqrt(3) / 2) d^2, within [MIN_COUNT, MAX_COUNT]."""
+    d = SPACING_PER_R * float(r)
+    n = int(math.ceil(2.0 * float(area) / (math.sqrt(3.0) * d * d)))
+    return int(min(max(n, MIN_COUNT), MAX_COUNT))
+
+
+def surface_counts(scene):
+    """The count rule for a sequence scene: {"count": frame 0's count,
+    "budget": the most of frames 0, the middle and the last (a changing
+    surface: the adaptive count's budget, with BUDGET_MARGIN), "areas",
+    "spacing"}. The areas come from surfpart.sizing.surface_mesh at the
+    grid the pipeline uses (its cache serves the pipeline's own call)."""
+    a, s = scene.atoms, scene.surface
+    r = a["particle_radius"]
+    h = s["radius"]
+    grid = h / sizing.SCALE_VOXELS_PER_RADIUS
+    frames = [0]
+    if a.get("sequence") and scene.frames > 1:
+        frames = sorted({0, (scene.frames - 1) // 2, scene.frames - 1})
+    areas = []
+    for f in frames:
+        x = atom_frame(scene, f) if a.get("sequence") else initial_atoms(scene)[0]
+        areas.append(sizing.surface_mesh(np.asarray(x, np.float32), h, s["threshold"], None,
+                                         s.get("kernel", "poly6"), grid)[2] if len(x) else 0.0)
+    count = count_for_area(areas[0], r)
+    most = count_for_area(max(areas), r)
+    budget = count if most <= count else min(int(math.ceil(most * BUDGET_MARGIN)), MAX_COUNT)
+    return {"count": count, "budget": budget, "areas": dict(zip(frames, areas)),
+            "spacing": SPACING_PER_R * r}
 
 
 # The scene `surfpart run FOLDER` plays: constraint and repulsion on, the
@@ -129,16 +175,16 @@ SEQUENCE_SCENE = """
 description = "an atom-file sequence played with temporal coherence"
 steps_per_frame = 6               # constraint steps a frame (bench splashsurf measures the residual they hold)
 distribution_steps_per_frame = 2  # the first two also spread the particles (repulsion)
-settle_steps = 60
+settle_steps = 3                  # the seeds start on the surface, spread (surfpart.seeding, N-SEED-MESH)
 atom_steps_per_frame = 0
-quality_every = 1                 # coverage, evenness and residual of every frame in stats.json
+quality_every = 0                 # set by sequence_scene: QUALITY_EVERY for a sequence, 0 for one file
 
 [atoms]
 shape = "file"
 file = "@FILE@"
 
 [surface]
-particle_count = 65536
+particle_count = 65536      # sequence_scene sets the count rule's (N-COUNT-AREA) unless given
 feedback = 20.0             # phi dt = 1: a Newton step of Eq 33 (the thesis' phi = 8 at dt = 0.05 is 0.4)
 reseed_lost = true
 
@@ -152,6 +198,21 @@ height = 480
 [effects.repulsion]
 """
 
+
+# The adaptive count for a surface whose area changes over the sequence (N-ADAPT-1):
+# the budget is surface.particle_count, frame 0 starts with @COUNT@ alive.
+ADAPT_SCENE = """
+[effects.probes]
+adapt = true
+initial_count = @COUNT@
+"""
+
+# The count rule (DEVIATIONS N-COUNT-AREA): the even spacing d in units of the
+# particle radius r, chosen by bench splashsurf's spacing sweep (docs/SPH_SPEED.md).
+SPACING_PER_R = 1.5
+MIN_COUNT, MAX_COUNT = 256, 1 << 20
+BUDGET_MARGIN = 1.25        # the adaptive budget over the largest sampled frame's count
+QUALITY_EVERY = 25          # a played sequence measures coverage, evenness, residual every 25 frames and the last
 
 SURFACE_ATOM_FRACTION = 0.75   # fewer neighbours than this x the 90th percentile: a surface atom
 

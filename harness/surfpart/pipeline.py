@@ -34,7 +34,7 @@ import time
 
 import numpy as np
 
-from . import _lib, approx, frames, probes, quality, sizing
+from . import _lib, approx, frames, probes, quality, seeding, sizing
 from .framing import frame_camera
 from .neighbours import Neighbours
 from .spatial_hash import SpatialHash
@@ -63,6 +63,8 @@ class Pipeline(_lib.Releasable):
         self.time = 0.0
         self.report = []
         self.totals = {}
+        self.profile = {}       # ms of the stages before frame 0 (summary()["first_frame"])
+        t_start = _now()
         fx = scene.effects
         self.effects = sorted(fx)
         pos, vel = initial_atoms(scene)
@@ -114,8 +116,15 @@ class Pipeline(_lib.Releasable):
         self.warnings = []
         self._sizes_time = 0.0
         self._auto = self._auto_keys()
+        self._grid_spacing = None
+        if scene.atoms.get("particle_radius") is not None:   # the coarser grid at a simulation's scale
+            self._grid_spacing = radius / sizing.SCALE_VOXELS_PER_RADIUS
+        t = _now()
         if self._auto:
             self.sizes = self._measure_sizes()
+        # with the mesh the count rule made in sequence_scene (the cache's) counted here
+        self.profile["sizing_ms"] = _now() - t + (sizing.LAST_MESH["ms"] if self._auto and
+                                                  sizing.LAST_MESH["cached"] else 0.0)
         self.sprite_radius = self._resolved("sprite_radius")
 
         # -- distribution: objects exist only when the effect is on
@@ -141,14 +150,40 @@ class Pipeline(_lib.Releasable):
         self.raycaster = None
         self.quality_records = []
 
+        self.profile["setup_ms"] = _now() - t_start - self.profile["sizing_ms"]
         self._upload_atoms(force=True)
+        self.profile["hash_build_ms"] = self.hash_stats["build_ms"]
+        self.profile["hash_upload_ms"] = self._upload_ms
+        t = _now()
+        self.seed_method = self._seed_particles()
+        self.profile["seeding_ms"] = _now() - t
+        self._last_stats = self._gpu_counters()
+
+    def _seed_particles(self):
+        """The thesis' seeds (random inside the atoms, csrc/surface.c); for a
+        volume of SPH atoms (atoms.particle_radius) the particles start on
+        the surface instead: spread over the sizes' mesh of F = T
+        (surfpart.seeding, N-SEED-MESH), else (no mesh: explicit sizes)
+        next to the surface atoms (frames.surface_seeds, N-SEED-SURFACE).
+        Returns the method used."""
         self.surface.seed(self.atom_positions, seed=self.seed)
-        r = scene.atoms.get("particle_radius")
-        if r is not None:     # a volume of SPH atoms: start the particles at its surface
-            near = frames.surface_seeds(self.atom_positions, radius, self.surface.count, r, seed=self.seed)
+        r = self.scene.atoms.get("particle_radius")
+        if r is None:
+            return "atoms"
+        p = self.surface.params()
+        n = self.surface.count
+        verts, faces, area = sizing.surface_mesh(self.atom_positions, p["radius"], p["threshold"], p["scale"],
+                                                 self.scene.surface.get("kernel", "poly6"), self._grid_spacing)
+        if area > 0.0:
+            near = seeding.mesh_seeds(verts, faces, n, sizing.even_spacing(area, n), seed=self.seed)
             if near is not None:
                 self.surface.write(positions=near)
-        self._last_stats = self._gpu_counters()
+                return "mesh"
+        near = frames.surface_seeds(self.atom_positions, p["radius"], n, r, seed=self.seed)
+        if near is None:
+            return "atoms"
+        self.surface.write(positions=near)
+        return "surface_atoms"
 
     # ------------------------------------------------------------------ sizes
 
@@ -177,7 +212,7 @@ class Pipeline(_lib.Releasable):
         warning) when F = T has no surface."""
         p = self.surface.params()
         area = sizing.surface_area(self.atom_positions, p["radius"], p["threshold"], p["scale"],
-                                   self.scene.surface.get("kernel", "poly6"))
+                                   self.scene.surface.get("kernel", "poly6"), self._grid_spacing)
         if area <= 0.0:
             w = ("auto sizes: F = T has no surface (F < T everywhere), so the thesis' sizes are used "
                  "(sprite radius 0.35, h' 0.7, resolution 512, strength 1)")
@@ -275,7 +310,9 @@ class Pipeline(_lib.Releasable):
         if not (force or self.atoms_dynamic):
             return False
         self.hash_stats = self.hash.build(self.atom_positions, self.atom_velocities)
+        t = _now()
         self.surface.set_hash(self.hash)
+        self._upload_ms = _now() - t
         if self.neighbours is not None:
             self.neighbours.set_bounds(*self._bounds())
         return True
@@ -377,12 +414,17 @@ class Pipeline(_lib.Releasable):
                 passes.append("dispersion")
         return passes
 
-    def settle(self, steps=None):
+    def settle(self, steps=None, distribute=None):
         """Surface steps before frame 0 (the seeds find the surface); their
-        cost is kept apart from the frames' in summary()["settle"]."""
+        cost is kept apart from the frames' in summary()["settle"]. Seeds
+        spread on the mesh (N-SEED-MESH) are as even as the repulsion makes
+        them, so their settle steps are constraint steps only (distribute =
+        0), unless `distribute` says how many also run the repulsion."""
         steps = self.scene.settle_steps if steps is None else int(steps)
+        if distribute is None and self.seed_method == "mesh":
+            distribute = 0
         t0 = _now()
-        self.step_particles(steps)
+        self.step_particles(steps, distribute)
         cur = self._gpu_counters()
         self.settle_record = {"steps": steps, "wall_ms": _now() - t0,
                               **{k: cur[k] - self._last_stats[k] for k in cur}}
@@ -474,12 +516,36 @@ class Pipeline(_lib.Releasable):
         tot["variant"] = self.scene.variant
         tot["sm3_profile_departures"] = sm3_departures(self.scene)   # docs/SM3_PROFILE.md
         tot["settle"] = self.settle_record
+        tot["first_frame"] = self.first_frame_profile()
         tot["sizes"] = self.size_report()
         if self.quality_records:
             tot["quality"] = list(self.quality_records)
         if self.warnings:
             tot["warnings"] = list(self.warnings)
         return tot
+
+    def first_frame_profile(self):
+        """Milliseconds of the stages before frame 0 and of frame 0 itself:
+        sizing (the field grid, marching cubes, the sizes), setup (objects,
+        programs), hash build and upload, seeding, the settle steps split by
+        pass, frame 0's passes and its quality measures (when due), and
+        their sum (total_ms: the first frame's time from the scene)."""
+        out = {k: self.profile.get(k, 0.0) for k in ("sizing_ms", "setup_ms", "hash_build_ms",
+                                                       "hash_upload_ms", "seeding_ms")}
+        out["seed_method"] = getattr(self, "seed_method", None)
+        st = self.settle_record or {}
+        out["settle"] = {"steps": st.get("steps", 0), "wall_ms": st.get("wall_ms", 0.0),
+                         **{k: st.get(k, 0.0) for k in ("constraint_ms", "search_ms", "integrate_ms",
+                                                        "dispersion_ms")}}
+        total = sum(out[k] for k in ("sizing_ms", "setup_ms", "hash_build_ms", "hash_upload_ms", "seeding_ms"))
+        total += out["settle"]["wall_ms"]
+        if self.report:
+            f0 = self.report[0]
+            out["frame0_ms"] = dict(f0["ms"])
+            out["frame0_quality_ms"] = f0.get("quality", {}).get("ms", 0.0)
+            total += f0["ms"]["frame_total"]
+        out["total_ms"] = total
+        return out
 
     def size_report(self):
         """The sizes in use, which are "auto", the rule's values and their

@@ -26,14 +26,15 @@ is A. For a lone atom (a sphere of radius h sqrt(1 - T^(1/3)), N-REF-1) the
 default grid measures A within 1 % (tests/study/test_sizing.py).
 """
 import math
+import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
 from skimage.measure import marching_cubes, mesh_surface_area
 
-__all__ = ["surface_area", "field_grid", "even_spacing", "auto_sizes", "Sizes", "SPRITE_PER_D",
+__all__ = ["surface_area", "surface_mesh", "field_grid", "even_spacing", "auto_sizes", "Sizes", "SPRITE_PER_D",
            "REPULSION_PER_D", "PIXELS_PER_D", "STRENGTH_NUMBER", "VOXELS_PER_RADIUS", "MAX_VOXELS",
-           "MIN_RESOLUTION"]
+           "MIN_RESOLUTION", "SCALE_VOXELS_PER_RADIUS"]
 
 # The rule's multiples of d (DEVIATIONS N-SIZE-2; chosen from bench distribution).
 SPRITE_PER_D = 0.9
@@ -50,6 +51,10 @@ MIN_RESOLUTION = 16
 
 # The area grid (DEVIATIONS N-SIZE-1).
 VOXELS_PER_RADIUS = 8
+# at a simulation's scale (atoms.particle_radius, h = 4 r) the pipeline's
+# grid: spacing h / 4 = r, an eighth of the voxels; on the splashsurf test
+# frames the area moves by 0.4 % against h / 8 (N-SEED-MESH)
+SCALE_VOXELS_PER_RADIUS = 4
 MAX_VOXELS = 1 << 23
 
 
@@ -93,27 +98,66 @@ def field_grid(atoms, radius=3.0, scale=None, kernel="poly6", spacing=None, max_
     # at most sqrt(3) / 2 spacings away): about half the box
     O = O[np.sqrt((O * O).sum(axis=1)) <= h / s + 0.87]
     base = np.rint((a - lo) / s).astype(np.int64)      # each atom's nearest voxel
+    # |voxel - atom|^2 = |e|^2 + 2 s e.o + s^2 |o|^2 with e = the nearest
+    # voxel's offset from the atom: one matrix product per chunk, and flat
+    # indices as the base voxel's plus the offset's (the padding keeps them inside)
+    strides = np.array([shape[1] * shape[2], shape[2], 1], np.int64)
+    o_flat = O @ strides
+    o2 = (s * s) * (O * O).sum(axis=1)
+    Of = (2.0 * s) * O.T.astype(np.float64)
     per = max(1, (1 << 21) // len(O))
     for i in range(0, len(a), per):
-        idx = base[i:i + per, None, :] + O[None]       # (m, k^3, 3), inside the padded grid
-        r2 = ((lo + idx * s - a[i:i + per, None, :]) ** 2).sum(axis=-1)
-        flat = np.ravel_multi_index(idx.reshape(-1, 3).T, tuple(shape))
-        F += np.bincount(flat, weights=(c * _kernel_w(kernel, r2, h)).ravel(), minlength=F.size)
+        e = lo + base[i:i + per] * s - a[i:i + per]
+        r2 = (e * e).sum(axis=1)[:, None] + e @ Of + o2[None, :]
+        flat = (base[i:i + per] @ strides)[:, None] + o_flat[None, :]
+        F += np.bincount(flat.ravel(), weights=(c * _kernel_w(kernel, r2, h)).ravel(), minlength=F.size)
     return F.reshape(tuple(shape)), lo, s
+
+
+_MESH_CACHE = {}
+_MESH_MS = {}
+# the last surface_mesh call: whether the cache answered it, and the ms its
+# mesh took to compute (the pipeline's profile counts a mesh made before it)
+LAST_MESH = {"cached": False, "ms": 0.0}
+
+
+def surface_mesh(atoms, radius=3.0, threshold=0.05, scale=None, kernel="poly6", spacing=None):
+    """The iso-surface F = T (Eq 43, Eq 24) of the atoms as a triangle mesh
+    in world coordinates, from marching cubes on field_grid (every
+    component, inner ones included): (vertices float64 (V, 3), faces (F, 3),
+    area). Empty arrays and area 0.0 when F stays below T everywhere. The
+    last call's result is kept, so the sizes and the seeding of one frame
+    (surfpart.seeding) share one field grid."""
+    T = float(threshold)
+    if not (math.isfinite(T) and T > 0):
+        raise ValueError(f"threshold = {threshold!r}: must be finite and > 0")
+    a = np.ascontiguousarray(atoms, np.float64).reshape(-1, 3)
+    c = 1.0 / float(_kernel_w(kernel, 0.0, float(radius))) if scale is None else float(scale)
+    # one key for c given or defaulted (the C side stores it as a float)
+    key = (hash(a.tobytes()), a.shape, float(radius), T, float(np.float32(c)), kernel, spacing)
+    if key in _MESH_CACHE:
+        LAST_MESH.update(cached=True, ms=_MESH_MS[key])
+        return _MESH_CACHE[key]
+    t0 = time.perf_counter()
+    F, lo, s = field_grid(a, radius, scale, kernel, spacing)
+    if not F.max() > T:
+        out = (np.zeros((0, 3)), np.zeros((0, 3), np.int64), 0.0)
+    else:
+        verts, faces, _, _ = marching_cubes(F, T, spacing=(s, s, s))
+        out = (verts + lo, faces.astype(np.int64), float(mesh_surface_area(verts, faces)))
+    _MESH_CACHE.clear()
+    _MESH_MS.clear()
+    _MESH_CACHE[key] = out
+    _MESH_MS[key] = (time.perf_counter() - t0) * 1e3
+    LAST_MESH.update(cached=False, ms=_MESH_MS[key])
+    return out
 
 
 def surface_area(atoms, radius=3.0, threshold=0.05, scale=None, kernel="poly6", spacing=None):
     """The area of the iso-surface F = T (Eq 43, Eq 24) of the atoms, from
-    marching cubes on field_grid (every component, inner ones included).
-    0.0 when F stays below T everywhere (no surface)."""
-    T = float(threshold)
-    if not (math.isfinite(T) and T > 0):
-        raise ValueError(f"threshold = {threshold!r}: must be finite and > 0")
-    F, _, s = field_grid(atoms, radius, scale, kernel, spacing)
-    if not F.max() > T:
-        return 0.0
-    verts, faces, _, _ = marching_cubes(F, T, spacing=(s, s, s))
-    return float(mesh_surface_area(verts, faces))
+    marching cubes on field_grid (surface_mesh). 0.0 when F stays below T
+    everywhere (no surface)."""
+    return surface_mesh(atoms, radius, threshold, scale, kernel, spacing)[2]
 
 
 def even_spacing(area, count):

@@ -2,17 +2,20 @@
 group "surfpart.commands", see pyproject.toml): repro, bench, longrun; the
 golden store's command is surfpart_study.golden.cli."""
 from surfpart.cli import add_backend, out_dir
+from surfpart.errors import UsageError
 
 from . import longrun
-from .bench import (accuracy, approx, components, constraint, distribution, effects, lookups, pipeline, scaling,
-                    splashsurf, tables, tangential)
+from .bench import (accuracy, approx, components, constraint, distribution, effects, hash_scale, lookups, pipeline,
+                    scaling, splashsurf, tables, tangential)
 from .repro import figures
 from .repro import tables as repro_tables
 
 REPORTS = {"constraint": constraint, "pipeline": pipeline, "effects": effects, "tables": tables,
            "accuracy": accuracy, "lookups": lookups, "scaling": scaling, "approx": approx,
            "distribution": distribution, "splashsurf": splashsurf, "tangential": tangential,
-           "components": components}
+           "components": components, "hash_scale": hash_scale}
+# the reports that take --frames (SPH frames of particle radius --particle-radius)
+FRAME_REPORTS = ("splashsurf", "hash_scale")
 
 
 def _repro(args):
@@ -37,8 +40,13 @@ def register_repro(subparsers):
 
 def _bench(args):
     out_dir(args.out)
+    kw = {}
+    if args.frames:
+        if args.what not in FRAME_REPORTS:
+            raise UsageError(f"--frames: only for bench {' / '.join(FRAME_REPORTS)}, not {args.what}")
+        kw = {"frames": args.frames, "r": args.particle_radius}
     return REPORTS[args.what].run(out=args.out, backend=args.backend, quick=args.quick,
-                                  repeats=args.repeats) or 0
+                                  repeats=args.repeats, **kw) or 0
 
 
 def register_bench(subparsers):
@@ -48,6 +56,11 @@ def register_bench(subparsers):
     add_backend(s)
     s.add_argument("--quick", action="store_true", help="small sizes (the test suite's smoke run)")
     s.add_argument("--repeats", type=int, default=None)
+    s.add_argument("--frames", nargs="+", default=None, metavar="FILE",
+                   help="splashsurf, hash_scale: SPH particle files to run on (e.g. the splashsurf "
+                        "repository's data/*.vtk), beside the dam break")
+    s.add_argument("--particle-radius", type=float, default=0.025,
+                   help="the --frames' particle radius r (default 0.025, the splashsurf test frames')")
     s.set_defaults(fn=_bench)
 
 

@@ -134,8 +134,10 @@ def test_played_sequence_follows_a_moving_blob_with_shuffled_ids(ctx, tmp_path):
         xs.append(x[perm] + np.float32([0.4 * R * f, 0, 0]))
         ids.append(perm)
     _write_seq(tmp_path, xs, ids)
-    sc = sequence_scene(tmp_path, R, overrides={"surface.particle_count": 4096, "scene.settle_steps": 40})
-    assert sc.quality_every == 1 and sc.surface["atoms_at_rest"] is False   # the pipeline forces it
+    assert sequence_scene(tmp_path, R).quality_every == 25       # a sequence's default: every 25th frame
+    sc = sequence_scene(tmp_path, R, overrides={"surface.particle_count": 4096, "scene.settle_steps": 40,
+                                                "scene.quality_every": 1})
+    assert sc.surface["atoms_at_rest"] is False   # the pipeline forces it
     with Pipeline(ctx, sc) as p:
         assert p.surface.desc["atoms_at_rest"] == 1
         p.settle()
@@ -162,7 +164,8 @@ def test_played_sequence_with_a_changing_atom_count(ctx, tmp_path):
         x = np.vstack([x, layer + np.float32([0, 0, 2 * R * (f + 1)])])
         i = np.arange(len(x))
     _write_seq(tmp_path, xs, ids)
-    sc = sequence_scene(tmp_path, R, overrides={"surface.particle_count": 4096, "scene.settle_steps": 40})
+    sc = sequence_scene(tmp_path, R, overrides={"surface.particle_count": 4096, "scene.settle_steps": 40,
+                                                "scene.quality_every": 1})
     with Pipeline(ctx, sc) as p:
         p.settle()
         recs = [p.frame(render=False)[1] for _ in range(4)]
@@ -205,7 +208,8 @@ def test_atoms_command_and_run_folder(tmp_path):
     assert (d3["positions"].min(axis=0) > -0.01).all() and np.abs(d3["velocities"]).max() > 0
     assert not np.array_equal(d0["positions"], d3["positions"])
     r = run(exe + ["run", str(tmp_path / "atoms"), "--particle-radius", "0.025", "--out", str(tmp_path / "run"),
-                   "--quiet", "--set", "surface.particle_count=4096", "--set", "scene.settle_steps=30"], timeout=300)
+                   "--quiet", "--set", "surface.particle_count=4096", "--set", "scene.settle_steps=30",
+                   "--set", "scene.quality_every=1"], timeout=300)
     assert r.returncode == 0, r.stderr
     st = json.loads((tmp_path / "run" / "stats.json").read_text())
     assert len(st["frames"]) == 4 and (tmp_path / "run" / "frame_0003.png").is_file()

@@ -1,0 +1,104 @@
+"""Seeds that start on the surface, spread at the spacing d (DEVIATIONS
+N-SEED-MESH).
+
+The thesis seeds its particles at random inside the atoms and lets the
+constraint (Eq 36) pull them onto F = T and the repulsion (Eq 47) spread
+them (3.6, 3.7): at a simulation's scale that costs tens of settle steps
+before the first frame. The sizes already marching-cube F = T on a grid
+(surfpart.sizing.surface_mesh); this module places the particles on that
+mesh and spreads them there, all on the CPU in vectorised NumPy:
+
+    p = mesh_seeds(verts, faces, n, d, seed)       # (n, 3) float32
+
+1. candidates: CANDIDATES_PER_SEED x n points, area-weighted uniform on the
+   triangles (seeded RNG);
+2. a maximal Poisson-disk subset of radius RHO_PER_D d (Luby's parallel
+   maximal independent set on the candidates' pairs within that radius: a
+   candidate joins when its random priority beats every undecided
+   neighbour's; a few vectorised rounds): a blue-noise set whose nearest
+   neighbour distances vary far less than random seeds' (cv about 0.2
+   against 0.52);
+3. exactly n: random ones of the set dropped (a set short of n is drawn
+   again at a smaller radius; leftover candidates fill what is still short).
+
+The mesh lies on F = T within the grid's interpolation error (spacing
+h / 8), so a few constraint steps (Newton steps of Eq 33 at phi dt = 1)
+take the particles the rest of the way, and a few repulsion steps even them.
+"""
+import math
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["mesh_seeds", "poisson_subset", "CANDIDATES_PER_SEED", "RHO_PER_D"]
+
+CANDIDATES_PER_SEED = 4
+# a maximal disk set of radius rho on 4 n candidates holds about 0.53 A / rho^2
+# points (measured on a plane), the hexagonal packing of spacing d 1.155 A / d^2:
+# rho = 0.66 d gives a few more than n, so step 3 drops rather than adds (a
+# short set is redone at a smaller radius)
+RHO_PER_D = 0.66
+MAX_ROUNDS = 64
+
+
+def _points_on_triangles(verts, faces, m, rng):
+    """m points uniform over the mesh's area."""
+    a, b, c = (verts[faces[:, k]] for k in range(3))
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    cdf = np.cumsum(area)
+    t = np.searchsorted(cdf, rng.random(m) * cdf[-1])
+    t = np.minimum(t, len(faces) - 1)
+    u, v = rng.random(m), rng.random(m)
+    flip = u + v > 1.0
+    u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+    return a[t] + u[:, None] * (b[t] - a[t]) + v[:, None] * (c[t] - a[t])
+
+
+def poisson_subset(points, rho, rng):
+    """Indices of a maximal subset of `points` with no two closer than rho
+    (Luby's maximal independent set on the pairs within rho, random
+    priorities; vectorised rounds)."""
+    n = len(points)
+    pairs = cKDTree(points).query_pairs(rho, output_type="ndarray")
+    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    prio = rng.random(n)
+    state = np.zeros(n, np.int8)          # 0 undecided, 1 in, -1 out
+    for _ in range(MAX_ROUNDS):
+        und = state == 0
+        if not und.any():
+            break
+        live = und[i] & und[j]
+        best = np.full(n, -1.0)
+        np.maximum.at(best, i[live], prio[j[live]])
+        join = und & (prio > best)
+        state[join] = 1
+        out = np.zeros(n, bool)
+        out[j[join[i]]] = True
+        state[out & (state == 0)] = -1
+    state[state == 0] = 1                 # (only after MAX_ROUNDS: never in practice)
+    return np.flatnonzero(state == 1)
+
+
+def mesh_seeds(verts, faces, count, spacing, seed=1):
+    """`count` points spread over the mesh at about the even spacing d =
+    `spacing` (see the module's docstring); None when the mesh is empty."""
+    verts = np.asarray(verts, np.float64)
+    faces = np.asarray(faces, np.int64)
+    n = int(count)
+    if len(faces) == 0 or n < 1 or not (math.isfinite(spacing) and spacing > 0):
+        return None
+    rng = np.random.default_rng(seed)
+    cand = _points_on_triangles(verts, faces, CANDIDATES_PER_SEED * n, rng)
+    rho = RHO_PER_D * float(spacing)
+    for _ in range(4):      # a smaller radius when the set came out short of n
+        keep = poisson_subset(cand, rho, rng)
+        if len(keep) >= n:
+            break
+        rho *= 0.98 * math.sqrt(len(keep) / n)
+    if len(keep) >= n:
+        keep = rng.choice(keep, n, replace=False)
+    else:
+        rest = np.setdiff1d(np.arange(len(cand)), keep)
+        keep = np.concatenate([keep, rng.choice(rest, n - len(keep), replace=False)])
+    return cand[np.sort(keep)].astype(np.float32)
