@@ -114,6 +114,7 @@ def sequence_scene(path, particle_radius=None, overrides=None, base_dir=None):
     if particle_radius is not None:
         ov["atoms.particle_radius"] = float(particle_radius)
     r = ov.get("atoms.particle_radius")
+    ov.setdefault("hash.method", SCALE_HASH_METHOD)
     if r is None:
         raise SceneError(f"{path}: atoms.particle_radius: give the simulation's particle radius "
                          f"(--particle-radius R): it sets the sizes of the surface", path,
@@ -209,9 +210,11 @@ initial_count = @COUNT@
 
 # The count rule (DEVIATIONS N-COUNT-AREA): the even spacing d in units of the
 # particle radius r, chosen by bench splashsurf's spacing sweep (docs/SPH_SPEED.md).
-SPACING_PER_R = 1.5
+SPACING_PER_R = 1.25
 MIN_COUNT, MAX_COUNT = 256, 1 << 20
 BUDGET_MARGIN = 1.25        # the adaptive budget over the largest sampled frame's count
+# the hash of a played simulation (bench hash_scale, N-HASH-SCALE): A_culled at cell 3 h / 4
+SCALE_HASH_METHOD = "A_culled"
 QUALITY_EVERY = 25          # a played sequence measures coverage, evenness, residual every 25 frames and the last
 
 SURFACE_ATOM_FRACTION = 0.75   # fewer neighbours than this x the 90th percentile: a surface atom

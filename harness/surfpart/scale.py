@@ -11,7 +11,7 @@ from one number, the SPH particle radius r (splashsurf's
 | SPH mass | rho0 (2 r)^3 | the cube particle at rest density |
 | surface radius h (Eq 43) | 4 r | the same support as splashsurf's kernel |
 | threshold T (Eq 24) | slab_threshold(h / r) = 2.593 at 4 r, poly6 | on a flat slab of the lattice our iso-surface lies where splashsurf's does (iso value 0.6, smoothing length 2 r): see below |
-| hash cell size | h / 2 (methods A, A_culled), 2 h (B) | the thesis' ratio: cell 1.5 for h = 3 (3.7.2); B needs 2 h (8 corner queries) |
+| hash cell size | h / 2 (A), 3 h / 4 (A_culled), 2 h (B) | A: the thesis' ratio, cell 1.5 for h = 3 (3.7.2); A_culled: the least per frame at this scale (bench hash_scale: 2.4 x fewer elements than A at h / 2, 1.5 x fewer atoms per lookup); B needs 2 h (8 corner queries) |
 | max step per constraint step | h / 6 | the thesis' ratio 0.5 / 3 |
 
 The threshold (DEVIATIONS N-SCALE-T): splashsurf's surface is the level 0.6
@@ -33,7 +33,8 @@ import numpy as np
 SPACING = 2.0            # d / r
 KERNEL_RADIUS = 4.0      # SPH h / r
 SURFACE_RADIUS = 4.0     # Eq 43's h / r
-CELL_A = 0.5             # cell / h, methods A and A_culled
+CELL_A = 0.5             # cell / h, method A
+CELL_A_CULLED = 0.75     # cell / h, method A_culled (bench hash_scale, docs/SPH_SPEED.md)
 CELL_B = 2.0             # cell / h, method B
 MAX_STEP = 1.0 / 6.0     # max step / h
 SPLASHSURF_ISO = 0.6     # splashsurf's default iso value of its colour field
@@ -171,7 +172,7 @@ def derived(r, surface_radius=None, kernel="poly6", method="A", rest_density=Non
         "kernel_radius": KERNEL_RADIUS * r,
         "surface_radius": h,
         "threshold": slab_threshold(round(h / r, 9), kernel),
-        "cell_size": (CELL_B if method == "B" else CELL_A) * h,
+        "cell_size": {"B": CELL_B, "A_culled": CELL_A_CULLED}.get(method, CELL_A) * h,
         "max_step": MAX_STEP * h,
     }
     if rest_density is not None:

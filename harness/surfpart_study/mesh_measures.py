@@ -19,7 +19,10 @@ __all__ = ["point_triangle_distances", "point_mesh_distances", "mesh_area", "are
 
 
 def point_triangle_distances(p, a, b, c):
-    """|p - closest point of triangle abc|, row by row (all (N, 3))."""
+    """|p - closest point of triangle abc|, row by row (all (N, 3)). An
+    edge of zero length is no edge region (d1 - d3 = |ab|^2 and so on), so a
+    degenerate triangle (two or three equal corners, which marching cubes
+    makes) measures as its segment or point, never NaN."""
     p, a, b, c = (np.asarray(v, np.float64) for v in (p, a, b, c))
     ab, ac, ap = b - a, c - a, p - a
     d1, d2 = (ab * ap).sum(-1), (ac * ap).sum(-1)
@@ -43,11 +46,11 @@ def point_triangle_distances(p, a, b, c):
         put((d3 >= 0) & (d4 <= d3), b)                                         # vertex b
         put((d6 >= 0) & (d5 <= d6), c)                                         # vertex c
         v = d1 / (d1 - d3)
-        put((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + v[:, None] * ab)           # edge ab
+        put((vc <= 0) & (d1 >= 0) & (d3 <= 0) & (d1 - d3 > 0), a + v[:, None] * ab)           # edge ab
         w = d2 / (d2 - d6)
-        put((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + w[:, None] * ac)           # edge ac
+        put((vb <= 0) & (d2 >= 0) & (d6 <= 0) & (d2 - d6 > 0), a + w[:, None] * ac)           # edge ac
         w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        put((va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0), b + w[:, None] * (c - b))   # edge bc
+        put((va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0) & ((d4 - d3) + (d5 - d6) > 0), b + w[:, None] * (c - b))   # edge bc
         den = va + vb + vc
         den = np.where(den == 0, 1.0, den)
         v, w = vb / den, vc / den

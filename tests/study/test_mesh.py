@@ -118,3 +118,17 @@ def test_area_within_on_a_plane():
     q = (np.arange(20)[:, None] * 21 + np.arange(20)[None, :]).ravel()
     tt = np.vstack([np.stack([q, q + 21, q + 1], 1), np.stack([q + 1, q + 21, q + 22], 1)])
     assert area_within(vv, tt, pts, 0.03) == pytest.approx(0.5, abs=0.03)
+
+
+def test_point_triangle_distance_on_degenerate_triangles():
+    """A triangle with two equal corners is a segment, one with three a
+    point: the distance is the segment's / the point's, never NaN."""
+    rng = np.random.default_rng(5)
+    p = rng.normal(size=(400, 3))
+    a, b = np.array([0.0, 0, 0]), np.array([1.0, 0, 0])
+    A, B = np.broadcast_to(a, p.shape), np.broadcast_to(b, p.shape)
+    t = np.clip(p[:, 0], 0.0, 1.0)
+    seg = np.linalg.norm(p - (a + t[:, None] * (b - a)), axis=1)
+    for tri in ((A, A, B), (A, B, B), (A, B, A)):
+        np.testing.assert_allclose(point_triangle_distances(p, *tri), seg, atol=1e-12)
+    np.testing.assert_allclose(point_triangle_distances(p, A, A, A), np.linalg.norm(p, axis=1), atol=1e-12)

@@ -38,6 +38,7 @@ import pysplashsurf
 from scipy.spatial import cKDTree
 
 from . import common as C
+from . import splashsurf_frames
 from .common import markdown_table, write_csv
 from surfpart import paths, scale
 from surfpart.frames import sequence_scene, write_atom_frames
@@ -53,7 +54,8 @@ CUBES = (0.5, 0.75)             # splashsurf cube sizes, in r
 STEPS = (4, 6, 8, 12)           # steps per frame tried
 DISTRIBUTION_STEPS = 2          # of them, the first two also run the repulsion passes
 RESIDUAL_TARGET = 1e-3          # mean |F - T| / T
-TARGET_RATIO = 1.0 / 3.0        # ours <= 1/3 of splashsurf's ms at 0.5 r
+TARGET_RATIO = 1.0 / 3.0        # ours <= 1/3 of splashsurf's ms at 0.5 r (the moonshot; 1 x the target)
+FIRST_TARGET = 3.0              # a first frame <= 3 x splashsurf's frame at 0.5 r
 TARGET_MEDIAN, TARGET_P95, TARGET_AREA = 0.5, 1.5, 0.95
 QUICK = {"atoms.extent": [0.4, 0.3, 0.3], "atoms.center": [0.2, 0.15, 0.15],
          "effects.walls.box_max": [0.8, 0.6, 0.3], "scene.frames": 8}
@@ -110,8 +112,10 @@ def lone_atoms(x, r, T):
 
 
 def _scene(folder, r, steps, frames, count, camera=None):
-    ov = {"scene.steps_per_frame": steps, "scene.frames": frames, "surface.particle_count": count,
+    ov = {"scene.steps_per_frame": steps, "scene.frames": frames,
           "scene.distribution_steps_per_frame": DISTRIBUTION_STEPS, "scene.quality_every": 0}
+    if count is not None:          # else the count rule's (N-COUNT-AREA)
+        ov["surface.particle_count"] = count
     for k in ("eye", "target", "auto_frame", "width", "height"):
         if camera is not None:
             ov[f"camera.{k}"] = camera[k]
@@ -121,12 +125,13 @@ def _scene(folder, r, steps, frames, count, camera=None):
 def _play(ctx, sc, frames, on_frame=None):
     """Plays `frames` frames; returns the per-frame rows and the pipeline's settle record."""
     rows = []
+    t0 = time.perf_counter()
     with Pipeline(ctx, sc) as pipe:
-        t0 = time.perf_counter()
         pipe.settle()
-        first = (time.perf_counter() - t0) * 1e3
         for f in range(frames):
             _, rec = pipe.frame(render=False)
+            if f == 0:     # from the scene to the end of frame 0: sizes, hash, seeds, settle, frame 0
+                first = (time.perf_counter() - t0) * 1e3
             m = pipe.quality(("residual",))["residual"]     # a readback, after the frame's clock
             row = {"frame": f, "ours_ms": rec["ms"]["frame_total"], "residual": m["mean"],
                    "residual_median": m["median"], "residual_p95": m["p95"],
@@ -136,15 +141,16 @@ def _play(ctx, sc, frames, on_frame=None):
             if on_frame is not None:
                 on_frame(pipe, f, row)
             rows.append(row)
-        return rows, {"settle_ms": first, "settle_steps": sc.settle_steps}
+        return rows, {"settle_ms": first, "settle_steps": sc.settle_steps, "count": pipe.surface.count,
+                      "profile": pipe.summary()["first_frame"]}
 
 
-def run(out, backend=None, quick=False, repeats=None):
+def run(out, backend=None, quick=False, repeats=None, frames=None, r=0.025):
     out = C.out_dir(out)
     folder, dam = dam_break_frames(quick)
     r = dam.atoms["particle_radius"]
     n_frames = dam.frames
-    count = 4096 if quick else 65536
+    count = None                  # the count rule's (N-COUNT-AREA)
     sweep_frames = n_frames if quick else 20
     agree_every = 2 if quick else 5
     shown = sorted({0, n_frames // 4, n_frames // 2, n_frames - 1})
@@ -193,16 +199,20 @@ def run(out, backend=None, quick=False, repeats=None):
 
         sc = _scene(folder, r, steps, n_frames, count, None if quick else dam.camera)
         rows, first = _play(ctx, sc, n_frames, on_frame)
+        # the SPH files of --frames, side by side in the same process
+        file_rows = splashsurf_frames.frame_rows(ctx, frames, r, splashsurf_mesh, CUBES) if frames else []
         header = C.header(ctx, "Surface particles against splashsurf on the same frames",
                           f"dam break (scenes/dam_break.toml{' at the --quick size' if quick else ''}): "
-                          f"{dam.atoms['count']} atoms of r = {r} m, {n_frames} frames; {count} particles "
+                          f"{dam.atoms['count']} atoms of r = {r} m, {n_frames} frames; {first['count']} particles "
                           f"(frames.sequence_scene: constraint + repulsion, h = 4 r, T = {T:.4f}); "
                           f"pysplashsurf {getattr(pysplashsurf, '__version__', '0.14.1')} multithreaded")
     for f, (ours, theirs) in images.items():
         write_png(out / f"frame_{f:04d}.png", side_by_side(ours, theirs))
     write_csv(out / "frames.csv", rows)
     write_csv(out / "steps.csv", sweep)
-    _report(out, header, rows, sweep, steps, held, first, r, shown)
+    _report(out, header, rows, sweep, steps, held, first, r, shown, file_rows)
+    if file_rows:
+        (out / "files.json").write_text(json.dumps(file_rows, indent=1, default=str))
     return 0
 
 
@@ -211,7 +221,7 @@ def _med(rows, k):
     return float(np.median(v)) if v else float("nan")
 
 
-def _report(out, header, rows, sweep, steps, held, first, r, shown):
+def _report(out, header, rows, sweep, steps, held, first, r, shown, file_rows=()):
     later = rows[1:] or rows
     ours = _med(later, "ours_ms")
     ss = {c: _med(later, f"splashsurf_{c}_ms") for c in CUBES}
@@ -252,15 +262,24 @@ def _report(out, header, rows, sweep, steps, held, first, r, shown):
         f"({_med(later, 'hash_ms'):.0f} ms: the atoms move every frame), the constraint steps "
         f"({_med(later, 'constraint_ms'):.0f} ms) and the repulsion ({_med(later, 'repulsion_ms'):.0f} ms) "
         f"on a software rasteriser; splashsurf runs native code on the same two cores.",
-        f"- A first frame from scratch: ours seeds and settles ({first['settle_steps']} steps, "
-        f"{first['settle_ms']:.0f} ms) before frame 0, {first['settle_ms'] / ss[0.5]:.1f} x splashsurf's "
-        f"frame; splashsurf needs nothing from the previous frame.",
+        f"- A first frame from scratch: ours sizes, hashes, seeds on the surface and settles "
+        f"({first['settle_steps']} steps), then runs frame 0: {first['settle_ms']:.0f} ms, "
+        f"{first['settle_ms'] / ss[0.5]:.1f} x splashsurf's frame (target <= {FIRST_TARGET:g} x: "
+        f"**{met(first['settle_ms'] / ss[0.5] <= FIRST_TARGET)}**); splashsurf needs nothing from the previous "
+        f"frame. Profile (ms): " + ", ".join(f"{k} {v:.0f}" for k, v in first["profile"].items()
+                                           if isinstance(v, float)) + ".",
         f"- Splashes and thin sheets: an atom whose own F is below T has no surface of ours (T = "
         f"{scale.slab_threshold():.3f} > 1, the peak of a lone atom), where splashsurf draws a droplet: up to "
         f"{lone['lone_atoms']} of {lone['atoms']} atoms in frame {lone['frame']}. The least covered measured "
         f"frame is {worst_area['frame']}: {100 * (1 - worst_area['area_within_r']):.1f} % of splashsurf's mesh "
         f"has no particle within r.",
         "", "## Steps per frame (the sweep over the first frames)", "", markdown_table(sweep), "",
+        *(["## SPH files (--frames), beside splashsurf", "",
+           "First frame: from the scene to the end of frame 0; played frame: the file played as a sequence of "
+           "copies (hash rebuilt and uploaded each frame); splashsurf's 0.5 r reconstruction is the ratio's "
+           "denominator; agreement after frame 0 (surfpart_study.bench.splashsurf_frames).", ""]
+          + splashsurf_frames.report_lines(file_rows, CUBES, (FIRST_TARGET, 1.0, TARGET_MEDIAN, TARGET_P95,
+                                                              TARGET_AREA)) + [""] if file_rows else []),
         "## Per frame", "",
         markdown_table(rows, ["frame", "atoms", "lone_atoms", "ours_ms", "splashsurf_0.5_ms", "splashsurf_0.75_ms",
                               "residual", "residual_median", "residual_p95", "dist_median_r", "dist_p95_r",
