@@ -40,7 +40,7 @@ MAX_STEP = 1.0 / 6.0     # max step / h
 SPLASHSURF_ISO = 0.6     # splashsurf's default iso value of its colour field
 SPLASHSURF_SMOOTHING = 2.0   # splashsurf's recommended smoothing length / r (support twice that)
 
-__all__ = ["derived", "slab_threshold", "slab_heights", "cubic_spline", "SPACING", "KERNEL_RADIUS",
+__all__ = ["derived", "slab_threshold", "compute_slab_threshold", "slab_heights", "cubic_spline", "SPACING", "KERNEL_RADIUS",
            "SURFACE_RADIUS"]
 
 
@@ -138,11 +138,23 @@ def _ours(surface_radius, kernel, zs):
     return np.array([np.interp(zs, z, row) for row in f])
 
 
-@functools.lru_cache(maxsize=32)
+# slab_threshold of the default sizes, as compute_slab_threshold finds it (about
+# 3 s of NumPy a process otherwise; tests/lib/test_scale.py recomputes it)
+KNOWN_THRESHOLDS = {(4.0, "poly6"): 2.5930005908387246}
+
+
 def slab_threshold(surface_radius=SURFACE_RADIUS, kernel="poly6"):
     """T (with c = 1 / W(0, h)) whose iso-surface lies, on average over the
     lattice cell, where splashsurf's does on the slab; surface_radius in
-    units of r, kernel "poly6" or "spiky"."""
+    units of r, kernel "poly6" or "spiky" (KNOWN_THRESHOLDS, else
+    compute_slab_threshold)."""
+    known = KNOWN_THRESHOLDS.get((float(surface_radius), kernel))
+    return known if known is not None else compute_slab_threshold(surface_radius, kernel)
+
+
+@functools.lru_cache(maxsize=32)
+def compute_slab_threshold(surface_radius=SURFACE_RADIUS, kernel="poly6"):
+    """slab_threshold by bisection on the slab's mean iso heights."""
     if not (SPACING / 2 < surface_radius <= 64.0):
         raise ValueError(f"surface radius = {surface_radius:g} r: must be in (1, 64] r for the slab rule")
     z_ss, _ = slab_heights()

@@ -10,13 +10,13 @@ mesh and spreads them there, all on the CPU in vectorised NumPy:
 
     p = mesh_seeds(verts, faces, n, d, seed)       # (n, 3) float32
 
-1. candidates: CANDIDATES_PER_SEED x n points, area-weighted uniform on the
+1. candidates: CANDIDATES_PER_SEED (3) x n points, area-weighted uniform on the
    triangles (seeded RNG);
 2. a maximal Poisson-disk subset of radius RHO_PER_D d (Luby's parallel
    maximal independent set on the candidates' pairs within that radius: a
    candidate joins when its random priority beats every undecided
    neighbour's; a few vectorised rounds): a blue-noise set whose nearest
-   neighbour distances vary far less than random seeds' (cv about 0.2
+   neighbour distances vary far less than random seeds' (cv 0.12-0.16
    against 0.52);
 3. exactly n: random ones of the set dropped (a set short of n is drawn
    again at a smaller radius; leftover candidates fill what is still short).
@@ -32,12 +32,14 @@ from scipy.spatial import cKDTree
 
 __all__ = ["mesh_seeds", "poisson_subset", "CANDIDATES_PER_SEED", "RHO_PER_D"]
 
-CANDIDATES_PER_SEED = 4
-# a maximal disk set of radius rho on 4 n candidates holds about 0.53 A / rho^2
-# points (measured on a plane), the hexagonal packing of spacing d 1.155 A / d^2:
-# rho = 0.66 d gives a few more than n, so step 3 drops rather than adds (a
-# short set is redone at a smaller radius)
-RHO_PER_D = 0.66
+CANDIDATES_PER_SEED = 3
+# a maximal disk set of radius rho on 3 n candidates holds about 0.38 A / rho^2
+# points, the hexagonal packing of spacing d 1.155 A / d^2: rho = 0.57 d gives
+# a few more than n (measured on the splashsurf frames: n = 18786 on the sailors
+# knot, 20759 at 0.55 d, 18526 at 0.6 d; nn cv 0.14-0.16 after the drop; 4 n
+# candidates even to 0.133 at twice the time), so step 3 drops rather than
+# adds (a short set is redone at a smaller radius)
+RHO_PER_D = 0.57
 MAX_ROUNDS = 64
 
 
@@ -68,10 +70,10 @@ def poisson_subset(points, rho, rng):
         und = state == 0
         if not und.any():
             break
-        live = und[i] & und[j]
-        best = np.full(n, -1.0)
-        np.maximum.at(best, i[live], prio[j[live]])
-        join = und & (prio > best)
+        # i joins when no undecided neighbour j has a higher priority
+        beaten = np.zeros(n, bool)
+        beaten[i[und[i] & und[j] & (prio[j] > prio[i])]] = True
+        join = und & ~beaten
         state[join] = 1
         out = np.zeros(n, bool)
         out[j[join[i]]] = True

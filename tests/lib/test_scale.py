@@ -139,3 +139,8 @@ def test_hash_size_follows_the_atoms():
     small, big = hash_size_for([x], 1.0, 1.0), hash_size_for([x, x * 3], 1.0, 1.0)
     assert big > small
     assert all(small % p for p in range(2, int(math.isqrt(small)) + 1))
+
+
+def test_known_thresholds_are_what_the_bisection_finds():
+    for (h, kernel), t in scale.KNOWN_THRESHOLDS.items():
+        assert scale.compute_slab_threshold(h, kernel) == pytest.approx(t, rel=1e-12)

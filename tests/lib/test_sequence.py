@@ -8,7 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from surfpart.frames import frame_velocities, sequence_scene, surface_seeds, write_atom_frames
+from surfpart.frames import (BUDGET_MARGIN, count_for_area, frame_velocities, sequence_scene, surface_seeds,
+                             write_atom_frames)
 from surfpart.io import read_points, write_points
 from surfpart.pipeline import Pipeline
 from surfpart.scene import SceneError, atom_frame_data, load_scene, parse_scene
@@ -227,3 +228,34 @@ def test_write_atom_frames_rejects_scripted_motion(tmp_path):
         write_atom_frames(sc, tmp_path)
     with pytest.raises(SceneError, match="--format"):
         write_atom_frames(sc, tmp_path, ".vtu")
+
+
+# ---------------------------------------------------------------- the count rule (N-COUNT-AREA)
+
+def test_count_rule_follows_the_surface_area(tmp_path):
+    """No surface.particle_count: the count packs frame 0's area at d =
+    SPACING_PER_R r. The block of 6^3 atoms of spacing 2 r has its surface
+    about 0.97 r outside the outer atoms (N-SCALE-T): a box of side
+    10 r + 2 x 0.97 r, rounded at its edges (so a little less area). An
+    explicit count wins; a surface that grows over the sequence gets the
+    adaptive count with frame 0's count alive and the largest frame's count
+    (with the margin) as the budget."""
+    x = _blob(6)
+    write_points(tmp_path / "one.vtk", x)
+    n = sequence_scene(tmp_path / "one.vtk", R).surface["particle_count"]
+    box = count_for_area(6 * (10 * R + 2 * 0.97 * R) ** 2, R)
+    assert 0.8 * box < n <= 1.02 * box
+    assert sequence_scene(tmp_path / "one.vtk", R, overrides={"surface.particle_count": 999}) \
+        .surface["particle_count"] == 999
+    seq = tmp_path / "seq"
+    seq.mkdir()
+    xs = [x]
+    for f in range(1, 3):                  # a second, third block beside the first: 2x, 3x the area
+        xs.append(np.vstack([xs[-1], x + np.float32([16 * R * f, 0, 0])]))
+    for f, xf in enumerate(xs):
+        write_points(seq / f"frame_{f}.vtk", xf)
+    sc = sequence_scene(seq, R)
+    pr = sc.effects["probes"]
+    assert pr["adapt"] and pr["initial_count"] == pytest.approx(n, rel=0.01)
+    assert sc.surface["particle_count"] == pytest.approx(3 * n * BUDGET_MARGIN, rel=0.02)
+    assert sc.hash["method"] == "A_culled" and sc.quality_every == 25

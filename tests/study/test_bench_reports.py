@@ -10,12 +10,15 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from conftest import backend_name
 import subproc
 from surfpart import errors
-from surfpart_study.bench import accuracy, constraint, effects, pipeline, splashsurf, tables, tangential
+from surfpart.io import write_points
+from surfpart_study.bench import (accuracy, constraint, effects, pipeline, splashsurf, splashsurf_frames, tables,
+                                  tangential)
 
 ROOT = Path(__file__).resolve().parents[2]
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -283,3 +286,21 @@ def test_splashsurf_report(ctx, tmp_path, monkeypatch):
             # the particles lie on splashsurf's surface to within a particle radius
             assert 0 <= _num(r["dist_median_r"]) < 1.0 and 0 < _num(r["area_within_r"]) <= 1.0
         assert _num(r["residual"]) < 0.05
+
+
+def test_splashsurf_frames_rows(ctx, tmp_path):
+    """bench splashsurf --frames: one row per SPH file with the first and
+    played frame beside splashsurf and the agreement (a 6^3 block: the
+    particles within a particle radius of splashsurf's surface over most of
+    its area)."""
+    r = 0.05
+    g = np.stack(np.meshgrid(*[np.arange(6)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    write_points(tmp_path / "block.vtk", ((g - 2.5) * 2 * r).astype(np.float32))
+    rows = splashsurf_frames.frame_rows(ctx, [str(tmp_path / "block.vtk")], r, splashsurf.splashsurf_mesh,
+                                        (0.5,), repeats=1)
+    (row,) = rows
+    assert row["file"] == "block.vtk" and row["atoms"] == 216 and row["particles"] >= 256
+    assert row["first_ratio"] == pytest.approx(row["first_ms"] / row["splashsurf_0.5_ms"])
+    assert row["dist_median_r"] < 0.5 and row["dist_p95_r"] < 1.5 and row["area_within_r"] > 0.9
+    lines = splashsurf_frames.report_lines(rows, (0.5,), (3.0, 1.0, 0.5, 1.5, 0.95))
+    assert lines[0].startswith("| file |") and "block.vtk" in lines[2]

@@ -30,6 +30,7 @@ import time
 
 import numpy as np
 
+from surfpart import seeding
 from surfpart.frames import sequence_scene, surface_counts
 from surfpart.io import read_points
 from surfpart.pipeline import Pipeline
@@ -146,3 +147,40 @@ def spacing_sweep(ctx, path, r, mesh_fn, cube, ratios=SWEEP):
         print(" ".join(f"{k}={val:.4g}" if isinstance(val, float) else f"{k}={val}" for k, val in rows[-1].items()),
               flush=True)
     return rows
+
+
+# (label, seeds on the mesh?, settle steps, steps that also run the repulsion, search)
+SEEDING_ROWS = (("surface atoms (N-SEED-SURFACE), 60 scatter steps (the former default)", False, 60, 60, "scatter"),
+                ("surface atoms, 8 gather steps", False, 8, 8, "gather"),
+                ("mesh (N-SEED-MESH), no settle step", True, 0, 0, "scatter"),
+                ("mesh, 3 constraint steps (the default)", True, 3, 0, "scatter"),
+                ("mesh, 3 steps with the scatter repulsion", True, 3, 3, "scatter"),
+                ("mesh, 3 steps with the gather repulsion", True, 3, 3, "gather"))
+
+
+def seeding_table(ctx, path, r, rows=SEEDING_ROWS):
+    """First-frame time against evenness (nearest-neighbour cv), coverage
+    and residual for the seeding and settle choices of SEEDING_ROWS, at
+    the count rule's count. The surface-atom seeds are had by switching the
+    mesh seeds off (surfpart.seeding.mesh_seeds answering None)."""
+    out = []
+    keep = seeding.mesh_seeds
+    try:
+        for label, mesh, steps, dist, search in rows:
+            seeding.mesh_seeds = keep if mesh else (lambda *a, **k: None)
+            t0 = time.perf_counter()
+            sc = sequence_scene(path, r, overrides={"scene.frames": 1, "scene.settle_steps": steps,
+                                                    "effects.repulsion.search": search})
+            with Pipeline(ctx, sc) as pipe:
+                pipe.settle(distribute=dist)
+                ctx.finish()
+                ms = (time.perf_counter() - t0) * 1e3
+                q = pipe.quality()
+            out.append({"file": os.path.basename(path), "seeds and settle": label, "particles": sc.surface[
+                "particle_count"], "first_ms": ms, "settle_ms": pipe.settle_record["wall_ms"],
+                "nn_cv": q["evenness"]["cv"], "coverage": q["coverage"]["coverage"],
+                "within_1pct_T": q["residual"]["within"] if steps else float("nan")})
+            print(out[-1], flush=True)
+    finally:
+        seeding.mesh_seeds = keep
+    return out
