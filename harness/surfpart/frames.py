@@ -176,7 +176,7 @@ SEQUENCE_SCENE = """
 description = "an atom-file sequence played with temporal coherence"
 steps_per_frame = 6               # constraint steps a frame (bench splashsurf measures the residual they hold)
 distribution_steps_per_frame = 2  # the first two also spread the particles (repulsion)
-settle_steps = 3                  # the seeds start on the surface, spread (surfpart.seeding, N-SEED-MESH)
+settle_steps = 0                  # the seeds start on F = T's mesh, spread (N-SEED-MESH): frame 0's steps project them
 atom_steps_per_frame = 0
 quality_every = 0                 # set by sequence_scene: QUALITY_EVERY for a sequence, 0 for one file
 

@@ -175,9 +175,12 @@ class Pipeline(_lib.Releasable):
         verts, faces, area = sizing.surface_mesh(self.atom_positions, p["radius"], p["threshold"], p["scale"],
                                                  self.scene.surface.get("kernel", "poly6"), self._grid_spacing)
         if area > 0.0:
-            near = seeding.mesh_seeds(verts, faces, n, sizing.even_spacing(area, n), seed=self.seed)
+            # the adaptive count (N-ADAPT-1) starts with size_count() alive, the first slots:
+            # those are spread at their own spacing, the dead slots repeat them
+            m = min(self.size_count(), n)
+            near = seeding.mesh_seeds(verts, faces, m, sizing.even_spacing(area, m), seed=self.seed)
             if near is not None:
-                self.surface.write(positions=near)
+                self.surface.write(positions=np.resize(near, (n, 3)))
                 return "mesh"
         near = frames.surface_seeds(self.atom_positions, p["radius"], n, r, seed=self.seed)
         if near is None:
@@ -457,6 +460,7 @@ class Pipeline(_lib.Releasable):
             moved = True
         t1 = _now()
         uploaded = self._upload_atoms() if moved else False
+        t_sizes = _now()
         resized = self._update_sizes() if moved else False
         t2 = _now()
         passes = (["hash_upload"] if uploaded else []) + (["resize"] if resized else []) + \
@@ -473,7 +477,7 @@ class Pipeline(_lib.Releasable):
                "pass_counts": {p: passes.count(p) for p in dict.fromkeys(passes)},
                "draw_calls": delta["draw_calls"], "bytes_uploaded": delta["bytes_uploaded"],
                "bytes_read_back": delta["bytes_read_back"],
-               "ms": {"atoms_cpu": t1 - t0, "hash_build_and_upload": t2 - t1,
+               "ms": {"atoms_cpu": t1 - t0, "hash_build_and_upload": t_sizes - t1, "sizes": t2 - t_sizes,
                       "constraint": delta["constraint_ms"], "repulsion_search": delta["search_ms"],
                       "repulsion_integrate": delta["integrate_ms"],
                       "dispersion": delta["dispersion_ms"], "render": delta["render_ms"],
