@@ -130,6 +130,10 @@ def sequence_scene(path, particle_radius=None, overrides=None, base_dir=None):
         extra["surface.particle_count"] = counts["budget"]
         if counts["budget"] > counts["count"]:     # the area changes: the adaptive count follows it
             text += ADAPT_SCENE.replace("@COUNT@", str(counts["count"]))
+            if "effects.repulsion.search" not in ov:
+                # fission and death read the density, which the gather pass sums over front-most
+                # neighbours only (N-NEIGH-GATHER): the scatter pass's complete sums
+                extra["effects.repulsion.search"] = "scatter"
     if not extra:
         return sc
     return parse_scene(text, path=path, overrides={**ov, **extra}, base_dir=base)
@@ -197,6 +201,7 @@ height = 480
 [effects.constraint]
 
 [effects.repulsion]
+search = "gather"                 # N-NEIGH-GATHER: a third of the scatter search's time, as even here (docs/SPH_SPEED.md)
 """
 
 

@@ -242,7 +242,9 @@ def test_count_rule_follows_the_surface_area(tmp_path):
     (with the margin) as the budget."""
     x = _blob(6)
     write_points(tmp_path / "one.vtk", x)
-    n = sequence_scene(tmp_path / "one.vtk", R).surface["particle_count"]
+    one = sequence_scene(tmp_path / "one.vtk", R)
+    n = one.surface["particle_count"]
+    assert one.effects["repulsion"]["search"] == "gather" and "probes" not in one.effects
     box = count_for_area(6 * (10 * R + 2 * 0.97 * R) ** 2, R)
     assert 0.8 * box < n <= 1.02 * box
     assert sequence_scene(tmp_path / "one.vtk", R, overrides={"surface.particle_count": 999}) \
@@ -259,3 +261,4 @@ def test_count_rule_follows_the_surface_area(tmp_path):
     assert pr["adapt"] and pr["initial_count"] == pytest.approx(n, rel=0.01)
     assert sc.surface["particle_count"] == pytest.approx(3 * n * BUDGET_MARGIN, rel=0.02)
     assert sc.hash["method"] == "A_culled" and sc.quality_every == 25
+    assert sc.effects["repulsion"]["search"] == "scatter"       # the adaptive count's densities
