@@ -12,7 +12,7 @@ import pytest
 from plyfile import PlyData
 from scipy.spatial import cKDTree
 
-from surfpart import scale
+from surfpart import sph_scale as scale
 from surfpart.export import write_particles
 from surfpart.io import write_points
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from surfpart import atoms, errors, params, scene
+from surfpart.scene import specs as scene_specs
 from surfpart.neighbours import Neighbours, neighbours_defaults
 from surfpart.spatial_hash import SpatialHash, resolved_desc
 from surfpart.surface import Camera, Surface, surface_defaults
@@ -49,7 +50,7 @@ def test_table_defaults_are_the_defaults_functions():
 def _c_specs():
     for section, sch in list(scene.SCHEMA.items()) + [(f"effects.{e}", s) for e, s in scene.EFFECTS.items()]:
         for key, spec in sch.items():
-            if isinstance(spec, scene._FromC):
+            if isinstance(spec, scene_specs.FromC):
                 yield f"{section}.{key}", spec
 
 
@@ -59,7 +60,7 @@ def test_scene_schema_takes_defaults_and_bounds_from_the_library():
             "effects.repulsion.damping", "effects.repulsion.resolution"} <= set(specs)
     for key, spec in specs.items():
         p = params.param(spec.c_desc, spec.c_name)
-        if not isinstance(spec, (scene.COptFloat, scene._Auto)):
+        if not isinstance(spec, (scene_specs.COptFloat, scene_specs.Auto)):
             want = list(p.default) if p.type == "float3" else p.default
             assert spec.default == want, key
         if isinstance(spec, scene.Float):
@@ -116,12 +117,8 @@ def test_zero_is_a_value_where_the_table_says_so(ctx):
     assert list(c.background) == [0.0, 0.0, 0.0] and c.zero_is_value
 
 
-def test_black_background_renders_black(ctx, rest_atoms):
-    with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as h:
-        h.build(rest_atoms)
-        s = Surface(ctx, particle_count=256)
-        s.set_hash(h)
-        s.seed(rest_atoms, seed=1)
+def test_black_background_renders_black(settled, rest_atoms):
+    with settled(rest_atoms, 256) as s:
         img = s.render(Camera(eye=(0, 0, 300), target=(0, 0, 0), background=(0, 0, 0)), 32, 32)
         assert (img[0, 0] == 0).all()
         img = s.render(Camera(eye=(0, 0, 300), target=(0, 0, 0)), 32, 32)

@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 from skimage.measure import marching_cubes
 
 from surfpart import seeding, sizing
-from surfpart.frames import MAX_COUNT, MIN_COUNT, SPACING_PER_R, count_for_area
+from surfpart.sequence import MAX_COUNT, MIN_COUNT, SPACING_PER_R, count_for_area
 
 
 def _sphere_mesh(radius=1.0, n=64):

@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 
 from . import common as C
 from .common import markdown_table, write_csv
-from surfpart.frames import sequence_scene
+from surfpart.sequence import sequence_scene
 from surfpart.pipeline import Pipeline
 from .splashsurf import dam_break_frames
 

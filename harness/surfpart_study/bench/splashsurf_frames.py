@@ -31,7 +31,7 @@ import time
 import numpy as np
 
 from surfpart import seeding
-from surfpart.frames import sequence_scene, surface_counts
+from surfpart.sequence import sequence_scene, surface_counts
 from surfpart.io import read_points
 from surfpart.pipeline import Pipeline
 from surfpart_study.mesh_measures import area_within, point_mesh_distances
@@ -129,7 +129,7 @@ SWEEP = (1.0, 1.25, 1.5, 2.0, 2.5)     # d / r
 def spacing_sweep(ctx, path, r, mesh_fn, cube, ratios=SWEEP):
     """The count rule's spacing d against agreement and time on one file:
     per d / r, n = 2 A / (sqrt(3) d^2) particles (A: frame 0's area, as
-    frames.surface_counts measures it), first and played frame and the
+    sequence.surface_counts measures it), first and played frame and the
     agreement with splashsurf's mesh at `cube`."""
     x = read_points(path)["positions"]
     dt, v, t = mesh_fn(x, r, cube)
