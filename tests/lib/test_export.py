@@ -12,7 +12,7 @@ import pytest
 from plyfile import PlyData
 from scipy.spatial import cKDTree
 
-from surfpart import sph_scale as scale
+from surfpart import sph_scale
 from surfpart.export import write_particles
 from surfpart.io import write_points
 
@@ -69,7 +69,7 @@ def test_run_dump_format_ply_and_vtk_on_the_surface(tmp_path):
     write_points(tmp_path / "blob.vtk", x)
     exe = [sys.executable, "-m", "surfpart", "run", str(tmp_path / "blob.vtk"), "--particle-radius", str(R),
            "--quiet", "--set", "camera.width=64", "--set", "camera.height=48"]
-    h, T = scale.SURFACE_RADIUS * R, scale.slab_threshold()
+    h, T = sph_scale.SURFACE_RADIUS * R, sph_scale.slab_threshold()
     tree = cKDTree(x.astype(np.float64))
     for fmt in ("ply", "vtk"):
         r = run(exe + ["--out", str(tmp_path / fmt), "--dump-format", fmt], timeout=300)

@@ -142,5 +142,5 @@ def test_hash_size_follows_the_atoms():
 
 
 def test_known_thresholds_are_what_the_bisection_finds():
-    for (h, kernel), t in scale.KNOWN_THRESHOLDS.items():
-        assert scale.compute_slab_threshold(h, kernel) == pytest.approx(t, rel=1e-12)
+    for (h, kernel), t in sph_scale.KNOWN_THRESHOLDS.items():
+        assert sph_scale.compute_slab_threshold(h, kernel) == pytest.approx(t, rel=1e-12)
