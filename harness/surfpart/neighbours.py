@@ -45,23 +45,37 @@ class Neighbours(_lib.Releasable):
     front particle's where another hides it, 3.6.4 as printed);
     dispersion_tangent_plane: a dispersed particle goes to j's tangent plane
     (Figure 37 as printed) instead of a place tilted into the surface;
+    dispersion_placement: "boundary" (on j's influence boundary, Figure 37:
+    the default) or "exact" (exactly onto j, the original placement of 3.3.3
+    that Figure 37 improves on);
     search: "scatter" (pass 2 of 3.6.4, blended sprites: the faithful
     default) or "gather" (each particle sums its neighbours in the pass-1
     image itself and integrates Eq 47 in the same pass; no
     pass-2 accumulation to read); layers: K depth-peeled pass-1 layers in
     [1, 4] (1: 3.6.4's single image; layer k holds the front-most particle
-    of each pixel that the layers before it did not store)."""
+    of each pixel that the layers before it did not store); pass1: "points"
+    (3.6.4's GL_POINTS pass, the faithful default) or "compute" (the same
+    image by compute atomics, GL 4.3, outside the Shader Model 3.0 profile:
+    DEVIATIONS N-COMPUTE-PASS1; layers 1)."""
 
     ACCUMULATE = ("fp16", "fp32")
     SEARCH = ("scatter", "gather")
+    PASS1 = ("points", "compute")
+    PLACEMENT = ("boundary", "exact")   # dispersion's new place (Figure 37)
 
     def __init__(self, surface, resolution=None, radius=None, strength=None, damping=None, tangential=True,
                  rotate_projection=True, dispersion_factor=None, max_speed=None, seed=1, accumulate="fp16",
-                 speed_limit=True, own_pixel=True, dispersion_tangent_plane=False, search="scatter", layers=None):
+                 speed_limit=True, own_pixel=True, dispersion_tangent_plane=False, search="scatter", layers=None,
+                 pass1="points", dispersion_placement="boundary"):
         if accumulate not in self.ACCUMULATE:
             raise InvalidArgumentError(f"accumulate = {accumulate!r}: must be one of {self.ACCUMULATE}")
+        if dispersion_placement not in self.PLACEMENT:
+            raise InvalidArgumentError(f"dispersion_placement = {dispersion_placement!r}: must be one of "
+                                       f"{self.PLACEMENT}")
         if search not in self.SEARCH:
             raise InvalidArgumentError(f"search = {search!r}: must be one of {self.SEARCH}")
+        if pass1 not in self.PASS1:
+            raise InvalidArgumentError(f"pass1 = {pass1!r}: must be one of {self.PASS1}")
         if layers is not None:
             param("sp_neighbours_desc", "layers").check(layers)   # an int field: 0.5 would truncate to 0
         d = _lib.NeighboursDesc()
@@ -77,7 +91,10 @@ class Neighbours(_lib.Releasable):
         d.no_speed_limit = int(not speed_limit)
         d.front_particle_reads = int(not own_pixel)
         d.tangent_plane_dispersion = int(bool(dispersion_tangent_plane))
+        d.dispersion_exact = int(dispersion_placement == "exact")
         d.search = self.SEARCH.index(search)
+        d.pass1 = self.PASS1.index(pass1)
+        self.pass1 = pass1
         self.search = search
         self.surface = surface
         self._h = C.c_void_p()
@@ -88,7 +105,7 @@ class Neighbours(_lib.Releasable):
         self.resolution = self.desc["resolution"]
         k = self.desc["layers"]
         # the passes one step draws, as the run report names them
-        self.passes = ["positions"] + ["positions_peel"] * (k - 1) + \
+        self.passes = ["positions" if pass1 == "points" else "positions_compute"] + ["positions_peel"] * (k - 1) + \
             (["repulsion_gather"] if search == "gather" else ["repulsion", "repulsion_integrate"])
         surface.ctx._objects.append(self)
 

@@ -103,6 +103,9 @@ SCHEMA = {
                        doc="density: the repulsion density sigma (Eq 45, Figure 36); needs effects.repulsion"),
         "density_ref": CFloat("sp_camera", "density_ref", doc="mode density: the sigma drawn red"),
         "background": CVec3("sp_camera", "background", doc="RGB; [0, 0, 0] is black"),
+        "rasteriser": Choice("sprites", ("sprites", "compute"),
+                             doc="the render: sprites (point sprites, the faithful one) or compute (GL 4.3 "
+                                 "compute rasterisation, outside the Shader Model 3.0 profile; N-COMPUTE-RENDER)"),
         "auto_frame": Bool(True, doc="point the camera at the atoms' bounding sphere"),
     },
 }
@@ -142,11 +145,19 @@ EFFECTS = {
                   "search": Choice("scatter", ("scatter", "gather"),
                                    doc="pass 2: scatter (3.6.4's blended sprites, the faithful one) or "
                                        "gather (each particle sums its neighbours in the pass-1 image "
-                                       "itself, Eq 47 in the same pass; N-NEIGH-GATHER)")},
+                                       "itself, Eq 47 in the same pass; N-NEIGH-GATHER)"),
+                  "pass1": Choice("points", ("points", "compute"),
+                                  doc="pass 1: points (3.6.4's GL_POINTS pass, the faithful one) or compute "
+                                      "(the same image by GL 4.3 compute atomics, outside the Shader Model 3.0 "
+                                      "profile; N-COMPUTE-PASS1; layers = 1)")},
     "dispersion": {**_ON, "interval": Float(0.5, **_POS),
                    "factor": CFloat("sp_neighbours_desc", "dispersion_factor", doc="Eq 48 (Figure 36)"),
                    "tilt_inward": Bool(True, doc="the new place tilted into the surface (N-DISP-1); "
-                                                 "false: j's tangent plane, Figure 37 as printed")},
+                                                 "false: j's tangent plane, Figure 37 as printed"),
+                   "placement": Choice("boundary", ("boundary", "exact"),
+                                       doc="the new place: on the comparison particle's influence boundary "
+                                           "(Figure 37, the default) or exactly onto it (3.3.3's original "
+                                           "placement that Figure 37 improves on)")},
     "monopole": dict(_ON),
     # 4.2, beyond the thesis: probes for the parts of the surface
     # no particle has found (surfpart.probes, csrc/adapt.c, N-PROBE-1)

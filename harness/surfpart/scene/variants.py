@@ -36,7 +36,8 @@ VARIANTS = {
 # Scene values that leave the Shader Model 3.0 profile of the faithful path
 # (docs/SM3_PROFILE.md; surfpart_study.sm3_profile.OPTIONS checks them).
 OUTSIDE_SM3_PROFILE = {"hash.function": "uint32", "surface.format": "rgba16f",
-                       "effects.repulsion.accumulate": "fp32"}
+                       "effects.repulsion.accumulate": "fp32", "effects.repulsion.pass1": "compute",
+                       "camera.rasteriser": "compute"}
 
 
 def apply_variant(raw, overrides):
