@@ -8,7 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from surfpart.sequence import frame_velocities, sequence_scene, surface_seeds, write_atom_frames
+from surfpart.sequence import (BUDGET_MARGIN, count_for_area, frame_velocities, sequence_scene, surface_seeds,
+                               write_atom_frames)
 from surfpart.io import read_points, write_points
 from surfpart.pipeline import Pipeline
 from surfpart.scene import SceneError, atom_frame_data, load_scene, parse_scene
@@ -134,8 +135,10 @@ def test_played_sequence_follows_a_moving_blob_with_shuffled_ids(ctx, tmp_path):
         xs.append(x[perm] + np.float32([0.4 * R * f, 0, 0]))
         ids.append(perm)
     _write_seq(tmp_path, xs, ids)
-    sc = sequence_scene(tmp_path, R, overrides={"surface.particle_count": 4096, "scene.settle_steps": 40})
-    assert sc.quality_every == 1 and sc.surface["atoms_at_rest"] is False   # the pipeline forces it
+    assert sequence_scene(tmp_path, R).quality_every == 25       # a sequence's default: every 25th frame
+    sc = sequence_scene(tmp_path, R, overrides={"surface.particle_count": 4096, "scene.settle_steps": 40,
+                                                "scene.quality_every": 1})
+    assert sc.surface["atoms_at_rest"] is False   # the pipeline forces it
     with Pipeline(ctx, sc) as p:
         assert p.surface.desc["atoms_at_rest"] == 1
         p.settle()
@@ -162,7 +165,8 @@ def test_played_sequence_with_a_changing_atom_count(ctx, tmp_path):
         x = np.vstack([x, layer + np.float32([0, 0, 2 * R * (f + 1)])])
         i = np.arange(len(x))
     _write_seq(tmp_path, xs, ids)
-    sc = sequence_scene(tmp_path, R, overrides={"surface.particle_count": 4096, "scene.settle_steps": 40})
+    sc = sequence_scene(tmp_path, R, overrides={"surface.particle_count": 4096, "scene.settle_steps": 40,
+                                                "scene.quality_every": 1})
     with Pipeline(ctx, sc) as p:
         p.settle()
         recs = [p.frame(render=False)[1] for _ in range(4)]
@@ -205,7 +209,8 @@ def test_atoms_command_and_run_folder(tmp_path):
     assert (d3["positions"].min(axis=0) > -0.01).all() and np.abs(d3["velocities"]).max() > 0
     assert not np.array_equal(d0["positions"], d3["positions"])
     r = run(exe + ["run", str(tmp_path / "atoms"), "--particle-radius", "0.025", "--out", str(tmp_path / "run"),
-                   "--quiet", "--set", "surface.particle_count=4096", "--set", "scene.settle_steps=30"], timeout=300)
+                   "--quiet", "--set", "surface.particle_count=4096", "--set", "scene.settle_steps=30",
+                   "--set", "scene.quality_every=1"], timeout=300)
     assert r.returncode == 0, r.stderr
     st = json.loads((tmp_path / "run" / "stats.json").read_text())
     assert len(st["frames"]) == 4 and (tmp_path / "run" / "frame_0003.png").is_file()
@@ -223,3 +228,37 @@ def test_write_atom_frames_rejects_scripted_motion(tmp_path):
         write_atom_frames(sc, tmp_path)
     with pytest.raises(SceneError, match="--format"):
         write_atom_frames(sc, tmp_path, ".vtu")
+
+
+# ---------------------------------------------------------------- the count rule (N-COUNT-AREA)
+
+def test_count_rule_follows_the_surface_area(tmp_path):
+    """No surface.particle_count: the count packs frame 0's area at d =
+    SPACING_PER_R r. The block of 6^3 atoms of spacing 2 r has its surface
+    about 0.97 r outside the outer atoms (N-SCALE-T): a box of side
+    10 r + 2 x 0.97 r, rounded at its edges (so a little less area). An
+    explicit count wins; a surface that grows over the sequence gets the
+    adaptive count with frame 0's count alive and the largest frame's count
+    (with the margin) as the budget."""
+    x = _blob(6)
+    write_points(tmp_path / "one.vtk", x)
+    one = sequence_scene(tmp_path / "one.vtk", R)
+    n = one.surface["particle_count"]
+    assert one.effects["repulsion"]["search"] == "gather" and "probes" not in one.effects
+    box = count_for_area(6 * (10 * R + 2 * 0.97 * R) ** 2, R)
+    assert 0.8 * box < n <= 1.02 * box
+    assert sequence_scene(tmp_path / "one.vtk", R, overrides={"surface.particle_count": 999}) \
+        .surface["particle_count"] == 999
+    seq = tmp_path / "seq"
+    seq.mkdir()
+    xs = [x]
+    for f in range(1, 3):                  # a second, third block beside the first: 2x, 3x the area
+        xs.append(np.vstack([xs[-1], x + np.float32([16 * R * f, 0, 0])]))
+    for f, xf in enumerate(xs):
+        write_points(seq / f"frame_{f}.vtk", xf)
+    sc = sequence_scene(seq, R)
+    pr = sc.effects["probes"]
+    assert pr["adapt"] and pr["initial_count"] == pytest.approx(n, rel=0.01)
+    assert sc.surface["particle_count"] == pytest.approx(3 * n * BUDGET_MARGIN, rel=0.02)
+    assert sc.hash["method"] == "A_culled" and sc.quality_every == 25
+    assert sc.effects["repulsion"]["search"] == "scatter"       # the adaptive count's densities
