@@ -7,6 +7,7 @@ import pytest
 from surfpart.neighbours import Neighbours
 from surfpart.surface import Surface
 from surfpart_study import measures
+from surfpart_study.repro.figures_repulsion import time_to_even
 from surfpart_study.reference import W_spiky, repulsion_density
 
 
@@ -105,3 +106,20 @@ def test_placement_is_checked(ctx):
     with pytest.raises(Exception, match="dispersion_placement"):
         Neighbours(s, dispersion_placement="onto")
     s.release()
+
+
+def test_time_to_even_of_an_exponential_fall():
+    """3.7.4's "about ten seconds" row reads the first sample within 10 % of
+    the cv's fall: for cv(t) = 0.1 + 0.5 exp(-t / 3) sampled each second that
+    is ceil(3 ln 10) = 7 s; a series that never falls reads its first sample."""
+    class Rec:
+        def __init__(self, rows):
+            self.rows = rows
+
+        def at(self, t):
+            return min(self.rows, key=lambda r: abs(r["t"] - t))
+
+    falling = Rec([{"t": float(t), "nn_cv": 0.1 + 0.5 * np.exp(-t / 3.0)} for t in range(16)])
+    assert time_to_even(falling, 15.0) == 7.0
+    flat = Rec([{"t": float(t), "nn_cv": 0.2} for t in range(16)])
+    assert time_to_even(flat, 15.0) == 0.0

@@ -12,6 +12,7 @@ import numpy as np
 from surfpart.image import write_png
 
 from . import series, verdicts
+from .scorecard import claims
 from .figure import AUTO_SIZES, VARIANTS, Figure, pipe as _pipe, scene as _scene
 
 LEVELS = (("26", 10.0, "strong"), ("27", 1.0, "right"), ("28", 0.1, "weak"))
@@ -131,6 +132,7 @@ def fig26_28(ctx, out, q):
         "28": ("surface particles may never reach an even distribution and gaps may remain", True,
                "uncovered share of the visible iso-surface (sprites against the GPU ray cast of F = T) and "
                "nn cv at 15 s, weak against right")}
+    figs["27"].rows.append(_ten_seconds_row(recs, t2))
     for num, f in figs.items():
         f.series.append(files)
         claim, quoted, measure = claims[num]
@@ -140,3 +142,28 @@ def fig26_28(ctx, out, q):
                    "iso-surface at 256x256; nn cv: std / mean of nearest-neighbour distances. Thesis variant: "
                    "Eq 47 undamped, raw and unclamped (docs/DEVIATIONS.md, The two variants).")
     return [figs[k] for k in ("26", "27", "28")]
+
+
+def time_to_even(rec, t_end, share=0.1):
+    """The first sampled time at which the run's nn cv has come within
+    `share` of its whole fall (from the first sample to t_end): when the
+    particles are distributed evenly in the sense of 3.7.4's opening."""
+    rows = [r for r in rec.rows if r["t"] <= t_end + 1e-9 and np.isfinite(r["nn_cv"])]
+    start, end = rows[0]["nn_cv"], rec.at(t_end)["nn_cv"]
+    goal = end + share * (start - end)
+    return next(r["t"] for r in rows if r["nn_cv"] <= goal)
+
+
+def _ten_seconds_row(recs, t_end):
+    """3.7.4's "about ten seconds" for the right force of Figure 27: a
+    considerable time (more than a third of the run) but within it."""
+    ours, chk = {}, {}
+    for v in VARIANTS:
+        te = time_to_even(recs[v, "right"], t_end)
+        ours[v] = f"cv within 10 % of its fall after {te:g} s of {t_end:g} s"
+        chk[v] = [("time to even out / a third of the run", te, t_end / 3.0, 1.0),
+                  ("the run / time to even out", t_end, te, 1.0)]
+    text = claims()["ten_seconds"]["text"]
+    return verdicts.row("about ten seconds to distribute evenly", "3.7.4", text, True,
+                        "time until the right force's nearest-neighbour cv is within 10 % of its fall "
+                        "over the run (Figure 27's series)", ours, chk)
