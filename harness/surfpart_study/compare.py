@@ -142,6 +142,21 @@ def _abs_diff_int(a: np.ndarray, e: np.ndarray) -> np.ndarray:
     return np.abs(a.astype(np.int64) - e.astype(np.int64))
 
 
+def _int_diff(actual, expected, kind: str):
+    """The two integer images as H x W x C, their absolute difference, its
+    largest channel per pixel, and a failed Result where the shapes differ (else None)."""
+    a = _as_hwc(actual, "actual")
+    e = _as_hwc(expected, "expected")
+    _check_int_image(a, "actual")
+    _check_int_image(e, "expected")
+    bad = _shape_mismatch(a, e, kind)
+    if bad is not None:
+        return a, e, None, None, bad
+    d = _abs_diff_int(a, e)
+    per_pixel = d.max(axis=2) if d.size else np.zeros(a.shape[:2], np.int64)
+    return a, e, d, per_pixel, None
+
+
 def psnr(actual, expected, data_range: float | None = None) -> float:
     """Peak signal-to-noise ratio in dB via cv2.PSNR (MSE over all channels,
     alpha included); inf for identical input.
@@ -216,16 +231,9 @@ def compare_fuzzy(actual, expected, max_diff: int, max_pixels: int) -> Result:
     max_diff, max_pixels = int(max_diff), int(max_pixels)
     kind = "exact" if (max_diff, max_pixels) == (0, 0) else f"fuzzy({max_diff}, {max_pixels})"
 
-    a = _as_hwc(actual, "actual")
-    e = _as_hwc(expected, "expected")
-    _check_int_image(a, "actual")
-    _check_int_image(e, "expected")
-    bad = _shape_mismatch(a, e, kind)
+    a, e, d, per_pixel, bad = _int_diff(actual, expected, kind)
     if bad is not None:
         return bad
-
-    d = _abs_diff_int(a, e)
-    per_pixel = d.max(axis=2) if d.size else np.zeros(a.shape[:2], np.int64)
     differs = per_pixel > 0
     n_diff = int(np.count_nonzero(differs))
     worst = int(per_pixel.max()) if per_pixel.size else 0
@@ -286,15 +294,9 @@ def compare_over(actual, expected, threshold, max_pixels=None) -> Result:
             raise ValueError(f"max_pixels must be an integer >= 0, got {n!r}")
     levels = [(int(t), int(n)) for t, n in levels]
     kind = "over(" + "; ".join(f"{t}, {n}" for t, n in levels) + ")"
-    a = _as_hwc(actual, "actual")
-    e = _as_hwc(expected, "expected")
-    _check_int_image(a, "actual")
-    _check_int_image(e, "expected")
-    bad = _shape_mismatch(a, e, kind)
+    a, e, d, per_pixel, bad = _int_diff(actual, expected, kind)
     if bad is not None:
         return bad
-    d = _abs_diff_int(a, e)
-    per_pixel = d.max(axis=2) if d.size else np.zeros(a.shape[:2], np.int64)
     worst = int(per_pixel.max()) if per_pixel.size else 0
     p = psnr(a, e)
     total = a.shape[0] * a.shape[1]
