@@ -253,8 +253,16 @@ class Pipeline(_lib.Releasable):
             if w not in self.warnings:
                 self.warnings.append(w)
             return None
-        return sizing.auto_sizes(area, self.size_count(), self._bounds()[1], dt=self.dt,
-                                 max_resolution=self.ctx.max_texture_size)
+        sizes = sizing.auto_sizes(area, self.size_count(), self._bounds()[1], dt=self.dt,
+                                  max_resolution=min(self.ctx.max_texture_size, sizing.AUTO_MAX_RESOLUTION))
+        if sizes.resolution_clamped and sizes.resolution > sizing.MIN_RESOLUTION and "resolution" in self._auto:
+            w = (f"auto sizes: effects.repulsion.resolution is clamped to {sizes.resolution} pixels (the rule's "
+                 f"{sizing.PIXELS_PER_D:g} pixels per spacing d across the atoms' bounding sphere of radius "
+                 f"{self._bounds()[1]:.4g} asks for more): the search sees the particles coarser than the rule; "
+                 f"set effects.repulsion.resolution for a larger image")
+            if w not in self.warnings:
+                self.warnings.append(w)
+        return sizes
 
     def adaptive(self):
         """True when effects.probes adapts the count (N-ADAPT-1)."""

@@ -34,7 +34,7 @@ from skimage.measure import marching_cubes, mesh_surface_area
 
 __all__ = ["surface_area", "surface_mesh", "field_grid", "even_spacing", "auto_sizes", "Sizes", "SPRITE_PER_D",
            "REPULSION_PER_D", "REPULSION_PER_SPRITE", "PIXELS_PER_D", "STRENGTH_NUMBER", "VOXELS_PER_RADIUS",
-           "MAX_VOXELS", "MIN_RESOLUTION", "SCALE_VOXELS_PER_RADIUS"]
+           "MAX_VOXELS", "MIN_RESOLUTION", "AUTO_MAX_RESOLUTION", "SCALE_VOXELS_PER_RADIUS"]
 
 # The rule's multiples of d (DEVIATIONS N-SIZE-2; chosen from bench distribution).
 SPRITE_PER_D = 0.9
@@ -52,6 +52,13 @@ PIXELS_PER_D = 2.5
 # 4096), a tenth of it keeps 97.5 % there (bench distribution's sweep, N-SIZE-2).
 STRENGTH_NUMBER = 0.0015
 MIN_RESOLUTION = 16
+# The largest position image the rule asks for by itself: 4096^2 RGBA32F is
+# 256 MiB (with pass 2's RGBA16F target 384 MiB). The rule wants more only
+# when the neighbours' bounding sphere is far larger than the surface's
+# spacing allows (a stray atom far from the fluid); llvmpipe refuses a
+# 16384^2 image (GL_OUT_OF_MEMORY). A larger image is an explicit
+# effects.repulsion.resolution (N-SIZE-2).
+AUTO_MAX_RESOLUTION = 4096
 
 # The area grid (DEVIATIONS N-SIZE-1).
 VOXELS_PER_RADIUS = 8
@@ -191,7 +198,7 @@ class Sizes:
         return asdict(self)
 
 
-def auto_sizes(area, count, bound_radius, dt=0.05, max_resolution=16384):
+def auto_sizes(area, count, bound_radius, dt=0.05, max_resolution=AUTO_MAX_RESOLUTION):
     """The rule of N-SIZE-2 for n = count particles on area A: d =
     even_spacing(A, n); sprite radius SPRITE_PER_D d; h' REPULSION_PER_D d;
     the position image PIXELS_PER_D pixels per d across the pass-1 box of

@@ -42,7 +42,7 @@ import tomli_w
 from hypothesis import given, note, strategies as st
 
 from fuzzing import counts_reporter, fuzz_decorator, hypothesis_settings
-from surfpart import cli, errors
+from surfpart import cli, sizing
 from surfpart import scene as sc
 from surfpart.io import AtomFileError, SUFFIXES, read_points
 from surfpart.pipeline import Pipeline
@@ -675,11 +675,10 @@ def test_edge_atom_sets_through_the_pre_passes(ctx, tmp_path_factory, kind, far,
     """Random edge atom sets, scaled, with a particle radius and a cell size
     drawn from the ends of their ranges, through load_scene and a Pipeline
     frame: a finite state or a SceneError naming a scene key and a bound,
-    never another exception. One runtime failure is allowed and counted:
-    GL_OUT_OF_MEMORY for the position image, when a stray atom far from
-    the others makes the auto resolution (2.5 pixels per d across the
-    bounding sphere, N-SIZE-2) reach GL_MAX_TEXTURE_SIZE (exit code 1, the
-    driver's message; found by this test)."""
+    never another exception (a stray atom far from the others once made the
+    auto resolution reach GL_MAX_TEXTURE_SIZE and the driver refuse the
+    image, GL_OUT_OF_MEMORY: found by this test; the rule now stops at
+    sizing.AUTO_MAX_RESOLUTION with a warning)."""
     x = edge_atoms(kind, far, n, seed)
     with np.errstate(over="ignore", invalid="ignore"):
         x = (x.astype(np.float64) * scale).astype(np.float32)
@@ -696,9 +695,25 @@ def test_edge_atom_sets_through_the_pre_passes(ctx, tmp_path_factory, kind, far,
         assert any(w in str(exc) for w in ("must", "no atoms", "not finite", "coincide")), exc
         COUNTS[f"edge.{kind}.rejected"] += 1
         return
-    except errors.GLError as exc:
-        assert "OUT_OF_MEMORY" in str(exc), exc
-        COUNTS[f"edge.{kind}.gl_out_of_memory"] += 1
-        return
     assert kind not in ("nan", "inf", "empty"), kind      # refused whatever the scale and the cell
     COUNTS[f"edge.{kind}.ran"] += 1
+
+
+def test_a_stray_atom_clamps_the_auto_resolution_with_a_warning(ctx, capsys, tmp_path):
+    """One atom 2.6e4 from a small cloud: 2.5 pixels per d across the
+    bounding sphere would ask for a GL_MAX_TEXTURE_SIZE position image
+    (16384^2 RGBA32F, refused by llvmpipe); the rule stops at
+    sizing.AUTO_MAX_RESOLUTION, the run says so naming the key, and the
+    command line exits 0."""
+    x = edge_atoms("cloud")
+    x[len(x) // 2] = (2.6e4, 0.0, 0.0)
+    path = _edge_files(tmp_path, x)
+    scene = sc.load_scene(path)
+    with Pipeline(ctx, scene) as pipe:
+        assert pipe.sizes.resolution_clamped and pipe.sizes.resolution == sizing.AUTO_MAX_RESOLUTION
+        assert any("effects.repulsion.resolution is clamped" in w for w in pipe.warnings), pipe.warnings
+        pipe.settle()
+        pipe.frame(render=True)
+        assert np.isfinite(pipe.state()["position"]).all()
+    rc, err = _through_cli(capsys, path, tmp_path / "out")
+    assert rc == 0, err
