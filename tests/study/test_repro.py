@@ -235,6 +235,20 @@ def test_figure_rows_defensive():
     assert len(sr.figure_rows([], ran=())) == len(sr.FIGURES) + 1
 
 
+def test_figure_rows_quote_only_carried_claims():
+    """A figure row that puts a claim in quotation marks keeps them only when
+    the claim is one of the thesis' sentences carried in claims.csv; an
+    invented quotation is printed as a paraphrase."""
+    carried = sc.claims()["gaps_remain"]["text"]
+    f = Figure("28", "x")
+    f.rows = [{"result": "Figure 28", "section": "3.7.3", "claim": carried, "quoted": True, "measure": "m",
+               "ours": {}, "verdict": "reproduced", "cause": ""},
+              {"result": "Figure 28b", "section": "3.7.3", "claim": "words the thesis never printed",
+               "quoted": True, "measure": "m", "ours": {}, "verdict": "reproduced", "cause": ""}]
+    by = {r["result"]: r for r in sr.figure_rows([f])}
+    assert by["Figure 28"]["quoted"] and not by["Figure 28b"]["quoted"]
+
+
 @pytest.fixture(scope="module")
 def scorecard(tmp_path_factory):
     """`repro all --quick` without the figures (those have their own test):

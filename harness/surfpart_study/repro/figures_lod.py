@@ -72,8 +72,8 @@ def fig33_35(ctx, out, q):
     fps = [rows[num]["fps"] for num, _, _ in LEVELS]
     ours = {"corrected": ", ".join(f"Figure {num} {v:.1f} fps" for (num, _, _), v in zip(LEVELS, fps))
             + " (llvmpipe; the thesis 12 / 22 / 30 on a GeForce 6800GT)"}
-    row = verdicts.row("Figures 33-35", "3.7.3", "This increases the performance of the visualisation compared "
-                       "to", True, "fps of the steady frame per level (bench pipeline's measure: glFinish-fenced "
+    row = verdicts.row("Figures 33-35", "3.7.3", "Each level of detail (a quarter of the particles, discs "
+                       "twice as large) renders faster than the one before: 12, 22 and 30 fps", False, "fps of the steady frame per level (bench pipeline's measure: glFinish-fenced "
                        "passes, frames interleaved)", ours,
                        {"corrected": [("fps level 2 / level 1", fps[1], fps[0], 1.2),
                                       ("fps level 3 / level 2", fps[2], fps[1], 1.2)]})

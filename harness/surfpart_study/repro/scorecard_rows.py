@@ -266,6 +266,9 @@ def _clean(r):
     d["ours"] = dict(d["ours"] or {})
     d["quoted"] = bool(d["quoted"])
     d["cause"] = d["cause"] or ""
+    if d["quoted"] and d["claim"] not in {c["text"] for c in claims().values()}:
+        # only the thesis' words carried in data/thesis/claims.csv go in quotation marks
+        d["quoted"] = False
     if d["verdict"] not in VERDICTS:
         d["cause"] = f"the figure's verdict {d['verdict']!r} is not one of the scorecard's; " + d["cause"]
         d["verdict"] = "not measured"
