@@ -19,10 +19,11 @@ def test_figures_quick(tmp_path, ctx):
         for name, _ in f.images:
             assert (tmp_path / name).stat().st_size > 1000
     rows = json.loads((tmp_path / "scorecard_rows.json").read_text())
-    assert [r["result"] for r in rows] == ["Figure 36", "Figure 37"]
+    assert [r["result"] for r in rows] == ["Figure 22", "Figure 36", "Figure 37"]
     for r in rows:
         assert set(r) == set(verdicts.ROW_KEYS) and r["verdict"] in verdicts.VERDICTS
-        assert set(r["ours"]) >= {"corrected", "thesis"}
+        # the dynamic figures run both variants; Figure 22's components of F = T have none
+        assert set(r["ours"]) >= ({"corrected"} if r["result"] == "Figure 22" else {"corrected", "thesis"})
     # the time series: one CSV row per sample of every run (4 runs x 2 variants)
     with open(tmp_path / "fig36_37_series.csv", newline="") as fh:
         table = list(csv.DictReader(fh))

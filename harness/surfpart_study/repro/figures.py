@@ -24,6 +24,7 @@ from surfpart_study import measures
 from surfpart_study import reference as ref
 from surfpart_study.bench.common import load_average, machine_line
 
+from . import static_measures as sm
 from . import verdicts
 from .figure import Figure, pipe as _pipe, run_for as _run_for, scene as _scene
 from .figures_approx import fig44_45
@@ -37,16 +38,21 @@ def fig22(ctx, out, q):
     f = Figure("22", "Three choices for the radius used at visualisation of the atoms: 0.7, 1.5 and "
                      "3.0 units (3.7.1); the default is 3.0.")
     n = 8192 if q else 65536
+    by_radius = {}
     for r in (0.7, 1.5, 3.0):
         sc = _scene("default.toml", **{"surface.radius": r, "surface.particle_count": n,
                                        "camera.sprite_radius": 0.35 * min(1.0, r / 3.0) ** 0.5})
         with _pipe(ctx, sc) as p:
             p.settle()
             img, _ = p.frame()
+            res, _ = sm.residuals(p.surface.positions(), p.atom_positions, sm.surface_params(p))
+            by_radius[r] = (sm.components(p), float(res.mean()))
         name = f"fig22_radius_{r}.png"
         write_png(out / name, img)
         f.images.append((name, f"radius {r}"))
     f.config = f"scenes/default.toml, surface.radius 0.7 / 1.5 / 3.0, {n} particles, constraint only"
+    f.rows.append(sm.fig22_row(by_radius))
+    f.measures += [f"radius {k:g}: {c} components of F = T, mean residual {m:.2g}" for k, (c, m) in by_radius.items()]
     return f
 
 
@@ -92,6 +98,25 @@ def _with_effects(scene, add, drop=()):
     return scene.with_overrides(ov)
 
 
+def _density_cv(p):
+    st = p.surface.read(("position",))
+    return measures.density_cv(st["position"], p.neighbours.desc["radius"], status=st["status"])[0]
+
+
+def _back_camera(p):
+    """Figure 30's camera: the same distance from the target, behind it; the
+    light moves with the camera."""
+    cam = p.camera()
+    c = np.asarray(cam.target)
+    cam.eye = tuple(c - (np.asarray(cam.eye) - c))
+    cam.light_dir = tuple(-np.asarray(cam.light_dir))
+    return cam
+
+
+def _front_back_uncovered(p):
+    return sm.uncovered(p, p.camera()), sm.uncovered(p, _back_camera(p))
+
+
 def fig29_30(ctx, out, q):
     f29 = Figure("29", "Left: particles moving at random speed across the surface. Right: particles "
                        "distributed evenly by repulsion. The fluid atoms do not move.")
@@ -110,21 +135,30 @@ def fig29_30(ctx, out, q):
             p.surface.write(p.surface.positions(), v)
             p.step_particles(10)
         write_png(out / "fig29_random.png", p.render())
+        st = p.surface.read(("position",))
+        random_state = (st["position"], st["status"])
     with _pipe(ctx, _repulsion_scene(q, **{"scene.variant": "thesis"})) as p:
         p.settle()
         _run_for(p, secs)
         write_png(out / "fig29_repulsion_thesis.png", p.render())
         thesis_label = f"thesis variant, {secs:g} s: {_evenness(p)}"
+        cv = {"thesis": _density_cv(p)}
+        unc = {"thesis": _front_back_uncovered(p)}
     with _pipe(ctx, sc) as p:
         p.settle()
         _run_for(p, secs)
         write_png(out / "fig29_repulsion.png", p.render())
         corrected_label = f"repulsion, {secs:g} s: {_evenness(p)}"
-        cam = p.camera()
-        c = np.asarray(cam.target)
-        cam.eye = tuple(c - (np.asarray(cam.eye) - c))
-        cam.light_dir = tuple(-np.asarray(cam.light_dir))  # the light moves with the camera
+        cv["corrected"] = _density_cv(p)
+        cv["random"] = measures.density_cv(random_state[0], p.neighbours.desc["radius"], status=random_state[1])[0]
+        unc["corrected"] = _front_back_uncovered(p)
+        cam = _back_camera(p)
         write_png(out / "fig30_back.png", p.surface.render(cam, p.scene.camera["width"], p.scene.camera["height"]))
+    r29, r30 = sm.fig29_30_rows(cv, unc)
+    f29.rows.append(r29)
+    f30.rows.append(r30)
+    f29.measures += [r29["ours"][v] for v in ("corrected", "thesis")]
+    f30.measures += [f"{v}: {r30['ours'][v]}" for v in ("corrected", "thesis")]
     f29.images = [("fig29_random.png", "random motion, 1 unit/s"), ("fig29_repulsion.png", corrected_label),
                   ("fig29_repulsion_thesis.png", thesis_label)]
     f29.notes = VARIANT_NOTE

@@ -9,6 +9,7 @@ import numpy as np
 from surfpart.image import write_png
 from surfpart_study import measures
 
+from . import static_measures as sm
 from .figure import Figure, pipe as _pipe, scene as _scene
 
 
@@ -25,11 +26,12 @@ def _panel(ctx, out, quick, ama):
         p.settle()
         img, _ = p.frame()
         r = measures.surface_residual(p.surface.positions(), p.atom_positions.astype(np.float64))
+        per = sm.residuals(p.surface.positions(), p.atom_positions, sm.surface_params(p))
     name = "fig44_ama.png" if ama else "fig45_exact.png"
     write_png(out / name, img)
     note = (f"residual |F - T| / T against the exact F: mean {r['mean']:.3g}, p99 {r['p99']:.3g}, "
             f"lost {r['lost_frac']:.3f}")
-    return name, note, sc
+    return name, note, sc, per
 
 
 def fig44_45(ctx, out, quick):
@@ -39,11 +41,15 @@ def fig44_45(ctx, out, quick):
     f45 = Figure("45", "Image produced by the fluid surface visualisation without Adaptive Monopole "
                        "Approximation. Repulsion forces are disabled, and the surface particles are rendered "
                        "as point sprites.")
+    per = {}
     for fig, ama in ((f44, True), (f45, False)):
-        name, note, sc = _panel(ctx, out, quick, ama)
+        name, note, sc, per[ama] = _panel(ctx, out, quick, ama)
         fig.images.append((name, "AMA (3.8.4)" if ama else "exact, hash method B"))
         fig.config = (f"scenes/default.toml, hash method B (cell 6 = 2 x radius, 2029 buckets), "
                       f"{sc.surface['particle_count']} particles, {sc.settle_steps} steps from the seeds"
                       + (", [effects.monopole]" if ama else ""))
         fig.notes = note + (" (bench approx measures the errors by density and over time)" if ama else "")
+    row = sm.fig44_45_row(per[True], per[False])
+    f45.rows.append(row)
+    f44.measures.append(row["ours"]["corrected"])
     return [f44, f45]

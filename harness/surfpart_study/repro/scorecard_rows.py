@@ -2,6 +2,8 @@
 has the row shape and the rules): the columns of Tables 1-4, their fps
 columns by shape (Figures 23-25), the claims of 3.7.1-3.7.2 as ratios, the
 collision percentages Eq 53 cannot reproduce, and the figures' rows."""
+import re
+
 import numpy as np
 
 from surfpart.atoms import default_rest_atoms
@@ -284,10 +286,18 @@ def figure_rows(figs, ran=None):
     for f in figs:
         rows = getattr(f, "rows", None) or []
         have[str(f.number)] = [_clean(r) for r in rows]
+    covered = set()                 # figures a row of a range ("Figures 33-35") speaks for
+    for rows in have.values():
+        for r in rows:
+            m = re.fullmatch(r"Figures (\d+)-(\d+)", r["result"])
+            if m:
+                covered |= {str(k) for k in range(int(m.group(1)), int(m.group(2)) + 1)}
     for num in FIGURES:
         rows = have.get(num)
         if rows:
             out += rows
+            continue
+        if num in covered:
             continue
         key = _caption_key(num)
         why = ("repro figures was not run in this invocation" if ran == () else
