@@ -14,7 +14,7 @@ BACKENDS ?= egl osmesa
 # run (1: a single process).
 TESTS   ?= tests
 JOBS    ?= 2
-XDIST   = $(if $(filter-out 0 1,$(JOBS)),-n $(JOBS))
+XDIST   = $(if $(filter-out 0 1,$(JOBS)),-n $(JOBS) --dist worksteal)
 # The sanitizer run: the library's tests and the study tests that drive its C
 # modules (make test-asan-full: the whole suite). Later backends run the
 # library's GL tests only: what differs between backends is context_*.c.
@@ -99,7 +99,7 @@ test-asan-full: setup asan
 # (docs/GOLDENS.md): one stored image or state holds on llvmpipe and
 # softpipe. A few minutes; the failure report is test-output/golden/report.html.
 test-softpipe: setup all
-	GALLIUM_DRIVER=softpipe SURFPART_BACKEND=osmesa $(PY) -m pytest -q tests/study/test_render.py \
+	GALLIUM_DRIVER=softpipe SURFPART_BACKEND=osmesa $(PY) -m pytest -q $(XDIST) tests/study/test_render.py \
 	    -k "render_golden or pipeline_golden or testpattern or lost_particles" $(PYTEST_ARGS)
 
 golden-update: setup all
