@@ -154,15 +154,24 @@ static inline float sp__hash_point(int fn, const float p[3], float cell, float o
 
 /* ---------------------------------------------------------------- objects */
 
+/* One added element while building: the grid cell it was added for
+ * (Eq 52's float floors) and its atom. */
+typedef struct {
+    float b[3];
+    int atom;
+} sp__elem;
+
 struct sp_hash {
     sp_hash_desc d;
     int built;
     sp_hash_stats stats;
     float *table, *ppool, *vpool;   /* as uploaded */
     int *bucket_of;                 /* per added element (scratch) */
-    int *atom_of;
-    float *cell_of;                 /* 3 per element */
-    float *sorted_cells;            /* 3 per element, bucket order (scratch) */
+    sp__elem *elems;                /* per added element, insertion order (scratch) */
+    sp__elem *sorted;               /* the same, pool (bucket) order (scratch) */
+    float *sorted_cells;            /* 3 per element, pool order: the cell records' input (method B only) */
+    float *axis;                    /* per-axis scratch of the insertion (see add_atoms) */
+    size_t axis_cap;
     int *pool_atom;                 /* atom index of each pool element */
     int *start;                     /* hash_size + 1 */
     sp__cells cells;                /* per-cell records (csrc/approx.c), off by default */
@@ -251,9 +260,10 @@ void sp_hash_destroy(sp_hash *hs)
     free(hs->ppool);
     free(hs->vpool);
     free(hs->bucket_of);
-    free(hs->atom_of);
-    free(hs->cell_of);
+    free(hs->elems);
+    free(hs->sorted);
     free(hs->sorted_cells);
+    free(hs->axis);
     free(hs->pool_atom);
     free(hs->start);
     sp__cells_free(&hs->cells);
@@ -277,44 +287,96 @@ static void cell_range(const sp_hash_desc *d, const float *a, float lo[3], float
     }
 }
 
-/* A_CULLED: does the cell box of (bx, by, bz), [b s - c, (b + 1) s - c] per
- * axis, reach within r of a? Closest-point distance, in double, with a
- * relative tolerance for the float rounding of Eq 52 (N-HASH-2). */
-static int cell_touches_sphere(const sp_hash_desc *d, const float *a, const float b[3])
-{
-    double s = d->cell_size, c = d->offset, r = d->radius, d2 = 0.0, amax = 0.0;
-    for (int k = 0; k < 3; ++k) {
-        double lo = b[k] * s - c, hi = (b[k] + 1.0) * s - c, x = a[k], e = 0.0;
-        if (x < lo) e = lo - x;
-        else if (x > hi) e = x - hi;
-        d2 += e * e;
-        if (fabs(x) > amax) amax = fabs(x);
-    }
-    double rr = r + SP_HASH_CULL_TOL * (amax + fabs(c) + r + s);
-    return d2 <= rr * rr;
-}
+/* A_CULLED keeps a cell of the box when the cell box of (bx, by, bz),
+ * [b s - c, (b + 1) s - c] per axis, reaches within r of a: the squared
+ * closest-point distance, in double, summed x, y, z, at most rr^2 with rr =
+ * r + 1e-6 (max |a_k| + |c| + r + s), a tolerance for the float rounding of
+ * Eq 52 (N-HASH-2). */
 
-/* The elements atom i adds (cells of its box, culled for A_CULLED), stored
- * from element e on when `store`, else only counted. */
+/* The elements atom i adds: the cells of its box (culled for A_CULLED),
+ * stored from element e on when `store`, else only counted. The work is
+ * split per axis: the cell floors, their Eq 53 products B p (the same
+ * float operations as sp__cell_key, in the same order: a + b, then + d) and
+ * for A_CULLED the squared closest-point distance along that axis (in
+ * double, as cell_touches_sphere adds them: x, then y, then z), so that a
+ * cell of the box costs two float adds, the mod of Eq 53 and the culling
+ * compare. Bit for bit the elements, buckets and keys of the cell-by-cell
+ * form (the culling test above, sp__hash_cell_fn). hs->axis holds, per axis,
+ * axis_cap floors, products (floats) and distances (doubles). */
 static int64_t add_atom(sp_hash *hs, int i, const float *a, int64_t e, int store)
 {
     const sp_hash_desc *d = &hs->d;
-    float lo[3], hi[3], b[3];
+    float lo[3], hi[3];
     float h = (float)d->hash_size;
-    int64_t added = 0;
+    const int culled = d->method == SP_HASH_A_CULLED, fn = d->hash_function;
+    const float P[3] = {(float)SP_HASH_P1, (float)SP_HASH_P2, (float)SP_HASH_P3};
     cell_range(d, a, lo, hi);
-    for (b[2] = lo[2]; b[2] <= hi[2]; b[2] += 1.0f)
-        for (b[1] = lo[1]; b[1] <= hi[1]; b[1] += 1.0f)
-            for (b[0] = lo[0]; b[0] <= hi[0]; b[0] += 1.0f) {
-                if (d->method == SP_HASH_A_CULLED && !cell_touches_sphere(d, a, b)) continue;
+    int n[3];
+    size_t span = hs->axis_cap;
+    float *bv = hs->axis, *pv = bv + 3 * span;       /* floors, products: 3 axes x span */
+    double *ev = (double *)(pv + 3 * span);          /* squared distances: 3 axes x span */
+    double rr2 = 0.0;
+    if (culled) {
+        double s = d->cell_size, c = d->offset, r = d->radius, amax = 0.0;
+        for (int k = 0; k < 3; ++k)
+            if (fabs((double)a[k]) > amax) amax = fabs((double)a[k]);
+        double rr = r + SP_HASH_CULL_TOL * (amax + fabs(c) + r + s);
+        rr2 = rr * rr;
+    }
+    for (int k = 0; k < 3; ++k) {
+        n[k] = 0;
+        for (float b = lo[k]; b <= hi[k]; b += 1.0f) {
+            int j = n[k]++;
+            bv[k * span + j] = b;
+            pv[k * span + j] = b * P[k];
+            if (culled) {
+                double s = d->cell_size, c = d->offset, x = a[k], blo = b * s - c, bhi = (b + 1.0) * s - c, q = 0.0;
+                if (x < blo) q = blo - x;
+                else if (x > bhi) q = x - bhi;
+                ev[k * span + j] = q * q;
+            }
+        }
+    }
+    int64_t added = 0;
+    for (int z = 0; z < n[2]; ++z)
+        for (int y = 0; y < n[1]; ++y) {
+            for (int x = 0; x < n[0]; ++x) {
+                if (culled) {
+                    /* ((0 + ex) + ey) + ez */
+                    double d2 = ev[x];
+                    d2 += ev[span + y];
+                    d2 += ev[2 * span + z];
+                    if (!(d2 <= rr2)) continue;
+                }
                 if (store) {
                     int64_t k = e + added;
-                    hs->bucket_of[k] = (int)sp__hash_cell_fn(d->hash_function, b[0], b[1], b[2], h);
-                    hs->atom_of[k] = i;
-                    memcpy(hs->cell_of + 3 * k, b, sizeof b);
+                    float bx = bv[x], by = bv[span + y], bz = bv[2 * span + z];
+                    float m;
+                    if (fn == SP_HASH_FUNCTION_FLOAT) {
+                        /* sp__hash_cell on the precomputed products */
+                        float sum = pv[x] + pv[span + y];
+                        sum = sum + pv[2 * span + z];
+                        float q = sum / h;
+                        float fq = floorf(q);
+                        float hq = h * fq;
+                        m = sum - hq;
+                        if (m >= h) m = m - h;
+                        if (m < 0.0f) m = m + h;
+                        m = fmaxf(m, 0.0f);
+                        m = fminf(m, h - 1.0f);
+                    } else {
+                        m = sp__hash_cell_fn(fn, bx, by, bz, h);
+                    }
+                    hs->bucket_of[k] = (int)m;
+                    sp__elem *el = hs->elems + k;
+                    el->b[0] = bx;
+                    el->b[1] = by;
+                    el->b[2] = bz;
+                    el->atom = i;
                 }
                 ++added;
             }
+        }
     return added;
 }
 
@@ -328,6 +390,38 @@ static int cmp_cell(const void *pa, const void *pb)
     return 0;
 }
 
+static int same_cell(const float *a, const float *b)
+{
+    return a[0] == b[0] && a[1] == b[1] && a[2] == b[2];
+}
+
+/* The distinct grid cells among a bucket's elements (equal cells always
+ * share a bucket, so the sum over the buckets is the unique grid cells of
+ * Tables 1-4). Most buckets hold one or two cells: a list of the distinct
+ * ones so far; past DISTINCT_LIST of them, a sort of the bucket's cells in
+ * `scratch` (3 floats per element). */
+#define DISTINCT_LIST 16
+static int64_t distinct_cells(const sp__elem *el, int cnt, float *scratch)
+{
+    const float *seen[DISTINCT_LIST];
+    int ns = 0;
+    for (int k = 0; k < cnt; ++k) {
+        const float *b = el[k].b;
+        int j = ns - 1;
+        while (j >= 0 && !same_cell(seen[j], b)) --j;   /* newest first: runs of one cell */
+        if (j >= 0) continue;
+        if (ns == DISTINCT_LIST) {
+            for (int m = 0; m < cnt; ++m) memcpy(scratch + 3 * (size_t)m, el[m].b, 3 * sizeof(float));
+            qsort(scratch, (size_t)cnt, 3 * sizeof(float), cmp_cell);
+            int64_t u = 1;
+            for (int m = 1; m < cnt; ++m) u += cmp_cell(scratch + 3 * (size_t)(m - 1), scratch + 3 * (size_t)m) != 0;
+            return u;
+        }
+        seen[ns++] = b;
+    }
+    return ns;
+}
+
 static sp_result grow(void **p, size_t need, size_t elem, const char *what)
 {
     void *q = realloc(*p, need > 0 ? need * elem : elem);
@@ -335,6 +429,10 @@ static sp_result grow(void **p, size_t need, size_t elem, const char *what)
     *p = q;
     return SP_OK;
 }
+
+/* A_CULLED stores straight into buffers sized for the unculled box when it
+ * holds at most this many cells; beyond it, a counting pass first. */
+#define SP_HASH_ONE_PASS_LIMIT 4194304.0 /* 2^22 */
 
 sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *velocities, int count)
 {
@@ -349,6 +447,7 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
 
     /* validate and count the elements (pass 1) */
     double total = 0.0, scanned = 0.0;
+    double span = 1.0;
     for (int i = 0; i < count; ++i) {
         const float *a = positions + 3 * (size_t)i;
         if (!sp__all_finite(a, 3))
@@ -365,18 +464,38 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
                                 "positions[%d][%d] = %g: its cells must lie within +-2^24 of the origin "
                                 "(|(x +- radius + offset) / cell_size| < %d)",
                                 i, k, a[k], SP_FLOAT_EXACT_INT);
-            cells *= (double)(hi[k] - lo[k] + 1.0f);
+            double w = (double)(hi[k] - lo[k] + 1.0f);
+            cells *= w;
+            if (w > span) span = w;
         }
         scanned += cells;
     }
-    if (d->method == SP_HASH_A_CULLED) {
-        if (scanned > SP_HASH_SCAN_LIMIT)
-            return sp__fail(SP_ERR_LIMIT, "culled insertion would scan %.0f cells: must be <= %.0f "
-                            "(raise cell_size)", scanned, SP_HASH_SCAN_LIMIT);
-        for (int i = 0; i < count; ++i) total += (double)add_atom(hs, i, positions + 3 * (size_t)i, 0, 0);
-    } else {
-        total = scanned;
+    if (d->method == SP_HASH_A_CULLED && scanned > SP_HASH_SCAN_LIMIT)
+        return sp__fail(SP_ERR_LIMIT, "culled insertion would scan %.0f cells: must be <= %.0f "
+                        "(raise cell_size)", scanned, SP_HASH_SCAN_LIMIT);
+    /* the per-axis scratch of add_atom: floors and products (floats), squared distances (doubles) */
+    if (span > hs->axis_cap) {
+        size_t cap = (size_t)span;
+        SP_TRY(grow((void **)&hs->axis, 3 * cap * (2 * sizeof(float) + sizeof(double)), 1, "axis scratch"));
+        hs->axis_cap = cap;
     }
+    int one_pass = d->method != SP_HASH_A_CULLED || scanned <= SP_HASH_ONE_PASS_LIMIT;
+    if (!one_pass)
+        for (int i = 0; i < count; ++i) total += (double)add_atom(hs, i, positions + 3 * (size_t)i, 0, 0);
+    else
+        total = scanned;            /* A, B: exact; A_CULLED: an upper bound until the elements are made */
+    if (total >= SP_FLOAT_EXACT_INT && d->method != SP_HASH_A_CULLED)
+        return sp__fail(SP_ERR_LIMIT, "added elements = %.0f: must be < %d (pool offsets are floats)", total,
+                        SP_FLOAT_EXACT_INT);
+    size_t cap = (size_t)total;
+
+    /* the elements (pass 2) */
+    SP_TRY(grow((void **)&hs->bucket_of, cap, sizeof(int), "bucket list"));
+    SP_TRY(grow((void **)&hs->elems, cap, sizeof(sp__elem), "element list"));
+    int64_t e = 0;
+    for (int i = 0; i < count; ++i) e += add_atom(hs, i, positions + 3 * (size_t)i, e, 1);
+    total = (double)e;
+
     int W = d->texture_width;
     double pool_h = ceil(total / W);
     if (pool_h < 1) pool_h = 1;
@@ -389,56 +508,62 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
         return sp__fail(SP_ERR_LIMIT, "added elements = %.0f: must be < %d (pool offsets are floats)", total,
                         SP_FLOAT_EXACT_INT);
     size_t n_e = (size_t)total, pool_texels = (size_t)W * (size_t)pool_h;
-
-    /* allocate */
-    SP_TRY(grow((void **)&hs->bucket_of, n_e, sizeof(int), "bucket list"));
-    SP_TRY(grow((void **)&hs->atom_of, n_e, sizeof(int), "atom list"));
-    SP_TRY(grow((void **)&hs->cell_of, 3 * n_e, sizeof(float), "cell list"));
-    SP_TRY(grow((void **)&hs->sorted_cells, 3 * n_e, sizeof(float), "cell list"));
+    int want_cells = hs->cells.d.enabled;
+    SP_TRY(grow((void **)&hs->sorted, n_e, sizeof(sp__elem), "sorted element list"));
     SP_TRY(grow((void **)&hs->pool_atom, n_e, sizeof(int), "pool index"));
     SP_TRY(grow((void **)&hs->ppool, 4 * pool_texels, sizeof(float), "position pool"));
     SP_TRY(grow((void **)&hs->vpool, 4 * pool_texels, sizeof(float), "velocity pool"));
+    if (want_cells) SP_TRY(grow((void **)&hs->sorted_cells, 3 * n_e, sizeof(float), "cell list"));
 
-    /* pass 2: the elements */
-    int64_t e = 0;
-    for (int i = 0; i < count; ++i) e += add_atom(hs, i, positions + 3 * (size_t)i, e, 1);
-
-    /* counting sort by bucket (3.6.3): table offsets, then the pools */
+    /* counting sort by bucket (3.6.3), stable: the table offsets, the
+     * elements scattered into bucket order (16 bytes each), then the pools
+     * written in order from them (the atoms' own arrays are the only
+     * scattered reads) */
     int nb = d->hash_size;
     int *start = hs->start;
     memset(start, 0, ((size_t)nb + 1) * sizeof(int));
     for (size_t k = 0; k < n_e; ++k) start[hs->bucket_of[k] + 1]++;
     for (int b = 0; b < nb; ++b) start[b + 1] += start[b];
-    memset(hs->ppool, 0, 4 * pool_texels * sizeof(float));
-    memset(hs->vpool, 0, 4 * pool_texels * sizeof(float));
-    for (size_t k = 0; k < n_e; ++k) {
-        int s = start[hs->bucket_of[k]]++, i = hs->atom_of[k];
+    for (size_t k = 0; k < n_e; ++k) hs->sorted[start[hs->bucket_of[k]]++] = hs->elems[k];
+    memmove(start + 1, start, (size_t)nb * sizeof(int));
+    start[0] = 0;
+    for (size_t s = 0; s < n_e; ++s) {
+        const sp__elem *el = hs->sorted + s;
+        int i = el->atom;
         const float *a = positions + 3 * (size_t)i;
-        float *pp = hs->ppool + 4 * (size_t)s, *vp = hs->vpool + 4 * (size_t)s;
+        float *pp = hs->ppool + 4 * s, *vp = hs->vpool + 4 * s;
         pp[0] = a[0];
         pp[1] = a[1];
         pp[2] = a[2];
         pp[3] = (float)i;
-        if (velocities) memcpy(vp, velocities + 3 * (size_t)i, 3 * sizeof(float));
-        const float *b = hs->cell_of + 3 * k;
-        vp[3] = sp__cell_key(b[0], b[1], b[2]); /* N-HASH-3: the cell it was added for */
+        if (velocities) {
+            const float *v = velocities + 3 * (size_t)i;
+            vp[0] = v[0];
+            vp[1] = v[1];
+            vp[2] = v[2];
+        } else {
+            vp[0] = vp[1] = vp[2] = 0.0f;
+        }
+        vp[3] = sp__cell_key(el->b[0], el->b[1], el->b[2]); /* N-HASH-3: the cell it was added for */
         hs->pool_atom[s] = i;
-        memcpy(hs->sorted_cells + 3 * (size_t)s, b, 3 * sizeof(float));
+        if (want_cells) memcpy(hs->sorted_cells + 3 * s, el->b, 3 * sizeof(float));
     }
-    memmove(start + 1, start, (size_t)nb * sizeof(int));
-    start[0] = 0;
+    /* unused texels are 0 */
+    memset(hs->ppool + 4 * n_e, 0, 4 * (pool_texels - n_e) * sizeof(float));
+    memset(hs->vpool + 4 * n_e, 0, 4 * (pool_texels - n_e) * sizeof(float));
 
-    /* the per-cell records, from the pools just sorted (sorted_cells
-     * is still in pool order here; the table loop below sorts it) */
+    /* the per-cell records, from the pools just sorted */
     hs->cells.built = 0;
-    if (hs->cells.d.enabled)
+    if (want_cells)
         SP_TRY(sp__cells_build(&hs->cells, d, hs->stats.table_width, hs->stats.table_height, start, hs->ppool,
                                hs->vpool, hs->sorted_cells));
 
-    /* the table, and the statistics of Tables 1-4 */
+    /* the table, and the statistics of Tables 1-4 (the qsort scratch of
+     * distinct_cells reuses the element list, free by now) */
     int tw = hs->stats.table_width, th = hs->stats.table_height;
     memset(hs->table, 0, (size_t)tw * th * 4 * sizeof(float));
     int64_t nonempty = 0, unique = 0, largest = 0;
+    float *scratch = (float *)hs->elems;    /* 16 bytes per element, 12 needed */
     for (int b = 0; b < nb; ++b) {
         int off = start[b], cnt = start[b + 1] - start[b];
         hs->table[4 * (size_t)b] = (float)off;
@@ -446,15 +571,7 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
         if (cnt == 0) continue;
         ++nonempty;
         if (cnt > largest) largest = cnt;
-        /* equal cells always share a bucket: count the distinct cells of each */
-        float *cells = hs->sorted_cells + 3 * (size_t)off;
-        ++unique;
-        /* most buckets hold one cell (collisions are a few %): sort only the others */
-        int one = 1;
-        for (int k = 1; k < cnt && one; ++k) one = cmp_cell(cells, cells + 3 * k) == 0;
-        if (one) continue;
-        qsort(cells, (size_t)cnt, 3 * sizeof(float), cmp_cell);
-        for (int k = 1; k < cnt; ++k) unique += cmp_cell(cells + 3 * (k - 1), cells + 3 * k) != 0;
+        unique += distinct_cells(hs->sorted + off, cnt, scratch);
     }
     sp_hash_stats *st = &hs->stats;
     st->added_elements = (int64_t)n_e;
@@ -574,6 +691,17 @@ sp_result sp__hash_desc(sp_hash *hs, sp_hash_desc *out)
     SP_CHECK_PTR(hs);
     SP_CHECK_PTR(out);
     *out = hs->d;
+    return SP_OK;
+}
+
+sp_result sp__hash_arrays(sp_hash *hs, const float **table, const float **position_pool,
+                          const float **velocity_pool)
+{
+    SP_CHECK_PTR(hs);
+    if (!hs->built) return sp__fail(SP_ERR_STATE, "sp_hash_get_textures: call sp_hash_build first");
+    *table = hs->table;
+    *position_pool = hs->ppool;
+    *velocity_pool = hs->vpool;
     return SP_OK;
 }
 

@@ -44,6 +44,9 @@ int sp__all_finite(const float *v, size_t n);
 
 /* The resolved descriptor a hash was created with (hash.c). */
 sp_result sp__hash_desc(sp_hash *hash, sp_hash_desc *out);
+/* The built hash's table and pools, as sp_hash_get_textures copies them (no copy). */
+sp_result sp__hash_arrays(sp_hash *hash, const float **table, const float **position_pool,
+                          const float **velocity_pool);
 
 /* Checks every field of descriptor `s` (of struct `desc`, e.g.
  * "sp_surface_desc") against the parameter table (params.c): NaN or inf

@@ -262,7 +262,6 @@ sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
                         (double)s->desc.radius, (double)s->desc.radius);
     SP_TRY(sp__check_loop_budget(s, &s->approx, st.max_bucket_elements));
     size_t tn = (size_t)st.table_width * st.table_height * 4u;
-    size_t pn = (size_t)st.pool_width * st.pool_height * 4u;
     /* an approximation needs the hash's cell records */
     const sp__cells *cells = NULL;
     if (s->approx.mode == SP_APPROX_AMA || s->approx.mode == SP_APPROX_MULTIPOLE) {
@@ -274,14 +273,20 @@ sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
             return sp__fail(SP_ERR_STATE, "approx mode = 1 (AMA) needs one record per grid cell: the hash's "
                                           "records merge buckets (merge_buckets = 1)");
     }
-    SP_TRY(sp__surface_staging(s, tn + 2 * pn));
-    float *table = s->staging, *ppos = table + tn, *pvel = ppos + pn;
-    SP_TRY(sp_hash_get_textures(hash, table, ppos, pvel));
-    if (cells) /* the table's z, w: (first record, records) of each bucket */
+    /* the hash's own arrays are uploaded as they are; only the records'
+     * table (z, w) needs a staged copy */
+    const float *table, *ppos, *pvel;
+    SP_TRY(sp__hash_arrays(hash, &table, &ppos, &pvel));
+    if (cells) { /* the table's z, w: (first record, records) of each bucket */
+        SP_TRY(sp__surface_staging(s, tn));
+        float *t = s->staging;
+        memcpy(t, table, tn * sizeof(float));
         for (size_t i = 0; i < tn; i += 4) {
-            table[i + 2] = cells->table[i];
-            table[i + 3] = cells->table[i + 1];
+            t[i + 2] = cells->table[i];
+            t[i + 3] = cells->table[i + 1];
         }
+        table = t;
+    }
     SP_TRY(sp__upload_sized(s, &s->table, st.table_width, st.table_height, table));
     SP_TRY(sp__upload_sized(s, &s->pool_pos, st.pool_width, st.pool_height, ppos));
     SP_TRY(sp__upload_sized(s, &s->pool_vel, st.pool_width, st.pool_height, pvel));

@@ -152,7 +152,10 @@ def _stats_reference(x, method, h, s, c, r):
 
 
 @pytest.mark.parametrize("method,h,s", [("A", 6067, 1.5), ("A", 631, 6.0), ("A_culled", 6067, 1.5),
-                                        ("A_culled", 1523, 3.0), ("B", 2029, 6.0)])
+                                        ("A_culled", 1523, 3.0), ("B", 2029, 6.0),
+                                        # a few buckets holding many cells each: the distinct-cell
+                                        # count past its short list (a sort), and A_culled at 0.75 h
+                                        ("A", 7, 1.5), ("A_culled", 11, 2.25)])
 def test_tables_and_stats_match_reference(method, h, s):
     """Figure 18 layout and the Table 1-4 statistics: the table holds
     (offset, count) per bucket in bucket order, each bucket's pool entries
