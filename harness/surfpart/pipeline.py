@@ -138,7 +138,8 @@ class Pipeline(_lib.Releasable):
         if self._auto:
             self.sizes = self._measure_sizes()
         # with the mesh the count rule made in sequence_scene (the cache's) counted here
-        self.profile["sizing_ms"] = _now() - t + (sizing.LAST_MESH["ms"] if self._auto and
+        sizing_own = _now() - t
+        self.profile["sizing_ms"] = sizing_own + (sizing.LAST_MESH["ms"] if self._auto and
                                                   sizing.LAST_MESH["cached"] else 0.0)
         self.sprite_radius = self._resolved("sprite_radius")
 
@@ -166,7 +167,7 @@ class Pipeline(_lib.Releasable):
         self.raycaster = None
         self.quality_records = []
 
-        self.profile["setup_ms"] = _now() - t_start - self.profile["sizing_ms"]
+        self.profile["setup_ms"] = _now() - t_start - sizing_own
         self._upload_atoms(force=True)
         self.profile["hash_build_ms"] = self.hash_stats["build_ms"]
         self.profile["hash_upload_ms"] = self._upload_ms

@@ -34,7 +34,7 @@ from skimage.measure import marching_cubes, mesh_surface_area
 
 __all__ = ["surface_area", "surface_mesh", "field_grid", "even_spacing", "auto_sizes", "Sizes", "SPRITE_PER_D",
            "REPULSION_PER_D", "REPULSION_PER_SPRITE", "PIXELS_PER_D", "STRENGTH_NUMBER", "VOXELS_PER_RADIUS",
-           "MAX_VOXELS", "MIN_RESOLUTION", "AUTO_MAX_RESOLUTION", "SCALE_VOXELS_PER_RADIUS"]
+           "MAX_VOXELS", "clear_mesh_cache", "MIN_RESOLUTION", "AUTO_MAX_RESOLUTION", "SCALE_VOXELS_PER_RADIUS"]
 
 # The rule's multiples of d (DEVIATIONS N-SIZE-2; chosen from bench distribution).
 SPRITE_PER_D = 0.9
@@ -137,15 +137,24 @@ def surface_mesh(atoms, radius=3.0, threshold=0.05, scale=None, kernel="poly6", 
     in world coordinates, from marching cubes on field_grid (every
     component, inner ones included): (vertices float64 (V, 3), faces (F, 3),
     area). Empty arrays and area 0.0 when F stays below T everywhere. The
-    last call's result is kept, so the sizes and the seeding of one frame
-    (surfpart.seeding) share one field grid."""
+    last call's result is kept, so the count rule, the sizes and the seeding
+    of one frame (surfpart.seeding) share one field grid: radius, threshold,
+    scale and spacing are compared at float32 (the C side's precision), and
+    a call that differs from the kept one only below that gets the kept
+    mesh."""
     T = float(threshold)
     if not (math.isfinite(T) and T > 0):
         raise ValueError(f"threshold = {threshold!r}: must be finite and > 0")
     a = np.ascontiguousarray(atoms, np.float64).reshape(-1, 3)
-    c = 1.0 / float(_kernel_w(kernel, 0.0, float(radius))) if scale is None else float(scale)
-    # one key for c given or defaulted (the C side stores it as a float)
-    key = (hash(a.tobytes()), a.shape, float(radius), T, float(np.float32(c)), kernel, spacing)
+    # c defaulted as the C side makes it, from h at float32
+    c = 1.0 / float(_kernel_w(kernel, 0.0, float(np.float32(radius)))) if scale is None else float(scale)
+    # one key for c given or defaulted, and for h, T and the spacing given as
+    # Python floats (sequence.surface_counts) or read back from the C side's
+    # float32 desc (the pipeline): the key compares them at float32, so the
+    # count rule's mesh serves the pipeline's sizes and seeds
+    f32 = np.float32
+    key = (hash(a.tobytes()), a.shape, float(f32(radius)), float(f32(T)), float(f32(c)), kernel,
+           None if spacing is None else float(f32(spacing)))
     if key in _MESH_CACHE:
         LAST_MESH.update(cached=True, ms=_MESH_MS[key])
         return _MESH_CACHE[key]
@@ -162,6 +171,12 @@ def surface_mesh(atoms, radius=3.0, threshold=0.05, scale=None, kernel="poly6", 
     _MESH_MS[key] = (time.perf_counter() - t0) * 1e3
     LAST_MESH.update(cached=False, ms=_MESH_MS[key])
     return out
+
+
+def clear_mesh_cache():
+    """Forgets the kept mesh (a benchmark's cold first frame)."""
+    _MESH_CACHE.clear()
+    _MESH_MS.clear()
 
 
 def surface_area(atoms, radius=3.0, threshold=0.05, scale=None, kernel="poly6", spacing=None):

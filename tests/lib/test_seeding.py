@@ -76,3 +76,22 @@ def test_count_rule_packs_the_area_at_the_spacing():
     n = count_for_area(10.0, r)
     assert n == math.ceil(2 * 10.0 / (math.sqrt(3) * d * d))
     assert count_for_area(1e-9, r) == MIN_COUNT and count_for_area(1e9, r) == MAX_COUNT
+
+
+def test_surface_mesh_is_shared_between_python_and_float32_sizes(monkeypatch):
+    """The count rule (Python floats h, T, spacing, c defaulted) and the
+    pipeline (the same sizes read back from the C side at float32, c given)
+    make one field grid for one frame, not two; other sizes make their own."""
+    calls = []
+    grid = sizing.field_grid
+    monkeypatch.setattr(sizing, "field_grid", lambda *a, **k: calls.append(1) or grid(*a, **k))
+    sizing.clear_mesh_cache()
+    a = np.random.default_rng(5).random((30, 3)).astype(np.float32)
+    h, T = 0.1, 2.5930005908387246
+    first = sizing.surface_mesh(a, h, T, None, "poly6", h / 4)
+    f32 = np.float32
+    c = 1.0 / (315.0 / (64.0 * math.pi * float(f32(h)) ** 3))
+    again = sizing.surface_mesh(a, float(f32(h)), float(f32(T)), float(f32(c)), "poly6", float(f32(h / 4)))
+    assert len(calls) == 1 and sizing.LAST_MESH["cached"] and again is first
+    sizing.surface_mesh(a, h, 1.01 * T, None, "poly6", h / 4)
+    assert len(calls) == 2 and not sizing.LAST_MESH["cached"]

@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from surfpart import seeding
+from surfpart import seeding, sizing
 from surfpart.sequence import sequence_scene, surface_counts
 from surfpart.io import read_points
 from surfpart.pipeline import Pipeline
@@ -41,7 +41,9 @@ REPEATS = 2
 
 
 def first_frame(ctx, path, r, overrides=None):
-    """(ms, pipeline profile, particles (M, 3) in use) of a first frame."""
+    """(ms, pipeline profile, particles (M, 3) in use) of a first frame,
+    cold: the mesh of F = T kept from an earlier run is forgotten."""
+    sizing.clear_mesh_cache()
     t0 = time.perf_counter()
     sc = sequence_scene(path, r, overrides={"scene.frames": 1, **(overrides or {})})
     with Pipeline(ctx, sc) as pipe:
@@ -55,6 +57,7 @@ def first_frame(ctx, path, r, overrides=None):
 
 def played_frame(ctx, path, r, overrides=None):
     """Median ms of frames 1..PLAYED of the file played as a sequence of copies."""
+    sizing.clear_mesh_cache()
     tmp = tempfile.mkdtemp(prefix="surfpart-played-")
     try:
         ext = os.path.splitext(path)[1]
