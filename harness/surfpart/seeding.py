@@ -46,14 +46,18 @@ MAX_ROUNDS = 64
 def _points_on_triangles(verts, faces, m, rng):
     """m points uniform over the mesh's area."""
     a, b, c = (verts[faces[:, k]] for k in range(3))
-    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    ab, ac = b - a, c - a
+    area = 0.5 * np.linalg.norm(np.cross(ab, ac), axis=1)
     cdf = np.cumsum(area)
-    t = np.searchsorted(cdf, rng.random(m) * cdf[-1])
+    q = rng.random(m) * cdf[-1]
+    order = np.argsort(q)                 # sorted queries: the same answers, found faster
+    t = np.empty(m, np.int64)
+    t[order] = np.searchsorted(cdf, q[order])
     t = np.minimum(t, len(faces) - 1)
     u, v = rng.random(m), rng.random(m)
     flip = u + v > 1.0
     u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
-    return a[t] + u[:, None] * (b[t] - a[t]) + v[:, None] * (c[t] - a[t])
+    return a[t] + u[:, None] * ab[t] + v[:, None] * ac[t]
 
 
 def poisson_subset(points, rho, rng):
@@ -61,23 +65,30 @@ def poisson_subset(points, rho, rng):
     (Luby's maximal independent set on the pairs within rho, random
     priorities; vectorised rounds)."""
     n = len(points)
-    pairs = cKDTree(points).query_pairs(rho, output_type="ndarray")
+    # (an unbalanced tree builds in half the time; the pairs are the same set)
+    pairs = cKDTree(points, balanced_tree=False, compact_nodes=False).query_pairs(rho, output_type="ndarray")
     i = np.concatenate([pairs[:, 0], pairs[:, 1]])
     j = np.concatenate([pairs[:, 1], pairs[:, 0]])
     prio = rng.random(n)
     state = np.zeros(n, np.int8)          # 0 undecided, 1 in, -1 out
+    # a pair with a decided end takes no further part: only the pairs
+    # with both ends undecided are kept from round to round, and of each
+    # such pair only the direction (i, j) with prio[j] > prio[i] beats i
+    higher = prio[j] > prio[i]
     for _ in range(MAX_ROUNDS):
         und = state == 0
         if not und.any():
             break
         # i joins when no undecided neighbour j has a higher priority
         beaten = np.zeros(n, bool)
-        beaten[i[und[i] & und[j] & (prio[j] > prio[i])]] = True
+        beaten[i[higher]] = True
         join = und & ~beaten
         state[join] = 1
         out = np.zeros(n, bool)
         out[j[join[i]]] = True
         state[out & (state == 0)] = -1
+        live = (state[i] == 0) & (state[j] == 0)
+        i, j, higher = i[live], j[live], higher[live]
     state[state == 0] = 1                 # (only after MAX_ROUNDS: never in practice)
     return np.flatnonzero(state == 1)
 
