@@ -265,7 +265,6 @@ def hash_size_for(position_sets, cell, reach):
     with their spheres of radius `reach` (method A stores an atom in each),
     so that buckets hold about half a cell each."""
     k = int(math.ceil(reach / cell))
-    off = np.stack(np.meshgrid(*[np.arange(-k, k + 1)] * 3, indexing="ij"), -1).reshape(-1, 3)
     most = 1
     for x in position_sets:
         c = np.floor(np.asarray(x, np.float64) / cell).astype(np.int64)
@@ -273,12 +272,35 @@ def hash_size_for(position_sets, cell, reach):
             continue
         c = c - c.min(axis=0) + k                        # non-negative, one int64 key per cell
         dims = c.max(axis=0) + k + 1
-        key = np.unique((c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2])
-        cz, rest = key % dims[2], key // dims[2]
-        c = np.stack([rest // dims[1], rest % dims[1], cz], 1)
-        ok = (c[:, None, :] + off[None, :, :]).reshape(-1, 3)
-        most = max(most, len(np.unique((ok[:, 0] * dims[1] + ok[:, 1]) * dims[2] + ok[:, 2])))
+        most = max(most, _touched_cells(c, dims, k))
     return min(_next_prime(2 * most), int(params.param("sp_hash_desc", "hash_size").max))
+
+
+DENSE_CELLS = 1 << 26       # _touched_cells: a boolean grid up to this many cells, else sorted keys
+
+
+def _touched_cells(c, dims, k):
+    """The cells within k cells (per axis) of the cells c (int64 (N, 3),
+    inside [k, dims - k)): on a boolean grid, the cube's dilation axis by
+    axis; past DENSE_CELLS cells, the unique keys of every cell plus offset."""
+    if int(np.prod(dims)) <= DENSE_CELLS:
+        g = np.zeros(tuple(int(d) for d in dims), bool)
+        g[c[:, 0], c[:, 1], c[:, 2]] = True
+        for ax in range(3):
+            src = g.copy()
+            lo = [slice(None)] * 3
+            hi = [slice(None)] * 3
+            for sh in range(1, k + 1):
+                lo[ax], hi[ax] = slice(sh, None), slice(None, -sh)
+                g[tuple(lo)] |= src[tuple(hi)]
+                g[tuple(hi)] |= src[tuple(lo)]
+        return int(np.count_nonzero(g))
+    off = np.stack(np.meshgrid(*[np.arange(-k, k + 1)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    key = np.unique((c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2])
+    cz, rest = key % dims[2], key // dims[2]
+    c = np.stack([rest // dims[1], rest % dims[1], cz], 1)
+    ok = (c[:, None, :] + off[None, :, :]).reshape(-1, 3)
+    return len(np.unique((ok[:, 0] * dims[1] + ok[:, 1]) * dims[2] + ok[:, 2]))
 
 
 def _next_prime(n):

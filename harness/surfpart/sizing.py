@@ -119,10 +119,28 @@ def field_grid(atoms, radius=3.0, scale=None, kernel="poly6", spacing=None, max_
     per = max(1, (1 << 21) // len(O))
     for i in range(0, len(a), per):
         e = lo + base[i:i + per] * s - a[i:i + per]
-        r2 = (e * e).sum(axis=1)[:, None] + e @ Of + o2[None, :]
+        # r2 = (|e|^2 + e.O) + s^2 |o|^2 and w = c W(r2), the same operations
+        # in the same order as the expressions, in place (two chunk arrays)
+        r2 = e @ Of
+        r2 += (e * e).sum(axis=1)[:, None]
+        r2 += o2[None, :]
+        w = _kernel_w_inplace(kernel, r2, h)
+        w *= c
         flat = (base[i:i + per] @ strides)[:, None] + o_flat[None, :]
-        F += np.bincount(flat.ravel(), weights=(c * _kernel_w(kernel, r2, h)).ravel(), minlength=F.size)
+        F += np.bincount(flat.ravel(), weights=w.ravel(), minlength=F.size)
     return F.reshape(tuple(shape)), lo, s
+
+
+def _kernel_w_inplace(kernel, r2, h):
+    """_kernel_w(kernel, r2, h) bit for bit, overwriting r2; returns W."""
+    if kernel == "spiky":
+        return _kernel_w(kernel, r2, h)
+    q = np.subtract(h * h, r2, out=r2)
+    np.maximum(q, 0.0, out=q)
+    w = q * (315.0 / (64.0 * math.pi * h ** 9))     # (K q) q q, as _kernel_w multiplies
+    w *= q
+    w *= q
+    return w
 
 
 _MESH_CACHE = {}

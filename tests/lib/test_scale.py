@@ -9,7 +9,7 @@ import pysplashsurf
 import pytest
 from scipy.optimize import brentq
 
-from surfpart import sph_scale
+from surfpart import sequence, sph_scale
 from surfpart.sequence import hash_size_for
 from surfpart.pipeline import Pipeline
 from surfpart.scene import parse_scene
@@ -139,6 +139,23 @@ def test_hash_size_follows_the_atoms():
     small, big = hash_size_for([x], 1.0, 1.0), hash_size_for([x, x * 3], 1.0, 1.0)
     assert big > small
     assert all(small % p for p in range(2, int(math.isqrt(small)) + 1))
+
+
+@pytest.mark.parametrize("dense", [True, False])
+def test_touched_cells_match_a_set_of_cells(dense, monkeypatch):
+    """The cells hash_size_for counts, on the boolean grid and on the
+    sorted keys, against a Python set of every atom cell plus every offset
+    of the (2 k + 1)^3 cube."""
+    monkeypatch.setattr(sequence, "DENSE_CELLS", 1 << 26 if dense else 0)
+    rng = np.random.default_rng(2)
+    x = np.concatenate([rng.random((300, 3)) * 3, rng.random((20, 3)) * 9 - 4])
+    for cell, reach in ((0.4, 0.5), (0.3, 0.9), (1.0, 0.0)):
+        k = math.ceil(reach / cell)
+        c = np.floor(x / cell).astype(int)
+        ref = {(a + i, b + j, d + m) for a, b, d in c.tolist() for i in range(-k, k + 1)
+               for j in range(-k, k + 1) for m in range(-k, k + 1)}
+        c = c - c.min(axis=0) + k
+        assert sequence._touched_cells(c, c.max(axis=0) + k + 1, k) == len(ref)
 
 
 def test_known_thresholds_are_what_the_bisection_finds():
