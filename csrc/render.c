@@ -134,7 +134,8 @@ sp_result sp_surface_render(sp_surface *s, const sp_camera *camera, sp_texture *
         return sp__render_compute(s, &c, target);   /* its messages name camera.rasteriser */
     }
     double t0 = sp__now_ms();
-    sp_program *p = s->sprite;
+    sp_program *p;
+    SP_TRY(sp__surface_sprite_program(s, &p));
     sp__surface_state_uniforms(s, p);
     sp__camera_uniforms(p, &c, (double)target->width / target->height);
     float vh = (float)target->height, mode = (float)c.mode;

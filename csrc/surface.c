@@ -109,8 +109,22 @@ static sp_result sp__build_programs(sp_surface *s)
     char defines[512];
     sp__constraint_defines(s, defines, sizeof defines);
     SP_TRY(sp_program_create(s->ctx, "fullscreen.vert", "constraint.frag", defines, &s->constraint));
-    SP_TRY(sp_program_create(s->ctx, "sprite.vert", "sprite.frag", defines, &s->sprite));
-    s->stats.program_builds += 2;
+    s->stats.program_builds += 1;
+    return SP_OK;
+}
+
+/* The sprite program of the point-sprite render (render.c), compiled on
+ * the first render: a run that never renders (a benchmark's frames, a
+ * measure) compiles nothing for it. */
+sp_result sp__surface_sprite_program(sp_surface *s, sp_program **out)
+{
+    if (!s->sprite) {
+        char defines[512];
+        sp__constraint_defines(s, defines, sizeof defines);
+        SP_TRY(sp_program_create(s->ctx, "sprite.vert", "sprite.frag", defines, &s->sprite));
+        s->stats.program_builds += 1;
+    }
+    *out = s->sprite;
     return SP_OK;
 }
 

@@ -39,6 +39,8 @@ struct sp_surface {
 /* u_state_size and u_count of particle_state.glsl. */
 void sp__surface_state_uniforms(sp_surface *s, sp_program *p);
 sp_result sp__surface_staging(sp_surface *s, size_t floats);
+/* The sprite program (render.c), compiled on first use. */
+sp_result sp__surface_sprite_program(sp_surface *s, sp_program **out);
 /* The spatial hash's uniforms and textures (units 2-4) of atom_lookup.glsl. */
 void sp__set_hash_uniforms(sp_surface *s, sp_program *p);
 /* Runs one fullscreen or points draw and counts it in the stats. */

@@ -8,7 +8,7 @@ from conftest import random_scene
 from surfpart import errors
 from surfpart_study import reference as ref
 from surfpart.spatial_hash import SpatialHash
-from surfpart.surface import Surface
+from surfpart.surface import Camera, Surface
 
 METHODS = [("A", 1.5, 6067), ("A_culled", 1.5, 6067), ("B", 6.0, 2029)]
 
@@ -290,6 +290,22 @@ def test_bad_surface_parameters(ctx):
         with pytest.raises(errors.InvalidArgumentError, match="compiled for one"):
             surf.set_hash(hb)
     surf.release()
+
+
+def test_sprite_program_is_compiled_on_the_first_render(ctx, rest_atoms):
+    """A surface that only steps compiles its constraint program alone; the
+    first render compiles the sprite program, later renders nothing."""
+    h = make_hash("A", 1.5, 6067, rest_atoms)
+    surf = Surface(ctx, particle_count=256, hash_method="A")
+    assert surf.stats()["program_builds"] == 1
+    surf.set_hash(h)
+    surf.seed(rest_atoms, seed=1)
+    surf.step(2)
+    assert surf.stats()["program_builds"] == 1
+    surf.render(Camera(eye=(0, 0, 40)), 32, 32)
+    surf.render(Camera(eye=(0, 0, 40)), 32, 32)
+    assert surf.stats()["program_builds"] == 2
+    surf.release(); h.release()
 
 
 def test_step_uploads_nothing(ctx, rest_atoms):

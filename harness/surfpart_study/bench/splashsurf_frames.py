@@ -187,3 +187,47 @@ def seeding_table(ctx, path, r, rows=SEEDING_ROWS):
     finally:
         seeding.mesh_seeds = keep
     return out
+
+
+STEPS_SWEEP = (3, 4, 6)     # constraint steps per frame (the first DISTRIBUTION of them also spread)
+
+
+def steps_sweep(ctx, path, r, mesh_fn, cube, steps=STEPS_SWEEP):
+    """The sequence scene's steps per frame against time and agreement on
+    one file: per count, the first frame and the played frame (median of
+    frames 1..PLAYED of copies), the agreement with splashsurf's mesh at
+    `cube` after frame 0 and after the last played frame, and the mean
+    residual |F - T| / T there."""
+    x = read_points(path)["positions"]
+    dt, v, t = mesh_fn(x, r, cube)
+    rows = []
+    for s in steps:
+        ov = {"scene.steps_per_frame": s}
+        ms, _, p, _ = first_frame(ctx, path, r, ov)
+        d0 = point_mesh_distances(p, v, t) / r
+        sizing.clear_mesh_cache()
+        tmp = tempfile.mkdtemp(prefix="surfpart-steps-")
+        try:
+            ext = os.path.splitext(path)[1]
+            for f in range(PLAYED + 1):
+                shutil.copyfile(path, os.path.join(tmp, f"frame_{f:04d}{ext}"))
+            sc = sequence_scene(tmp, r, overrides={"scene.quality_every": 0, **ov})
+            with Pipeline(ctx, sc) as pipe:
+                pipe.settle()
+                recs = [pipe.frame(render=False)[1] for _ in range(PLAYED + 1)]
+                res = pipe.quality(("residual",))["residual"]["mean"]
+                st = pipe.surface.read(("position",))
+                q = st["position"][st["status"] != 1]
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        d1 = point_mesh_distances(q, v, t) / r
+        rows.append({"file": os.path.basename(path), "steps": s, "first_ms": ms,
+                     "played_ms": float(np.median([x["ms"]["frame_total"] for x in recs[1:]])),
+                     "splashsurf_ms": dt * 1e3,
+                     "frame0_median_r": float(np.median(d0)), "frame0_p95_r": float(np.percentile(d0, 95)),
+                     "frame0_area": area_within(v, t, p, r),
+                     "played_median_r": float(np.median(d1)), "played_p95_r": float(np.percentile(d1, 95)),
+                     "played_area": area_within(v, t, q, r), "played_mean_residual": res})
+        print(" ".join(f"{k}={val:.4g}" if isinstance(val, float) else f"{k}={val}" for k, val in rows[-1].items()),
+              flush=True)
+    return rows
