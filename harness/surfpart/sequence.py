@@ -175,7 +175,7 @@ def surface_counts(scene):
 SEQUENCE_SCENE = """
 [scene]
 description = "an atom-file sequence played with temporal coherence"
-steps_per_frame = 6               # constraint steps a frame (bench splashsurf measures the residual they hold)
+steps_per_frame = 4               # constraint steps a frame: the agreement of 6 (splashsurf_frames.steps_sweep, docs/SPH_SPEED.md)
 distribution_steps_per_frame = 2  # the first two also spread the particles (repulsion)
 settle_steps = 0                  # the seeds start on F = T's mesh, spread (N-SEED-MESH): frame 0's steps project them
 atom_steps_per_frame = 0
