@@ -124,10 +124,12 @@ def field_grid(atoms, radius=3.0, scale=None, kernel="poly6", spacing=None, max_
         r2 = e @ Of
         r2 += (e * e).sum(axis=1)[:, None]
         r2 += o2[None, :]
-        w = _kernel_w_inplace(kernel, r2, h)
+        # only the pairs within h: the others add W = +0 (F unchanged bit for bit)
+        near = r2 < h * h
+        w = _kernel_w_inplace(kernel, r2[near], h)
         w *= c
-        flat = (base[i:i + per] @ strides)[:, None] + o_flat[None, :]
-        F += np.bincount(flat.ravel(), weights=w.ravel(), minlength=F.size)
+        flat = ((base[i:i + per] @ strides)[:, None] + o_flat[None, :])[near]
+        F += np.bincount(flat, weights=w, minlength=F.size)
     return F.reshape(tuple(shape)), lo, s
 
 
