@@ -430,6 +430,23 @@ static sp_result grow(void **p, size_t need, size_t elem, const char *what)
     return SP_OK;
 }
 
+/* The pool of `total` elements fits its texture and float offsets. */
+static sp_result check_elements(const sp_hash_desc *d, double total)
+{
+    int W = d->texture_width;
+    double pool_h = ceil(total / W);
+    if (pool_h < 1) pool_h = 1;
+    if (pool_h > d->max_texture_size)
+        return sp__fail(SP_ERR_LIMIT,
+                        "attribute pool of %.0f added elements needs %d x %.0f texels: height %.0f exceeds "
+                        "max_texture_size = %d",
+                        total, W, pool_h, pool_h, d->max_texture_size);
+    if (total >= SP_FLOAT_EXACT_INT)
+        return sp__fail(SP_ERR_LIMIT, "added elements = %.0f: must be < %d (pool offsets are floats)", total,
+                        SP_FLOAT_EXACT_INT);
+    return SP_OK;
+}
+
 /* A_CULLED stores straight into buffers sized for the unculled box when it
  * holds at most this many cells; beyond it, a counting pass first. */
 #define SP_HASH_ONE_PASS_LIMIT 4194304.0 /* 2^22 */
@@ -484,9 +501,8 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
         for (int i = 0; i < count; ++i) total += (double)add_atom(hs, i, positions + 3 * (size_t)i, 0, 0);
     else
         total = scanned;            /* A, B: exact; A_CULLED: an upper bound until the elements are made */
-    if (total >= SP_FLOAT_EXACT_INT && d->method != SP_HASH_A_CULLED)
-        return sp__fail(SP_ERR_LIMIT, "added elements = %.0f: must be < %d (pool offsets are floats)", total,
-                        SP_FLOAT_EXACT_INT);
+    /* an exact count (A, B, or A_CULLED counted first) is checked before anything is allocated */
+    if (d->method != SP_HASH_A_CULLED || !one_pass) SP_TRY(check_elements(d, total));
     size_t cap = (size_t)total;
 
     /* the elements (pass 2) */
@@ -496,17 +512,10 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
     for (int i = 0; i < count; ++i) e += add_atom(hs, i, positions + 3 * (size_t)i, e, 1);
     total = (double)e;
 
+    SP_TRY(check_elements(d, total));
     int W = d->texture_width;
     double pool_h = ceil(total / W);
     if (pool_h < 1) pool_h = 1;
-    if (pool_h > d->max_texture_size)
-        return sp__fail(SP_ERR_LIMIT,
-                        "attribute pool of %.0f added elements needs %d x %.0f texels: height %.0f exceeds "
-                        "max_texture_size = %d",
-                        total, W, pool_h, pool_h, d->max_texture_size);
-    if (total >= SP_FLOAT_EXACT_INT)
-        return sp__fail(SP_ERR_LIMIT, "added elements = %.0f: must be < %d (pool offsets are floats)", total,
-                        SP_FLOAT_EXACT_INT);
     size_t n_e = (size_t)total, pool_texels = (size_t)W * (size_t)pool_h;
     int want_cells = hs->cells.d.enabled;
     SP_TRY(grow((void **)&hs->sorted, n_e, sizeof(sp__elem), "sorted element list"));
