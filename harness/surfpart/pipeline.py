@@ -98,6 +98,12 @@ class Pipeline(_lib.Releasable):
         self.scripted = fx.get("scripted_motion") if steps_atoms else None
         self.sequence = scene.atoms["sequence"] and scene.frames > 1
         self.atoms_dynamic = bool(self.atoms is not None or self.scripted or self.sequence)
+        # atoms that do not move by SPH steps or a script: the droplet rule's copies (N-DROPLET)
+        self._droplets = self.atoms is None and not self.scripted
+        self.droplet_copies = 0
+        if self._droplets:
+            self.atom_positions, _, self.droplet_copies = sequence.field_atoms(scene, self.atom_positions)
+            self.atom_velocities = np.zeros_like(self.atom_positions)
 
         # -- hash (always: the constraint and the bounds need the atoms)
         hs = scene.hash
@@ -404,6 +410,9 @@ class Pipeline(_lib.Releasable):
         self._file_frame = cur
         self.atom_positions = np.ascontiguousarray(cur["positions"], np.float32)
         self.atom_velocities = np.ascontiguousarray(vel, np.float32)
+        if self._droplets:
+            self.atom_positions, self.atom_velocities, self.droplet_copies = sequence.field_atoms(
+                sc, self.atom_positions, self.atom_velocities)
         return matched
 
 
@@ -510,7 +519,8 @@ class Pipeline(_lib.Releasable):
                       "dispersion": delta["dispersion_ms"], "render": delta["render_ms"],
                       "frame_total": t3 - t0}}
         if matched is not None:
-            rec["atoms"] = {"count": len(self.atom_positions), "velocities_matched": matched}
+            rec["atoms"] = {"count": len(self.atom_positions) - self.droplet_copies, "velocities_matched": matched,
+                            "droplet_copies": self.droplet_copies}
         q = self.scene.quality_every
         if q and ((self.frame_index + 1) % q == 0 or self.frame_index + 1 == self.scene.frames):
             # after the frame's clock and counters: its readbacks and passes

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import io, params, sizing, sph_scale
+from . import droplets, io, params, sizing, sph_scale
 from .atoms import Atoms
 from .scene import SPH_EFFECTS, SceneError, atom_frame, initial_atoms, parse_scene
 
@@ -120,6 +120,9 @@ def sequence_scene(path, particle_radius=None, overrides=None, base_dir=None):
     base = base_dir or os.path.dirname(path)
     sc = parse_scene(text, path=path, overrides=ov, base_dir=base)
     extra = {}
+    if "surface.droplet_weight" not in ov:
+        # the droplet rule (N-DROPLET): set before surface_counts, whose area it changes
+        sc.surface["droplet_weight"] = extra["surface.droplet_weight"] = droplet_weight(sc)
     if "scene.quality_every" not in ov:
         extra["scene.quality_every"] = QUALITY_EVERY if sc.frames > 1 else 0
     if "surface.particle_count" not in ov:
@@ -134,6 +137,31 @@ def sequence_scene(path, particle_radius=None, overrides=None, base_dir=None):
     if not extra:
         return sc
     return parse_scene(text, path=path, overrides={**ov, **extra}, base_dir=base)
+
+
+def droplet_weight(scene):
+    """alpha of the droplet rule (DEVIATIONS N-DROPLET) for a scene at a
+    particle radius: DROPLET_PER_LONE x droplets.lone_weight at the scene's
+    h / r and T (0.0, off, when h is no larger than splashsurf's lone
+    droplet or T makes alpha <= 1)."""
+    s, r = scene.surface, scene.atoms["particle_radius"]
+    try:
+        alpha = DROPLET_PER_LONE * droplets.lone_weight(s["radius"] / r, s["threshold"], s.get("kernel", "poly6"))
+    except ValueError:
+        return 0.0
+    return alpha if alpha > 1.0 else 0.0
+
+
+def field_atoms(scene, positions, velocities=None):
+    """The atoms F is made of (droplets.with_droplets at the scene's
+    surface.droplet_weight; the given arrays when it is off): (positions,
+    velocities, copies added)."""
+    alpha = scene.surface.get("droplet_weight", 0.0)
+    if not alpha > 1.0 or len(positions) == 0:
+        return positions, velocities, 0
+    x, v, k = droplets.with_droplets(positions, velocities, scene.surface["radius"], alpha,
+                                     scene.surface.get("kernel", "poly6"))
+    return x, v, int(len(x) - len(positions))
 
 
 def count_for_area(area, r):
@@ -161,7 +189,8 @@ def surface_counts(scene):
     areas = []
     for f in frames:
         x = atom_frame(scene, f) if a.get("sequence") else initial_atoms(scene)[0]
-        areas.append(sizing.surface_mesh(np.asarray(x, np.float32), h, s["threshold"], None,
+        x = field_atoms(scene, np.ascontiguousarray(x, np.float32))[0]
+        areas.append(sizing.surface_mesh(x, h, s["threshold"], None,
                                          s.get("kernel", "poly6"), grid)[2] if len(x) else 0.0)
     count = count_for_area(areas[0], r)
     most = count_for_area(max(areas), r)
@@ -215,6 +244,9 @@ initial_count = @COUNT@
 SPACING_PER_R = 1.25
 MIN_COUNT, MAX_COUNT = 256, 1 << 20
 BUDGET_MARGIN = 1.25        # the adaptive budget over the largest sampled frame's count
+# the droplet rule (DEVIATIONS N-DROPLET): alpha over the lone-droplet weight
+# droplets.lone_weight (3.52 at h = 4 r), chosen by the droplet sweep (docs/SPH_SPEED.md)
+DROPLET_PER_LONE = 1.0
 # the hash of a played simulation (bench hash_scale, N-HASH-SCALE): A_culled at cell 3 h / 4
 SCALE_HASH_METHOD = "A_culled"
 QUALITY_EVERY = 25          # a played sequence measures coverage, evenness, residual every 25 frames and the last

@@ -204,6 +204,10 @@ SCHEMA["atoms"].update({
 SCHEMA["surface"]["atoms_at_rest"] = Bool(False, doc="the atoms rest during the surface steps (they jump once "
                                                      "a frame): Eq 36 without F^q q' (always so for a file "
                                                      "sequence; DEVIATIONS N-SEQ-VELOCITY)")
+SCHEMA["surface"]["droplet_weight"] = Float(0.0, 0.0, 1000.0, doc="alpha of DEVIATIONS N-DROPLET: an atom whose own F "
+                                                   "is below alpha enters F round(alpha / F) times (droplets, "
+                                                   "thin sheets); 0 (or <= 1): off; atom-file scenes with "
+                                                   "atoms.particle_radius get surfpart.droplets' rule")
 SCHEMA["scene"]["distribution_steps_per_frame"] = OptInt(None, 0, 10000, doc="of a frame's steps, the first this "
                                                        "many also run the distribution passes (repulsion, "
                                                        "dispersion); default: all")

@@ -40,7 +40,7 @@ from scipy.spatial import cKDTree
 from . import common as C
 from . import splashsurf_frames
 from .common import markdown_table, write_csv
-from surfpart import paths, sph_scale
+from surfpart import droplets, paths, sph_scale
 from surfpart.sequence import sequence_scene, write_atom_frames
 from surfpart.image import write_png
 from surfpart.io import read_points
@@ -99,16 +99,17 @@ def splashsurf_mesh(x, r, cube):
     return dt, np.asarray(m.vertices), np.asarray(m.triangles, np.int64)
 
 
-def lone_atoms(x, r, T):
+def lone_atoms(x, r, T, alpha=0.0):
     """Atoms whose own F (Eq 43 at the atom, c = 1 / W(0, h), h = 4 r) is
     below T: no surface of ours around them, where splashsurf draws a
-    droplet (its colour field peaks at 1 > 0.6 on a lone particle)."""
+    droplet (its colour field peaks at 1 > 0.6 on a lone particle). With
+    the droplet rule's alpha (N-DROPLET) F counts its copies: the atoms
+    the rule leaves without a surface."""
     h = sph_scale.SURFACE_RADIUS * r
-    tree = cKDTree(x)
-    pairs = tree.sparse_distance_matrix(tree, h, output_type="coo_matrix")
-    F = np.ones(len(x))
-    np.add.at(F, pairs.row, np.clip(1.0 - pairs.data ** 2 / h ** 2, 0, None) ** 3)
-    return int((F < T).sum())
+    k = droplets.multiplicity(x, h, alpha)
+    F = droplets.own_field(np.repeat(np.asarray(x, np.float64), k, axis=0), h)
+    first = np.concatenate([[0], np.cumsum(k)[:-1]])       # each atom's first copy
+    return int((F[first] < T).sum())
 
 
 def _scene(folder, r, steps, frames, count, camera=None):
@@ -182,7 +183,9 @@ def run(out, backend=None, quick=False, repeats=None, frames=None, r=0.025):
                 if cube == CUBES[0]:
                     mesh = (v, t)
             row["atoms"] = len(x)
-            row["lone_atoms"] = lone_atoms(x.astype(np.float64), r, T)
+            alpha = pipe.scene.surface["droplet_weight"]
+            row["droplet_copies"] = int(droplets.multiplicity(x, sph_scale.SURFACE_RADIUS * r, alpha).sum() - len(x))
+            row["lone_atoms"] = lone_atoms(x.astype(np.float64), r, T, alpha)
             if f % agree_every == 0 or f in shown:
                 st = pipe.surface.read(("position",))
                 p = st["position"][st["status"] != 1]
@@ -268,8 +271,10 @@ def _report(out, header, rows, sweep, steps, held, first, r, shown, file_rows=()
         f"**{met(first['settle_ms'] / ss[0.5] <= FIRST_TARGET)}**); splashsurf needs nothing from the previous "
         f"frame. Profile (ms): " + ", ".join(f"{k} {v:.0f}" for k, v in first["profile"].items()
                                            if isinstance(v, float)) + ".",
-        f"- Splashes and thin sheets: an atom whose own F is below T has no surface of ours (T = "
-        f"{sph_scale.slab_threshold():.3f} > 1, the peak of a lone atom), where splashsurf draws a droplet: up to "
+        f"- Splashes and thin sheets: T = {sph_scale.slab_threshold():.3f} is above a lone atom's peak F of 1, "
+        f"so the droplet rule (N-DROPLET) counts a sparse atom round(alpha / F) times in F (up to "
+        f"{max(x['droplet_copies'] for x in rows)} copies in a frame); atoms still without a surface of ours, "
+        f"where splashsurf draws one: up to "
         f"{lone['lone_atoms']} of {lone['atoms']} atoms in frame {lone['frame']}. The least covered measured "
         f"frame is {worst_area['frame']}: {100 * (1 - worst_area['area_within_r']):.1f} % of splashsurf's mesh "
         f"has no particle within r.",
@@ -281,7 +286,7 @@ def _report(out, header, rows, sweep, steps, held, first, r, shown, file_rows=()
           + splashsurf_frames.report_lines(file_rows, CUBES, (FIRST_TARGET, 1.0, TARGET_MEDIAN, TARGET_P95,
                                                               TARGET_AREA)) + [""] if file_rows else []),
         "## Per frame", "",
-        markdown_table(rows, ["frame", "atoms", "lone_atoms", "ours_ms", "splashsurf_0.5_ms", "splashsurf_0.75_ms",
+        markdown_table(rows, ["frame", "atoms", "droplet_copies", "lone_atoms", "ours_ms", "splashsurf_0.5_ms", "splashsurf_0.75_ms",
                               "residual", "residual_median", "residual_p95", "dist_median_r", "dist_p95_r",
                               "area_within_r"]), "",
         f"Images: frame_{shown[0]:04d}.png ... (ours left, splashsurf's 0.5 r mesh right, one camera).", ""]

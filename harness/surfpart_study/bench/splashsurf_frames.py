@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from surfpart import seeding
+from surfpart import droplets, seeding, sph_scale
 from surfpart.sequence import sequence_scene, surface_counts
 from surfpart.io import read_points
 from surfpart.pipeline import Pipeline
@@ -184,3 +184,41 @@ def seeding_table(ctx, path, r, rows=SEEDING_ROWS):
     finally:
         seeding.mesh_seeds = keep
     return out
+
+
+DROPLET_SWEEP = (0.0, 0.75, 1.0, 1.25, 1.5)     # alpha / droplets.lone_weight (0: the rule off)
+
+
+def droplet_sweep(ctx, paths, r, mesh_fn, cube, ratios=DROPLET_SWEEP, repeats=1):
+    """The droplet rule's alpha (DEVIATIONS N-DROPLET) against agreement
+    and time: per file (splashsurf's mesh at `cube` once) and per alpha /
+    lone_weight, the count rule's particles, the droplet copies, first and
+    played frame and the three agreement measures; the ratios interleaved
+    per file, `repeats` times (medians of the times)."""
+    alpha0 = droplets.lone_weight()
+    rows = []
+    for path in paths:
+        path = str(path)
+        x = read_points(path)["positions"]
+        _, v, t = mesh_fn(x, r, cube)
+        per = {q: {"first": [], "played": []} for q in ratios}
+        for _ in range(repeats):
+            for q in ratios:
+                ov = {"surface.droplet_weight": q * alpha0}
+                ms, _, p, n = first_frame(ctx, path, r, ov)
+                played, _ = played_frame(ctx, path, r, ov)
+                per[q]["first"].append(ms)
+                per[q]["played"].append(played)
+                k = droplets.multiplicity(x, sph_scale.SURFACE_RADIUS * r, q * alpha0)
+                per[q].update(p=p, n=n, copies=int(k.sum() - len(k)))
+        for q in ratios:
+            d = point_mesh_distances(per[q]["p"], v, t) / r
+            rows.append({"file": os.path.basename(path), "alpha_per_lone": q, "alpha": q * alpha0,
+                         "droplet_copies": per[q]["copies"], "particles": per[q]["n"],
+                         "first_ms": float(np.median(per[q]["first"])),
+                         "played_ms": float(np.median(per[q]["played"])),
+                         "dist_median_r": float(np.median(d)), "dist_p95_r": float(np.percentile(d, 95)),
+                         "area_within_r": area_within(v, t, per[q]["p"], r)})
+            print(" ".join(f"{k}={val:.4g}" if isinstance(val, float) else f"{k}={val}"
+                           for k, val in rows[-1].items()), flush=True)
+    return rows
