@@ -3,7 +3,8 @@ once in F (DEVIATIONS N-DROPLET).
 
 At a simulation's scale the threshold T of Eq 24 is the slab rule's (N-SCALE-T,
 2.593 at h = 4 r): above 1, the peak F of a lone atom (c = 1 / W(0, h)),
-and above the F of a sheet one atom thick. splashsurf's colour field
+and above the F of a pair, a filament, or a sheet one atom thick whose
+square spacing exceeds 2.2 r (3.19 at 2 r). splashsurf's colour field
 phi(x) = sum_j (m / rho_j) W(x - x_j) divides each particle by its own
 density estimate, so a lone particle peaks at phi = 1 > 0.6 and a thin
 sheet keeps a surface; ours has none there. The rule gives a sparse atom
@@ -11,20 +12,24 @@ the weight splashsurf's normalisation gives it, in our units, up to the
 weight of a lone atom:
 
     F_j = c sum_k W(x_j - x_k, h)            the atom's own F (Eq 43 at the atom, itself included)
-    w_j = max(1, alpha / F_j)                alpha = lone_weight(): a lone atom's weight
+    w_j = max(1, alpha / F_j)                alpha: the rule's parameter
     k_j = round(w_j)                         the atom enters the hash k_j times
 
-alpha makes a lone atom's surface of ours, alpha W(rho) / W(0) = T, the
-sphere where a lone particle's splashsurf colour field falls to its iso
-value 0.6 (cubic spline of support 2 x smoothing length = 4 r:
-rho = 1.244 r): alpha = T / W(rho) x W(0) = 3.52 at the default sizes
-(lone_weight, tested against a float64 root finding). An atom of a
-resting fluid has F_j = 4.2 (the top layer of the lattice slab) to 5.2
-(inside), above alpha, and keeps k_j = 1: the slab rule's surface does not
-move. The weight is an integer because the GPU's F (glsl/constraint.frag)
-sums the atoms the hash returns and has no per-atom weight: an atom counted
-k times is an atom of weight k, here and on the CPU side (sizes, count,
-seeds).
+The anchor of alpha is lone_weight(): the weight that makes a lone atom's
+surface of ours, alpha W(rho) / W(0) = T, the sphere where a lone
+particle's splashsurf colour field falls to its iso value 0.6 (cubic
+spline of support 2 x smoothing length = 4 r: rho = 1.244 r); alpha =
+T W(0) / W(rho) = 3.52 at the default sizes (tested against a float64
+root finding and against pysplashsurf's mesh of one particle). Atom-file
+scenes use alpha = 1.1 x that = 3.87 (sequence.DROPLET_PER_LONE, from the
+droplet sweep of docs/SPH_SPEED.md). On a resting lattice of spacing 2 r
+every atom keeps k_j = 1: inside F_j = 5.2, on a flat top 4.2, on an
+edge 3.3, at a corner 2.65 (alpha / F_j = 1.46 < 1.5), so the slab rule's
+surface (N-SCALE-T) does not move. A lone atom counts 4 times (F = T at
+1.47 r), an atom of a sparse sheet or filament twice. The weight is an integer
+because the GPU's F (glsl/constraint.frag) sums the atoms the hash returns
+and has no per-atom weight: an atom counted k times is an atom of weight k,
+there and on the CPU side (sizes, count, seeds).
 
     x2, v2, k = with_droplets(x, v, h, alpha)    # atoms repeated k_j times
 """

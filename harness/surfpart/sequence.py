@@ -246,7 +246,7 @@ MIN_COUNT, MAX_COUNT = 256, 1 << 20
 BUDGET_MARGIN = 1.25        # the adaptive budget over the largest sampled frame's count
 # the droplet rule (DEVIATIONS N-DROPLET): alpha over the lone-droplet weight
 # droplets.lone_weight (3.52 at h = 4 r), chosen by the droplet sweep (docs/SPH_SPEED.md)
-DROPLET_PER_LONE = 1.0
+DROPLET_PER_LONE = 1.1
 # the hash of a played simulation (bench hash_scale, N-HASH-SCALE): A_culled at cell 3 h / 4
 SCALE_HASH_METHOD = "A_culled"
 QUALITY_EVERY = 25          # a played sequence measures coverage, evenness, residual every 25 frames and the last

@@ -103,6 +103,12 @@ def test_multiplicity_against_a_brute_force_sum():
     assert (k[:len(block)] == 1).all()
     assert (k[-5:] == 4).all() and (k[len(block):len(block) + len(sheet)] > 1).any()
     assert (droplets.multiplicity(x, h, 0.0) == 1).all()
+    # the rule's alpha (1.1 x lone_weight) leaves a whole lattice block alone: its corners have
+    # F_j = 1 + 3 (3/4)^3 + 3 (1/2)^3 + (1/4)^3 = 2.656, alpha / 2.656 < 1.5
+    g = np.stack(np.meshgrid(*[np.arange(6)] * 3, indexing="ij"), -1).reshape(-1, 3) * 2 * R
+    Fg = droplets.own_field(g, h)
+    assert Fg.min() == pytest.approx(1 + 3 * 0.75 ** 3 + 3 * 0.5 ** 3 + 0.25 ** 3, rel=1e-6)
+    assert (droplets.multiplicity(g, h, DROPLET_PER_LONE * alpha) == 1).all()
 
 
 def _spiky_F(x, h):

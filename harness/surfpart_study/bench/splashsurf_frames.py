@@ -193,22 +193,24 @@ def droplet_sweep(ctx, paths, r, mesh_fn, cube, ratios=DROPLET_SWEEP, repeats=1)
     """The droplet rule's alpha (DEVIATIONS N-DROPLET) against agreement
     and time: per file (splashsurf's mesh at `cube` once) and per alpha /
     lone_weight, the count rule's particles, the droplet copies, first and
-    played frame and the three agreement measures; the ratios interleaved
-    per file, `repeats` times (medians of the times)."""
+    played frame (and its atoms_cpu part: file, velocities, the rule) and
+    the three agreement measures; the ratios interleaved per file, in
+    turn forwards and backwards, `repeats` times (medians of the times)."""
     alpha0 = droplets.lone_weight()
     rows = []
     for path in paths:
         path = str(path)
         x = read_points(path)["positions"]
-        _, v, t = mesh_fn(x, r, cube)
-        per = {q: {"first": [], "played": []} for q in ratios}
-        for _ in range(repeats):
-            for q in ratios:
+        ss_s, v, t = mesh_fn(x, r, cube)
+        per = {q: {"first": [], "played": [], "atoms_cpu": []} for q in ratios}
+        for rep in range(repeats):
+            for q in (ratios if rep % 2 == 0 else ratios[::-1]):     # ABBA: no ratio always runs first
                 ov = {"surface.droplet_weight": q * alpha0}
                 ms, _, p, n = first_frame(ctx, path, r, ov)
-                played, _ = played_frame(ctx, path, r, ov)
+                played, rec_ms = played_frame(ctx, path, r, ov)
                 per[q]["first"].append(ms)
                 per[q]["played"].append(played)
+                per[q]["atoms_cpu"].append(rec_ms["atoms_cpu"])
                 k = droplets.multiplicity(x, sph_scale.SURFACE_RADIUS * r, q * alpha0)
                 per[q].update(p=p, n=n, copies=int(k.sum() - len(k)))
         for q in ratios:
@@ -217,6 +219,7 @@ def droplet_sweep(ctx, paths, r, mesh_fn, cube, ratios=DROPLET_SWEEP, repeats=1)
                          "droplet_copies": per[q]["copies"], "particles": per[q]["n"],
                          "first_ms": float(np.median(per[q]["first"])),
                          "played_ms": float(np.median(per[q]["played"])),
+                         "played_atoms_cpu_ms": float(np.median(per[q]["atoms_cpu"])), "splashsurf_ms": ss_s * 1e3,
                          "dist_median_r": float(np.median(d)), "dist_p95_r": float(np.percentile(d, 95)),
                          "area_within_r": area_within(v, t, per[q]["p"], r)})
             print(" ".join(f"{k}={val:.4g}" if isinstance(val, float) else f"{k}={val}"
