@@ -23,7 +23,9 @@ top of a half-infinite simple cubic lattice of spacing 2 r, both iso
 heights vary a little over the lattice cell; T is chosen so that our mean
 iso height over the cell equals splashsurf's (0.970 r above the top layer
 at 4 r). Tested against pysplashsurf's own mesh of a slab and against the
-GPU's particles on it (tests/lib/test_scale.py).
+GPU's particles on it (tests/lib/test_scale.py). T > 1 leaves lone atoms
+and thin sheets without a surface; for atom files surfpart.droplets counts
+those atoms more than once (N-DROPLET).
 """
 import functools
 import math

@@ -45,8 +45,9 @@ def surface_stability(ctx, res, given, warnings, **_):
                       f"surface.feedback * surface.dt = {bnum(s['feedback'] * s['dt'])}: must be < 2 "
                       f"(Euler stability of Eq 33)")
     # A threshold the slab rule derived (atoms.particle_radius) is above 1 by
-    # design (isolated atoms, droplets, have no surface: DEVIATIONS N-SCALE-T,
-    # measured by bench splashsurf); one set by hand is probably a mistake.
+    # design (DEVIATIONS N-SCALE-T; for atom files the droplet rule,
+    # N-DROPLET, counts isolated atoms more than once so that they have a
+    # surface, measured by bench splashsurf); one set by hand is probably a mistake.
     if s["threshold"] >= 1.0 and (a["particle_radius"] is None or "threshold" in given["surface"]):
         warnings.append(f"surface.threshold = {fmt(s['threshold'])}: with c = 1 / W(0, h) a lone atom "
                         f"peaks at F = 1, so only overlapping atoms have a surface")
