@@ -10,11 +10,10 @@ import pysplashsurf
 import pytest
 from scipy.optimize import brentq
 
-from surfpart import droplets, sizing, sph_scale
+from surfpart import droplets, paths, sizing, sph_scale
 from surfpart.io import write_points
 from surfpart.pipeline import Pipeline
 from surfpart.scene import load_scene
-from surfpart import paths
 from surfpart.sequence import DROPLET_PER_LONE, field_atoms, sequence_scene
 
 R = 0.025

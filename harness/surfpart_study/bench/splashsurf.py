@@ -286,7 +286,8 @@ def _report(out, header, rows, sweep, steps, held, first, r, shown, file_rows=()
           + splashsurf_frames.report_lines(file_rows, CUBES, (FIRST_TARGET, 1.0, TARGET_MEDIAN, TARGET_P95,
                                                               TARGET_AREA)) + [""] if file_rows else []),
         "## Per frame", "",
-        markdown_table(rows, ["frame", "atoms", "droplet_copies", "lone_atoms", "ours_ms", "splashsurf_0.5_ms", "splashsurf_0.75_ms",
+        markdown_table(rows, ["frame", "atoms", "droplet_copies", "lone_atoms", "ours_ms", "splashsurf_0.5_ms",
+                              "splashsurf_0.75_ms",
                               "residual", "residual_median", "residual_p95", "dist_median_r", "dist_p95_r",
                               "area_within_r"]), "",
         f"Images: frame_{shown[0]:04d}.png ... (ours left, splashsurf's 0.5 r mesh right, one camera).", ""]
