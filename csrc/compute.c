@@ -17,56 +17,44 @@ sp_result sp__compute_require(sp_context *ctx, const char *option)
                     ctx->info.gl_version);
 }
 
-static char *sp__cs_read(const char *path)
+sp_result sp__cs_program(sp_context *ctx, const char *file, int stage, const char *defines, GLuint *out)
 {
-    FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *b = n >= 0 ? malloc((size_t)n + 1) : NULL;
-    if (b && fread(b, 1, (size_t)n, f) != (size_t)n) {
-        free(b);
-        b = NULL;
-    }
-    if (b) b[n] = '\0';
-    fclose(f);
-    return b;
-}
-
-static sp_result sp__cs_build(sp__cs *cs, const char *file, const char *src, const char *defines, int stage,
-                              GLuint *out)
-{
-    sp_gl *gl = &cs->ctx->gl;
     char head[1024];
-    int local_y = 1, local_x = SP_CS_GROUP_1D;
-    snprintf(head, sizeof head, "#version 430 core\n#define SP_STAGE %d\n#define SP_LOCAL_X %d\n"
-             "#define SP_LOCAL_Y %d\n%s\n#line 1\n", stage, local_x, local_y, defines ? defines : "");
-    const GLchar *parts[2] = {head, src};
-    GLuint sh = gl->CreateShader(GL_COMPUTE_SHADER);
-    gl->ShaderSource(sh, 2, parts, NULL);
-    gl->CompileShader(sh);
-    GLint ok = 0;
-    gl->GetShaderiv(sh, GL_COMPILE_STATUS, &ok);
-    if (!ok) {
-        char log[4096] = "";
-        gl->GetShaderInfoLog(sh, sizeof log, NULL, log);
-        gl->DeleteShader(sh);
-        return sp__fail(SP_ERR_SHADER, "compiling compute shader %s (SP_STAGE %d) failed:\n%s", file, stage, log);
+    snprintf(head, sizeof head, "#define SP_STAGE %d\n#define SP_LOCAL_X %d\n#define SP_LOCAL_Y 1\n%s", stage,
+             SP_CS_GROUP_1D, defines ? defines : "");
+    GLuint sh = 0;
+    sp_result r = sp__shader_compile(ctx, GL_COMPUTE_SHADER, "#version 430 core\n", file, head, &sh);
+    if (r != SP_OK) {
+        char msg[4096];
+        snprintf(msg, sizeof msg, "%s", sp_last_error());
+        return sp__fail(r, "SP_STAGE %d: %s", stage, msg);
     }
+    sp_gl *gl = &ctx->gl;
     GLuint p = gl->CreateProgram();
     gl->AttachShader(p, sh);
-    gl->LinkProgram(p);
-    gl->DeleteShader(sh);
-    gl->GetProgramiv(p, GL_LINK_STATUS, &ok);
-    if (!ok) {
-        char log[4096] = "";
-        gl->GetProgramInfoLog(p, sizeof log, NULL, log);
-        gl->DeleteProgram(p);
-        return sp__fail(SP_ERR_SHADER, "linking compute shader %s (SP_STAGE %d) failed:\n%s", file, stage, log);
-    }
-    cs->ctx->counts.programs++;
+    gl->DeleteShader(sh);    /* flagged: deleted with the program */
+    char what[160];
+    snprintf(what, sizeof what, "compute shader %s (SP_STAGE %d)", file, stage);
+    SP_TRY(sp__program_link(ctx, p, what));
+    ctx->counts.programs++;
     *out = p;
+    return SP_OK;
+}
+
+sp_result sp__cs_load(sp_context *ctx, sp__cs_gl *gl, const char *file)
+{
+#define SP__CS_LOAD(name)                                                                   \
+    *(void **)&gl->name = ctx->backend->get_proc(ctx, "gl" #name);                           \
+    if (!gl->name) return sp__fail(SP_ERR_LIMIT, "%s: GL function gl%s not found", file, #name);
+    SP__CS_LOAD(DispatchCompute)
+    SP__CS_LOAD(MemoryBarrier)
+    SP__CS_LOAD(BindBufferBase)
+    SP__CS_LOAD(BindImageTexture)
+    SP__CS_LOAD(Uniform2i)
+    SP__CS_LOAD(Uniform1ui)
+    SP__CS_LOAD(ClearTexImage)
+    SP__CS_LOAD(TexBuffer)
+#undef SP__CS_LOAD
     return SP_OK;
 }
 
@@ -74,23 +62,9 @@ sp_result sp__cs_create(sp_context *ctx, const char *file, const char *defines, 
 {
     memset(cs, 0, sizeof *cs);
     cs->ctx = ctx;
-#define SP__CS_LOAD(name)                                                                   \
-    *(void **)&cs->gl.name = ctx->backend->get_proc(ctx, "gl" #name);                        \
-    if (!cs->gl.name) return sp__fail(SP_ERR_LIMIT, "%s: GL function gl%s not found", file, #name);
-    SP__CS_LOAD(DispatchCompute)
-    SP__CS_LOAD(MemoryBarrier)
-    SP__CS_LOAD(BindBufferBase)
-    SP__CS_LOAD(BindImageTexture)
-    SP__CS_LOAD(Uniform2i)
-    SP__CS_LOAD(ClearTexImage)
-#undef SP__CS_LOAD
-    char path[1100];
-    snprintf(path, sizeof path, "%s/%s", ctx->glsl_dir, file);
-    char *src = sp__cs_read(path);
-    if (!src) return sp__fail(SP_ERR_IO, "%s: cannot read the compute shader", path);
+    SP_TRY(sp__cs_load(ctx, &cs->gl, file));
     sp_result r = SP_OK;
-    for (int k = 0; k < 3 && r == SP_OK; ++k) r = sp__cs_build(cs, file, src, defines, k, &cs->stage[k]);
-    free(src);
+    for (int k = 0; k < 3 && r == SP_OK; ++k) r = sp__cs_program(ctx, file, k, defines, &cs->stage[k]);
     if (r != SP_OK) {
         char msg[4096];
         snprintf(msg, sizeof msg, "%s", sp_last_error());

@@ -21,7 +21,9 @@ typedef struct sp__cs_gl {
     void(APIENTRYP BindImageTexture)(GLuint unit, GLuint texture, GLint level, GLboolean layered, GLint layer,
                                      GLenum access, GLenum format);
     void(APIENTRYP Uniform2i)(GLint loc, GLint x, GLint y);
+    void(APIENTRYP Uniform1ui)(GLint loc, GLuint v);
     void(APIENTRYP ClearTexImage)(GLuint texture, GLint level, GLenum format, GLenum type, const void *data);
+    void(APIENTRYP TexBuffer)(GLenum target, GLenum internalformat, GLuint buffer);
 } sp__cs_gl;
 
 /* Two per-pixel key buffers (depth, index) and the three programs of one
@@ -39,6 +41,12 @@ typedef struct sp__cs {
 /* SP_ERR_LIMIT naming `option` unless the context has GL 4.3 compute
  * (sp_context_info.compute). */
 sp_result sp__compute_require(sp_context *ctx, const char *option);
+/* Loads the entry points the compute options call. */
+sp_result sp__cs_load(sp_context *ctx, sp__cs_gl *gl, const char *file);
+/* One program: glsl/`file` (includes expanded, shader.c's compile and link)
+ * under "#version 430 core" with SP_STAGE `stage`, SP_LOCAL_X
+ * (SP_CS_GROUP_1D), SP_LOCAL_Y (1) and `defines`. */
+sp_result sp__cs_program(sp_context *ctx, const char *file, int stage, const char *defines, GLuint *out);
 /* Loads the entry points and builds the three stages of `file` with `defines`. */
 sp_result sp__cs_create(sp_context *ctx, const char *file, const char *defines, sp__cs *cs);
 void sp__cs_release(sp__cs *cs);

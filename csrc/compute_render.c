@@ -1,27 +1,154 @@
 /* compute_render.c - the display render of render.c (3.6.1; lit, culled
  * discs of glsl/sprite.*) by compute rasterisation (sp_camera.rasteriser =
  * SP_RASTER_COMPUTE; DEVIATIONS N-COMPUTE-RENDER, outside the Shader Model
- * 3.0 profile): glsl/raster.comp keeps the front-most disc per pixel by two
- * 32-bit atomicMin passes (24-bit depth, then the index at equal depth) and
- * shades the winner into the target (RGBA8, RGBA16F or RGBA32F) with
- * sprite.frag's arithmetic. Programs are built on first use, once per
- * target format. */
+ * 3.0 profile): glsl/raster_tiled.comp bins the discs into screen tiles
+ * (a count by atomicAdd, a prefix sum, a fill) and resolves each tile in
+ * one work group, a pixel an invocation, keeping the front-most disc (24-bit
+ * depth, then the lowest index) in registers; sprite.frag's colour, one a
+ * disc, computed once per particle. Every pixel is written (the background
+ * where no disc covers it): no clear. Programs are built on first use, the
+ * resolve once per target format; the buffers grow with the particle count
+ * and the target (docs/COMPUTE.md). */
 #include "compute.h"
 #include "surface_internal.h"
 
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
+
+#define SP__TILE_W 8        /* pixels a tile across: the invocations of a resolve work group */
+#define SP__TILE_H 8        /* pixels a tile down: the rows each invocation keeps */
+#define SP__SCAN 256        /* invocations of the one prefix-sum work group */
+#define SP__LIST_PER_PARTICLE 8   /* list capacity: 8 entries a particle + 4 a tile */
+#define SP__LIST_PER_TILE 4
+
+enum { SP__B_CURSOR, SP__B_START, SP__B_LIST, SP__B_DISC, SP__B_COLOUR, SP__NBUF };
 
 struct sp__render_cs {
-    sp__cs cs[3];     /* by sp_format of the target; stage[0] == 0: not built */
+    sp__cs cs;                /* ctx, entry points; stage[0..2]: set-up + count, prefix sum, fill */
+    GLuint resolve[3];        /* stage 3 by sp_format of the target; 0: not built */
+    GLuint buffers[SP__NBUF];
+    GLuint views[4];          /* buffer textures over start, list, disc, colour */
+    int tiles, particles;     /* the sizes the buffers hold */
+    unsigned capacity;        /* list entries */
+    int tile_w, tile_h;
 };
+
+static const char *sp__file = "raster_tiled.comp";
 
 void sp__render_compute_destroy(sp_surface *s)
 {
-    if (!s->render_cs) return;
-    for (int f = 0; f < 3; ++f) sp__cs_release(&s->render_cs->cs[f]);
-    free(s->render_cs);
+    struct sp__render_cs *rc = s->render_cs;
+    if (!rc) return;
+    if (rc->cs.ctx && sp__bind(rc->cs.ctx) == SP_OK) {
+        sp_gl *gl = &rc->cs.ctx->gl;
+        for (int f = 0; f < 3; ++f)
+            if (rc->resolve[f]) {
+                gl->DeleteProgram(rc->resolve[f]);
+                rc->cs.ctx->counts.programs--;
+            }
+        if (rc->buffers[0]) {
+            gl->DeleteBuffers(SP__NBUF, rc->buffers);
+            rc->cs.ctx->counts.buffers -= SP__NBUF;
+        }
+        if (rc->views[0]) {
+            gl->DeleteTextures(4, rc->views);
+            rc->cs.ctx->counts.textures -= 4;
+        }
+    }
+    sp__cs_release(&rc->cs);
+    free(rc);
     s->render_cs = NULL;
+}
+
+static void sp__buffer(sp_gl *gl, GLuint b, size_t bytes, int zero)
+{
+    void *fill = zero ? calloc(1, bytes) : NULL;
+    gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, b);
+    gl->BufferData(GL_SHADER_STORAGE_BUFFER, (GLsizeiptr)bytes, fill, GL_DYNAMIC_COPY);
+    free(fill);
+}
+
+/* Grows the buffers to `particles` and `tiles` (the counts start at 0). */
+static sp_result sp__render_buffers(struct sp__render_cs *rc, int particles, int tiles)
+{
+    if (rc->particles >= particles && rc->tiles >= tiles) return SP_OK;
+    sp_context *ctx = rc->cs.ctx;
+    sp_gl *gl = &ctx->gl;
+    if (!rc->buffers[0]) {
+        gl->GenBuffers(SP__NBUF, rc->buffers);
+        ctx->counts.buffers += SP__NBUF;
+        gl->GenTextures(4, rc->views);
+        ctx->counts.textures += 4;
+    }
+    if (particles < rc->particles) particles = rc->particles;
+    if (tiles < rc->tiles) tiles = rc->tiles;
+    double cap = (double)SP__LIST_PER_PARTICLE * particles + (double)SP__LIST_PER_TILE * tiles;
+    if (cap > (double)(1u << 27))   /* GL_MAX_TEXTURE_BUFFER_SIZE llvmpipe gives; a longer list overflows */
+        cap = (double)(1u << 27);
+    rc->capacity = (unsigned)cap;
+    sp__buffer(gl, rc->buffers[SP__B_CURSOR], (size_t)tiles * 4, 1);
+    sp__buffer(gl, rc->buffers[SP__B_START], (size_t)(tiles + 1) * 4, 1);
+    sp__buffer(gl, rc->buffers[SP__B_LIST], (size_t)rc->capacity * 4, 0);
+    sp__buffer(gl, rc->buffers[SP__B_DISC], (size_t)particles * 16, 0);
+    sp__buffer(gl, rc->buffers[SP__B_COLOUR], (size_t)particles * 16, 0);
+    gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, 0);
+    static const int viewed[4] = {SP__B_START, SP__B_LIST, SP__B_DISC, SP__B_COLOUR};
+    for (int k = 0; k < 4; ++k) {
+        gl->BindTexture(GL_TEXTURE_BUFFER, rc->views[k]);
+        rc->cs.gl.TexBuffer(GL_TEXTURE_BUFFER, k < 2 ? GL_R32UI : GL_RGBA32F, rc->buffers[viewed[k]]);
+    }
+    gl->BindTexture(GL_TEXTURE_BUFFER, 0);
+    rc->particles = particles;
+    rc->tiles = tiles;
+    return sp__gl_check(ctx, "compute render buffers");
+}
+
+static int tile_w(void) { return getenv("SP_TW") ? atoi(getenv("SP_TW")) : SP__TILE_W; }   /* EXPERIMENT */
+static int tile_h(void) { return getenv("SP_TH") ? atoi(getenv("SP_TH")) : SP__TILE_H; }
+
+static char *sp__defines(char *out, size_t n, int format)
+{
+    static const char *fmt[3] = {"rgba32f", "rgba16f", "rgba8"};
+    const char *x = getenv("SP_RASTER_EXTRA");   /* EXPERIMENT */
+    snprintf(out, n, "#define SP_TILE_W %d\n#define SP_TILE_H %d\n#define SP_SCAN %du\n#define SP_TARGET_FORMAT %s\n%s\n",
+             tile_w(), tile_h(), SP__SCAN, fmt[format], x ? x : "");
+    return out;
+}
+
+static sp_result sp__render_programs(sp_surface *s, int format)
+{
+    sp_context *ctx = s->ctx;
+    if (!s->render_cs) {
+        struct sp__render_cs *rc = calloc(1, sizeof *rc);
+        if (!rc) return sp__fail(SP_ERR_OUT_OF_MEMORY, "compute render: out of memory");
+        rc->cs.ctx = ctx;
+        rc->tile_w = tile_w();
+        rc->tile_h = tile_h();
+        s->render_cs = rc;
+        SP_TRY(sp__cs_load(ctx, &rc->cs.gl, sp__file));
+        char d[400];
+        for (int k = 0; k < 3; ++k) SP_TRY(sp__cs_program(ctx, sp__file, k, sp__defines(d, sizeof d, 0), &rc->cs.stage[k]));
+        s->stats.program_builds += 3;
+    }
+    struct sp__render_cs *rc = s->render_cs;
+    if (!rc->cs.stage[2]) return sp__fail(SP_ERR_SHADER, "%s: an earlier build failed", sp__file);
+    if (!rc->resolve[format]) {
+        char d[400];
+        SP_TRY(sp__cs_program(ctx, sp__file, 3, sp__defines(d, sizeof d, format), &rc->resolve[format]));
+        s->stats.program_builds++;
+    }
+    return sp__gl_check(ctx, sp__file);
+}
+
+static void sp__barrier_and_time(struct sp__render_cs *rc, GLbitfield bits, int timing, double *t0, double *ms)
+{
+    rc->cs.gl.MemoryBarrier(bits);
+    if (!timing) return;
+    rc->cs.ctx->gl.Finish();
+    double t1 = sp__now_ms();
+    *ms += t1 - *t0;
+    *t0 = t1;
 }
 
 sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *target)
@@ -30,20 +157,16 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
     SP_TRY(sp__compute_require(ctx, "camera.rasteriser = 1 (compute)"));
     if (target->format < 0 || target->format > 2)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "target format %d: not an sp_format", target->format);
-    if (!s->render_cs) {
-        s->render_cs = calloc(1, sizeof *s->render_cs);
-        if (!s->render_cs) return sp__fail(SP_ERR_OUT_OF_MEMORY, "compute render: out of memory");
-    }
-    sp__cs *cs = &s->render_cs->cs[target->format];
-    if (!cs->stage[0]) {
-        static const char *fmt[3] = {"rgba32f", "rgba16f", "rgba8"};
-        char defines[64];
-        snprintf(defines, sizeof defines, "#define SP_TARGET_FORMAT %s\n", fmt[target->format]);
-        sp_result r = sp__cs_create(ctx, "raster.comp", defines, cs);
-        if (r != SP_OK) return r;
-        s->stats.program_builds += 3;
-    }
-    double t0 = sp__now_ms();
+    SP_TRY(sp__render_programs(s, target->format));
+    struct sp__render_cs *rc = s->render_cs;
+    sp__cs *cs = &rc->cs;
+    sp_gl *gl = &ctx->gl;
+    double t0 = sp__now_ms(), tstage = t0;
+    int TW = rc->tile_w, TH = rc->tile_h;
+    int tiles_x = (target->width + TW - 1) / TW, tiles_y = (target->height + TH - 1) / TH;
+    int tiles = tiles_x * tiles_y, count = s->desc.particle_count;
+    SP_TRY(sp__render_buffers(rc, count, tiles));
+
     float view[16], proj[16];
     double aspect = (double)target->width / target->height;
     sp__view_matrix(c, view);
@@ -54,32 +177,76 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
     float mode = (float)c->mode;
     float bg[4] = {c->background[0], c->background[1], c->background[2], 0.0f};
     float maxps = ctx->info.max_point_size;
-    SP_TRY(sp__cs_prepare(cs, target, bg));
-    for (int k = 0; k < 3; ++k) {
-        GLuint p = cs->stage[k];
-        sp__cs_set_int2(cs, p, "u_state_size", s->width, s->height);
-        sp__cs_set_int(cs, p, "u_count", s->desc.particle_count);
-        sp__cs_set_mat4(cs, p, "u_view", view);
-        sp__cs_set_mat4(cs, p, "u_projection", proj);
+    GLuint all[4] = {cs->stage[0], cs->stage[1], cs->stage[2], rc->resolve[target->format]};
+    for (int k = 0; k < 4; ++k) {
+        GLuint p = all[k];
         sp__cs_set_int2(cs, p, "u_target_size", target->width, target->height);
-        sp__cs_set_float(cs, p, "u_sprite_radius", 1, &c->sprite_radius);
-        sp__cs_set_float(cs, p, "u_max_point_size", 1, &maxps);
-        sp__cs_set_float(cs, p, "u_eye", 3, c->eye);
-        sp__cs_set_float(cs, p, "u_light_dir", 3, lf);
-        sp__cs_set_float(cs, p, "u_colour", 3, c->colour);
-        sp__cs_set_float(cs, p, "u_mode", 1, &mode);
-        sp__cs_set_float(cs, p, "u_threshold", 1, &s->desc.threshold);
-        sp__cs_set_float(cs, p, "u_density_ref", 1, &c->density_ref);
-        sp__cs_set_texture(cs, p, "u_position", 0, s->position[s->cur]);
-        sp__cs_set_texture(cs, p, "u_normal", 1, s->normal);
-        sp__cs_set_texture(cs, p, "u_velocity", 2, s->velocity);
-        sp__cs_set_texture(cs, p, "u_repulsion", 3, s->repulsion);
+        sp__cs_set_int(cs, p, "u_tiles_x", tiles_x);
+        sp__cs_set_int(cs, p, "u_tiles", tiles);
+        sp__cs_set_int(cs, p, "u_count", count);
+        GLint loc = gl->GetUniformLocation(p, "u_capacity");
+        if (loc >= 0) cs->gl.Uniform1ui(loc, rc->capacity);
     }
-    SP_TRY(sp__cs_run(cs, s->desc.particle_count, target, 0));
+    GLuint p = cs->stage[0];
+    sp__cs_set_int2(cs, p, "u_state_size", s->width, s->height);
+    sp__cs_set_mat4(cs, p, "u_view", view);
+    sp__cs_set_mat4(cs, p, "u_projection", proj);
+    sp__cs_set_float(cs, p, "u_sprite_radius", 1, &c->sprite_radius);
+    sp__cs_set_float(cs, p, "u_max_point_size", 1, &maxps);
+    sp__cs_set_float(cs, p, "u_eye", 3, c->eye);
+    sp__cs_set_float(cs, p, "u_light_dir", 3, lf);
+    sp__cs_set_float(cs, p, "u_colour", 3, c->colour);
+    sp__cs_set_float(cs, p, "u_mode", 1, &mode);
+    sp__cs_set_float(cs, p, "u_threshold", 1, &s->desc.threshold);
+    sp__cs_set_float(cs, p, "u_density_ref", 1, &c->density_ref);
+    sp__cs_set_texture(cs, p, "u_position", 0, s->position[s->cur]);
+    sp__cs_set_texture(cs, p, "u_normal", 1, s->normal);
+    sp__cs_set_texture(cs, p, "u_velocity", 2, s->velocity);
+    sp__cs_set_texture(cs, p, "u_repulsion", 3, s->repulsion);
+    p = all[3];
+    sp__cs_set_float(cs, p, "u_background", 4, bg);
+    static const char *view_names[4] = {"u_start", "u_list", "u_disc", "u_colours"};
+    for (int k = 0; k < 4; ++k) {
+        sp__cs_set_int(cs, p, view_names[k], 4 + k);
+        gl->ActiveTexture(GL_TEXTURE4 + k);
+        gl->BindTexture(GL_TEXTURE_BUFFER, rc->views[k]);
+    }
+    gl->ActiveTexture(GL_TEXTURE0);
+    sp__cs_set_int(cs, cs->stage[2], "u_disc", 6);
+    for (int k = 0; k < SP__NBUF; ++k) cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, k, rc->buffers[k]);
+    GLenum format = sp__cs_format(target->format);
+    cs->gl.BindImageTexture(0, target->id, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
+
+    int timing = s->desc.timing;
+    double *ms = s->stats.render_stage_ms;
+    const GLuint groups = (GLuint)(count + SP_CS_GROUP_1D - 1) / SP_CS_GROUP_1D;
+    gl->UseProgram(cs->stage[0]);                  /* set-up, colour, tile counts */
+    if (groups > 0) cs->gl.DispatchCompute(groups, 1, 1);
+    sp__barrier_and_time(rc, GL_SHADER_STORAGE_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT, timing, &tstage, &ms[0]);
+    gl->UseProgram(cs->stage[1]);                  /* prefix sum: the list starts */
+    cs->gl.DispatchCompute(1, 1, 1);
+    sp__barrier_and_time(rc, GL_SHADER_STORAGE_BARRIER_BIT, timing, &tstage, &ms[1]);
+    gl->UseProgram(cs->stage[2]);                  /* fill the tiles' lists */
+    if (groups > 0) cs->gl.DispatchCompute(groups, 1, 1);
+    sp__barrier_and_time(rc, GL_SHADER_STORAGE_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT, timing, &tstage, &ms[2]);
+    gl->UseProgram(all[3]);                        /* resolve each tile */
+    cs->gl.DispatchCompute((GLuint)tiles_x, (GLuint)tiles_y, 1);
+    /* texture reads, draws and read-backs see the image; the next frame's counts see the zeros */
+    sp__barrier_and_time(rc, GL_TEXTURE_FETCH_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT | GL_TEXTURE_UPDATE_BARRIER_BIT |
+                                 GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_SHADER_STORAGE_BARRIER_BIT,
+                         timing, &tstage, &ms[3]);
+
+    cs->gl.BindImageTexture(0, 0, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
+    for (int k = 0; k < SP__NBUF; ++k) cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, k, 0);
+    for (int u = 0; u < 8; ++u) {
+        gl->ActiveTexture(GL_TEXTURE0 + u);
+        gl->BindTexture(u < 4 ? GL_TEXTURE_2D : GL_TEXTURE_BUFFER, 0);
+    }
+    gl->ActiveTexture(GL_TEXTURE0);
     s->stats.passes++;
-    if (s->desc.timing) {
-        ctx->gl.Finish();
+    if (timing) {
+        gl->Finish();
         s->stats.render_ms += sp__now_ms() - t0;
     }
-    return SP_OK;
+    return sp__gl_check(ctx, "compute render");
 }

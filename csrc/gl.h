@@ -88,6 +88,14 @@ struct sp_program {
 #define SP_GL_VERSION_TRIES 5
 int sp__gl_versions_to_try(int req, int out[SP_GL_VERSION_TRIES]);
 
+/* shader.c: compiles one stage of `file` (includes expanded, the log's
+ * source numbers mapped to file names) under `version` (NULL: "#version 330
+ * core\n"), or SP_ERR_SHADER naming the file; and links a program with its
+ * shaders attached, or deletes it and fails naming `what`. */
+sp_result sp__shader_compile(sp_context *ctx, GLenum stage, const char *version, const char *file,
+                             const char *defines, GLuint *out);
+sp_result sp__program_link(sp_context *ctx, GLuint p, const char *what);
+
 /* Makes ctx current if it is not (one context may be current per thread). */
 sp_result sp__bind(sp_context *ctx);
 /* glGetError plus the KHR_debug record; SP_ERR_GL naming `where`. */

@@ -150,12 +150,14 @@ static void sp__map_log(const sp__src *s, const char *log, char *out, size_t siz
     out[o < size ? o : size - 1] = '\0';
 }
 
-/* The one place a stage's text is put together: "#version 330 core", the
- * defines, then the file with its includes expanded. On failure s->buf is
- * freed. */
-static sp_result sp__source(sp_context *ctx, const char *file, const char *defines, sp__src *s)
+/* The one place a stage's text is put together: the version line
+ * ("#version 330 core\n" unless `version` names another: the compute
+ * options' 430), the defines, then the file with its includes expanded. On
+ * failure s->buf is freed. */
+static sp_result sp__source_v(sp_context *ctx, const char *version, const char *file, const char *defines,
+                              sp__src *s)
 {
-    const char *head = "#version 330 core\n";
+    const char *head = version ? version : "#version 330 core\n";
     if (!sp__append(s, head, strlen(head)) ||
         (defines && !sp__append(s, defines, strlen(defines))) || !sp__append(s, "\n", 1)) {
         free(s->buf);
@@ -168,6 +170,11 @@ static sp_result sp__source(sp_context *ctx, const char *file, const char *defin
         s->buf = NULL;
     }
     return r;
+}
+
+static sp_result sp__source(sp_context *ctx, const char *file, const char *defines, sp__src *s)
+{
+    return sp__source_v(ctx, NULL, file, defines, s);
 }
 
 sp_result sp_shader_source(sp_context *ctx, const char *file, const char *defines, char *out, size_t size,
@@ -186,11 +193,11 @@ sp_result sp_shader_source(sp_context *ctx, const char *file, const char *define
     return r;
 }
 
-static sp_result sp__compile(sp_context *ctx, GLenum stage, const char *file, const char *defines,
-                             GLuint *out)
+sp_result sp__shader_compile(sp_context *ctx, GLenum stage, const char *version, const char *file,
+                             const char *defines, GLuint *out)
 {
     sp__src s = {0};
-    SP_TRY(sp__source(ctx, file, defines, &s));
+    SP_TRY(sp__source_v(ctx, version, file, defines, &s));
     sp_gl *gl = &ctx->gl;
     GLuint sh = gl->CreateShader(stage);
     const GLchar *src = s.buf;
@@ -205,11 +212,25 @@ static sp_result sp__compile(sp_context *ctx, GLenum stage, const char *file, co
         gl->DeleteShader(sh);
         free(s.buf);
         return sp__fail(SP_ERR_SHADER, "compiling %s shader %s failed:\n%s",
-                        stage == GL_VERTEX_SHADER ? "vertex" : "fragment", file, mapped);
+                        stage == GL_VERTEX_SHADER ? "vertex" : stage == GL_FRAGMENT_SHADER ? "fragment" : "compute",
+                        file, mapped);
     }
     free(s.buf);
     *out = sh;
     return SP_OK;
+}
+
+sp_result sp__program_link(sp_context *ctx, GLuint p, const char *what)
+{
+    sp_gl *gl = &ctx->gl;
+    gl->LinkProgram(p);
+    GLint ok = 0;
+    gl->GetProgramiv(p, GL_LINK_STATUS, &ok);
+    if (ok) return SP_OK;
+    char log[4096] = "";
+    gl->GetProgramInfoLog(p, sizeof log, NULL, log);
+    gl->DeleteProgram(p);
+    return sp__fail(SP_ERR_SHADER, "linking %s failed:\n%s", what, log);
 }
 
 /* The context's record of (vert, frag, defines), added on first build. */
@@ -268,8 +289,8 @@ sp_result sp_program_create(sp_context *ctx, const char *vert_file, const char *
     SP_TRY(sp__bind(ctx));
     sp_gl *gl = &ctx->gl;
     GLuint vs = 0, fs = 0;
-    SP_TRY(sp__compile(ctx, GL_VERTEX_SHADER, vert_file, defines, &vs));
-    sp_result r = sp__compile(ctx, GL_FRAGMENT_SHADER, frag_file, defines, &fs);
+    SP_TRY(sp__shader_compile(ctx, GL_VERTEX_SHADER, NULL, vert_file, defines, &vs));
+    sp_result r = sp__shader_compile(ctx, GL_FRAGMENT_SHADER, NULL, frag_file, defines, &fs);
     if (r != SP_OK) {
         gl->DeleteShader(vs);
         return r;
@@ -279,17 +300,11 @@ sp_result sp_program_create(sp_context *ctx, const char *vert_file, const char *
     gl->AttachShader(p, fs);
     gl->BindAttribLocation(p, SP_ATTRIB_CORNER, "a_corner");
     gl->BindAttribLocation(p, SP_ATTRIB_INDEX, "a_index");
-    gl->LinkProgram(p);
-    gl->DeleteShader(vs);
+    gl->DeleteShader(vs);     /* flagged: deleted with the program */
     gl->DeleteShader(fs);
-    GLint ok = 0;
-    gl->GetProgramiv(p, GL_LINK_STATUS, &ok);
-    if (!ok) {
-        char log[4096] = "";
-        gl->GetProgramInfoLog(p, sizeof log, NULL, log);
-        gl->DeleteProgram(p);
-        return sp__fail(SP_ERR_SHADER, "linking %s + %s failed:\n%s", vert_file, frag_file, log);
-    }
+    char what[300];
+    snprintf(what, sizeof what, "%s + %s", vert_file, frag_file);
+    SP_TRY(sp__program_link(ctx, p, what));
     sp_program *prog = calloc(1, sizeof *prog);
     if (!prog) {
         gl->DeleteProgram(p);

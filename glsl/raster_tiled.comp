@@ -1,0 +1,250 @@
+// raster_tiled.comp - the display render of csrc/render.c (glsl/sprite.*)
+// by a tiled gather rasteriser in compute, outside the Shader Model 3.0
+// profile (integer atomics on storage buffers, buffer textures, image
+// stores; docs/SM3_PROFILE.md, DEVIATIONS N-COMPUTE-RENDER; docs/COMPUTE.md).
+// The screen is cut into SP_TILE x SP_TILE pixel tiles:
+//   SP_STAGE 0 (a particle an invocation): the cull of sprite.vert (lost,
+//               back-facing, the point clipped), the disc (centre snapped to
+//               1/256 px, the diameter gl_PointSize clamped to the point
+//               size range), the 24-bit window depth and the disc's colour
+//               (sprite.frag's arithmetic, one colour a disc) into a
+//               per-particle record; one atomicAdd per tile the disc's
+//               pixel box touches (the tile counts);
+//   SP_STAGE 1 (one work group): the exclusive prefix sum of the counts,
+//               the start of each tile's list; the counts become the tiles'
+//               fill cursors;
+//   SP_STAGE 2 (a particle an invocation): the particle's index into the
+//               list of each tile it touches (order within a list: any);
+//   SP_STAGE 3 (a tile a work group, a pixel an invocation): every pixel
+//               walks its tile's list (all invocations read the same entry:
+//               no per-pixel atomics, no divergent loads) and keeps in
+//               registers the front-most covering disc (least depth, GL_LESS;
+//               the lowest index among equal depths, as the point draw in
+//               index order keeps the first), then writes its colour, or the
+//               background, once. A tile whose list ran past the list's
+//               capacity walks every particle instead (same result, slower).
+#if SP_STAGE == 3
+layout(local_size_x = SP_TILE_W) in;     // a column of the tile an invocation: one SIMD row on llvmpipe
+#elif SP_STAGE == 1
+layout(local_size_x = SP_SCAN) in;
+#else
+layout(local_size_x = SP_LOCAL_X) in;
+#endif
+
+uniform ivec2 u_target_size;
+uniform int u_tiles_x;           // tiles across: ceil(width / SP_TILE)
+uniform int u_tiles;             // tiles in all
+uniform int u_count;             // particles
+uniform uint u_capacity;         // entries the list holds
+
+const ivec2 TILE = ivec2(SP_TILE_W, SP_TILE_H);
+
+layout(std430, binding = 0) buffer Cursor { uint cursor[]; };   // counts (stage 0), then fill cursors
+layout(std430, binding = 1) buffer Start { uint start[]; };     // u_tiles + 1 list starts
+layout(std430, binding = 2) buffer List { uint list[]; };
+layout(std430, binding = 3) buffer Disc { vec4 disc[]; };       // centre x, y (px), half size (px; < 0: culled), depth
+layout(std430, binding = 4) buffer Colour { vec4 colour[]; };
+
+// the pixels whose centres lie in the point's square (w - r, w + r]
+void pixel_box(vec2 w, float half_size, out ivec2 lo, out ivec2 hi)
+{
+    lo = max(ivec2(floor(w - half_size - 0.5)) + 1, ivec2(0));
+    hi = min(ivec2(floor(w + half_size - 0.5)), u_target_size - 1);
+}
+
+#if SP_STAGE == 0
+uniform sampler2D u_position;
+uniform sampler2D u_normal;
+uniform sampler2D u_velocity;
+uniform sampler2D u_repulsion;   // w: density sigma (mode 2)
+uniform ivec2 u_state_size;
+uniform mat4 u_view;
+uniform mat4 u_projection;
+uniform float u_sprite_radius;   // world units
+uniform float u_max_point_size;  // GL_POINT_SIZE_RANGE's upper end (the sprite path's clamp)
+uniform vec3 u_eye;
+uniform vec3 u_light_dir;
+uniform vec3 u_colour;
+uniform float u_mode;
+uniform float u_threshold;
+uniform float u_density_ref;
+
+vec3 residual_colour(float r)
+{
+    float t = clamp((log(max(r, 1e-6)) / log(10.0) + 6.0) / 6.0, 0.0, 1.0);
+    return mix(vec3(0.1, 0.2, 0.9), vec3(0.95, 0.1, 0.1), t);
+}
+
+// sprite.frag's colour of particle i's disc
+vec4 shade(ivec2 t, vec3 v_normal, vec3 v_to_eye)
+{
+    if (u_mode > 1.5) {
+        float F = texelFetch(u_repulsion, t, 0).w;
+        return F < 0.0 ? vec4(0.6, 0.6, 0.6, 1.0)
+                       : vec4(mix(vec3(0.1, 0.2, 0.9), vec3(0.95, 0.1, 0.1), clamp(F / u_density_ref, 0.0, 1.0)), 1.0);
+    }
+    if (u_mode > 0.5) {
+        float F = texelFetch(u_velocity, t, 0).w;
+        return vec4(residual_colour(abs(F - u_threshold) / u_threshold), 1.0);
+    }
+    vec3 n = dot(v_normal, v_normal) > 0.0 ? normalize(v_normal) : v_to_eye;
+    if (dot(n, v_to_eye) < 0.0) n = -n;
+    float diff = max(dot(n, u_light_dir), 0.0);
+    vec3 hv = normalize(u_light_dir + v_to_eye);
+    float spec = pow(max(dot(n, hv), 0.0), 32.0);
+    return vec4(u_colour * (0.25 + 0.75 * diff) + vec3(0.35 * spec), 1.0);
+}
+
+void main()
+{
+    int i = int(gl_GlobalInvocationID.x);
+    if (i >= u_count) return;
+    ivec2 t = ivec2(i % u_state_size.x, i / u_state_size.x);
+    vec4 p = texelFetch(u_position, t, 0);
+    vec3 n = texelFetch(u_normal, t, 0).xyz;
+    vec3 to_eye = normalize(u_eye - p.xyz);
+    vec4 c = u_projection * u_view * vec4(p.xyz, 1.0);
+    bool culled = mod(p.w, 4.0) == 1.0                                  // lost
+               || (dot(n, n) > 0.0 && dot(n, to_eye) < -0.2)           // back-facing (sprite.vert)
+               || any(greaterThan(abs(c.xyz), vec3(c.w)));             // the point is clipped
+    if (culled) {
+        disc[i] = vec4(0.0, 0.0, -1.0, 0.0);
+        return;
+    }
+    float size = clamp(u_sprite_radius * u_projection[1][1] * float(u_target_size.y) / max(c.w, 1e-6),
+                       1.0, u_max_point_size);
+    vec3 ndc = c.xyz / c.w;
+    vec2 half_target = 0.5 * vec2(u_target_size);
+    vec2 w = round((ndc.xy * half_target + half_target) * 256.0) / 256.0;   // the 1/256 px snap
+    float key = round(clamp(ndc.z * 0.5 + 0.5, 0.0, 1.0) * 16777215.0);     // exact in a float
+    float half_size = 0.5 * size;
+    disc[i] = vec4(w, half_size, key);
+#ifndef EXP_NOSHADE
+    colour[i] = shade(t, n, to_eye);
+#endif
+    ivec2 lo, hi;
+    pixel_box(w, half_size, lo, hi);
+    if (any(greaterThan(lo, hi))) return;
+    ivec2 tlo = lo / TILE, thi = hi / TILE;
+    for (int ty = tlo.y; ty <= thi.y; ++ty)
+        for (int tx = tlo.x; tx <= thi.x; ++tx) {
+#ifndef EXP_NO_ATOMIC0
+            atomicAdd(cursor[ty * u_tiles_x + tx], 1u);
+#endif
+        }
+}
+
+#elif SP_STAGE == 1
+shared uint part[SP_SCAN];
+
+void main()
+{
+    uint k = gl_LocalInvocationIndex;
+    uint chunk = (uint(u_tiles) + SP_SCAN - 1u) / SP_SCAN;
+    uint b = min(k * chunk, uint(u_tiles)), e = min(b + chunk, uint(u_tiles));
+    uint sum = 0u;
+    for (uint t = b; t < e; ++t) sum += cursor[t];
+    part[k] = sum;
+    barrier();
+    if (k == 0u) {
+        uint run = 0u;
+        for (uint q = 0u; q < SP_SCAN; ++q) {
+            uint v = part[q];
+            part[q] = run;
+            run += v;
+        }
+        start[u_tiles] = run;
+    }
+    barrier();
+    uint run = part[k];
+    for (uint t = b; t < e; ++t) {
+        uint v = cursor[t];
+        start[t] = run;
+        cursor[t] = run;
+        run += v;
+    }
+}
+
+#elif SP_STAGE == 2
+uniform samplerBuffer u_disc;
+
+void main()
+{
+    int i = int(gl_GlobalInvocationID.x);
+    if (i >= u_count) return;
+#ifdef EXP_EMPTY2
+    return;
+#endif
+#ifdef EXP_SSBO2
+    vec4 d = disc[i];
+#else
+    vec4 d = texelFetch(u_disc, i);
+#endif
+    if (d.z < 0.0) return;
+    ivec2 lo, hi;
+    pixel_box(d.xy, d.z, lo, hi);
+    if (any(greaterThan(lo, hi))) return;
+    ivec2 tlo = lo / TILE, thi = hi / TILE;
+    for (int ty = tlo.y; ty <= thi.y; ++ty)
+        for (int tx = tlo.x; tx <= thi.x; ++tx) {
+#ifdef EXP_NOSTORE2
+            atomicAdd(cursor[ty * u_tiles_x + tx], 1u);
+#else
+            uint slot = atomicAdd(cursor[ty * u_tiles_x + tx], 1u);
+            if (slot < u_capacity) list[slot] = uint(i);
+#endif
+        }
+}
+
+#else
+uniform usamplerBuffer u_start;
+uniform usamplerBuffer u_list;
+uniform samplerBuffer u_disc;
+uniform samplerBuffer u_colours;
+uniform vec4 u_background;
+layout(SP_TARGET_FORMAT, binding = 0) uniform writeonly image2D u_target;
+
+void main()
+{
+    int tile = int(gl_WorkGroupID.y) * u_tiles_x + int(gl_WorkGroupID.x);
+    int b = int(texelFetch(u_start, tile).x), e = int(texelFetch(u_start, tile + 1).x);
+    ivec2 px0 = ivec2(gl_WorkGroupID.xy) * TILE + ivec2(gl_LocalInvocationID.x, 0);
+    vec2 centre0 = vec2(px0) + 0.5;
+    // each invocation keeps a column of SP_TILE pixels: one read of a list
+    // entry serves the whole tile
+    float best_key[SP_TILE_H];
+    int best[SP_TILE_H];
+    for (int r = 0; r < SP_TILE_H; ++r) {
+        best_key[r] = 16777216.0;     // beyond every 24-bit depth
+        best[r] = -1;
+    }
+    // a tile whose list overflowed the capacity walks every particle
+    bool all_particles = uint(e) > u_capacity;
+    int n = all_particles ? u_count : e - b;
+    for (int k = 0; k < n; ++k) {
+        int j = all_particles ? k : int(texelFetch(u_list, b + k).x);
+        vec4 d = texelFetch(u_disc, j);
+        vec2 q0 = centre0 - d.xy;
+        // sprite.frag's disc inside the point's square (w - r, w + r]: the
+        // rows of this column whose centres lie in the disc
+        float rem = d.z > 0.0 && q0.x > -d.z ? d.z * d.z - q0.x * q0.x : -1.0;
+        for (int r = 0; r < SP_TILE_H; ++r) {
+            float qy = q0.y + float(r);
+#ifdef EXP_NOTIE
+            bool wins = qy * qy <= rem && qy > -d.z && d.w < best_key[r];
+#else
+            bool wins = qy * qy <= rem && qy > -d.z &&
+                        (d.w < best_key[r] || (d.w == best_key[r] && j < best[r]));
+#endif
+            best_key[r] = wins ? d.w : best_key[r];
+            best[r] = wins ? j : best[r];
+        }
+    }
+    if (gl_LocalInvocationIndex == 0u) cursor[tile] = 0u;   // the count of the next frame starts at 0
+    for (int r = 0; r < SP_TILE_H; ++r) {
+        ivec2 px = px0 + ivec2(0, r);
+        vec4 c = best[r] >= 0 ? texelFetch(u_colours, best[r]) : u_background;
+        if (all(lessThan(px, u_target_size))) imageStore(u_target, px, c);
+    }
+}
+#endif
