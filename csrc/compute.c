@@ -54,6 +54,7 @@ sp_result sp__cs_load(sp_context *ctx, sp__cs_gl *gl, const char *file)
     SP__CS_LOAD(Uniform1ui)
     SP__CS_LOAD(ClearTexImage)
     SP__CS_LOAD(TexBuffer)
+    SP__CS_LOAD(ClearBufferData)
 #undef SP__CS_LOAD
     return SP_OK;
 }

@@ -24,6 +24,8 @@ typedef struct sp__cs_gl {
     void(APIENTRYP Uniform1ui)(GLint loc, GLuint v);
     void(APIENTRYP ClearTexImage)(GLuint texture, GLint level, GLenum format, GLenum type, const void *data);
     void(APIENTRYP TexBuffer)(GLenum target, GLenum internalformat, GLuint buffer);
+    void(APIENTRYP ClearBufferData)(GLenum target, GLenum internalformat, GLenum format, GLenum type,
+                                    const void *data);
 } sp__cs_gl;
 
 /* Two per-pixel key buffers (depth, index) and the three programs of one

@@ -1,11 +1,11 @@
 /* compute_render.c - the display render of render.c (3.6.1; lit, culled
  * discs of glsl/sprite.*) by compute rasterisation (sp_camera.rasteriser =
  * SP_RASTER_COMPUTE; DEVIATIONS N-COMPUTE-RENDER, outside the Shader Model
- * 3.0 profile): glsl/raster_tiled.comp bins the discs into screen tiles
- * (a count by atomicAdd, a prefix sum, a fill) and resolves each tile in
- * one work group, a pixel an invocation, keeping the front-most disc (24-bit
- * depth, then the lowest index) in registers; sprite.frag's colour, one a
- * disc, computed once per particle. Every pixel is written (the background
+ * 3.0 profile): glsl/raster_tiled.comp bins the discs into fixed-size
+ * per-tile bins (a slot by atomicAdd) and resolves each tile in one work
+ * group, a column of pixels an invocation, keeping the front-most disc
+ * (24-bit depth, then the lowest index) in registers; sprite.frag's colour,
+ * one a disc, computed once per particle. Every pixel is written (the background
  * where no disc covers it): no clear. Programs are built on first use, the
  * resolve once per target format; the buffers grow with the particle count
  * and the target (docs/COMPUTE.md). */
@@ -16,22 +16,26 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define SP__TILE_W 8        /* pixels a tile across: the invocations of a resolve work group */
-#define SP__TILE_H 8        /* pixels a tile down: the rows each invocation keeps */
-#define SP__SCAN 256        /* invocations of the one prefix-sum work group */
-#define SP__LIST_PER_PARTICLE 8   /* list capacity: 8 entries a particle + 4 a tile */
-#define SP__LIST_PER_TILE 4
+/* A tile: 8 pixels across (the invocations of a resolve work group: one
+ * 8-wide SIMD row on llvmpipe's 256-bit vectors) and 16 down (the rows each
+ * invocation keeps; raster_tiled.comp takes 8 or 16). Measured against 8x8,
+ * 16x8, 16x16, 32x16, 16x32, 32x32 and 8x32 at 65536 particles, 512x512
+ * (docs/COMPUTE.md). */
+#define SP__TILE_W 8
+#define SP__TILE_H 16
+#define SP__BIN_MIN 1024    /* entries a bin holds: at least this, */
+#define SP__BIN_PER_MEAN 16 /* or this many times the particles a tile on average */
+#define SP__TEXEL_BUFFER_MAX (1 << 27)   /* GL_MAX_TEXTURE_BUFFER_SIZE on llvmpipe */
 
-enum { SP__B_CURSOR, SP__B_START, SP__B_LIST, SP__B_DISC, SP__B_COLOUR, SP__NBUF };
+enum { SP__B_COUNT, SP__B_BINS, SP__B_DISC, SP__B_COLOUR, SP__NBUF };
 
 struct sp__render_cs {
-    sp__cs cs;                /* ctx, entry points; stage[0..2]: set-up + count, prefix sum, fill */
-    GLuint resolve[3];        /* stage 3 by sp_format of the target; 0: not built */
+    sp__cs cs;                /* ctx, entry points; stage[0]: set-up and binning */
+    GLuint resolve[3];        /* stage 1 by sp_format of the target; 0: not built */
     GLuint buffers[SP__NBUF];
-    GLuint views[4];          /* buffer textures over start, list, disc, colour */
+    GLuint views[3];          /* buffer textures over the bins, discs, colours */
     int tiles, particles;     /* the sizes the buffers hold */
-    unsigned capacity;        /* list entries */
-    int tile_w, tile_h;
+    unsigned capacity;        /* entries a bin */
 };
 
 static const char *sp__file = "raster_tiled.comp";
@@ -52,8 +56,8 @@ void sp__render_compute_destroy(sp_surface *s)
             rc->cs.ctx->counts.buffers -= SP__NBUF;
         }
         if (rc->views[0]) {
-            gl->DeleteTextures(4, rc->views);
-            rc->cs.ctx->counts.textures -= 4;
+            gl->DeleteTextures(3, rc->views);
+            rc->cs.ctx->counts.textures -= 3;
         }
     }
     sp__cs_release(&rc->cs);
@@ -69,34 +73,30 @@ static void sp__buffer(sp_gl *gl, GLuint b, size_t bytes, int zero)
     free(fill);
 }
 
-/* Grows the buffers to `particles` and `tiles` (the counts start at 0). */
+/* The buffers for `particles` and `tiles` (remade when either changes). */
 static sp_result sp__render_buffers(struct sp__render_cs *rc, int particles, int tiles)
 {
-    if (rc->particles >= particles && rc->tiles >= tiles) return SP_OK;
+    if (rc->particles == particles && rc->tiles == tiles) return SP_OK;
     sp_context *ctx = rc->cs.ctx;
     sp_gl *gl = &ctx->gl;
     if (!rc->buffers[0]) {
         gl->GenBuffers(SP__NBUF, rc->buffers);
         ctx->counts.buffers += SP__NBUF;
-        gl->GenTextures(4, rc->views);
-        ctx->counts.textures += 4;
+        gl->GenTextures(3, rc->views);
+        ctx->counts.textures += 3;
     }
-    if (particles < rc->particles) particles = rc->particles;
-    if (tiles < rc->tiles) tiles = rc->tiles;
-    double cap = (double)SP__LIST_PER_PARTICLE * particles + (double)SP__LIST_PER_TILE * tiles;
-    if (cap > (double)(1u << 27))   /* GL_MAX_TEXTURE_BUFFER_SIZE llvmpipe gives; a longer list overflows */
-        cap = (double)(1u << 27);
+    double cap = (double)SP__BIN_PER_MEAN * particles / tiles;
+    if (cap < SP__BIN_MIN) cap = SP__BIN_MIN;
+    if (cap * tiles > SP__TEXEL_BUFFER_MAX) cap = (double)(SP__TEXEL_BUFFER_MAX / tiles);
     rc->capacity = (unsigned)cap;
-    sp__buffer(gl, rc->buffers[SP__B_CURSOR], (size_t)tiles * 4, 1);
-    sp__buffer(gl, rc->buffers[SP__B_START], (size_t)(tiles + 1) * 4, 1);
-    sp__buffer(gl, rc->buffers[SP__B_LIST], (size_t)rc->capacity * 4, 0);
+    sp__buffer(gl, rc->buffers[SP__B_COUNT], (size_t)tiles * 4, 1);
+    sp__buffer(gl, rc->buffers[SP__B_BINS], (size_t)tiles * rc->capacity * 4, 0);
     sp__buffer(gl, rc->buffers[SP__B_DISC], (size_t)particles * 16, 0);
     sp__buffer(gl, rc->buffers[SP__B_COLOUR], (size_t)particles * 16, 0);
     gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, 0);
-    static const int viewed[4] = {SP__B_START, SP__B_LIST, SP__B_DISC, SP__B_COLOUR};
-    for (int k = 0; k < 4; ++k) {
+    for (int k = 0; k < 3; ++k) {
         gl->BindTexture(GL_TEXTURE_BUFFER, rc->views[k]);
-        rc->cs.gl.TexBuffer(GL_TEXTURE_BUFFER, k < 2 ? GL_R32UI : GL_RGBA32F, rc->buffers[viewed[k]]);
+        rc->cs.gl.TexBuffer(GL_TEXTURE_BUFFER, k == 0 ? GL_R32UI : GL_RGBA32F, rc->buffers[SP__B_BINS + k]);
     }
     gl->BindTexture(GL_TEXTURE_BUFFER, 0);
     rc->particles = particles;
@@ -104,15 +104,11 @@ static sp_result sp__render_buffers(struct sp__render_cs *rc, int particles, int
     return sp__gl_check(ctx, "compute render buffers");
 }
 
-static int tile_w(void) { return getenv("SP_TW") ? atoi(getenv("SP_TW")) : SP__TILE_W; }   /* EXPERIMENT */
-static int tile_h(void) { return getenv("SP_TH") ? atoi(getenv("SP_TH")) : SP__TILE_H; }
-
 static char *sp__defines(char *out, size_t n, int format)
 {
     static const char *fmt[3] = {"rgba32f", "rgba16f", "rgba8"};
-    const char *x = getenv("SP_RASTER_EXTRA");   /* EXPERIMENT */
-    snprintf(out, n, "#define SP_TILE_W %d\n#define SP_TILE_H %d\n#define SP_SCAN %du\n#define SP_TARGET_FORMAT %s\n%s\n",
-             tile_w(), tile_h(), SP__SCAN, fmt[format], x ? x : "");
+    snprintf(out, n, "#define SP_TILE_W %d\n#define SP_TILE_H %d\n#define SP_TARGET_FORMAT %s\n", SP__TILE_W,
+             SP__TILE_H, fmt[format]);
     return out;
 }
 
@@ -123,19 +119,17 @@ static sp_result sp__render_programs(sp_surface *s, int format)
         struct sp__render_cs *rc = calloc(1, sizeof *rc);
         if (!rc) return sp__fail(SP_ERR_OUT_OF_MEMORY, "compute render: out of memory");
         rc->cs.ctx = ctx;
-        rc->tile_w = tile_w();
-        rc->tile_h = tile_h();
         s->render_cs = rc;
         SP_TRY(sp__cs_load(ctx, &rc->cs.gl, sp__file));
-        char d[400];
-        for (int k = 0; k < 3; ++k) SP_TRY(sp__cs_program(ctx, sp__file, k, sp__defines(d, sizeof d, 0), &rc->cs.stage[k]));
-        s->stats.program_builds += 3;
+        char d[160];
+        SP_TRY(sp__cs_program(ctx, sp__file, 0, sp__defines(d, sizeof d, 0), &rc->cs.stage[0]));
+        s->stats.program_builds++;
     }
     struct sp__render_cs *rc = s->render_cs;
-    if (!rc->cs.stage[2]) return sp__fail(SP_ERR_SHADER, "%s: an earlier build failed", sp__file);
+    if (!rc->cs.stage[0]) return sp__fail(SP_ERR_SHADER, "%s: an earlier build failed", sp__file);
     if (!rc->resolve[format]) {
-        char d[400];
-        SP_TRY(sp__cs_program(ctx, sp__file, 3, sp__defines(d, sizeof d, format), &rc->resolve[format]));
+        char d[160];
+        SP_TRY(sp__cs_program(ctx, sp__file, 1, sp__defines(d, sizeof d, format), &rc->resolve[format]));
         s->stats.program_builds++;
     }
     return sp__gl_check(ctx, sp__file);
@@ -162,8 +156,8 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
     sp__cs *cs = &rc->cs;
     sp_gl *gl = &ctx->gl;
     double t0 = sp__now_ms(), tstage = t0;
-    int TW = rc->tile_w, TH = rc->tile_h;
-    int tiles_x = (target->width + TW - 1) / TW, tiles_y = (target->height + TH - 1) / TH;
+    int tiles_x = (target->width + SP__TILE_W - 1) / SP__TILE_W;
+    int tiles_y = (target->height + SP__TILE_H - 1) / SP__TILE_H;
     int tiles = tiles_x * tiles_y, count = s->desc.particle_count;
     SP_TRY(sp__render_buffers(rc, count, tiles));
 
@@ -177,14 +171,13 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
     float mode = (float)c->mode;
     float bg[4] = {c->background[0], c->background[1], c->background[2], 0.0f};
     float maxps = ctx->info.max_point_size;
-    GLuint all[4] = {cs->stage[0], cs->stage[1], cs->stage[2], rc->resolve[target->format]};
-    for (int k = 0; k < 4; ++k) {
+    GLuint all[2] = {cs->stage[0], rc->resolve[target->format]};
+    for (int k = 0; k < 2; ++k) {
         GLuint p = all[k];
         sp__cs_set_int2(cs, p, "u_target_size", target->width, target->height);
         sp__cs_set_int(cs, p, "u_tiles_x", tiles_x);
-        sp__cs_set_int(cs, p, "u_tiles", tiles);
         sp__cs_set_int(cs, p, "u_count", count);
-        GLint loc = gl->GetUniformLocation(p, "u_capacity");
+        GLint loc = gl->GetUniformLocation(p, "u_bin_capacity");
         if (loc >= 0) cs->gl.Uniform1ui(loc, rc->capacity);
     }
     GLuint p = cs->stage[0];
@@ -203,42 +196,39 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
     sp__cs_set_texture(cs, p, "u_normal", 1, s->normal);
     sp__cs_set_texture(cs, p, "u_velocity", 2, s->velocity);
     sp__cs_set_texture(cs, p, "u_repulsion", 3, s->repulsion);
-    p = all[3];
+    p = all[1];
     sp__cs_set_float(cs, p, "u_background", 4, bg);
-    static const char *view_names[4] = {"u_start", "u_list", "u_disc", "u_colours"};
-    for (int k = 0; k < 4; ++k) {
+    static const char *view_names[3] = {"u_bins", "u_disc", "u_colours"};
+    for (int k = 0; k < 3; ++k) {
         sp__cs_set_int(cs, p, view_names[k], 4 + k);
         gl->ActiveTexture(GL_TEXTURE4 + k);
         gl->BindTexture(GL_TEXTURE_BUFFER, rc->views[k]);
     }
     gl->ActiveTexture(GL_TEXTURE0);
-    sp__cs_set_int(cs, cs->stage[2], "u_disc", 6);
     for (int k = 0; k < SP__NBUF; ++k) cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, k, rc->buffers[k]);
     GLenum format = sp__cs_format(target->format);
     cs->gl.BindImageTexture(0, target->id, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
+    static const GLuint zero = 0;
+    gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, rc->buffers[SP__B_COUNT]);
+    cs->gl.ClearBufferData(GL_SHADER_STORAGE_BUFFER, GL_R32UI, GL_RED_INTEGER, GL_UNSIGNED_INT, &zero);
+    gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, 0);
 
     int timing = s->desc.timing;
     double *ms = s->stats.render_stage_ms;
     const GLuint groups = (GLuint)(count + SP_CS_GROUP_1D - 1) / SP_CS_GROUP_1D;
-    gl->UseProgram(cs->stage[0]);                  /* set-up, colour, tile counts */
+    gl->UseProgram(cs->stage[0]);                  /* set-up, colour, binning */
     if (groups > 0) cs->gl.DispatchCompute(groups, 1, 1);
     sp__barrier_and_time(rc, GL_SHADER_STORAGE_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT, timing, &tstage, &ms[0]);
-    gl->UseProgram(cs->stage[1]);                  /* prefix sum: the list starts */
-    cs->gl.DispatchCompute(1, 1, 1);
-    sp__barrier_and_time(rc, GL_SHADER_STORAGE_BARRIER_BIT, timing, &tstage, &ms[1]);
-    gl->UseProgram(cs->stage[2]);                  /* fill the tiles' lists */
-    if (groups > 0) cs->gl.DispatchCompute(groups, 1, 1);
-    sp__barrier_and_time(rc, GL_SHADER_STORAGE_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT, timing, &tstage, &ms[2]);
-    gl->UseProgram(all[3]);                        /* resolve each tile */
+    gl->UseProgram(all[1]);                        /* resolve each tile */
     cs->gl.DispatchCompute((GLuint)tiles_x, (GLuint)tiles_y, 1);
-    /* texture reads, draws and read-backs see the image; the next frame's counts see the zeros */
+    /* texture reads, draws and read-backs see the image */
     sp__barrier_and_time(rc, GL_TEXTURE_FETCH_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT | GL_TEXTURE_UPDATE_BARRIER_BIT |
                                  GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_SHADER_STORAGE_BARRIER_BIT,
-                         timing, &tstage, &ms[3]);
+                         timing, &tstage, &ms[1]);
 
     cs->gl.BindImageTexture(0, 0, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
     for (int k = 0; k < SP__NBUF; ++k) cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, k, 0);
-    for (int u = 0; u < 8; ++u) {
+    for (int u = 0; u < 7; ++u) {
         gl->ActiveTexture(GL_TEXTURE0 + u);
         gl->BindTexture(u < 4 ? GL_TEXTURE_2D : GL_TEXTURE_BUFFER, 0);
     }

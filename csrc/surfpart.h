@@ -526,8 +526,8 @@ typedef struct sp_surface_stats {
     double render_ms;
     double upload_ms;
     int state_width, state_height;
-    double render_stage_ms[4];/* rasteriser = compute, with timing: the set-up + tile count, prefix
-                                 sum, list fill and tile resolve dispatches (glFinish-fenced), summed */
+    double render_stage_ms[2];/* rasteriser = compute, with timing: the set-up + binning and the
+                                 tile resolve dispatches (glFinish-fenced), summed */
 } sp_surface_stats;
 
 /* sp_camera.zero_is_value bits */

@@ -2,48 +2,43 @@
 // by a tiled gather rasteriser in compute, outside the Shader Model 3.0
 // profile (integer atomics on storage buffers, buffer textures, image
 // stores; docs/SM3_PROFILE.md, DEVIATIONS N-COMPUTE-RENDER; docs/COMPUTE.md).
-// The screen is cut into SP_TILE x SP_TILE pixel tiles:
+// The screen is cut into SP_TILE_W x SP_TILE_H pixel tiles, each with a bin
+// of u_bin_capacity entries:
 //   SP_STAGE 0 (a particle an invocation): the cull of sprite.vert (lost,
 //               back-facing, the point clipped), the disc (centre snapped to
 //               1/256 px, the diameter gl_PointSize clamped to the point
 //               size range), the 24-bit window depth and the disc's colour
 //               (sprite.frag's arithmetic, one colour a disc) into a
-//               per-particle record; one atomicAdd per tile the disc's
-//               pixel box touches (the tile counts);
-//   SP_STAGE 1 (one work group): the exclusive prefix sum of the counts,
-//               the start of each tile's list; the counts become the tiles'
-//               fill cursors;
-//   SP_STAGE 2 (a particle an invocation): the particle's index into the
-//               list of each tile it touches (order within a list: any);
-//   SP_STAGE 3 (a tile a work group, a pixel an invocation): every pixel
-//               walks its tile's list (all invocations read the same entry:
-//               no per-pixel atomics, no divergent loads) and keeps in
-//               registers the front-most covering disc (least depth, GL_LESS;
-//               the lowest index among equal depths, as the point draw in
-//               index order keeps the first), then writes its colour, or the
-//               background, once. A tile whose list ran past the list's
-//               capacity walks every particle instead (same result, slower).
-#if SP_STAGE == 3
+//               per-particle record; the particle's index into the bin of
+//               each tile its pixel box touches (a slot by atomicAdd on the
+//               tile's count; order within a bin: any);
+//   SP_STAGE 1 (a tile a work group, a column of the tile an invocation):
+//               every invocation walks the tile's bin (all read the same
+//               entry: no per-pixel atomics, no divergent loads; one read
+//               serves the SP_TILE_H pixels of the column) and keeps in
+//               registers the front-most covering disc of each pixel (least
+//               depth, GL_LESS; the lowest index among equal depths, as the
+//               point draw in index order keeps the first), then writes its
+//               colour, or the background, once. A tile whose count ran past
+//               its bin walks every particle instead (same image, slower).
+// The counts are zeroed before stage 0 (glClearBufferData).
+#if SP_STAGE == 1
 layout(local_size_x = SP_TILE_W) in;     // a column of the tile an invocation: one SIMD row on llvmpipe
-#elif SP_STAGE == 1
-layout(local_size_x = SP_SCAN) in;
 #else
 layout(local_size_x = SP_LOCAL_X) in;
 #endif
 
 uniform ivec2 u_target_size;
-uniform int u_tiles_x;           // tiles across: ceil(width / SP_TILE)
-uniform int u_tiles;             // tiles in all
+uniform int u_tiles_x;           // tiles across: ceil(width / SP_TILE_W)
 uniform int u_count;             // particles
-uniform uint u_capacity;         // entries the list holds
+uniform uint u_bin_capacity;     // entries a tile's bin holds
 
 const ivec2 TILE = ivec2(SP_TILE_W, SP_TILE_H);
 
-layout(std430, binding = 0) buffer Cursor { uint cursor[]; };   // counts (stage 0), then fill cursors
-layout(std430, binding = 1) buffer Start { uint start[]; };     // u_tiles + 1 list starts
-layout(std430, binding = 2) buffer List { uint list[]; };
-layout(std430, binding = 3) buffer Disc { vec4 disc[]; };       // centre x, y (px), half size (px; < 0: culled), depth
-layout(std430, binding = 4) buffer Colour { vec4 colour[]; };
+layout(std430, binding = 0) buffer Count { uint count[]; };     // discs a tile (zeroed before stage 0)
+layout(std430, binding = 1) buffer Bins { uint bins[]; };       // tile t's bin: [t * u_bin_capacity, + capacity)
+layout(std430, binding = 2) buffer Disc { vec4 disc[]; };       // centre x, y (px), half size (px; < 0: culled), depth
+layout(std430, binding = 3) buffer Colour { vec4 colour[]; };
 
 // the pixels whose centres lie in the point's square (w - r, w + r]
 void pixel_box(vec2 w, float half_size, out ivec2 lo, out ivec2 hi)
@@ -119,132 +114,73 @@ void main()
     float key = round(clamp(ndc.z * 0.5 + 0.5, 0.0, 1.0) * 16777215.0);     // exact in a float
     float half_size = 0.5 * size;
     disc[i] = vec4(w, half_size, key);
-#ifndef EXP_NOSHADE
     colour[i] = shade(t, n, to_eye);
-#endif
     ivec2 lo, hi;
     pixel_box(w, half_size, lo, hi);
     if (any(greaterThan(lo, hi))) return;
     ivec2 tlo = lo / TILE, thi = hi / TILE;
     for (int ty = tlo.y; ty <= thi.y; ++ty)
         for (int tx = tlo.x; tx <= thi.x; ++tx) {
-#ifndef EXP_NO_ATOMIC0
-            atomicAdd(cursor[ty * u_tiles_x + tx], 1u);
-#endif
-        }
-}
-
-#elif SP_STAGE == 1
-shared uint part[SP_SCAN];
-
-void main()
-{
-    uint k = gl_LocalInvocationIndex;
-    uint chunk = (uint(u_tiles) + SP_SCAN - 1u) / SP_SCAN;
-    uint b = min(k * chunk, uint(u_tiles)), e = min(b + chunk, uint(u_tiles));
-    uint sum = 0u;
-    for (uint t = b; t < e; ++t) sum += cursor[t];
-    part[k] = sum;
-    barrier();
-    if (k == 0u) {
-        uint run = 0u;
-        for (uint q = 0u; q < SP_SCAN; ++q) {
-            uint v = part[q];
-            part[q] = run;
-            run += v;
-        }
-        start[u_tiles] = run;
-    }
-    barrier();
-    uint run = part[k];
-    for (uint t = b; t < e; ++t) {
-        uint v = cursor[t];
-        start[t] = run;
-        cursor[t] = run;
-        run += v;
-    }
-}
-
-#elif SP_STAGE == 2
-uniform samplerBuffer u_disc;
-
-void main()
-{
-    int i = int(gl_GlobalInvocationID.x);
-    if (i >= u_count) return;
-#ifdef EXP_EMPTY2
-    return;
-#endif
-#ifdef EXP_SSBO2
-    vec4 d = disc[i];
-#else
-    vec4 d = texelFetch(u_disc, i);
-#endif
-    if (d.z < 0.0) return;
-    ivec2 lo, hi;
-    pixel_box(d.xy, d.z, lo, hi);
-    if (any(greaterThan(lo, hi))) return;
-    ivec2 tlo = lo / TILE, thi = hi / TILE;
-    for (int ty = tlo.y; ty <= thi.y; ++ty)
-        for (int tx = tlo.x; tx <= thi.x; ++tx) {
-#ifdef EXP_NOSTORE2
-            atomicAdd(cursor[ty * u_tiles_x + tx], 1u);
-#else
-            uint slot = atomicAdd(cursor[ty * u_tiles_x + tx], 1u);
-            if (slot < u_capacity) list[slot] = uint(i);
-#endif
+            uint tile = uint(ty * u_tiles_x + tx);
+            uint slot = atomicAdd(count[tile], 1u);
+            if (slot < u_bin_capacity) bins[tile * u_bin_capacity + slot] = uint(i);
         }
 }
 
 #else
-uniform usamplerBuffer u_start;
-uniform usamplerBuffer u_list;
+uniform usamplerBuffer u_bins;
 uniform samplerBuffer u_disc;
 uniform samplerBuffer u_colours;
 uniform vec4 u_background;
 layout(SP_TARGET_FORMAT, binding = 0) uniform writeonly image2D u_target;
 
+// The rows a column keeps, written out (a loop over an array would leave
+// the array in memory on llvmpipe: NIR does not unroll a loop this long).
+#if SP_TILE_H == 8
+#define SP_ROWS(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
+#elif SP_TILE_H == 16
+#define SP_ROWS(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11) X(12) X(13) X(14) X(15)
+#else
+#error SP_TILE_H must be 8 or 16
+#endif
+#define SP_DECLARE(r) float key##r = 16777216.0; int best##r = -1;     // beyond every 24-bit depth
+#define SP_TEST(r)                                                                                  \
+    {                                                                                               \
+        float qy = q0.y + float(r);                                                                 \
+        bool wins = qy * qy <= rem && qy > -d.z && (d.w < key##r || (d.w == key##r && j < best##r));  \
+        key##r = wins ? d.w : key##r;                                                               \
+        best##r = wins ? j : best##r;                                                               \
+    }
+#define SP_STORE(r)                                                                                 \
+    {                                                                                               \
+        ivec2 px = px0 + ivec2(0, r);                                                               \
+        vec4 c = best##r >= 0 ? texelFetch(u_colours, best##r) : u_background;                      \
+        if (all(lessThan(px, u_target_size))) imageStore(u_target, px, c);                          \
+    }
+
 void main()
 {
     int tile = int(gl_WorkGroupID.y) * u_tiles_x + int(gl_WorkGroupID.x);
-    int b = int(texelFetch(u_start, tile).x), e = int(texelFetch(u_start, tile + 1).x);
+    uint filled = count[tile];
+    int b = tile * int(u_bin_capacity);
     ivec2 px0 = ivec2(gl_WorkGroupID.xy) * TILE + ivec2(gl_LocalInvocationID.x, 0);
     vec2 centre0 = vec2(px0) + 0.5;
-    // each invocation keeps a column of SP_TILE pixels: one read of a list
+    // each invocation keeps a column of SP_TILE_H pixels: one read of a bin
     // entry serves the whole tile
-    float best_key[SP_TILE_H];
-    int best[SP_TILE_H];
-    for (int r = 0; r < SP_TILE_H; ++r) {
-        best_key[r] = 16777216.0;     // beyond every 24-bit depth
-        best[r] = -1;
-    }
-    // a tile whose list overflowed the capacity walks every particle
-    bool all_particles = uint(e) > u_capacity;
-    int n = all_particles ? u_count : e - b;
+    SP_ROWS(SP_DECLARE)
+    // a tile whose bin overflowed walks every particle
+    bool all_particles = filled > u_bin_capacity;
+    int n = all_particles ? u_count : int(filled);
     for (int k = 0; k < n; ++k) {
-        int j = all_particles ? k : int(texelFetch(u_list, b + k).x);
+        int j = all_particles ? k : int(texelFetch(u_bins, b + k).x);
         vec4 d = texelFetch(u_disc, j);
         vec2 q0 = centre0 - d.xy;
         // sprite.frag's disc inside the point's square (w - r, w + r]: the
-        // rows of this column whose centres lie in the disc
+        // rows of this column whose centres lie in the disc (q0.x > -r: the
+        // square's open left edge; qy > -r in SP_TEST: its open lower edge)
         float rem = d.z > 0.0 && q0.x > -d.z ? d.z * d.z - q0.x * q0.x : -1.0;
-        for (int r = 0; r < SP_TILE_H; ++r) {
-            float qy = q0.y + float(r);
-#ifdef EXP_NOTIE
-            bool wins = qy * qy <= rem && qy > -d.z && d.w < best_key[r];
-#else
-            bool wins = qy * qy <= rem && qy > -d.z &&
-                        (d.w < best_key[r] || (d.w == best_key[r] && j < best[r]));
-#endif
-            best_key[r] = wins ? d.w : best_key[r];
-            best[r] = wins ? j : best[r];
-        }
+        SP_ROWS(SP_TEST)
     }
-    if (gl_LocalInvocationIndex == 0u) cursor[tile] = 0u;   // the count of the next frame starts at 0
-    for (int r = 0; r < SP_TILE_H; ++r) {
-        ivec2 px = px0 + ivec2(0, r);
-        vec4 c = best[r] >= 0 ? texelFetch(u_colours, best[r]) : u_background;
-        if (all(lessThan(px, u_target_size))) imageStore(u_target, px, c);
-    }
+    SP_ROWS(SP_STORE)
 }
 #endif

@@ -175,7 +175,7 @@ class SurfaceStats(C.Structure):
         ("upload_ms", C.c_double),
         ("state_width", C.c_int),
         ("state_height", C.c_int),
-        ("render_stage_ms", C.c_double * 4),
+        ("render_stage_ms", C.c_double * 2),
     ]
 
 
