@@ -1,10 +1,10 @@
 /* compute.h - the compute-shader options beside the faithful point passes
  * (outside the Shader Model 3.0 profile, docs/SM3_PROFILE.md): pass 1 of
- * 3.6.4 (compute_pass1.c) and the display render (compute_render.c) by
- * closest-point compute rasterisation (Schuetz, Kerbl and Wimmer 2021):
- * an atomicMin of a 24-bit depth per pixel, an atomicMin of the index at
- * equal depth, then a resolve pass. Shared pieces here (compute.c). Not
- * installed. */
+ * 3.6.4 (compute_pass1.c: closest-point compute rasterisation after
+ * Schuetz, Kerbl and Wimmer 2021: an atomicMin of a 24-bit depth per pixel,
+ * an atomicMin of the index at equal depth, then a resolve pass) and the
+ * display render (compute_render.c: a tiled gather rasteriser). Shared
+ * pieces here (compute.c). Not installed. */
 #ifndef SURFPART_COMPUTE_H
 #define SURFPART_COMPUTE_H
 
@@ -29,7 +29,7 @@ typedef struct sp__cs_gl {
 } sp__cs_gl;
 
 /* Two per-pixel key buffers (depth, index) and the three programs of one
- * compute rasteriser (stages 0, 1, 2 of pass1.comp or raster.comp). */
+ * closest-point compute rasteriser (stages 0, 1, 2 of pass1.comp). */
 typedef struct sp__cs {
     sp_context *ctx;
     sp__cs_gl gl;

@@ -556,8 +556,9 @@ typedef struct sp_camera {
 /* sp_camera.rasteriser: how the display render draws the discs */
 typedef enum sp_rasteriser {
     SP_RASTER_SPRITES = 0,   /* one point sprite per particle (glsl/sprite.*), inside the profile */
-    SP_RASTER_COMPUTE = 1    /* compute: per-pixel atomicMin of depth, then of the index at equal
-                                depth, then a shading pass (glsl/raster.comp); needs GL 4.3
+    SP_RASTER_COMPUTE = 1    /* compute: the discs binned into screen tiles, each tile resolved
+                                in registers (front-most 24-bit depth, then the lowest index;
+                                glsl/raster_tiled.comp, docs/COMPUTE.md); needs GL 4.3
                                 (sp_context_info.compute), else sp_surface_render fails with
                                 SP_ERR_LIMIT naming camera.rasteriser */
 } sp_rasteriser;

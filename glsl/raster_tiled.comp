@@ -1,7 +1,7 @@
 // raster_tiled.comp - the display render of csrc/render.c (glsl/sprite.*)
-// by a tiled gather rasteriser in compute, outside the Shader Model 3.0
-// profile (integer atomics on storage buffers, buffer textures, image
-// stores; docs/SM3_PROFILE.md, DEVIATIONS N-COMPUTE-RENDER; docs/COMPUTE.md).
+// by a tiled gather rasteriser in compute, outside the Shader Model 3.0 profile
+// (integer atomics on storage buffers, buffer textures, image stores;
+// docs/SM3_PROFILE.md, DEVIATIONS N-COMPUTE-RENDER; docs/COMPUTE.md).
 // The screen is cut into SP_TILE_W x SP_TILE_H pixel tiles, each with a bin
 // of u_bin_capacity entries:
 //   SP_STAGE 0 (a particle an invocation): the cull of sprite.vert (lost,

@@ -4,11 +4,15 @@ the Shader Model 3.0 profile; DEVIATIONS N-COMPUTE-PASS1, N-COMPUTE-RENDER):
 - pass1 = "compute" stores at every pixel the front-most particle the
   float64 projection puts there (ties to the lowest index), as the point
   pass does, and the same image as the point pass, pixel for pixel;
-- camera.rasteriser = "compute" draws the image of the point sprites within
-  a stated tolerance (fraction of pixels off by more than 8/255 in a
-  channel, and SSIM), in every mode and target format;
+- camera.rasteriser = "compute" (the tiled rasteriser, raster_tiled.comp)
+  draws the image of the point sprites within a stated tolerance (fraction
+  of pixels off by more than 8/255 in a channel, and SSIM), in every mode
+  and target format, with discs larger than a tile, discs cut by the image
+  border, 262144 small discs, and tiles whose bins overflow;
 - a context without compute (a 3.3 context on either backend) refuses both
   options, naming them (SP_ERR_LIMIT)."""
+import dataclasses
+
 import numpy as np
 import pytest
 from skimage.metrics import structural_similarity
@@ -127,16 +131,127 @@ def test_compute_render_equals_the_sprite_render(settled, mode, fmt):
     way), SSIM >= 0.99 on the RGB image, and the covered pixel counts agree
     to 0.5 %."""
     a, b = _render_pair(settled, mode, fmt)
+    _assert_agrees(a, b)
+
+
+def _assert_agrees(a, b, min_covered=0.1):
     a8 = np.round(np.clip(a, 0, 1) * 255).astype(np.int16)
     b8 = np.round(np.clip(b, 0, 1) * 255).astype(np.int16)
     off = np.abs(a8 - b8).max(axis=-1) > OFF
     assert off.mean() <= MAX_FRACTION
     covered_a, covered_b = (a[..., 3] > 0).sum(), (b[..., 3] > 0).sum()
-    assert covered_a > 0.1 * a[..., 3].size
+    assert covered_a > min_covered * a[..., 3].size
     assert abs(int(covered_a) - int(covered_b)) <= 0.005 * covered_a
     ssim = structural_similarity(a8[..., :3].astype(np.float64), b8[..., :3].astype(np.float64),
                                  channel_axis=-1, data_range=255)
     assert ssim >= MIN_SSIM
+
+
+# csrc/compute_render.c's tiles and bins
+TILE_W, TILE_H, BIN_MIN, BIN_PER_MEAN = 8, 16, 1024, 16
+
+
+def _discs(surf, cam, size):
+    """float64 of the visible discs (sprite.vert's cull and size): centre
+    (px), diameter (px), independent of the library's matrices."""
+    st = surf.read(("position", "normal"))
+    p, n = st["position"][:, :3].astype(np.float64), st["normal"][:, :3].astype(np.float64)
+    eye, target = np.array(cam.eye, np.float64), np.array(cam.target, np.float64)
+    f = (target - eye) / np.linalg.norm(target - eye)
+    side = np.cross(f, np.array(cam.up, np.float64))
+    side /= np.linalg.norm(side)
+    up = np.cross(side, f)
+    d = p - eye
+    depth = d @ f
+    to_eye = -d / np.linalg.norm(d, axis=1)[:, None]
+    back = ((n * n).sum(1) > 0) & ((n * to_eye).sum(1) < -0.2)
+    p11 = 1.0 / np.tan(np.radians(cam.fov_y_degrees) / 2)
+    x = (d @ side) * p11 * size[1] / size[0] / depth
+    y = (d @ up) * p11 / depth
+    keep = ~back & (np.abs(x) < 1) & (np.abs(y) < 1) & (depth > cam.near_plane)
+    centre = np.stack([(x * 0.5 + 0.5) * size[0], (y * 0.5 + 0.5) * size[1]], axis=1)
+    diameter = np.clip(cam.sprite_radius * p11 * size[1] / depth, 1.0, 255.0)
+    return centre[keep], diameter[keep]
+
+
+def _tile_counts(centre, diameter, size):
+    tx, ty = -(-size[0] // TILE_W), -(-size[1] // TILE_H)
+    counts = np.zeros((ty, tx), np.int64)
+    r = diameter / 2
+    lo = np.clip(np.floor(centre - r[:, None] - 0.5) + 1, 0, None).astype(int)
+    hi = np.minimum(np.floor(centre + r[:, None] - 0.5), np.array(size) - 1).astype(int)
+    for (x0, y0), (x1, y1) in zip(lo, hi):
+        counts[y0 // TILE_H:y1 // TILE_H + 1, x0 // TILE_W:x1 // TILE_W + 1] += 1
+    return counts
+
+
+def _pair(surf, cam, size, fmt="rgba8"):
+    ims = []
+    for r in ("sprites", "compute"):
+        tex = surf.ctx.texture(size[0], size[1], fmt)
+        surf.render_into(dataclasses.replace(cam, rasteriser=r), tex)
+        ims.append(tex.read())
+        tex.release()
+    return ims
+
+
+@pytest.mark.parametrize("case", ["discs larger than a tile", "discs at the image border"])
+def test_compute_render_large_and_border_discs(settled, case):
+    """Discs spanning several tiles (median diameter above the 16-pixel tile
+    height), and a close camera whose discs the image border cuts (the
+    points clipped as the point pass clips them): the sprites' image within
+    the tolerance."""
+    size = (320, 240)
+    if case == "discs larger than a tile":
+        cam = Camera(eye=(8.0, 6.0, 38.0), sprite_radius=1.6)
+        _, diameter = _discs(settled, cam, size)
+        assert np.median(diameter) > TILE_H
+    else:
+        cam = Camera(eye=(3.0, 2.0, 17.0), target=(4.0, 3.0, 0.0))
+        centre, diameter = _discs(settled, cam, size)
+        r = diameter / 2
+        cut = (centre - r[:, None] < 0) | (centre + r[:, None] > np.array(size))
+        assert cut.any(axis=1).sum() > 20
+    a, b = _pair(settled, cam, size)
+    _assert_agrees(a, b, min_covered=0.3)
+
+
+def test_compute_render_overflowing_bins(settled):
+    """Discs so large that more discs touch some tiles than their bins hold
+    (float64 count of the discs' pixel boxes against the bin capacity of
+    csrc/compute_render.c): those tiles walk every particle, and the image
+    is still the sprites'."""
+    size = (160, 128)
+    cam = Camera(eye=(8.0, 6.0, 38.0), sprite_radius=6.0)
+    centre, diameter = _discs(settled, cam, size)
+    counts = _tile_counts(centre, diameter, size)
+    capacity = max(BIN_MIN, BIN_PER_MEAN * N // counts.size)
+    assert (counts > 1.2 * capacity).sum() >= 4 and (counts < 0.8 * capacity).sum() >= 4
+    a, b = _pair(settled, cam, size)
+    _assert_agrees(a, b, min_covered=0.3)
+
+
+def test_compute_render_many_small_discs(ctx, rest_atoms):
+    """262144 particles drawn as discs of 1-3 pixels at 512x512 (many
+    particles a tile, near the 1-pixel clamp): the sprites' image within
+    the tolerance, in RGBA8 and RGBA32F."""
+    if not ctx.info()["compute"]:
+        pytest.skip("the context has no GL 4.3 compute")
+    with SpatialHash(method="A", hash_size=6067, cell_size=1.5) as h:
+        h.build(rest_atoms)
+        surf = Surface(ctx, particle_count=262144, hash_method="A")
+        try:
+            surf.set_hash(h)
+            surf.seed(rest_atoms, seed=5)
+            surf.step(3)
+            cam = Camera(eye=(8.0, 6.0, 38.0), sprite_radius=0.06)
+            _, diameter = _discs(surf, cam, (512, 512))
+            assert len(diameter) > 100000 and np.percentile(diameter, 95) < 3.0
+            for fmt in ("rgba8", "rgba32f"):
+                a, b = _pair(surf, cam, (512, 512), fmt)
+                _assert_agrees(a, b)
+        finally:
+            surf.release()
 
 
 def test_compute_options_bad_values(settled):

@@ -173,7 +173,8 @@ def test_each_option_outside_the_profile_breaks_its_rules(fresh_ctx, rest_atoms,
         _build_compute_option(fresh_ctx, name, rest_atoms)
         for stage in range(3):
             found += P.check_source(P.compute_source(fresh_ctx, opt["compute"], stage,
-                                                     "#define SP_TARGET_FORMAT rgba8"), "frag")
+                                                     "#define SP_TARGET_FORMAT rgba8\n#define SP_TILE_W 8\n"
+                                                     "#define SP_TILE_H 16"), "frag")
     else:
         for r in _build_option(fresh_ctx, name, rest_atoms):
             found += P.check_record(fresh_ctx, r)

@@ -243,7 +243,7 @@ def pipeline_report(rows, big=65536):
     L = ["## The compute options side by side (GL 4.3, outside the Shader Model 3.0 profile)", "",
          markdown_table(rows, keys), "",
          "path: pass 2 (scatter: 3.6.4's blended sprites; gather: N-NEIGH-GATHER), pass 1 (points: "
-         "positions.*; compute: pass1.comp, N-COMPUTE-PASS1) and the render (sprites; compute: raster.comp, "
+         "positions.*; compute: pass1.comp, N-COMPUTE-PASS1) and the render (sprites; compute: raster_tiled.comp, "
          "N-COMPUTE-RENDER). Frames of all paths interleaved. point_passes: the passes that draw GL_POINTS "
          "(pass 1 by points, pass 2 scatter, the sprite render); point_floor_ms: that many times pass 1 by "
          "points in the same run (one 1-pixel point per particle: llvmpipe's per-point set-up and binning); "
