@@ -24,8 +24,9 @@
 #define SP__TILE_W 8
 #define SP__TILE_H 16
 #define SP__BIN_MIN 1024    /* entries a bin holds: at least this, */
-#define SP__BIN_PER_MEAN 16 /* or this many times the particles a tile on average */
-#define SP__TEXEL_BUFFER_MAX (1 << 27)   /* GL_MAX_TEXTURE_BUFFER_SIZE on llvmpipe */
+#define SP__BIN_PER_MEAN 8  /* or this many times the particles a tile on average */
+#define SP__ENTRY_BYTES 16  /* a bin entry: centre, half size and depth packed, index (raster_tiled.comp) */
+#define SP__BINS_MAX (1 << 24)   /* entries in all bins at most (256 MiB): a smaller bin overflows sooner */
 
 enum { SP__B_COUNT, SP__B_BINS, SP__B_DISC, SP__B_COLOUR, SP__NBUF };
 
@@ -87,16 +88,17 @@ static sp_result sp__render_buffers(struct sp__render_cs *rc, int particles, int
     }
     double cap = (double)SP__BIN_PER_MEAN * particles / tiles;
     if (cap < SP__BIN_MIN) cap = SP__BIN_MIN;
-    if (cap * tiles > SP__TEXEL_BUFFER_MAX) cap = (double)(SP__TEXEL_BUFFER_MAX / tiles);
+    if (cap * tiles > SP__BINS_MAX) cap = (double)(SP__BINS_MAX / tiles);
+    if (cap < 1) cap = 1;
     rc->capacity = (unsigned)cap;
     sp__buffer(gl, rc->buffers[SP__B_COUNT], (size_t)tiles * 4, 1);
-    sp__buffer(gl, rc->buffers[SP__B_BINS], (size_t)tiles * rc->capacity * 4, 0);
+    sp__buffer(gl, rc->buffers[SP__B_BINS], (size_t)tiles * rc->capacity * SP__ENTRY_BYTES, 0);
     sp__buffer(gl, rc->buffers[SP__B_DISC], (size_t)particles * 16, 0);
     sp__buffer(gl, rc->buffers[SP__B_COLOUR], (size_t)particles * 16, 0);
     gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, 0);
     for (int k = 0; k < 3; ++k) {
         gl->BindTexture(GL_TEXTURE_BUFFER, rc->views[k]);
-        rc->cs.gl.TexBuffer(GL_TEXTURE_BUFFER, k == 0 ? GL_R32UI : GL_RGBA32F, rc->buffers[SP__B_BINS + k]);
+        rc->cs.gl.TexBuffer(GL_TEXTURE_BUFFER, k == 0 ? GL_RGBA32UI : GL_RGBA32F, rc->buffers[SP__B_BINS + k]);
     }
     gl->BindTexture(GL_TEXTURE_BUFFER, 0);
     rc->particles = particles;
@@ -205,7 +207,8 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
         gl->BindTexture(GL_TEXTURE_BUFFER, rc->views[k]);
     }
     gl->ActiveTexture(GL_TEXTURE0);
-    for (int k = 0; k < SP__NBUF; ++k) cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, k, rc->buffers[k]);
+    static const int ssbo[3] = {SP__B_COUNT, SP__B_DISC, SP__B_COLOUR};   /* bindings 0, 1, 2 */
+    for (int k = 0; k < 3; ++k) cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, k, rc->buffers[ssbo[k]]);
     GLenum format = sp__cs_format(target->format);
     cs->gl.BindImageTexture(0, target->id, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
     static const GLuint zero = 0;
@@ -216,9 +219,11 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
     int timing = s->desc.timing;
     double *ms = s->stats.render_stage_ms;
     const GLuint groups = (GLuint)(count + SP_CS_GROUP_1D - 1) / SP_CS_GROUP_1D;
+    cs->gl.BindImageTexture(1, rc->views[0], 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_RGBA32UI);   /* the bins */
     gl->UseProgram(cs->stage[0]);                  /* set-up, colour, binning */
     if (groups > 0) cs->gl.DispatchCompute(groups, 1, 1);
     sp__barrier_and_time(rc, GL_SHADER_STORAGE_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT, timing, &tstage, &ms[0]);
+    cs->gl.BindImageTexture(1, 0, 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_RGBA32UI);
     gl->UseProgram(all[1]);                        /* resolve each tile */
     cs->gl.DispatchCompute((GLuint)tiles_x, (GLuint)tiles_y, 1);
     /* texture reads, draws and read-backs see the image */
@@ -227,7 +232,7 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
                          timing, &tstage, &ms[1]);
 
     cs->gl.BindImageTexture(0, 0, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
-    for (int k = 0; k < SP__NBUF; ++k) cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, k, 0);
+    for (int k = 0; k < 3; ++k) cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, k, 0);
     for (int u = 0; u < 7; ++u) {
         gl->ActiveTexture(GL_TEXTURE0 + u);
         gl->BindTexture(u < 4 ? GL_TEXTURE_2D : GL_TEXTURE_BUFFER, 0);

@@ -9,9 +9,10 @@
 //               1/256 px, the diameter gl_PointSize clamped to the point
 //               size range), the 24-bit window depth and the disc's colour
 //               (sprite.frag's arithmetic, one colour a disc) into a
-//               per-particle record; the particle's index into the bin of
-//               each tile its pixel box touches (a slot by atomicAdd on the
-//               tile's count; order within a bin: any);
+//               per-particle record; a packed entry (centre, half size,
+//               depth, index) into the bin of each tile its pixel box
+//               touches (a slot by atomicAdd on the tile's count; order
+//               within a bin: any);
 //   SP_STAGE 1 (a tile a work group, a column of the tile an invocation):
 //               every invocation walks the tile's bin (all read the same
 //               entry: no per-pixel atomics, no divergent loads; one read
@@ -36,9 +37,8 @@ uniform uint u_bin_capacity;     // entries a tile's bin holds
 const ivec2 TILE = ivec2(SP_TILE_W, SP_TILE_H);
 
 layout(std430, binding = 0) buffer Count { uint count[]; };     // discs a tile (zeroed before stage 0)
-layout(std430, binding = 1) buffer Bins { uint bins[]; };       // tile t's bin: [t * u_bin_capacity, + capacity)
-layout(std430, binding = 2) buffer Disc { vec4 disc[]; };       // centre x, y (px), half size (px; < 0: culled), depth
-layout(std430, binding = 3) buffer Colour { vec4 colour[]; };
+layout(std430, binding = 1) buffer Disc { vec4 disc[]; };       // centre x, y (px), half size (px; < 0: culled), depth
+layout(std430, binding = 2) buffer Colour { vec4 colour[]; };
 
 // the pixels whose centres lie in the point's square (w - r, w + r]
 void pixel_box(vec2 w, float half_size, out ivec2 lo, out ivec2 hi)
@@ -48,6 +48,10 @@ void pixel_box(vec2 w, float half_size, out ivec2 lo, out ivec2 hi)
 }
 
 #if SP_STAGE == 0
+// the bins, written as an image (one store an entry; llvmpipe stores a
+// storage-buffer vector a component at a time); tile t's bin holds entries
+// [t * u_bin_capacity, (t + 1) * u_bin_capacity)
+layout(rgba32ui, binding = 1) uniform writeonly uimageBuffer u_bins_out;
 uniform sampler2D u_position;
 uniform sampler2D u_normal;
 uniform sampler2D u_velocity;
@@ -112,8 +116,15 @@ void main()
     vec2 half_target = 0.5 * vec2(u_target_size);
     vec2 w = round((ndc.xy * half_target + half_target) * 256.0) / 256.0;   // the 1/256 px snap
     float key = round(clamp(ndc.z * 0.5 + 0.5, 0.0, 1.0) * 16777215.0);     // exact in a float
-    float half_size = 0.5 * size;
+    // the half size's lowest 8 mantissa bits carry the depth's top 8 in a
+    // bin entry (below: a relative change under 2^-15, the same in every use)
+    float half_size = uintBitsToFloat(floatBitsToUint(0.5 * size) & 0xffffff00u);
     disc[i] = vec4(w, half_size, key);
+    // a bin entry: the centre in 1/256 px (exact: the snap; < 2^24 for
+    // targets under 65536 px), the half size, the 24-bit depth, the index
+    uint k24 = uint(key);
+    uvec4 entry = uvec4(uint(w.x * 256.0) | (k24 << 24), uint(w.y * 256.0) | ((k24 >> 8) << 24),
+                        floatBitsToUint(half_size) | (k24 >> 16), uint(i));
     colour[i] = shade(t, n, to_eye);
     ivec2 lo, hi;
     pixel_box(w, half_size, lo, hi);
@@ -123,7 +134,7 @@ void main()
         for (int tx = tlo.x; tx <= thi.x; ++tx) {
             uint tile = uint(ty * u_tiles_x + tx);
             uint slot = atomicAdd(count[tile], 1u);
-            if (slot < u_bin_capacity) bins[tile * u_bin_capacity + slot] = uint(i);
+            if (slot < u_bin_capacity) imageStore(u_bins_out, int(tile * u_bin_capacity + slot), entry);
         }
 }
 
@@ -151,6 +162,13 @@ layout(SP_TARGET_FORMAT, binding = 0) uniform writeonly image2D u_target;
         key##r = wins ? d.w : key##r;                                                               \
         best##r = wins ? j : best##r;                                                               \
     }
+// one disc d (centre, half size, depth) of index j against the column's rows
+#define SP_CANDIDATE                                                                                \
+    {                                                                                               \
+        vec2 q0 = centre0 - d.xy;                                                                   \
+        float rem = d.z > 0.0 && q0.x > -d.z ? d.z * d.z - q0.x * q0.x : -1.0;                      \
+        SP_ROWS(SP_TEST)                                                                            \
+    }
 #define SP_STORE(r)                                                                                 \
     {                                                                                               \
         ivec2 px = px0 + ivec2(0, r);                                                               \
@@ -168,18 +186,24 @@ void main()
     // each invocation keeps a column of SP_TILE_H pixels: one read of a bin
     // entry serves the whole tile
     SP_ROWS(SP_DECLARE)
-    // a tile whose bin overflowed walks every particle
-    bool all_particles = filled > u_bin_capacity;
-    int n = all_particles ? u_count : int(filled);
-    for (int k = 0; k < n; ++k) {
-        int j = all_particles ? k : int(texelFetch(u_bins, b + k).x);
-        vec4 d = texelFetch(u_disc, j);
-        vec2 q0 = centre0 - d.xy;
-        // sprite.frag's disc inside the point's square (w - r, w + r]: the
-        // rows of this column whose centres lie in the disc (q0.x > -r: the
-        // square's open left edge; qy > -r in SP_TEST: its open lower edge)
-        float rem = d.z > 0.0 && q0.x > -d.z ? d.z * d.z - q0.x * q0.x : -1.0;
-        SP_ROWS(SP_TEST)
+    // sprite.frag's disc inside the point's square (w - r, w + r] (SP_CANDIDATE):
+    // the rows of this column whose centres lie in the disc (q0.x > -r: the
+    // square's open left edge; qy > -r in SP_TEST: its open lower edge).
+    // A tile whose bin overflowed walks every particle.
+    if (filled > u_bin_capacity) {
+        for (int j = 0; j < u_count; ++j) {
+            vec4 d = texelFetch(u_disc, j);
+            SP_CANDIDATE
+        }
+    } else {
+        // the entries in order: no dependent fetch of a particle's record
+        for (int k = 0; k < int(filled); ++k) {
+            uvec4 e = texelFetch(u_bins, b + k);
+            int j = int(e.w);
+            vec4 d = vec4(vec2(e.xy & 0xffffffu) / 256.0, uintBitsToFloat(e.z & 0xffffff00u),
+                          float((e.x >> 24) | ((e.y >> 24) << 8) | ((e.z & 0xffu) << 16)));
+            SP_CANDIDATE
+        }
     }
     SP_ROWS(SP_STORE)
 }

@@ -148,7 +148,7 @@ def _assert_agrees(a, b, min_covered=0.1):
 
 
 # csrc/compute_render.c's tiles and bins
-TILE_W, TILE_H, BIN_MIN, BIN_PER_MEAN = 8, 16, 1024, 16
+TILE_W, TILE_H, BIN_MIN, BIN_PER_MEAN = 8, 16, 1024, 8
 
 
 def _discs(surf, cam, size):

@@ -273,7 +273,7 @@ def pipeline_section(ctx, out, base_scene, counts, reps, steps, sizes, quality, 
     the report's lines."""
     rows = pipeline_rows(ctx, base_scene, counts, reps, steps, sizes, quality, summarise)
     write_csv(out / "compute_pipeline.csv", rows)
-    return pipeline_report(rows, max(counts))
+    return pipeline_report(rows, 65536 if 65536 in counts else max(counts))   # the target's count
 
 
 # ---------------------------------------------------------------- bench constraint
@@ -346,10 +346,17 @@ def run(out, backend=None, quick=False, repeats=None, counts=None, steps=None, l
             fns, _ = constraint_fns(surf, cam, t8)
             fns["render_rgba8"] = lambda s=surf, t=t8: s.render_into(cam, t)
             fns["both_rgba8"] = lambda s=surf, t=t8: (s.step(1), s.render_into(cam, t))
+            surf.reset_stats()
             timed = time_interleaved(ctx, fns, reps)
             t = {k: v.median for k, v in timed.items()}
+            # the compute render's two dispatches (fenced: timing on), mean over its renders
+            calls = 2 * (reps + 2)
+            stages = [v / calls for v in surf.stats()["render_stage_ms"]]
             L += [f"### {n} particles", ""] + constraint_report(surf, cam, t8, t)
-            render.append({"particles": n, **{f"{k}_ms": v for k, v in t.items()}})
+            L += [f"- the compute render's dispatches (glFinish between them): set-up and binning "
+                  f"{stages[0]:.2f} ms, tile resolve {stages[1]:.2f} ms", ""]
+            render.append({"particles": n, **{f"{k}_ms": v for k, v in t.items()},
+                           "setup_bin_ms": stages[0], "resolve_ms": stages[1]})
             log(f"{n} particles, render: " + ", ".join(f"{k} {v:.1f} ms" for k, v in t.items()), flush=True)
             t8.release()
             surf.release()
