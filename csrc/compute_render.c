@@ -5,10 +5,10 @@
  * per-tile bins (a slot by atomicAdd) and resolves each tile in one work
  * group, a column of pixels an invocation, keeping the front-most disc
  * (24-bit depth, then the lowest index) in registers; sprite.frag's colour,
- * one a disc, computed once per particle. Every pixel is written (the background
- * where no disc covers it): no clear. Programs are built on first use, the
- * resolve once per target format; the buffers grow with the particle count
- * and the target (docs/COMPUTE.md). */
+ * one a disc, computed once per particle. Every pixel is written (the
+ * background where no disc covers it): no clear. Programs are built on first
+ * use, the resolve once per target format; the buffers grow with the target
+ * (docs/COMPUTE.md). */
 #include "compute.h"
 #include "surface_internal.h"
 
@@ -36,7 +36,8 @@ struct sp__render_cs {
     GLuint buffers[SP__NBUF];
     GLuint views[3];          /* buffer textures over the bins, discs, colours */
     int tiles, particles;     /* the sizes the buffers hold */
-    unsigned capacity;        /* entries a bin */
+    size_t entries;           /* bin entries the bins buffer holds */
+    unsigned capacity;        /* entries a bin, for this target */
 };
 
 static const char *sp__file = "raster_tiled.comp";
@@ -74,10 +75,18 @@ static void sp__buffer(sp_gl *gl, GLuint b, size_t bytes, int zero)
     free(fill);
 }
 
-/* The buffers for `particles` and `tiles` (remade when either changes). */
+/* The buffers for `particles` and `tiles` and the bins' capacity for
+ * them; the buffers are remade only when they are too small (a target that
+ * shrinks reuses them). */
 static sp_result sp__render_buffers(struct sp__render_cs *rc, int particles, int tiles)
 {
-    if (rc->particles == particles && rc->tiles == tiles) return SP_OK;
+    double cap = (double)SP__BIN_PER_MEAN * particles / tiles;
+    if (cap < SP__BIN_MIN) cap = SP__BIN_MIN;
+    if (cap * tiles > SP__BINS_MAX) cap = (double)(SP__BINS_MAX / tiles);
+    if (cap < 1) cap = 1;
+    rc->capacity = (unsigned)cap;
+    size_t entries = (size_t)tiles * rc->capacity;
+    if (rc->buffers[0] && particles <= rc->particles && tiles <= rc->tiles && entries <= rc->entries) return SP_OK;
     sp_context *ctx = rc->cs.ctx;
     sp_gl *gl = &ctx->gl;
     if (!rc->buffers[0]) {
@@ -86,13 +95,8 @@ static sp_result sp__render_buffers(struct sp__render_cs *rc, int particles, int
         gl->GenTextures(3, rc->views);
         ctx->counts.textures += 3;
     }
-    double cap = (double)SP__BIN_PER_MEAN * particles / tiles;
-    if (cap < SP__BIN_MIN) cap = SP__BIN_MIN;
-    if (cap * tiles > SP__BINS_MAX) cap = (double)(SP__BINS_MAX / tiles);
-    if (cap < 1) cap = 1;
-    rc->capacity = (unsigned)cap;
     sp__buffer(gl, rc->buffers[SP__B_COUNT], (size_t)tiles * 4, 1);
-    sp__buffer(gl, rc->buffers[SP__B_BINS], (size_t)tiles * rc->capacity * SP__ENTRY_BYTES, 0);
+    sp__buffer(gl, rc->buffers[SP__B_BINS], entries * SP__ENTRY_BYTES, 0);
     sp__buffer(gl, rc->buffers[SP__B_DISC], (size_t)particles * 16, 0);
     sp__buffer(gl, rc->buffers[SP__B_COLOUR], (size_t)particles * 16, 0);
     gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, 0);
@@ -103,6 +107,7 @@ static sp_result sp__render_buffers(struct sp__render_cs *rc, int particles, int
     gl->BindTexture(GL_TEXTURE_BUFFER, 0);
     rc->particles = particles;
     rc->tiles = tiles;
+    rc->entries = entries;
     return sp__gl_check(ctx, "compute render buffers");
 }
 
