@@ -1,10 +1,10 @@
 /* compute.h - the compute-shader options beside the faithful point passes
  * (outside the Shader Model 3.0 profile, docs/SM3_PROFILE.md): pass 1 of
- * 3.6.4 (compute_pass1.c) and the display render (compute_render.c) by
- * closest-point compute rasterisation (Schuetz, Kerbl and Wimmer 2021):
- * an atomicMin of a 24-bit depth per pixel, an atomicMin of the index at
- * equal depth, then a resolve pass. Shared pieces here (compute.c). Not
- * installed. */
+ * 3.6.4 (compute_pass1.c: closest-point compute rasterisation after
+ * Schuetz, Kerbl and Wimmer 2021: an atomicMin of a 24-bit depth per pixel,
+ * an atomicMin of the index at equal depth, then a resolve pass) and the
+ * display render (compute_render.c: a tiled gather rasteriser). Shared
+ * pieces here (compute.c). Not installed. */
 #ifndef SURFPART_COMPUTE_H
 #define SURFPART_COMPUTE_H
 
@@ -21,11 +21,15 @@ typedef struct sp__cs_gl {
     void(APIENTRYP BindImageTexture)(GLuint unit, GLuint texture, GLint level, GLboolean layered, GLint layer,
                                      GLenum access, GLenum format);
     void(APIENTRYP Uniform2i)(GLint loc, GLint x, GLint y);
+    void(APIENTRYP Uniform1ui)(GLint loc, GLuint v);
     void(APIENTRYP ClearTexImage)(GLuint texture, GLint level, GLenum format, GLenum type, const void *data);
+    void(APIENTRYP TexBuffer)(GLenum target, GLenum internalformat, GLuint buffer);
+    void(APIENTRYP ClearBufferData)(GLenum target, GLenum internalformat, GLenum format, GLenum type,
+                                    const void *data);
 } sp__cs_gl;
 
 /* Two per-pixel key buffers (depth, index) and the three programs of one
- * compute rasteriser (stages 0, 1, 2 of pass1.comp or raster.comp). */
+ * closest-point compute rasteriser (stages 0, 1, 2 of pass1.comp). */
 typedef struct sp__cs {
     sp_context *ctx;
     sp__cs_gl gl;
@@ -39,6 +43,12 @@ typedef struct sp__cs {
 /* SP_ERR_LIMIT naming `option` unless the context has GL 4.3 compute
  * (sp_context_info.compute). */
 sp_result sp__compute_require(sp_context *ctx, const char *option);
+/* Loads the entry points the compute options call. */
+sp_result sp__cs_load(sp_context *ctx, sp__cs_gl *gl, const char *file);
+/* One program: glsl/`file` (includes expanded, shader.c's compile and link)
+ * under "#version 430 core" with SP_STAGE `stage`, SP_LOCAL_X
+ * (SP_CS_GROUP_1D), SP_LOCAL_Y (1) and `defines`. */
+sp_result sp__cs_program(sp_context *ctx, const char *file, int stage, const char *defines, GLuint *out);
 /* Loads the entry points and builds the three stages of `file` with `defines`. */
 sp_result sp__cs_create(sp_context *ctx, const char *file, const char *defines, sp__cs *cs);
 void sp__cs_release(sp__cs *cs);
