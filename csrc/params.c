@@ -101,6 +101,18 @@ static sp__param sp__table[] = {
       "depth-peeled pass-1 layers (N-NEIGH-PEEL); 4: the Shader Model 3.0 render targets of pass 2"),
     P(sp_neighbours_desc, "", seed, SP_PARAM_UINT, 0, 4294967295.0, 0, 0, 0, 0, "projection directions, dispersion draws"),
 
+    /* sp_vertex_order_desc: the particles' storage order (csrc/vertex_order.c) */
+    P(sp_vertex_order_desc, "vertex_order.", reorder_every, SP_PARAM_INT, 1, 1000000, 0, 0, 0, 0,
+      "constraint steps between re-sorts of the state into Morton order"),
+    P(sp_vertex_order_desc, "vertex_order.", batch, SP_PARAM_INT, 1, 1048576, 0, 0, 0, 0,
+      "morton_shuffled: particles per shuffled batch (Schuetz et al. 2021: 128)"),
+    P(sp_vertex_order_desc, "vertex_order.", bounds_min, SP_PARAM_FLOAT3, -INF, INF, 1, 1, 0, 0,
+      "the Morton grid's box; < bounds_max per axis, all six zero: the particles' own box"),
+    P(sp_vertex_order_desc, "vertex_order.", bounds_max, SP_PARAM_FLOAT3, -INF, INF, 1, 1, 0, 0,
+      "the Morton grid's box"),
+    P(sp_vertex_order_desc, "vertex_order.", seed, SP_PARAM_UINT, 0, 4294967295.0, 0, 0, 0, 0,
+      "of the batch shuffle; 0: the surface's seed"),
+
     /* sp_camera: the point-sprite render (csrc/render.c) */
     P(sp_camera, "camera.", eye, SP_PARAM_FLOAT3, -INF, INF, 1, 1, 0, 0, "must differ from target"),
     P(sp_camera, "camera.", target, SP_PARAM_FLOAT3, -INF, INF, 1, 1, 0, 0, "the point looked at"),
@@ -140,6 +152,8 @@ static void sp__fill_defaults(void)
     sp_surface_desc s = {0};
     sp_neighbours_desc n = {0};
     sp_camera c = {0};
+    sp_vertex_order_desc v = {0};
+    sp_vertex_order_desc_defaults(&v);
     sp_atoms_desc_defaults(&a);
     sp_hash_desc_defaults(&h);
     sp_surface_desc_defaults(&s);
@@ -152,6 +166,7 @@ static void sp__fill_defaults(void)
                           : !strcmp(d, "sp_hash_desc")       ? (const void *)&h
                           : !strcmp(d, "sp_surface_desc")    ? (const void *)&s
                           : !strcmp(d, "sp_neighbours_desc") ? (const void *)&n
+                          : !strcmp(d, "sp_vertex_order_desc") ? (const void *)&v
                                                              : (const void *)&c;
         sp__read_defaults(p, src);
     }

@@ -170,6 +170,7 @@ void sp_surface_destroy(sp_surface *s)
     sp_texture_destroy(s->records);
     sp__probe_release(&s->probe);
     sp__render_compute_destroy(s);
+    sp__vertex_order_destroy(s);
     sp_program_destroy(s->constraint);
     sp_program_destroy(s->sprite);
     free(s->staging);
@@ -342,6 +343,7 @@ sp_result sp_surface_seed(sp_surface *s, const float *atoms, int atom_count, uin
     memset(buf, 0, n * sizeof *buf);
     SP_TRY(sp_texture_upload(s->repulsion, buf, n));
     s->stats.bytes_uploaded += (int64_t)(2 * n * sizeof(float));
+    sp__vertex_order_seeded(s);
     return SP_OK;
 }
 
@@ -540,6 +542,9 @@ sp_result sp_surface_step(sp_surface *s, int steps)
         s->cur = 1 - s->cur;
         s->stats.steps++;
         s->stats.passes++;
+        double reorder_ms;   /* the re-sort's time is the vertex order's, not the constraint's */
+        SP_TRY(sp__vertex_order_after_step(s, &reorder_ms));
+        t0 += reorder_ms;
     }
     sp_program_set_texture(p, "u_position", 0, NULL);
     if (d->timing) {

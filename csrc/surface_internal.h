@@ -34,6 +34,7 @@ struct sp_surface {
     /* probes for components no particle has found (csrc/adapt.c) */
     sp__probe probe;              /* probe.desc.probes_per_step 0: off */
     struct sp__render_cs *render_cs; /* camera.rasteriser = compute (csrc/compute_render.c); else NULL */
+    struct sp__vertex_order *vorder; /* sp_surface_set_vertex_order (csrc/vertex_order.c); NULL: seeded */
 };
 
 /* u_state_size and u_count of particle_state.glsl. */
@@ -43,4 +44,9 @@ sp_result sp__surface_staging(sp_surface *s, size_t floats);
 void sp__set_hash_uniforms(sp_surface *s, sp_program *p);
 /* Runs one fullscreen or points draw and counts it in the stats. */
 sp_result sp__surface_draw(sp_surface *s, sp_program *p, sp_texture **t, int n, const sp_draw_desc *d);
+/* csrc/vertex_order.c: after each constraint step (a re-sort when due, its
+ * ms in *ms), after seeding (the ids back to the identity), at destroy. */
+sp_result sp__vertex_order_after_step(sp_surface *s, double *ms);
+void sp__vertex_order_seeded(sp_surface *s);
+void sp__vertex_order_destroy(sp_surface *s);
 #endif

@@ -869,6 +869,56 @@ SP_API void sp_probe_desc_defaults(sp_probe_desc *d, int particle_count);
 SP_API sp_result sp_surface_set_probe(sp_surface *s, const sp_probe_desc *desc);
 SP_API sp_result sp_surface_get_probe(sp_surface *s, sp_probe_desc *out);
 
+/* ---------------------------------------------------------- vertex order */
+
+/* The order the particles are stored in (csrc/vertex_order.c; beyond the
+ * thesis, inside the Shader Model 3.0 profile: a CPU re-sort of the float
+ * state textures, no shader changes). The point passes (pass 1, the pass-2
+ * sprites, the render) draw the particles in index order; stored in Morton
+ * (Z-order) order of their positions, consecutive points fall on nearby
+ * pixels (Schuetz, Kerbl and Wimmer 2021, vertex order optimisation). Every
+ * reorder_every constraint steps the state textures are read back, the
+ * particles stably sorted by the 30-bit Morton code of their positions in
+ * the bounds (10 bits an axis) and every per-particle texture permuted and
+ * uploaded again. A re-sort changes particle indices: see docs/COMPUTE.md,
+ * "Vertex order" (the seeded per-texel draws, the equal-depth tie rule, the
+ * hidden-particle rule, dumps). All zero: seeded order (off). */
+typedef enum sp_vertex_order {
+    SP_VERTEX_ORDER_SEEDED = 0,           /* as seeded: no re-sort (the default) */
+    SP_VERTEX_ORDER_MORTON = 1,           /* Morton order of the positions */
+    SP_VERTEX_ORDER_MORTON_SHUFFLED = 2   /* Morton order, batches of `batch` particles shuffled */
+} sp_vertex_order;
+
+typedef struct sp_vertex_order_desc {
+    int order;              /* sp_vertex_order */
+    int reorder_every;      /* constraint steps between re-sorts; 0: the default (params.c) */
+    int batch;              /* shuffled: particles per batch; 0: 128 (Schuetz et al. 2021) */
+    float bounds_min[3];    /* the box the Morton grid spans; min < max on every axis, or */
+    float bounds_max[3];    /* all six zero: the particles' own bounding box at each re-sort */
+    uint32_t seed;          /* of the batch shuffle; 0: the surface's seed */
+} sp_vertex_order_desc;
+
+typedef struct sp_vertex_order_stats {
+    int64_t reorders;       /* re-sorts done (those with order 0 included: none) */
+    double reorder_ms;      /* their wall time: readback, sort, permutation, upload (glFinish) */
+    int64_t moved;          /* particles whose index changed, summed over the re-sorts */
+} sp_vertex_order_stats;
+
+SP_API void sp_vertex_order_desc_defaults(sp_vertex_order_desc *d);
+/* Sets the order (NULL: seeded, off); the next re-sort comes reorder_every
+ * steps after this call. Changes no particle now (sp_surface_reorder does). */
+SP_API sp_result sp_surface_set_vertex_order(sp_surface *s, const sp_vertex_order_desc *desc);
+SP_API sp_result sp_surface_get_vertex_order(sp_surface *s, sp_vertex_order_desc *desc,
+                                             sp_vertex_order_stats *stats);
+/* Re-sorts now in the set order (seeded: nothing). permutation (may be
+ * NULL): particle_count entries, the old index of the particle now at each
+ * index. */
+SP_API sp_result sp_surface_reorder(sp_surface *s, int32_t *permutation);
+/* The seeded index of the particle at each index (particle_count entries):
+ * the composition of the re-sorts since the last sp_surface_seed (the
+ * identity in seeded order). */
+SP_API sp_result sp_surface_particle_ids(sp_surface *s, int32_t *ids);
+
 /* ---------------------------------------------------------------- meshes */
 
 /* A triangle mesh drawn through sp_camera (a peer's surface, e.g.

@@ -284,6 +284,26 @@ class ProbeDesc(C.Structure):
     ]
 
 
+class VertexOrderDesc(C.Structure):
+    """sp_vertex_order_desc (csrc/vertex_order.c): field order as in surfpart.h."""
+    _fields_ = [
+        ("order", C.c_int),
+        ("reorder_every", C.c_int),
+        ("batch", C.c_int),
+        ("bounds_min", C.c_float * 3),
+        ("bounds_max", C.c_float * 3),
+        ("seed", C.c_uint32),
+    ]
+
+
+class VertexOrderStats(C.Structure):
+    _fields_ = [
+        ("reorders", C.c_int64),
+        ("reorder_ms", C.c_double),
+        ("moved", C.c_int64),
+    ]
+
+
 class ParamInfo(C.Structure):
     _fields_ = [
         ("desc", C.c_char_p),
@@ -413,6 +433,12 @@ _SIGNATURES = {
     "sp_probe_desc_defaults": (None, [C.POINTER(ProbeDesc), C.c_int]),
     "sp_surface_set_probe": (_R, [_P, C.POINTER(ProbeDesc)]),
     "sp_surface_get_probe": (_R, [_P, C.POINTER(ProbeDesc)]),
+    # the particles' storage order
+    "sp_vertex_order_desc_defaults": (None, [C.POINTER(VertexOrderDesc)]),
+    "sp_surface_set_vertex_order": (_R, [_P, C.POINTER(VertexOrderDesc)]),
+    "sp_surface_get_vertex_order": (_R, [_P, C.POINTER(VertexOrderDesc), C.POINTER(VertexOrderStats)]),
+    "sp_surface_reorder": (_R, [_P, c_int32_p]),
+    "sp_surface_particle_ids": (_R, [_P, c_int32_p]),
     # neighbours and dispersion
     "sp_neighbours_desc_defaults": (None, [C.POINTER(NeighboursDesc)]),
     "sp_neighbours_create": (_R, [_P, C.POINTER(NeighboursDesc), C.POINTER(_P)]),

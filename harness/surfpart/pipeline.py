@@ -34,7 +34,7 @@ import time
 
 import numpy as np
 
-from . import _lib, approx, params, probes, quality, seeding, sequence, sizing
+from . import _lib, approx, params, probes, quality, seeding, sequence, sizing, vertex_order
 from .camera_framing import bounding_sphere, frame_camera
 from .errors import InvalidArgumentError
 from .neighbours import Neighbours
@@ -124,6 +124,12 @@ class Pipeline(_lib.Releasable):
         if "monopole" in fx:   # the Adaptive Monopole Approximation (3.8.4), hash method B
             approx.enable_cells(self.hash)
             approx.set_approx(self.surface, "ama")
+
+        # -- the particles' storage order (csrc/vertex_order.c; docs/COMPUTE.md, "Vertex order")
+        self.vertex_order = sp["vertex_order"]
+        if self.vertex_order != "seeded":
+            vertex_order.set_vertex_order(self.surface, self.vertex_order, reorder_every=sp["reorder_every"],
+                                          bounds=self._morton_bounds(), seed=self.seed)
 
         # -- sizes: the "auto" ones from the surface's area (surfpart.sizing)
         self.sizes = None
@@ -232,6 +238,14 @@ class Pipeline(_lib.Releasable):
             if r["radius"] == 0.0 and "sprite_radius" in keys:
                 keys.add("radius")      # follows an auto sprite radius (scene.repulsion_radius)
         return keys
+
+    def _morton_bounds(self):
+        """The Morton grid's box of the vertex order: the atoms' bounding
+        box grown by the surface radius h (every particle on F = T lies
+        within h of an atom)."""
+        h = float(self.scene.surface["radius"])
+        p = self.atom_positions.astype(np.float64)
+        return p.min(axis=0) - h, p.max(axis=0) + h
 
     def _bounds(self):
         """The sphere of pass 1 (3.6.4): the atoms' bounding sphere grown by
@@ -372,6 +386,10 @@ class Pipeline(_lib.Releasable):
         self._upload_ms = _now() - t
         if self.neighbours is not None:
             self.neighbours.set_bounds(*self._bounds())
+        if self.vertex_order != "seeded" and self.atoms_dynamic:   # the grid follows the atoms
+            vertex_order.set_vertex_order(self.surface, self.vertex_order,
+                                          reorder_every=self.scene.surface["reorder_every"],
+                                          bounds=self._morton_bounds(), seed=self.seed)
         return True
 
     def _move_atoms(self, n_steps):
@@ -417,7 +435,8 @@ class Pipeline(_lib.Releasable):
                 "constraint_ms": s["constraint_ms"],
                 "render_ms": s["render_ms"], "upload_ms": s["upload_ms"],
                 "search_ms": n.get("search_ms", 0.0), "integrate_ms": n.get("integrate_ms", 0.0),
-                "dispersion_ms": n.get("dispersion_ms", 0.0)}
+                "dispersion_ms": n.get("dispersion_ms", 0.0),
+                "reorder_ms": vertex_order.get_vertex_order(self.surface)[1]["reorder_ms"]}
 
     def step_particles(self, n, distribute=None):
         """n surface steps: repulsion (passes 1-2, Eq 47), constraint (Eq 36)
@@ -507,7 +526,8 @@ class Pipeline(_lib.Releasable):
                "ms": {"atoms_cpu": t1 - t0, "hash_build_and_upload": t_sizes - t1, "sizes": t2 - t_sizes,
                       "constraint": delta["constraint_ms"], "repulsion_search": delta["search_ms"],
                       "repulsion_integrate": delta["integrate_ms"],
-                      "dispersion": delta["dispersion_ms"], "render": delta["render_ms"],
+                      "dispersion": delta["dispersion_ms"], "vertex_order": delta["reorder_ms"],
+                      "render": delta["render_ms"],
                       "frame_total": t3 - t0}}
         if matched is not None:
             rec["atoms"] = {"count": len(self.atom_positions), "velocities_matched": matched}
@@ -546,6 +566,7 @@ class Pipeline(_lib.Releasable):
         tot["hash"] = dict(self.hash_stats)
         tot["variant"] = self.scene.variant
         tot["sm3_profile_departures"] = sm3_departures(self.scene)   # docs/SM3_PROFILE.md
+        tot["vertex_order"] = self.vertex_order_report()
         tot["settle"] = self.settle_record
         tot["first_frame"] = self.first_frame_profile()
         tot["sizes"] = self.size_report()
@@ -591,6 +612,16 @@ class Pipeline(_lib.Releasable):
             out["updates"] = list(self.size_updates)
         return out
 
+    def vertex_order_report(self):
+        """The storage order in use (an option inside the Shader Model 3.0
+        profile) and its re-sorts so far (for stats.json)."""
+        desc, st = vertex_order.get_vertex_order(self.surface)
+        out = {"order": self.vertex_order, "sm3_profile": "inside (a CPU re-sort of float textures)"}
+        if self.vertex_order != "seeded":
+            out.update(reorder_every=desc["reorder_every"], batch=desc["batch"], bounds_min=desc["bounds_min"],
+                       bounds_max=desc["bounds_max"], **st)
+        return out
+
     def quality(self, want=("coverage", "evenness", "residual")):
         """Coverage of the visible iso-surface, nearest-neighbour evenness
         and residual of the current state at the scene's camera
@@ -604,6 +635,8 @@ class Pipeline(_lib.Releasable):
     def state(self):
         """Particle and atom arrays (a readback: for --dump and measures)."""
         st = self.surface.read()
+        if self.vertex_order != "seeded":   # the seeded index of each particle (the indices were re-sorted)
+            st["particle_ids"] = vertex_order.particle_ids(self.surface)
         st["atom_positions"] = self.atom_positions.copy()
         st["atom_velocities"] = self.atom_velocities.copy()
         return st

@@ -90,6 +90,8 @@ def _dump(pipe, out, i, fmt):
     st = pipe.state()
     write_particles(out / f"particles_{i:04d}.{fmt}", st, fmt)
     np.save(out / f"atoms_{i:04d}.npy", st["atom_positions"])
+    if "particle_ids" in st:    # a vertex order re-sorts the indices: the seeded index of each row
+        np.save(out / f"particle_ids_{i:04d}.npy", st["particle_ids"])
 
 
 def _json_default(o):

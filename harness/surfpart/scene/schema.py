@@ -89,6 +89,14 @@ SCHEMA = {
                              "GeForce 6 fetched 32-bit float textures only in the vertex stage)"),
         "collision_filter": Bool(True),
         "reseed_lost": Bool(False),
+        "vertex_order": Choice("seeded", ("seeded", "morton", "morton_shuffled"),
+                               doc="the particles' storage order: seeded (as seeded, the default), morton "
+                                   "(Morton order of their positions in the atoms' box grown by radius) or "
+                                   "morton_shuffled (batches of 128 shuffled); a CPU re-sort every "
+                                   "reorder_every steps, inside the Shader Model 3.0 profile "
+                                   "(docs/COMPUTE.md, Vertex order)"),
+        "reorder_every": CInt("sp_vertex_order_desc", "reorder_every",
+                              doc="vertex_order morton*: constraint steps between re-sorts"),
     },
     "camera": {
         "eye": Vec3([0.0, 0.0, 60.0]),

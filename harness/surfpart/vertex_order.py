@@ -1,0 +1,67 @@
+"""The particles' storage order (csrc/vertex_order.c; docs/COMPUTE.md,
+"Vertex order"): seeded (the default: as seeding leaves them), Morton order
+of their positions, or Morton order with batches shuffled (Schuetz, Kerbl
+and Wimmer 2021). Beyond the thesis, inside the Shader Model 3.0 profile (a
+CPU re-sort of the float state textures every `reorder_every` steps).
+
+    set_vertex_order(surface, "morton", reorder_every=16, bounds=(lo, hi))
+    perm = reorder(surface)        # now: the old index at each index
+    ids = particle_ids(surface)    # the seeded index at each index
+
+A re-sort changes the particles' indices: the seeded per-texel draws, the
+equal-depth tie of pass 1 (lowest index) and dumps follow the new indices;
+`particle_ids` maps them back to the seeded ones.
+"""
+import ctypes as C
+
+import numpy as np
+
+from . import _lib
+from .errors import InvalidArgumentError
+
+__all__ = ["ORDERS", "set_vertex_order", "get_vertex_order", "reorder", "particle_ids"]
+
+ORDERS = ("seeded", "morton", "morton_shuffled")
+
+
+def set_vertex_order(surface, order="morton", reorder_every=0, batch=0, bounds=None, seed=0):
+    """order: one of ORDERS; reorder_every 0 and batch 0: the library's
+    defaults (surfpart.params: sp_vertex_order_desc); bounds: (min xyz,
+    max xyz) of the Morton grid, None: the particles' own box at each
+    re-sort; seed 0: the surface's."""
+    if order not in ORDERS:
+        raise InvalidArgumentError(f"vertex_order = {order!r}: must be one of {', '.join(ORDERS)}")
+    d = _lib.VertexOrderDesc()
+    d.order = ORDERS.index(order)
+    d.reorder_every = int(reorder_every)
+    d.batch = int(batch)
+    if bounds is not None:
+        lo, hi = (np.asarray(b, np.float64).reshape(3) for b in bounds)
+        d.bounds_min[:] = [float(x) for x in lo]
+        d.bounds_max[:] = [float(x) for x in hi]
+    d.seed = int(seed) & 0xFFFFFFFF
+    _lib.call("sp_surface_set_vertex_order", surface.handle, C.byref(d))
+
+
+def get_vertex_order(surface):
+    """(desc dict with "order" as its name, stats dict: reorders, reorder_ms, moved)."""
+    d, st = _lib.VertexOrderDesc(), _lib.VertexOrderStats()
+    _lib.call("sp_surface_get_vertex_order", surface.handle, C.byref(d), C.byref(st))
+    out = _lib.struct_dict(d)
+    out["order"] = ORDERS[out["order"]]
+    return out, _lib.struct_dict(st)
+
+
+def reorder(surface):
+    """Re-sorts now in the set order; the old index of the particle at each
+    index (the identity in seeded order)."""
+    perm = np.empty(surface.count, np.int32)
+    _lib.call("sp_surface_reorder", surface.handle, perm.ctypes.data_as(_lib.c_int32_p))
+    return perm
+
+
+def particle_ids(surface):
+    """The seeded index of the particle at each index."""
+    ids = np.empty(surface.count, np.int32)
+    _lib.call("sp_surface_particle_ids", surface.handle, ids.ctypes.data_as(_lib.c_int32_p))
+    return ids
