@@ -10,7 +10,7 @@
  * A re-sort: read back every per-particle state texture (position and
  * status, velocity and F, normal and |F^x|, P_repulsion and sigma), the
  * 30-bit Morton code of each position on a 1024^3 grid over the bounds
- * (double arithmetic: q = floor((p - lo) / (hi - lo) 1024) clamped to
+ * (double arithmetic: q = floor((p - lo) (1024 / (hi - lo))) clamped to
  * [0, 1023]; bit 3b + k of the code is bit b of axis k's q), a stable LSD
  * radix sort of the codes (equal codes keep their index order), then the
  * same permutation applied to every texture. The other half of the
