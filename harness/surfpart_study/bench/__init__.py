@@ -14,4 +14,6 @@ Reports (one module each):
   approx      AMA and multipole moments of 3.8 beside the exact method
   distribution  evenness, coverage and frame time at 4096-262144 particles, the thesis'
               fixed sizes beside the auto sizes
+  vertex_order  the point passes in seeded, Morton and shuffled-Morton storage order
+              ([surface] vertex_order), with the re-sort's own cost
 """

@@ -1,0 +1,110 @@
+"""`surfpart bench vertex_order`: the point passes with the particles stored
+in seeded order, in Morton order and in Morton order with batches of 128
+shuffled (the option `[surface] vertex_order`, csrc/vertex_order.c;
+docs/COMPUTE.md "Vertex order"), side by side.
+
+At each particle count, one settled surface per order (the same seed: the
+same particles), re-sorted once by the option itself (sp_surface_reorder),
+then, round-robin: one neighbour step with the faithful scatter pass 2
+(pass 1 by points, pass 2 by blended sprites, Eq 47), the sprite render
+into RGBA8 512x512, and the re-sort itself (readback of the four state
+textures, the sort, the upload). Pass 1 and pass 2 alone come from the
+neighbour search's fenced per-pass timers over the same steps. The
+particles do not move between the samples, so each order is measured as
+stored.
+"""
+import numpy as np
+
+from surfpart import vertex_order as vo
+from surfpart.neighbours import Neighbours
+from surfpart.params import param
+from . import common as C
+from .common import markdown_table, time_interleaved
+
+ORDERS = ("seeded", "morton", "morton_shuffled")
+
+
+def counts_for(quick):
+    return (4096, 16384) if quick else (16384, 65536, 262144)
+
+
+def measure_count(ctx, atoms, n, reps, settle, resolution=512, log=print):
+    """The rows of one particle count: one per order."""
+    cam = C.camera_for(atoms)
+    lo, hi = atoms.min(axis=0) - C.RADIUS, atoms.max(axis=0) + C.RADIUS
+    objs, nbs, fns = [], {}, {}
+    try:
+        for order in ORDERS:
+            s, h = C.settled(ctx, atoms, count=n, steps=settle, timing=True)
+            objs += [s, h]
+            if order != "seeded":
+                vo.set_vertex_order(s, order, bounds=(lo, hi))
+                vo.reorder(s)
+            nb = Neighbours(s, resolution=resolution, search="scatter")
+            nb.set_bounds_from_atoms(atoms, margin=4.0)
+            t8 = ctx.texture(512, 512, "rgba8")
+            objs += [nb, t8]
+            nbs[order] = nb
+            fns[f"{order}|step"] = nb.step
+            fns[f"{order}|render"] = (lambda s=s, t=t8: s.render_into(cam, t))
+            if order != "seeded":
+                fns[f"{order}|resort"] = (lambda s=s: vo.reorder(s))
+        before = {k: nb.stats() for k, nb in nbs.items()}
+        timed = time_interleaved(ctx, fns, reps)
+        rows = []
+        every = param("sp_vertex_order_desc", "reorder_every").default
+        for order, nb in nbs.items():
+            s1, s0 = nb.stats(), before[order]
+            m = max(s1["steps"] - s0["steps"], 1)
+            st, rd = timed[f"{order}|step"], timed[f"{order}|render"]
+            rs = timed.get(f"{order}|resort")
+            rows.append({"particles": n, "order": order,
+                         "pass1_ms": (s1["pass1_ms"] - s0["pass1_ms"]) / m,
+                         "pass2_ms": (s1["pass2_ms"] - s0["pass2_ms"]) / m,
+                         "step_ms": st.median, "render_ms": rd.median, "render_q1": rd.q1, "render_q3": rd.q3,
+                         "resort_ms": rs.median if rs else 0.0,
+                         "resort_per_step_ms": (rs.median / every) if rs else 0.0, "reorder_every": every})
+        base = rows[0]
+        for r in rows:
+            for k in ("pass1_ms", "pass2_ms", "render_ms"):
+                r[f"{k[:-3]}_x_seeded"] = r[k] / base[k] if base[k] > 0 else ""
+            log(f"{n} particles, {r['order']}: pass 1 {r['pass1_ms']:.1f} ms (x{r['pass1_x_seeded']:.2f}), "
+                f"pass 2 {r['pass2_ms']:.1f} (x{r['pass2_x_seeded']:.2f}), render {r['render_ms']:.1f} "
+                f"(x{r['render_x_seeded']:.2f}), re-sort {r['resort_ms']:.1f} ms", flush=True)
+        return rows
+    finally:
+        for o in reversed(objs):
+            o.release()
+
+
+def report_lines(rows):
+    keys = ["particles", "order", "pass1_ms", "pass1_x_seeded", "pass2_ms", "pass2_x_seeded", "render_ms",
+            "render_x_seeded", "step_ms", "resort_ms", "resort_per_step_ms"]
+    L = ["## Vertex order of the point passes (the option, re-sorted by sp_surface_reorder)", "",
+         markdown_table(rows, keys), "",
+         "pass1_ms, pass2_ms: the neighbour search's fenced per-pass timers (pass 1 by points; the faithful "
+         "scatter pass 2: blended sprites); step_ms the whole neighbour step (passes 1-2, Eq 47); render_ms "
+         "the sprite render into RGBA8 512x512; *_x_seeded the ratio to the seeded order in the same run; "
+         "resort_ms one re-sort (readback of four RGBA32F state textures, 30-bit Morton codes, stable radix "
+         "sort, permutation, upload), resort_per_step_ms that over the default reorder_every. All samples "
+         "round-robin (one of each per round).", ""]
+    return L
+
+
+def run(out, backend=None, quick=False, repeats=None, log=print):
+    out = C.out_dir(out)
+    reps = C.repeats_for(quick, repeats, full=7, fast=3)
+    settle = 40 if quick else 100
+    x = C.rest_atoms()
+    rows = []
+    with C.open_context(backend) as ctx:
+        for n in counts_for(quick):
+            rows += measure_count(ctx, x, n, reps, settle, log=log)
+        L = C.header(ctx, "Vertex order of the point passes",
+                     f"default rest atoms, method A, cell 1.5, hash 6067, {settle} settle steps; "
+                     f"{reps} repeats, round-robin")
+    C.write_csv(out / "vertex_order.csv", rows)
+    L += report_lines(rows) + [C.load_line(), ""]
+    (out / "report.md").write_text("\n".join(L))
+    log(f"wrote {out}/report.md")
+    return 0
