@@ -919,6 +919,42 @@ SP_API sp_result sp_surface_reorder(sp_surface *s, int32_t *permutation);
  * identity in seeded order). */
 SP_API sp_result sp_surface_particle_ids(sp_surface *s, int32_t *ids);
 
+/* ------------------------------------------- benchmark: pass 2 by compute */
+
+/* A benchmark prototype, not a pipeline option (csrc/pass2_bench.c,
+ * glsl/pass2_scatter.comp; outside the Shader Model 3.0 profile, GL 4.3):
+ * pass 2 of 3.6.4 as a compute scatter. Each base particle adds Eq 45-46's
+ * terms over its disc to per-pixel sums by atomicAdd, on floats where the
+ * context has GL_NV_shader_atomic_float, else in int32 fixed point; the sums
+ * land in an RGBA32F target of the position image's size, where the scatter
+ * pass's blend target holds them. It reads the neighbours' last pass-1 image
+ * and the surface's current positions: run it after sp_neighbours_step and
+ * before the next constraint step, and it sums what that step's pass 2 summed. */
+typedef struct sp_pass2_bench sp_pass2_bench;
+
+typedef struct sp_pass2_bench_desc {
+    int fixed_point;        /* 1: int32 fixed point even where float atomics exist; 0: floats if present */
+    int count_contributions;/* 1: count the terms per pixel too (the overflow check; slower) */
+    int max_contributors;   /* fixed point: terms one pixel may receive before an int32 sum can
+                               overflow; the scale is the largest power of two with
+                               max_contributors x the largest term x scale < 2^31; 0: 4096 */
+} sp_pass2_bench_desc;
+
+typedef struct sp_pass2_bench_info {
+    int float_atomics_available; /* the context has GL_NV_shader_atomic_float */
+    int float_atomics;      /* this run summed floats */
+    double scale;           /* fixed point: units per 1 (the resolution is 1 / scale) */
+    double max_term;        /* the largest |term|: c max(45 / (pi h'^4), 15 / (pi h'^3)) */
+    int max_contributors;
+    int most_contributions; /* with count_contributions: the most terms one pixel received; else -1 */
+    double ms;              /* clear + scatter + resolve: stage_ms summed */
+    double stage_ms[3];     /* each stage, glFinish-fenced */
+} sp_pass2_bench_info;
+
+SP_API sp_result sp_pass2_bench_create(sp_neighbours *n, const sp_pass2_bench_desc *desc, sp_pass2_bench **out);
+SP_API sp_result sp_pass2_bench_run(sp_pass2_bench *b, sp_texture *target, sp_pass2_bench_info *info);
+SP_API void sp_pass2_bench_destroy(sp_pass2_bench *b);
+
 /* ---------------------------------------------------------------- meshes */
 
 /* A triangle mesh drawn through sp_camera (a peer's surface, e.g.

@@ -304,6 +304,28 @@ class VertexOrderStats(C.Structure):
     ]
 
 
+class Pass2BenchDesc(C.Structure):
+    """sp_pass2_bench_desc (csrc/pass2_bench.c, a benchmark prototype)."""
+    _fields_ = [
+        ("fixed_point", C.c_int),
+        ("count_contributions", C.c_int),
+        ("max_contributors", C.c_int),
+    ]
+
+
+class Pass2BenchInfo(C.Structure):
+    _fields_ = [
+        ("float_atomics_available", C.c_int),
+        ("float_atomics", C.c_int),
+        ("scale", C.c_double),
+        ("max_term", C.c_double),
+        ("max_contributors", C.c_int),
+        ("most_contributions", C.c_int),
+        ("ms", C.c_double),
+        ("stage_ms", C.c_double * 3),
+    ]
+
+
 class ParamInfo(C.Structure):
     _fields_ = [
         ("desc", C.c_char_p),
@@ -450,6 +472,10 @@ _SIGNATURES = {
     "sp_neighbours_read": (_R, [_P, c_float_p, c_float_p, c_float_p]),
     "sp_neighbours_get_stats": (_R, [_P, C.POINTER(NeighboursStats)]),
     "sp_neighbours_set_sizes": (_R, [_P, C.c_float, C.c_int, C.c_float]),
+    # benchmark prototype: pass 2 by compute (csrc/pass2_bench.c)
+    "sp_pass2_bench_create": (_R, [_P, C.POINTER(Pass2BenchDesc), C.POINTER(_P)]),
+    "sp_pass2_bench_run": (_R, [_P, _P, C.POINTER(Pass2BenchInfo)]),
+    "sp_pass2_bench_destroy": (None, [_P]),
     # iso-surface ray cast
     "sp_raycaster_create": (_R, [_P, C.POINTER(_P)]),
     "sp_raycaster_destroy": (None, [_P]),

@@ -7,7 +7,7 @@ from surfpart.errors import UsageError
 from . import longrun
 from .bench import (accuracy, approx, components, constraint, distribution, effects, hash_scale, lookups, pipeline,
                     scaling, splashsurf, tables, tangential)
-from .bench import vertex_order
+from .bench import compute_pass2, vertex_order
 from .bench import table_frames
 from .repro import figures, run_all
 from .repro import tables as repro_tables
@@ -15,7 +15,8 @@ from .repro import tables as repro_tables
 REPORTS = {"constraint": constraint, "pipeline": pipeline, "effects": effects, "tables": tables,
            "accuracy": accuracy, "lookups": lookups, "scaling": scaling, "approx": approx,
            "distribution": distribution, "splashsurf": splashsurf, "tangential": tangential,
-           "components": components, "hash_scale": hash_scale, "vertex_order": vertex_order}
+           "components": components, "hash_scale": hash_scale, "vertex_order": vertex_order,
+           "compute_pass2": compute_pass2}
 # the reports that take --frames (SPH frames of particle radius --particle-radius)
 FRAME_REPORTS = ("splashsurf", "hash_scale")
 

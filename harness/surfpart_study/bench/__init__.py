@@ -16,4 +16,6 @@ Reports (one module each):
               fixed sizes beside the auto sizes
   vertex_order  the point passes in seeded, Morton and shuffled-Morton storage order
               ([surface] vertex_order), with the re-sort's own cost
+  compute_pass2  pass 2 by a compute scatter (atomicAdd; a prototype) against the
+              scatter and gather passes: time and error of the sums
 """
