@@ -21,7 +21,8 @@ import ctypes as C_
 
 import numpy as np
 
-from surfpart import _lib
+from surfpart import _lib, sizing
+from surfpart.camera_framing import bounding_sphere
 from surfpart.neighbours import Neighbours
 from . import common as C
 from .common import markdown_table, time_interleaved
@@ -65,19 +66,33 @@ def sum_errors(got, ref):
     return out
 
 
-def measure_count(ctx, atoms, n, reps, settle, log=print):
+def size_sets(atoms, n):
+    """{name: (Neighbours keywords, (centre, radius) of the bounds)}: the
+    library's defaults on a 512 image (the thesis' h' of 3.7.3), and the
+    pipeline's auto sizes for n particles (N-SIZE-2: surfpart.sizing)."""
+    centre, bound = bounding_sphere(atoms, C.RADIUS + 1.0)
+    area = sizing.surface_area(atoms, C.RADIUS)
+    a = sizing.auto_sizes(area, n, bound)
+    return {"default": ({"resolution": RESOLUTION}, (centre, bound)),
+            "auto": ({"resolution": a.resolution, "radius": a.repulsion_radius, "strength": a.strength},
+                     (centre, bound))}
+
+
+def measure_count(ctx, atoms, n, reps, settle, sizes="default", log=print):
     s, h = C.settled(ctx, atoms, count=n, steps=settle, timing=True)
     objs = [h, s]
+    kw, bounds = size_sets(atoms, n)[sizes]
+    res = kw["resolution"]
     try:
-        nbs = {"scatter fp16 (faithful)": Neighbours(s, resolution=RESOLUTION, search="scatter"),
-               "scatter fp32": Neighbours(s, resolution=RESOLUTION, search="scatter", accumulate="fp32"),
-               "gather": Neighbours(s, resolution=RESOLUTION, search="gather")}
+        nbs = {"scatter fp16 (faithful)": Neighbours(s, search="scatter", **kw),
+               "scatter fp32": Neighbours(s, search="scatter", accumulate="fp32", **kw),
+               "gather": Neighbours(s, search="gather", **kw)}
         objs += list(nbs.values())
         for nb in nbs.values():
-            nb.set_bounds_from_atoms(atoms, margin=4.0)
+            nb.set_bounds(*bounds)
             nb.step()
         ref = nbs["scatter fp32"]
-        target = ctx.texture(RESOLUTION, RESOLUTION, "rgba32f")
+        target = ctx.texture(res, res, "rgba32f")
         objs.append(target)
         cs = {"compute, float atomics": Pass2Compute(ref), "compute, fixed point": Pass2Compute(ref, True)}
         objs += list(cs.values())
@@ -94,12 +109,14 @@ def measure_count(ctx, atoms, n, reps, settle, log=print):
         for k, nb in nbs.items():
             s1, s0 = nb.stats(), before[k]
             m = max(s1["steps"] - s0["steps"], 1)
-            rows.append({"particles": n, "pass2": k, "pass2_ms": (s1["pass2_ms"] - s0["pass2_ms"]) / m,
+            rows.append({"particles": n, "sizes": sizes, "resolution": res, "radius": nb.desc["radius"],
+                         "pass2": k, "pass2_ms": (s1["pass2_ms"] - s0["pass2_ms"]) / m,
                          "integrate_ms": (s1["integrate_ms"] - s0["integrate_ms"]) / m})
         for k, smp in samples.items():
             ms = [x["ms"] for x in smp]
             st = np.median(np.array([x["stage_ms"] for x in smp]), axis=0)
-            rows.append({"particles": n, "pass2": k, "pass2_ms": float(np.median(ms)),
+            rows.append({**{x: rows[0][x] for x in ("particles", "sizes", "resolution", "radius")},
+                         "pass2": k, "pass2_ms": float(np.median(ms)),
                          "integrate_ms": rows[1]["integrate_ms"],
                          "clear_ms": float(st[0]), "scatter_ms": float(st[1]), "resolve_ms": float(st[2])})
         base = rows[0]["pass2_ms"]
@@ -125,7 +142,7 @@ def measure_count(ctx, atoms, n, reps, settle, log=print):
                 continue
             c = cs[r["pass2"]]
             info_r = c.run(target)
-            got = target.read().reshape(RESOLUTION, RESOLUTION, 4)
+            got = target.read().reshape(res, res, 4)
             r.update({f"{k}_vs_fp32": v for k, v in sum_errors(got, acc32["accum"]).items()})
             if same_image:
                 r.update({f"{k}_vs_fp16": v for k, v in sum_errors(got, acc16["accum"]).items()})
@@ -134,7 +151,7 @@ def measure_count(ctx, atoms, n, reps, settle, log=print):
         e16 = sum_errors(acc16["accum"], acc32["accum"]) if same_image else {}
         rows[0].update({f"{k}_vs_fp32": v for k, v in e16.items()})
         for r in rows:
-            log(f"{n} particles, {r['pass2']}: pass 2 {r['pass2_ms']:.1f} ms (x{r['x_scatter_fp16']:.2f} of the "
+            log(f"{n} particles, {sizes} sizes, {r['pass2']}: pass 2 {r['pass2_ms']:.1f} ms (x{r['x_scatter_fp16']:.2f} of the "
                 f"faithful scatter; with Eq 47 x{r['with_eq47_x_gather']:.2f} of the gather)"
                 + (f", force max rel err {r['force_max_rel_vs_fp32']:.2e}, density {r['density_max_rel_vs_fp32']:.2e}"
                    if "force_max_rel_vs_fp32" in r else ""), flush=True)
@@ -145,13 +162,14 @@ def measure_count(ctx, atoms, n, reps, settle, log=print):
 
 
 def report_lines(rows):
-    keys = ["particles", "pass2", "pass2_ms", "x_scatter_fp16", "with_eq47_ms", "with_eq47_x_gather", "clear_ms",
+    keys = ["particles", "sizes", "resolution", "radius", "pass2", "pass2_ms", "x_scatter_fp16", "with_eq47_ms", "with_eq47_x_gather", "clear_ms",
             "scatter_ms", "resolve_ms", "force_max_rel_vs_fp32", "force_rms_rel_vs_fp32", "density_max_rel_vs_fp32",
             "density_rms_rel_vs_fp32", "force_max_rel_vs_fp16", "density_max_rel_vs_fp16", "scale",
             "most_contributions", "max_contributors"]
     return ["## Pass 2 by compute against the scatter and gather passes", "",
             markdown_table(rows, keys), "",
-            f"Position image {RESOLUTION}x{RESOLUTION}, the library's default h' and c. pass2_ms: the scatter "
+            f"sizes: default (the library's h' and c on a {RESOLUTION}x{RESOLUTION} position image) or auto "
+            "(the pipeline's sizes for the particle count, N-SIZE-2; radius: h'). pass2_ms: the scatter "
             "sprites (fp16 blending: the faithful pass; fp32: the float sums), the gather pass (Eq 47 "
             "included), or the compute scatter's three fenced stages (clear, atomicAdd scatter, resolve into "
             "an RGBA32F image); with_eq47_ms adds the scatter path's read-back pass (Eq 47), so "
@@ -173,7 +191,8 @@ def run(out, backend=None, quick=False, repeats=None, log=print):
         if not ctx.info()["compute"]:
             raise SystemExit(f"bench compute_pass2: the context has no GL 4.3 compute ({ctx.info()['gl_version']})")
         for n in counts_for(quick):
-            rows += measure_count(ctx, x, n, reps, settle, log=log)
+            for sizes in ("auto", "default"):
+                rows += measure_count(ctx, x, n, reps, settle, sizes, log=log)
         L = C.header(ctx, "Pass 2 by compute (benchmark prototype)",
                      f"default rest atoms, method A, cell 1.5, hash 6067, {settle} settle steps; {reps} repeats, "
                      f"round-robin")
