@@ -67,21 +67,22 @@ def sum_errors(got, ref):
 
 
 def size_sets(atoms, n):
-    """{name: (Neighbours keywords, (centre, radius) of the bounds)}: the
+    """{name: (Neighbours keywords, (centre, radius) of the bounds, sprite
+    radius)}: the
     library's defaults on a 512 image (the thesis' h' of 3.7.3), and the
     pipeline's auto sizes for n particles (N-SIZE-2: surfpart.sizing)."""
     centre, bound = bounding_sphere(atoms, C.RADIUS + 1.0)
     area = sizing.surface_area(atoms, C.RADIUS)
     a = sizing.auto_sizes(area, n, bound)
-    return {"default": ({"resolution": RESOLUTION}, (centre, bound)),
+    return {"default": ({"resolution": RESOLUTION}, (centre, bound), C.SPRITE),
             "auto": ({"resolution": a.resolution, "radius": a.repulsion_radius, "strength": a.strength},
-                     (centre, bound))}
+                     (centre, bound), a.sprite_radius)}
 
 
 def measure_count(ctx, atoms, n, reps, settle, sizes="default", log=print):
     s, h = C.settled(ctx, atoms, count=n, steps=settle, timing=True)
     objs = [h, s]
-    kw, bounds = size_sets(atoms, n)[sizes]
+    kw, bounds, _ = size_sets(atoms, n)[sizes]
     res = kw["resolution"]
     try:
         nbs = {"scatter fp16 (faithful)": Neighbours(s, search="scatter", **kw),

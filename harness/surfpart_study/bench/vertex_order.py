@@ -19,6 +19,7 @@ from surfpart import vertex_order as vo
 from surfpart.neighbours import Neighbours
 from surfpart.params import param
 from . import common as C
+from .compute_pass2 import size_sets
 from .common import markdown_table, time_interleaved
 
 ORDERS = ("seeded", "morton", "morton_shuffled")
@@ -28,9 +29,14 @@ def counts_for(quick):
     return (4096, 16384) if quick else (16384, 65536, 262144)
 
 
-def measure_count(ctx, atoms, n, reps, settle, resolution=512, log=print):
-    """The rows of one particle count: one per order."""
-    cam = C.camera_for(atoms)
+def measure_count(ctx, atoms, n, reps, settle, sizes="default", log=print):
+    """The rows of one particle count: one per order. sizes: "default"
+    (the library's h' on a 512 image, the sprite radius 0.35) or "auto"
+    (the pipeline's sizes for n particles, N-SIZE-2: h', image, sprite)."""
+    kw, bounds, sprite = size_sets(atoms, n)[sizes]
+    cam = C.camera_for(atoms, sprite_radius=sprite)
+    # the same view from the other side: whether the order's depth along the view matters
+    back = C.camera_for(atoms, sprite_radius=sprite, view=(0.0, 0.0, -1.0))
     lo, hi = atoms.min(axis=0) - C.RADIUS, atoms.max(axis=0) + C.RADIUS
     objs, nbs, fns = [], {}, {}
     try:
@@ -40,13 +46,14 @@ def measure_count(ctx, atoms, n, reps, settle, resolution=512, log=print):
             if order != "seeded":
                 vo.set_vertex_order(s, order, bounds=(lo, hi))
                 vo.reorder(s)
-            nb = Neighbours(s, resolution=resolution, search="scatter")
-            nb.set_bounds_from_atoms(atoms, margin=4.0)
+            nb = Neighbours(s, search="scatter", **kw)
+            nb.set_bounds(*bounds)
             t8 = ctx.texture(512, 512, "rgba8")
             objs += [nb, t8]
             nbs[order] = nb
             fns[f"{order}|step"] = nb.step
             fns[f"{order}|render"] = (lambda s=s, t=t8: s.render_into(cam, t))
+            fns[f"{order}|render_back"] = (lambda s=s, t=t8: s.render_into(back, t))
             if order != "seeded":
                 fns[f"{order}|resort"] = (lambda s=s: vo.reorder(s))
         before = {k: nb.stats() for k, nb in nbs.items()}
@@ -56,9 +63,9 @@ def measure_count(ctx, atoms, n, reps, settle, resolution=512, log=print):
         for order, nb in nbs.items():
             s1, s0 = nb.stats(), before[order]
             m = max(s1["steps"] - s0["steps"], 1)
-            st, rd = timed[f"{order}|step"], timed[f"{order}|render"]
+            st, rd, bk = timed[f"{order}|step"], timed[f"{order}|render"], timed[f"{order}|render_back"]
             rs = timed.get(f"{order}|resort")
-            rows.append({"particles": n, "order": order,
+            rows.append({"particles": n, "sizes": sizes, "order": order, "render_back_ms": bk.median,
                          "pass1_ms": (s1["pass1_ms"] - s0["pass1_ms"]) / m,
                          "pass2_ms": (s1["pass2_ms"] - s0["pass2_ms"]) / m,
                          "step_ms": st.median, "render_ms": rd.median, "render_q1": rd.q1, "render_q3": rd.q3,
@@ -66,11 +73,11 @@ def measure_count(ctx, atoms, n, reps, settle, resolution=512, log=print):
                          "resort_per_step_ms": (rs.median / every) if rs else 0.0, "reorder_every": every})
         base = rows[0]
         for r in rows:
-            for k in ("pass1_ms", "pass2_ms", "render_ms"):
+            for k in ("pass1_ms", "pass2_ms", "render_ms", "render_back_ms"):
                 r[f"{k[:-3]}_x_seeded"] = r[k] / base[k] if base[k] > 0 else ""
             log(f"{n} particles, {r['order']}: pass 1 {r['pass1_ms']:.1f} ms (x{r['pass1_x_seeded']:.2f}), "
                 f"pass 2 {r['pass2_ms']:.1f} (x{r['pass2_x_seeded']:.2f}), render {r['render_ms']:.1f} "
-                f"(x{r['render_x_seeded']:.2f}), re-sort {r['resort_ms']:.1f} ms", flush=True)
+                f"(x{r['render_x_seeded']:.2f}; from -z x{r['render_back_x_seeded']:.2f}), re-sort {r['resort_ms']:.1f} ms", flush=True)
         return rows
     finally:
         for o in reversed(objs):
@@ -78,13 +85,13 @@ def measure_count(ctx, atoms, n, reps, settle, resolution=512, log=print):
 
 
 def report_lines(rows):
-    keys = ["particles", "order", "pass1_ms", "pass1_x_seeded", "pass2_ms", "pass2_x_seeded", "render_ms",
-            "render_x_seeded", "step_ms", "resort_ms", "resort_per_step_ms"]
+    keys = ["particles", "sizes", "order", "pass1_ms", "pass1_x_seeded", "pass2_ms", "pass2_x_seeded", "render_ms",
+            "render_x_seeded", "render_back_ms", "render_back_x_seeded", "step_ms", "resort_ms", "resort_per_step_ms"]
     L = ["## Vertex order of the point passes (the option, re-sorted by sp_surface_reorder)", "",
          markdown_table(rows, keys), "",
          "pass1_ms, pass2_ms: the neighbour search's fenced per-pass timers (pass 1 by points; the faithful "
          "scatter pass 2: blended sprites); step_ms the whole neighbour step (passes 1-2, Eq 47); render_ms "
-         "the sprite render into RGBA8 512x512; *_x_seeded the ratio to the seeded order in the same run; "
+         "the sprite render into RGBA8 512x512 (render_back_ms: the same view from -z); *_x_seeded the ratio to the seeded order in the same run; "
          "resort_ms one re-sort (readback of four RGBA32F state textures, 30-bit Morton codes, stable radix "
          "sort, permutation, upload), resort_per_step_ms that over the default reorder_every. All samples "
          "round-robin (one of each per round).", ""]
@@ -99,7 +106,8 @@ def run(out, backend=None, quick=False, repeats=None, log=print):
     rows = []
     with C.open_context(backend) as ctx:
         for n in counts_for(quick):
-            rows += measure_count(ctx, x, n, reps, settle, log=log)
+            for sizes in ("auto", "default"):
+                rows += measure_count(ctx, x, n, reps, settle, sizes, log=log)
         L = C.header(ctx, "Vertex order of the point passes",
                      f"default rest atoms, method A, cell 1.5, hash 6067, {settle} settle steps; "
                      f"{reps} repeats, round-robin")
