@@ -1,7 +1,7 @@
 // pass2_scatter.comp - a benchmark prototype, not a pipeline option: pass 2
 // of the image-space search (3.6.4, Figure 21 step 2, Figure 20) by compute,
-// outside the Shader Model 3.0 profile (a compute stage, storage-buffer
-// atomics, integer arithmetic; docs/COMPUTE.md "Pass 2 by compute"). Each
+// outside the Shader Model 3.0 profile: a compute stage, storage-buffer
+// atomics, integer arithmetic (docs/COMPUTE.md "Pass 2 by compute"). Each
 // base particle walks the pixels of its disc (the pass-2 sprite's: radius
 // h' pixels_per_unit + SP_DISC_MARGIN around its snapped window position)
 // and adds Eq 46's force -c grad W_spiky(p_j - p_i, h') and Eq 45's density
