@@ -906,7 +906,9 @@ typedef struct sp_vertex_order_stats {
 
 SP_API void sp_vertex_order_desc_defaults(sp_vertex_order_desc *d);
 /* Sets the order (NULL: seeded, off); the next re-sort comes reorder_every
- * steps after this call. Changes no particle now (sp_surface_reorder does). */
+ * steps after the last one, or after this call where it changes order or
+ * reorder_every (new bounds alone keep the schedule). Changes no particle
+ * now (sp_surface_reorder does). */
 SP_API sp_result sp_surface_set_vertex_order(sp_surface *s, const sp_vertex_order_desc *desc);
 SP_API sp_result sp_surface_get_vertex_order(sp_surface *s, sp_vertex_order_desc *desc,
                                              sp_vertex_order_stats *stats);

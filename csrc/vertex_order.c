@@ -114,8 +114,9 @@ sp_result sp_surface_set_vertex_order(sp_surface *s, const sp_vertex_order_desc 
     SP_TRY(sp__validate(&d));
     struct sp__vertex_order *v = NULL;
     SP_TRY(sp__vo_get(s, &v));
+    /* new bounds alone (atoms that move) keep the schedule */
+    if (d.order != v->desc.order || d.reorder_every != v->desc.reorder_every) v->steps = 0;
     v->desc = d;
-    v->steps = 0;
     return SP_OK;
 }
 

@@ -127,9 +127,7 @@ class Pipeline(_lib.Releasable):
 
         # -- the particles' storage order (csrc/vertex_order.c; docs/COMPUTE.md, "Vertex order")
         self.vertex_order = sp["vertex_order"]
-        if self.vertex_order != "seeded":
-            vertex_order.set_vertex_order(self.surface, self.vertex_order, reorder_every=sp["reorder_every"],
-                                          bounds=self._morton_bounds(), seed=self.seed)
+        vertex_order.for_scene(self.surface, sp, self.atom_positions, self.seed)
 
         # -- sizes: the "auto" ones from the surface's area (surfpart.sizing)
         self.sizes = None
@@ -238,14 +236,6 @@ class Pipeline(_lib.Releasable):
             if r["radius"] == 0.0 and "sprite_radius" in keys:
                 keys.add("radius")      # follows an auto sprite radius (scene.repulsion_radius)
         return keys
-
-    def _morton_bounds(self):
-        """The Morton grid's box of the vertex order: the atoms' bounding
-        box grown by the surface radius h (every particle on F = T lies
-        within h of an atom)."""
-        h = float(self.scene.surface["radius"])
-        p = self.atom_positions.astype(np.float64)
-        return p.min(axis=0) - h, p.max(axis=0) + h
 
     def _bounds(self):
         """The sphere of pass 1 (3.6.4): the atoms' bounding sphere grown by
@@ -386,10 +376,8 @@ class Pipeline(_lib.Releasable):
         self._upload_ms = _now() - t
         if self.neighbours is not None:
             self.neighbours.set_bounds(*self._bounds())
-        if self.vertex_order != "seeded" and self.atoms_dynamic:   # the grid follows the atoms
-            vertex_order.set_vertex_order(self.surface, self.vertex_order,
-                                          reorder_every=self.scene.surface["reorder_every"],
-                                          bounds=self._morton_bounds(), seed=self.seed)
+        if self.atoms_dynamic:     # the vertex order's grid follows the atoms
+            vertex_order.for_scene(self.surface, self.scene.surface, self.atom_positions, self.seed)
         return True
 
     def _move_atoms(self, n_steps):
@@ -566,7 +554,7 @@ class Pipeline(_lib.Releasable):
         tot["hash"] = dict(self.hash_stats)
         tot["variant"] = self.scene.variant
         tot["sm3_profile_departures"] = sm3_departures(self.scene)   # docs/SM3_PROFILE.md
-        tot["vertex_order"] = self.vertex_order_report()
+        tot["vertex_order"] = vertex_order.report(self.surface)
         tot["settle"] = self.settle_record
         tot["first_frame"] = self.first_frame_profile()
         tot["sizes"] = self.size_report()
@@ -610,16 +598,6 @@ class Pipeline(_lib.Releasable):
         if self.sizes is not None:
             out["rule"] = self.sizes.to_dict()
             out["updates"] = list(self.size_updates)
-        return out
-
-    def vertex_order_report(self):
-        """The storage order in use (an option inside the Shader Model 3.0
-        profile) and its re-sorts so far (for stats.json)."""
-        desc, st = vertex_order.get_vertex_order(self.surface)
-        out = {"order": self.vertex_order, "sm3_profile": "inside (a CPU re-sort of float textures)"}
-        if self.vertex_order != "seeded":
-            out.update(reorder_every=desc["reorder_every"], batch=desc["batch"], bounds_min=desc["bounds_min"],
-                       bounds_max=desc["bounds_max"], **st)
         return out
 
     def quality(self, want=("coverage", "evenness", "residual")):

@@ -19,7 +19,8 @@ import numpy as np
 from . import _lib
 from .errors import InvalidArgumentError
 
-__all__ = ["ORDERS", "set_vertex_order", "get_vertex_order", "reorder", "particle_ids"]
+__all__ = ["ORDERS", "set_vertex_order", "get_vertex_order", "reorder", "particle_ids", "scene_bounds",
+           "for_scene", "report"]
 
 ORDERS = ("seeded", "morton", "morton_shuffled")
 
@@ -65,3 +66,30 @@ def particle_ids(surface):
     ids = np.empty(surface.count, np.int32)
     _lib.call("sp_surface_particle_ids", surface.handle, ids.ctypes.data_as(_lib.c_int32_p))
     return ids
+
+
+def scene_bounds(atom_positions, radius):
+    """The Morton grid's box for a scene: the atoms' bounding box grown by
+    the surface radius h (a particle on F = T lies within h of an atom)."""
+    p = np.asarray(atom_positions, np.float64).reshape(-1, 3)
+    return p.min(axis=0) - radius, p.max(axis=0) + radius
+
+
+def for_scene(surface, section, atom_positions, seed):
+    """Sets the order of a scene's [surface] section (vertex_order,
+    reorder_every) over the atoms' box; nothing in seeded order."""
+    if section["vertex_order"] == "seeded":
+        return
+    set_vertex_order(surface, section["vertex_order"], reorder_every=section["reorder_every"],
+                     bounds=scene_bounds(atom_positions, float(section["radius"])), seed=seed)
+
+
+def report(surface):
+    """The order in use (an option inside the Shader Model 3.0 profile) and
+    its re-sorts so far, for stats.json."""
+    desc, st = get_vertex_order(surface)
+    out = {"order": desc["order"], "sm3_profile": "inside (a CPU re-sort of float textures)"}
+    if desc["order"] != "seeded":
+        out.update(reorder_every=desc["reorder_every"], batch=desc["batch"], bounds_min=desc["bounds_min"],
+                   bounds_max=desc["bounds_max"], **st)
+    return out

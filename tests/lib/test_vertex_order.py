@@ -156,3 +156,17 @@ def test_scene_keys_refused_and_reported(ctx, tmp_path):
     assert vr["order"] == "morton" and vr["reorders"] == 2 and vr["reorder_every"] == 2
     assert np.array_equal(np.sort(st["particle_ids"]), np.arange(512))
     assert sc.to_dict()["sm3_profile_departures"] == []          # inside the profile
+
+
+def test_new_bounds_keep_the_schedule(ctx):
+    """Moving atoms set new bounds every frame: the re-sorts still come every N steps."""
+    s, h, atoms = _surface(ctx, steps=0, count=256)
+    try:
+        for k in range(6):
+            lo, hi = atoms.min(axis=0) - 3.0 - k, atoms.max(axis=0) + 3.0 + k
+            vo.set_vertex_order(s, "morton", reorder_every=3, bounds=(lo, hi))
+            s.step(1)
+        assert vo.get_vertex_order(s)[1]["reorders"] == 2
+    finally:
+        s.release()
+        h.release()
