@@ -12,14 +12,21 @@ textures, the sort, the upload). Pass 1 and pass 2 alone come from the
 neighbour search's fenced per-pass timers over the same steps. The
 particles do not move between the samples, so each order is measured as
 stored.
+
+Then the whole pipeline (the default scene at the auto sizes, the faithful
+scatter pass 2, dispersion on), one Pipeline per order, frames interleaved:
+the particles move, so each re-sort (every reorder_every steps) restores an
+order that the motion wears down, and its cost lands in the frame.
 """
 import numpy as np
 
 from surfpart import vertex_order as vo
 from surfpart.neighbours import Neighbours
 from surfpart.params import param
+from surfpart.pipeline import Pipeline
 from . import common as C
 from .compute_pass2 import size_sets
+from .pipeline import AUTO_SIZES, default_scene, search_quality
 from .common import markdown_table, time_interleaved
 
 ORDERS = ("seeded", "morton", "morton_shuffled")
@@ -84,6 +91,57 @@ def measure_count(ctx, atoms, n, reps, settle, sizes="default", log=print):
             o.release()
 
 
+def pipeline_rows(ctx, n, reps, settle, reorder_every=None, log=print):
+    """The pipeline in each order, frames interleaved: per frame (medians)
+    pass 1, pass 2, the render, the re-sorts and all passes; the density cv
+    and recall of the search at the end (the orders' trajectories part at
+    the first re-sort: one run each)."""
+    base = default_scene(**{"surface.particle_count": n, "scene.settle_steps": settle})
+    pipes = {}
+    try:
+        for order in ORDERS:
+            pipes[order] = Pipeline(ctx, base.with_overrides({**AUTO_SIZES, "effects.repulsion.enabled": True,
+                                                              "effects.repulsion.search": "scatter",
+                                                              "effects.dispersion": True,
+                                                              "surface.vertex_order": order,
+                                                              **({"surface.reorder_every": reorder_every}
+                                                                 if reorder_every else {})}))
+            pipes[order].settle()
+        for _ in range(2):
+            for p in pipes.values():
+                p.frame()
+        before = {k: p.neighbours.stats() for k, p in pipes.items()}
+        recs = {k: [] for k in pipes}
+        for _ in range(reps):
+            for k, p in pipes.items():
+                recs[k].append(p.frame()[1])
+        rows = []
+        for order, p in pipes.items():
+            s1, s0 = p.neighbours.stats(), before[order]
+            m = max(s1["steps"] - s0["steps"], 1)
+            ms = lambda key: float(np.median([r["ms"][key] for r in recs[order]]))
+            total = float(np.median([sum(v for k, v in r["ms"].items() if k not in ("frame_total", "atoms_cpu",
+                                                                                    "hash_build_and_upload",
+                                                                                    "sizes"))
+                                     for r in recs[order]]))
+            recall, cv, _, _ = search_quality(p.neighbours, p.surface)
+            rows.append({"particles": n, "order": order, "pass1_ms": (s1["pass1_ms"] - s0["pass1_ms"]) / m,
+                         "pass2_ms": (s1["pass2_ms"] - s0["pass2_ms"]) / m, "render_ms": ms("render"),
+                         "constraint_ms": ms("constraint"),
+                         "vertex_order_ms": float(np.mean([r["ms"]["vertex_order"] for r in recs[order]])),
+                         "passes_ms": total, "reorders": vo.get_vertex_order(p.surface)[1]["reorders"],
+                         "steps_per_frame": p.scene.steps_per_frame, "recall": recall, "density_cv": cv})
+        for r in rows:
+            r["passes_x_seeded"] = r["passes_ms"] / rows[0]["passes_ms"]
+            log(f"{n} particles, pipeline, {r['order']}: passes {r['passes_ms']:.1f} ms (x{r['passes_x_seeded']:.2f}; "
+                f"pass 1 {r['pass1_ms']:.1f}, pass 2 {r['pass2_ms']:.1f}, render {r['render_ms']:.1f}, re-sorts "
+                f"{r['vertex_order_ms']:.1f}), recall {r['recall']:.3f}, density cv {r['density_cv']:.3f}", flush=True)
+        return rows
+    finally:
+        for p in pipes.values():
+            p.release()
+
+
 def report_lines(rows):
     keys = ["particles", "sizes", "order", "pass1_ms", "pass1_x_seeded", "pass2_ms", "pass2_x_seeded", "render_ms",
             "render_x_seeded", "render_back_ms", "render_back_x_seeded", "step_ms", "resort_ms", "resort_per_step_ms"]
@@ -98,21 +156,38 @@ def report_lines(rows):
     return L
 
 
+def pipeline_lines(rows):
+    keys = ["particles", "order", "passes_ms", "passes_x_seeded", "pass1_ms", "pass2_ms", "render_ms",
+            "constraint_ms", "vertex_order_ms", "reorders", "steps_per_frame", "recall", "density_cv"]
+    return ["## The pipeline in each order (default scene, auto sizes, scatter pass 2, dispersion)", "",
+            markdown_table(rows, keys), "",
+            "Frames interleaved, one Pipeline per order (a re-sort every reorder_every steps, the default; "
+            "--quick: 4). "
+            "passes_ms: the median frame's GPU stages (constraint, search, Eq 47, dispersion, the re-sorts, the "
+            "render); vertex_order_ms the re-sorts' mean per frame; reorders the re-sorts since the start. "
+            "recall and density_cv of the search at the end (one run each: the trajectories part at the "
+            "first re-sort).", ""]
+
+
 def run(out, backend=None, quick=False, repeats=None, log=print):
     out = C.out_dir(out)
     reps = C.repeats_for(quick, repeats, full=7, fast=3)
     settle = 40 if quick else 100
     x = C.rest_atoms()
-    rows = []
+    rows, pipe_rows = [], []
     with C.open_context(backend) as ctx:
         for n in counts_for(quick):
             for sizes in ("auto", "default"):
                 rows += measure_count(ctx, x, n, reps, settle, sizes, log=log)
+        for n in counts_for(quick):
+            # quick: a re-sort every 4 steps, so the few steps see some
+            pipe_rows += pipeline_rows(ctx, n, reps, 10 if quick else 60, 4 if quick else None, log=log)
         L = C.header(ctx, "Vertex order of the point passes",
                      f"default rest atoms, method A, cell 1.5, hash 6067, {settle} settle steps; "
                      f"{reps} repeats, round-robin")
     C.write_csv(out / "vertex_order.csv", rows)
-    L += report_lines(rows) + [C.load_line(), ""]
+    C.write_csv(out / "vertex_order_pipeline.csv", pipe_rows)
+    L += report_lines(rows) + pipeline_lines(pipe_rows) + [C.load_line(), ""]
     (out / "report.md").write_text("\n".join(L))
     log(f"wrote {out}/report.md")
     return 0
