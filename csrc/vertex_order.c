@@ -279,6 +279,8 @@ sp_result sp_surface_reorder(sp_surface *s, int32_t *permutation)
         return SP_OK;
     }
     SP_TRY(sp__bind(s->ctx));
+    /* the passes still queued (the constraint step just issued) are theirs, not the re-sort's */
+    if (s->desc.timing) s->ctx->gl.Finish();
     double t0 = sp__now_ms();
     size_t floats = (size_t)s->width * s->height * 4u;
     SP_TRY(sp__vo_buffers(v, n, floats));

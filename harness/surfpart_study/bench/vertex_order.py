@@ -125,11 +125,13 @@ def pipeline_rows(ctx, n, reps, settle, reorder_every=None, log=print):
                                                                                     "sizes"))
                                      for r in recs[order]]))
             recall, cv, _, _ = search_quality(p.neighbours, p.surface)
+            vst = vo.get_vertex_order(p.surface)[1]
             rows.append({"particles": n, "order": order, "pass1_ms": (s1["pass1_ms"] - s0["pass1_ms"]) / m,
                          "pass2_ms": (s1["pass2_ms"] - s0["pass2_ms"]) / m, "render_ms": ms("render"),
                          "constraint_ms": ms("constraint"),
                          "vertex_order_ms": float(np.mean([r["ms"]["vertex_order"] for r in recs[order]])),
-                         "passes_ms": total, "reorders": vo.get_vertex_order(p.surface)[1]["reorders"],
+                         "passes_ms": total, "reorders": vst["reorders"],
+                         "resort_each_ms": vst["reorder_ms"] / vst["reorders"] if vst["reorders"] else 0.0,
                          "steps_per_frame": p.scene.steps_per_frame, "recall": recall, "density_cv": cv})
         for r in rows:
             r["passes_x_seeded"] = r["passes_ms"] / rows[0]["passes_ms"]
@@ -158,13 +160,15 @@ def report_lines(rows):
 
 def pipeline_lines(rows):
     keys = ["particles", "order", "passes_ms", "passes_x_seeded", "pass1_ms", "pass2_ms", "render_ms",
-            "constraint_ms", "vertex_order_ms", "reorders", "steps_per_frame", "recall", "density_cv"]
+            "constraint_ms", "vertex_order_ms", "reorders", "resort_each_ms", "steps_per_frame", "recall",
+            "density_cv"]
     return ["## The pipeline in each order (default scene, auto sizes, scatter pass 2, dispersion)", "",
             markdown_table(rows, keys), "",
             "Frames interleaved, one Pipeline per order (a re-sort every reorder_every steps, the default; "
             "--quick: 4). "
             "passes_ms: the median frame's GPU stages (constraint, search, Eq 47, dispersion, the re-sorts, the "
-            "render); vertex_order_ms the re-sorts' mean per frame; reorders the re-sorts since the start. "
+            "render); vertex_order_ms the re-sorts' mean per frame; reorders the re-sorts since the start, "
+            "resort_each_ms their mean (settle included). "
             "recall and density_cv of the search at the end (one run each: the trajectories part at the "
             "first re-sort).", ""]
 
