@@ -285,6 +285,48 @@ class ProbeDesc(C.Structure):
     ]
 
 
+class VertexOrderDesc(C.Structure):
+    """sp_vertex_order_desc (csrc/vertex_order.c): field order as in surfpart.h."""
+    _fields_ = [
+        ("order", C.c_int),
+        ("reorder_every", C.c_int),
+        ("batch", C.c_int),
+        ("bounds_min", C.c_float * 3),
+        ("bounds_max", C.c_float * 3),
+        ("seed", C.c_uint32),
+    ]
+
+
+class VertexOrderStats(C.Structure):
+    _fields_ = [
+        ("reorders", C.c_int64),
+        ("reorder_ms", C.c_double),
+        ("moved", C.c_int64),
+    ]
+
+
+class Pass2BenchDesc(C.Structure):
+    """sp_pass2_bench_desc (csrc/pass2_bench.c, a benchmark prototype)."""
+    _fields_ = [
+        ("fixed_point", C.c_int),
+        ("count_contributions", C.c_int),
+        ("max_contributors", C.c_int),
+    ]
+
+
+class Pass2BenchInfo(C.Structure):
+    _fields_ = [
+        ("float_atomics_available", C.c_int),
+        ("float_atomics", C.c_int),
+        ("scale", C.c_double),
+        ("max_term", C.c_double),
+        ("max_contributors", C.c_int),
+        ("most_contributions", C.c_int),
+        ("ms", C.c_double),
+        ("stage_ms", C.c_double * 3),
+    ]
+
+
 class ParamInfo(C.Structure):
     _fields_ = [
         ("desc", C.c_char_p),
@@ -414,6 +456,12 @@ _SIGNATURES = {
     "sp_probe_desc_defaults": (None, [C.POINTER(ProbeDesc), C.c_int]),
     "sp_surface_set_probe": (_R, [_P, C.POINTER(ProbeDesc)]),
     "sp_surface_get_probe": (_R, [_P, C.POINTER(ProbeDesc)]),
+    # the particles' storage order
+    "sp_vertex_order_desc_defaults": (None, [C.POINTER(VertexOrderDesc)]),
+    "sp_surface_set_vertex_order": (_R, [_P, C.POINTER(VertexOrderDesc)]),
+    "sp_surface_get_vertex_order": (_R, [_P, C.POINTER(VertexOrderDesc), C.POINTER(VertexOrderStats)]),
+    "sp_surface_reorder": (_R, [_P, c_int32_p]),
+    "sp_surface_particle_ids": (_R, [_P, c_int32_p]),
     # neighbours and dispersion
     "sp_neighbours_desc_defaults": (None, [C.POINTER(NeighboursDesc)]),
     "sp_neighbours_create": (_R, [_P, C.POINTER(NeighboursDesc), C.POINTER(_P)]),
@@ -425,6 +473,10 @@ _SIGNATURES = {
     "sp_neighbours_read": (_R, [_P, c_float_p, c_float_p, c_float_p]),
     "sp_neighbours_get_stats": (_R, [_P, C.POINTER(NeighboursStats)]),
     "sp_neighbours_set_sizes": (_R, [_P, C.c_float, C.c_int, C.c_float]),
+    # benchmark prototype: pass 2 by compute (csrc/pass2_bench.c)
+    "sp_pass2_bench_create": (_R, [_P, C.POINTER(Pass2BenchDesc), C.POINTER(_P)]),
+    "sp_pass2_bench_run": (_R, [_P, _P, C.POINTER(Pass2BenchInfo)]),
+    "sp_pass2_bench_destroy": (None, [_P]),
     # iso-surface ray cast
     "sp_raycaster_create": (_R, [_P, C.POINTER(_P)]),
     "sp_raycaster_destroy": (None, [_P]),

@@ -34,7 +34,7 @@ import time
 
 import numpy as np
 
-from . import _lib, approx, params, probes, quality, seeding, sequence, sizing
+from . import _lib, approx, params, probes, quality, seeding, sequence, sizing, vertex_order
 from .camera_framing import bounding_sphere, frame_camera
 from .errors import InvalidArgumentError
 from .neighbours import Neighbours
@@ -130,6 +130,10 @@ class Pipeline(_lib.Releasable):
         if "monopole" in fx:   # the Adaptive Monopole Approximation (3.8.4), hash method B
             approx.enable_cells(self.hash)
             approx.set_approx(self.surface, "ama")
+
+        # -- the particles' storage order (csrc/vertex_order.c; docs/COMPUTE.md, "Vertex order")
+        self.vertex_order = sp["vertex_order"]
+        vertex_order.for_scene(self.surface, sp, self.atom_positions, self.seed)
 
         # -- sizes: the "auto" ones from the surface's area (surfpart.sizing)
         self.sizes = None
@@ -379,6 +383,8 @@ class Pipeline(_lib.Releasable):
         self._upload_ms = _now() - t
         if self.neighbours is not None:
             self.neighbours.set_bounds(*self._bounds())
+        if self.atoms_dynamic:     # the vertex order's grid follows the atoms
+            vertex_order.for_scene(self.surface, self.scene.surface, self.atom_positions, self.seed)
         return True
 
     def _move_atoms(self, n_steps):
@@ -427,7 +433,8 @@ class Pipeline(_lib.Releasable):
                 "constraint_ms": s["constraint_ms"],
                 "render_ms": s["render_ms"], "upload_ms": s["upload_ms"],
                 "search_ms": n.get("search_ms", 0.0), "integrate_ms": n.get("integrate_ms", 0.0),
-                "dispersion_ms": n.get("dispersion_ms", 0.0)}
+                "dispersion_ms": n.get("dispersion_ms", 0.0),
+                "reorder_ms": vertex_order.get_vertex_order(self.surface)[1]["reorder_ms"]}
 
     def step_particles(self, n, distribute=None):
         """n surface steps: repulsion (passes 1-2, Eq 47), constraint (Eq 36)
@@ -517,7 +524,8 @@ class Pipeline(_lib.Releasable):
                "ms": {"atoms_cpu": t1 - t0, "hash_build_and_upload": t_sizes - t1, "sizes": t2 - t_sizes,
                       "constraint": delta["constraint_ms"], "repulsion_search": delta["search_ms"],
                       "repulsion_integrate": delta["integrate_ms"],
-                      "dispersion": delta["dispersion_ms"], "render": delta["render_ms"],
+                      "dispersion": delta["dispersion_ms"], "vertex_order": delta["reorder_ms"],
+                      "render": delta["render_ms"],
                       "frame_total": t3 - t0}}
         if matched is not None:
             rec["atoms"] = {"count": len(self.atom_positions) - self.droplet_copies, "velocities_matched": matched,
@@ -557,6 +565,7 @@ class Pipeline(_lib.Releasable):
         tot["hash"] = dict(self.hash_stats)
         tot["variant"] = self.scene.variant
         tot["sm3_profile_departures"] = sm3_departures(self.scene)   # docs/SM3_PROFILE.md
+        tot["vertex_order"] = vertex_order.report(self.surface)
         tot["settle"] = self.settle_record
         tot["first_frame"] = self.first_frame_profile()
         tot["sizes"] = self.size_report()
@@ -615,6 +624,8 @@ class Pipeline(_lib.Releasable):
     def state(self):
         """Particle and atom arrays (a readback: for --dump and measures)."""
         st = self.surface.read()
+        if self.vertex_order != "seeded":   # the seeded index of each particle (the indices were re-sorted)
+            st["particle_ids"] = vertex_order.particle_ids(self.surface)
         st["atom_positions"] = self.atom_positions.copy()
         st["atom_velocities"] = self.atom_velocities.copy()
         return st

@@ -14,4 +14,8 @@ Reports (one module each):
   approx      AMA and multipole moments of 3.8 beside the exact method
   distribution  evenness, coverage and frame time at 4096-262144 particles, the thesis'
               fixed sizes beside the auto sizes
+  vertex_order  the point passes in seeded, Morton and shuffled-Morton storage order
+              ([surface] vertex_order), with the re-sort's own cost
+  compute_pass2  pass 2 by a compute scatter (atomicAdd; a prototype) against the
+              scatter and gather passes: time and error of the sums
 """

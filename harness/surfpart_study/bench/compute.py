@@ -118,74 +118,6 @@ def pass1_rows(ctx, make_surface, atoms, counts, reps, resolution=512, log=print
     return rows
 
 
-# ---------------------------------------------------------------- vertex order
-
-def morton_keys(p, bits=10):
-    """The Morton (Z-order) code of each position on a 2^bits grid over the
-    bounding box (float64 in, uint64 out)."""
-    lo, hi = p.min(axis=0), p.max(axis=0)
-    q = np.clip(((p - lo) / np.maximum(hi - lo, 1e-12) * ((1 << bits) - 1)).astype(np.uint64), 0, (1 << bits) - 1)
-    key = np.zeros(len(p), np.uint64)
-    for b in range(bits):
-        for axis in range(3):
-            key |= ((q[:, axis] >> np.uint64(b)) & np.uint64(1)) << np.uint64(3 * b + axis)
-    return key
-
-
-def orders(p, seed=0, batch=128):
-    """{name: permutation}: seeded (as stored), Morton, Morton with batches
-    of `batch` consecutive particles shuffled among themselves."""
-    m = np.argsort(morton_keys(p), kind="stable")
-    rng = np.random.default_rng(seed)
-    nb = (len(m) + batch - 1) // batch
-    perm = rng.permutation(nb)
-    shuffled = np.concatenate([m[b * batch:(b + 1) * batch] for b in perm])
-    return {"seeded": np.arange(len(p)), "morton": m, "morton, batches of 128 shuffled": shuffled}
-
-
-def vertex_order_rows(ctx, make_surface, atoms, camera, counts, reps, resolution=512, log=print):
-    """Pass 1 by points and the sprite render of the same particles in each
-    order (one surface per order, the state permuted once on the CPU),
-    timed interleaved."""
-    rows = []
-    for n in counts:
-        base, h = make_surface(n)
-        p = base.read(("position",))["position"]
-        objs = []
-        try:
-            fns = {}
-            for name, perm in orders(p.astype(np.float64)).items():
-                # the same particles in this order; one constraint step finds their normals
-                s, h2 = make_surface(n, steps=0)
-                s.write(p[perm])
-                s.step(1)
-                nb = Neighbours(s, resolution=resolution, search="gather")
-                nb.set_bounds_from_atoms(atoms, margin=4.0)
-                t = ctx.texture(512, 512, "rgba8")
-                objs += [nb, s, h2, t]
-                fns[f"{name}: pass 1 + gather"] = (lambda nb=nb: nb.step())
-                fns[f"{name}: sprite render"] = (lambda s=s, t=t: s.render_into(camera, t))
-            nbs = [o for o in objs if isinstance(o, Neighbours)]
-            before = [nb.stats() for nb in nbs]
-            timed = time_interleaved(ctx, fns, reps)
-            pass1 = {}
-            for nb, b in zip(nbs, before):
-                s1 = nb.stats()
-                pass1[len(pass1)] = (s1["pass1_ms"] - b["pass1_ms"]) / max(s1["steps"] - b["steps"], 1)
-            for i, (k, v) in enumerate(timed.items()):
-                order, what = k.split(": ")
-                rows.append({"particles": n, "order": order, "what": what, "ms": v.median, "q1": v.q1,
-                             "q3": v.q3, "pass1_ms": pass1[i // 2] if what.startswith("pass 1") else ""})
-            log(f"{n} particles, vertex order: " + ", ".join(f"{k} {v.median:.1f} ms" for k, v in timed.items()),
-                flush=True)
-        finally:
-            for o in reversed(objs):
-                o.release()
-            base.release()
-            h.release()
-    return rows
-
-
 # ---------------------------------------------------------------- the pipeline
 
 def pipeline_rows(ctx, base_scene, counts, reps, steps, sizes, quality, summarise, log=print, paths=PATHS):
@@ -268,7 +200,7 @@ def pipeline_report(rows, big=65536):
     return L
 
 
-def pipeline_section(ctx, out, base_scene, counts, reps, steps, sizes, quality, summarise, morton_counts=()):
+def pipeline_section(ctx, out, base_scene, counts, reps, steps, sizes, quality, summarise):
     """bench pipeline's hook: the rows above into compute_pipeline.csv and
     the report's lines."""
     rows = pipeline_rows(ctx, base_scene, counts, reps, steps, sizes, quality, summarise)
@@ -307,18 +239,8 @@ def constraint_report(surf, cam, target8, t):
             f"channel, SSIM {ssim:.4f} (the test's tolerance: <= 0.2 %, >= 0.99)", ""]
 
 
-def vertex_order_report(rows):
-    L = ["## Vertex order of the point passes (prototype: one state re-sorted once on the CPU)", "",
-         markdown_table(rows, ["particles", "order", "what", "ms", "q1", "q3", "pass1_ms"]), "",
-         "The same particles stored in seeded order (as seeding leaves them: random over the surface), in "
-         "Morton order of their positions (10 bits an axis over the bounding box), and in Morton order with "
-         "batches of 128 shuffled among themselves (Schuetz, Kerbl and Wimmer 2021); pass1_ms from the "
-         "neighbour search's fenced timer (pass 1 alone), ms the whole step or render, interleaved.", ""]
-    return L
-
-
 def run(out, backend=None, quick=False, repeats=None, counts=None, steps=None, log=print):
-    """Pass 1 alone, the vertex order and the constraint-side render rows,
+    """Pass 1 alone and the constraint-side render rows,
     standalone (bench pipeline and bench constraint call the parts)."""
     out = C.out_dir(out)
     reps = C.repeats_for(quick, repeats, full=7, fast=3)
@@ -329,16 +251,14 @@ def run(out, backend=None, quick=False, repeats=None, counts=None, steps=None, l
             raise SystemExit(f"bench compute: the context has no GL 4.3 compute ({ctx.info()['gl_version']})")
         mk = (lambda n, steps=steps or (40 if quick else 100): C.settled(ctx, x, count=n, steps=steps, timing=True))
         cam = C.camera_for(x)
-        L = C.header(ctx, "The compute options (pass 1, render, vertex order)",
+        L = C.header(ctx, "The compute options (pass 1, render)",
                      f"default rest atoms, method A, cell 1.5, hash 6067; {reps} repeats, interleaved")
         rows = pass1_rows(ctx, mk, x, counts, reps, log=log)
         write_csv(out / "compute_pass1.csv", rows)
         L += ["## Pass 1 alone: points against compute", "",
               markdown_table(rows, ["particles", "pass1", "resolution", "pass1_ms", "ns_per_particle", "depth_ms",
                                     "index_ms", "resolve_ms"]), ""]
-        vo = vertex_order_rows(ctx, mk, x, cam, counts, reps, log=log)
-        write_csv(out / "compute_vertex_order.csv", vo)
-        L += vertex_order_report(vo)
+        L += ["The vertex order of the point passes is `surfpart bench vertex_order`'s.", ""]
         render = []
         for n in counts:
             surf, h = mk(n)
