@@ -462,6 +462,20 @@ SP_API sp_result sp_hash_indices(const float *points, int count, float cell_size
  * compiled with SP_HASH_FUNCTION = desc->hash_function. */
 SP_API sp_result sp_hash_buckets(const sp_hash_desc *desc, const float *points, int count, float *out);
 
+/* ------------------------------------------------------------------ field grid (CPU) */
+
+/* F of Eq 43 on the sizing grid (surfpart.sizing.field_grid prepares the
+ * arrays): adds each atom's c W (Eq 19 poly6, kernel 0; spiky, kernel 1; K the
+ * kernel's constant) to the voxels base + offset within h, per chunk of `per`
+ * atoms, with the same float64 operations in the same order as the NumPy form
+ * (csrc/field_grid.c), so F is the same bit for bit. atoms, base: count x 3;
+ * Of: 3 x offsets (2 s O, axis-major); o2, o_flat: per offset; F: voxels
+ * doubles, added to. */
+SP_API sp_result sp_field_grid(const double *atoms, const int64_t *base, int count, const double *lo, double s,
+                               const double *Of, const double *o2, const int64_t *o_flat, int offsets,
+                               const int64_t *strides, int per, int kernel, double h, double K, double c,
+                               double *F, int64_t voxels);
+
 
 /* ---------------------------------------------------------------- surface particles (3.3-3.5) */
 

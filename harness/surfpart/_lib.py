@@ -384,6 +384,10 @@ _SIGNATURES = {
     "sp_hash_query": (_R, [_P, c_float_p, c_int32_p, C.c_int, C.POINTER(C.c_int)]),
     "sp_hash_indices": (_R, [c_float_p, C.c_int, C.c_float, C.c_float, C.c_int, c_float_p]),
     "sp_hash_buckets": (_R, [C.POINTER(HashDesc), c_float_p, C.c_int, c_float_p]),
+    # the sizing grid's field (surfpart.sizing.field_grid)
+    "sp_field_grid": (_R, [C.POINTER(C.c_double), C.POINTER(C.c_int64), C.c_int, C.POINTER(C.c_double), C.c_double, C.POINTER(C.c_double), C.POINTER(C.c_double), C.POINTER(C.c_int64),
+                           C.c_int, C.POINTER(C.c_int64), C.c_int, C.c_int, C.c_double, C.c_double, C.c_double,
+                           C.POINTER(C.c_double), C.c_int64]),
     # surface
     "sp_surface_desc_defaults": (None, [C.POINTER(SurfaceDesc)]),
     "sp_surface_create": (_R, [_P, C.POINTER(SurfaceDesc), C.POINTER(_P)]),

@@ -25,12 +25,15 @@ the iso-surface F = T is marching-cubed (scikit-image); its triangles' area
 is A. For a lone atom (a sphere of radius h sqrt(1 - T^(1/3)), N-REF-1) the
 default grid measures A within 1 % (tests/study/test_sizing.py).
 """
+import ctypes
 import math
 import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
 from skimage.measure import marching_cubes, mesh_surface_area
+
+from . import _lib
 
 __all__ = ["surface_area", "surface_mesh", "field_grid", "even_spacing", "auto_sizes", "Sizes", "SPRITE_PER_D",
            "REPULSION_PER_D", "REPULSION_PER_SPRITE", "PIXELS_PER_D", "STRENGTH_NUMBER", "VOXELS_PER_RADIUS",
@@ -108,41 +111,26 @@ def field_grid(atoms, radius=3.0, scale=None, kernel="poly6", spacing=None, max_
     # only the offsets that can lie within h of an atom (its nearest voxel is
     # at most sqrt(3) / 2 spacings away): about half the box
     O = O[np.sqrt((O * O).sum(axis=1)) <= h / s + 0.87]
-    base = np.rint((a - lo) / s).astype(np.int64)      # each atom's nearest voxel
+    base = np.ascontiguousarray(np.rint((a - lo) / s).astype(np.int64))      # each atom's nearest voxel
     # |voxel - atom|^2 = |e|^2 + 2 s e.o + s^2 |o|^2 with e = the nearest
-    # voxel's offset from the atom: one matrix product per chunk, and flat
-    # indices as the base voxel's plus the offset's (the padding keeps them inside)
+    # voxel's offset from the atom, and flat indices as the base voxel's plus
+    # the offset's (the padding keeps them inside). The sum is csrc/field_grid.c:
+    # the float64 operations, their order and the chunks of `per` atoms of the
+    # NumPy form (surfpart_study.field_grid_ref), so F is the same bit for bit
     strides = np.array([shape[1] * shape[2], shape[2], 1], np.int64)
-    o_flat = O @ strides
-    o2 = (s * s) * (O * O).sum(axis=1)
-    Of = (2.0 * s) * O.T.astype(np.float64)
+    o_flat = np.ascontiguousarray(O @ strides)
+    o2 = np.ascontiguousarray((s * s) * (O * O).sum(axis=1))
+    Of = np.ascontiguousarray((2.0 * s) * O.T.astype(np.float64))
     per = max(1, (1 << 21) // len(O))
-    for i in range(0, len(a), per):
-        e = lo + base[i:i + per] * s - a[i:i + per]
-        # r2 = (|e|^2 + e.O) + s^2 |o|^2 and w = c W(r2), the same operations
-        # in the same order as the expressions, in place (two chunk arrays)
-        r2 = e @ Of
-        r2 += (e * e).sum(axis=1)[:, None]
-        r2 += o2[None, :]
-        # only the pairs within h: the others add W = +0 (F unchanged bit for bit)
-        near = r2 < h * h
-        w = _kernel_w_inplace(kernel, r2[near], h)
-        w *= c
-        flat = ((base[i:i + per] @ strides)[:, None] + o_flat[None, :])[near]
-        F += np.bincount(flat, weights=w, minlength=F.size)
+    K = (15.0 / (math.pi * h ** 6)) if kernel == "spiky" else (315.0 / (64.0 * math.pi * h ** 9))
+    a = np.ascontiguousarray(a)
+    lo = np.ascontiguousarray(lo, np.float64)
+    dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int64)
+    _lib.call("sp_field_grid", a.ctypes.data_as(dp), base.ctypes.data_as(ip), len(a), lo.ctypes.data_as(dp),
+              float(s), Of.ctypes.data_as(dp), o2.ctypes.data_as(dp), o_flat.ctypes.data_as(ip), len(O),
+              strides.ctypes.data_as(ip), int(per), 1 if kernel == "spiky" else 0, h, K, c,
+              F.ctypes.data_as(dp), F.size)
     return F.reshape(tuple(shape)), lo, s
-
-
-def _kernel_w_inplace(kernel, r2, h):
-    """_kernel_w(kernel, r2, h) bit for bit, overwriting r2; returns W."""
-    if kernel == "spiky":
-        return _kernel_w(kernel, r2, h)
-    q = np.subtract(h * h, r2, out=r2)
-    np.maximum(q, 0.0, out=q)
-    w = q * (315.0 / (64.0 * math.pi * h ** 9))     # (K q) q q, as _kernel_w multiplies
-    w *= q
-    w *= q
-    return w
 
 
 _MESH_CACHE = {}
