@@ -20,9 +20,10 @@ spacing d of n particles on the iso-surface:
 
 The area is measured from the field, not from the particles: F is sampled
 on a grid of spacing h / VOXELS_PER_RADIUS around the atoms (each atom adds
-its kernel to the voxels within h: CPU work per atom, none per particle) and
-the iso-surface F = T is marching-cubed (scikit-image); its triangles' area
-is A. For a lone atom (a sphere of radius h sqrt(1 - T^(1/3)), N-REF-1) the
+its kernel to the voxels within h: CPU work per atom, none per particle; the
+sum is csrc/field_grid.c, bit for bit the NumPy form kept as
+surfpart_study.reference.field_grid) and the iso-surface F = T is
+marching-cubed (scikit-image); its triangles' area is A. For a lone atom (a sphere of radius h sqrt(1 - T^(1/3)), N-REF-1) the
 default grid measures A within 1 % (tests/study/test_sizing.py).
 """
 import ctypes
