@@ -2,7 +2,7 @@
  *
  * The same float64 operations in the same order as the NumPy form, so F is
  * the same bit for bit (tests/study/test_field_grid.py against the NumPy form
- * kept as the reference in surfpart_study.field_grid_ref):
+ * kept as the reference in surfpart_study.reference.field_grid):
  *   e   = (lo + base s) - a                          per atom and axis
  *   r2  = ((e . Of) + |e|^2) + o2                     Of = 2 s O, o2 = s^2 |O|^2;
  *         e . Of as OpenBLAS' dgemm forms it for K = 3: e0 Of0, then two fused
