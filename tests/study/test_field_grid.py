@@ -2,6 +2,8 @@
 (surfpart_study.reference.field_grid), bit for bit: the same F gives the
 same mesh, sizes and seeds (N-SEED-MESH), so the goldens that seed from the
 mesh stay as they are."""
+import ctypes
+import ctypes.util
 import os
 from pathlib import Path
 
@@ -12,11 +14,31 @@ from surfpart import io, sizing
 from surfpart_study.reference.field_grid import field_grid_numpy
 
 
+def _blas_fuses():
+    """Whether NumPy's matmul of an inner dimension of 3 rounds as e0 Of0
+    followed by two fused multiply-adds (OpenBLAS' FMA kernels, which the C
+    sum reproduces). Elsewhere the NumPy form's last bits differ and only
+    closeness can be asserted."""
+    fma = ctypes.CDLL(ctypes.util.find_library("m")).fma
+    fma.restype, fma.argtypes = ctypes.c_double, (ctypes.c_double,) * 3
+    rng = np.random.default_rng(11)
+    e, o = rng.normal(size=(256, 3)), rng.normal(size=(3, 4))
+    ref = np.array([[fma(e[i, 2], o[2, j], fma(e[i, 1], o[1, j], e[i, 0] * o[0, j])) for j in range(4)]
+                    for i in range(256)])
+    return bool(np.array_equal(e @ o, ref))
+
+
+BIT_EQUAL = _blas_fuses()
+
+
 def _same(atoms, **kw):
     F0, lo0, s0 = field_grid_numpy(atoms, **kw)
     F1, lo1, s1 = sizing.field_grid(atoms, **kw)
     assert F0.shape == F1.shape and np.array_equal(lo0, lo1) and s0 == s1
-    assert np.array_equal(F0, F1), f"{int((F0 != F1).sum())} voxels differ, most by {np.abs(F0 - F1).max():.3g}"
+    if BIT_EQUAL:
+        assert np.array_equal(F0, F1), f"{int((F0 != F1).sum())} voxels differ, most by {np.abs(F0 - F1).max():.3g}"
+    else:
+        np.testing.assert_allclose(F1, F0, rtol=1e-12, atol=1e-12 * float(np.abs(F0).max()))
     return F1
 
 
