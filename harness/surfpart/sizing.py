@@ -82,11 +82,10 @@ def _kernel_w(kernel, r2, h):
     return 315.0 / (64.0 * math.pi * h ** 9) * q * q * q
 
 
-def field_grid(atoms, radius=3.0, scale=None, kernel="poly6", spacing=None, max_voxels=MAX_VOXELS):
-    """F of Eq 43 (float64) on a regular grid around the atoms, padded by
-    h + 2 spacings so F = 0 on its border (the surface is closed inside).
-    spacing: default h / VOXELS_PER_RADIUS, coarsened so the grid holds at
-    most max_voxels. Returns (F (nx, ny, nz), origin (3,), spacing)."""
+def field_grid_layout(atoms, radius=3.0, scale=None, kernel="poly6", spacing=None, max_voxels=MAX_VOXELS):
+    """The grid field_grid sums on, checked: (atoms (n, 3) float64, h, c,
+    spacing, origin, shape, the voxel offsets within h, each atom's nearest
+    voxel). Shared with the NumPy form the C sum is tested against."""
     a = np.asarray(atoms, np.float64).reshape(-1, 3)
     if a.shape[0] == 0:
         raise ValueError("atoms: no atoms, no surface")
@@ -105,7 +104,6 @@ def field_grid(atoms, radius=3.0, scale=None, kernel="poly6", spacing=None, max_
         if int(np.prod(shape)) <= max_voxels:
             break
         s *= (np.prod(shape) / max_voxels) ** (1.0 / 3.0) * 1.01
-    F = np.zeros(int(np.prod(shape)))
     k = int(math.ceil(h / s))
     off = np.arange(-k, k + 1)
     O = np.stack(np.meshgrid(off, off, off, indexing="ij"), axis=-1).reshape(-1, 3)
@@ -113,11 +111,21 @@ def field_grid(atoms, radius=3.0, scale=None, kernel="poly6", spacing=None, max_
     # at most sqrt(3) / 2 spacings away): about half the box
     O = O[np.sqrt((O * O).sum(axis=1)) <= h / s + 0.87]
     base = np.ascontiguousarray(np.rint((a - lo) / s).astype(np.int64))      # each atom's nearest voxel
+    return a, h, c, s, lo, shape, O, base
+
+
+def field_grid(atoms, radius=3.0, scale=None, kernel="poly6", spacing=None, max_voxels=MAX_VOXELS):
+    """F of Eq 43 (float64) on a regular grid around the atoms, padded by
+    h + 2 spacings so F = 0 on its border (the surface is closed inside).
+    spacing: default h / VOXELS_PER_RADIUS, coarsened so the grid holds at
+    most max_voxels. Returns (F (nx, ny, nz), origin (3,), spacing)."""
+    a, h, c, s, lo, shape, O, base = field_grid_layout(atoms, radius, scale, kernel, spacing, max_voxels)
+    F = np.zeros(int(np.prod(shape)))
     # |voxel - atom|^2 = |e|^2 + 2 s e.o + s^2 |o|^2 with e = the nearest
     # voxel's offset from the atom, and flat indices as the base voxel's plus
     # the offset's (the padding keeps them inside). The sum is csrc/field_grid.c:
     # the float64 operations, their order and the chunks of `per` atoms of the
-    # NumPy form (surfpart_study.field_grid_ref), so F is the same bit for bit
+    # NumPy form (surfpart_study.reference.field_grid), so F is the same bit for bit
     strides = np.array([shape[1] * shape[2], shape[2], 1], np.int64)
     o_flat = np.ascontiguousarray(O @ strides)
     o2 = np.ascontiguousarray((s * s) * (O * O).sum(axis=1))

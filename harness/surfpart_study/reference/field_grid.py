@@ -19,34 +19,9 @@ def field_grid_numpy(atoms, radius=3.0, scale=None, kernel="poly6", spacing=None
     h + 2 spacings so F = 0 on its border (the surface is closed inside).
     spacing: default h / sizing.VOXELS_PER_RADIUS, coarsened so the grid holds at
     most max_voxels. Returns (F (nx, ny, nz), origin (3,), spacing)."""
-    a = np.asarray(atoms, np.float64).reshape(-1, 3)
-    if a.shape[0] == 0:
-        raise ValueError("atoms: no atoms, no surface")
-    if kernel not in ("poly6", "spiky"):
-        raise ValueError(f"kernel = {kernel!r}: must be 'poly6' or 'spiky'")
-    h = float(radius)
-    if not (math.isfinite(h) and h > 0):
-        raise ValueError(f"radius = {radius!r}: must be finite and > 0")
-    c = 1.0 / float(sizing._kernel_w(kernel, 0.0, h)) if scale is None else float(scale)
-    s = h / sizing.VOXELS_PER_RADIUS if spacing is None else float(spacing)
-    lo0, hi0 = a.min(axis=0), a.max(axis=0)
-    while True:
-        pad = h + 2.0 * s
-        lo = np.floor((lo0 - pad) / s) * s            # aligned to the spacing: deterministic
-        shape = (np.ceil((hi0 + pad - lo) / s).astype(np.int64) + 1)
-        if int(np.prod(shape)) <= max_voxels:
-            break
-        s *= (np.prod(shape) / max_voxels) ** (1.0 / 3.0) * 1.01
+    a, h, c, s, lo, shape, O, base = sizing.field_grid_layout(atoms, radius, scale, kernel, spacing, max_voxels)
     F = np.zeros(int(np.prod(shape)))
-    k = int(math.ceil(h / s))
-    off = np.arange(-k, k + 1)
-    O = np.stack(np.meshgrid(off, off, off, indexing="ij"), axis=-1).reshape(-1, 3)
-    # only the offsets that can lie within h of an atom (its nearest voxel is
-    # at most sqrt(3) / 2 spacings away): about half the box
-    O = O[np.sqrt((O * O).sum(axis=1)) <= h / s + 0.87]
-    base = np.rint((a - lo) / s).astype(np.int64)      # each atom's nearest voxel
-    # |voxel - atom|^2 = |e|^2 + 2 s e.o + s^2 |o|^2 with e = the nearest
-    # voxel's offset from the atom: one matrix product per chunk, and flat
+    # |voxel - atom|^2 = |e|^2 + 2 s e.o + s^2 |o|^2 with e = the nearest voxel's offset from the atom; flat
     # indices as the base voxel's plus the offset's (the padding keeps them inside)
     strides = np.array([shape[1] * shape[2], shape[2], 1], np.int64)
     o_flat = O @ strides
