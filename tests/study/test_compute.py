@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 from skimage.metrics import structural_similarity
 
+from conftest import settled_surface
+
 from surfpart import errors
 from surfpart.gl import Context
 from surfpart.neighbours import Neighbours, project_pixels
@@ -34,15 +36,8 @@ OFF, MAX_FRACTION, MIN_SSIM = 8, 0.002, 0.99
 def settled(ctx, rest_atoms):
     if not ctx.info()["compute"]:
         pytest.skip("the context has no GL 4.3 compute")
-    h = SpatialHash(method="A", hash_size=6067, cell_size=1.5)
-    h.build(rest_atoms)
-    surf = Surface(ctx, particle_count=N, hash_method="A")
-    surf.set_hash(h)
-    surf.seed(rest_atoms, seed=3)
-    surf.step(30)
-    yield surf
-    surf.release()
-    h.release()
+    with settled_surface(ctx, rest_atoms, N, seed=3, steps=30) as surf:
+        yield surf
 
 
 def _image(surf, atoms, pass1, seed=1):

@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from conftest import settled_surface
+
 from surfpart import errors
 from surfpart.gl import Context
 from surfpart.neighbours import Neighbours
-from surfpart.spatial_hash import SpatialHash
 from surfpart.surface import Surface
 from surfpart_study.bench.compute_pass2 import Pass2Compute
 
@@ -49,22 +50,15 @@ def reference_sums(image, pos, lost, h, c):
 def state(ctx, rest_atoms):
     if not ctx.info()["compute"]:
         pytest.skip("the context has no GL 4.3 compute")
-    h = SpatialHash(method="A", hash_size=6067, cell_size=1.5)
-    h.build(rest_atoms)
-    surf = Surface(ctx, particle_count=N, hash_method="A")
-    surf.set_hash(h)
-    surf.seed(rest_atoms, seed=3)
-    surf.step(30)
-    nb = Neighbours(surf, resolution=RES, radius=H_P, strength=C_STRENGTH, search="scatter", accumulate="fp32")
-    nb.set_bounds_from_atoms(rest_atoms, margin=4.0)
-    nb.step()
-    st = surf.read(("position",))
-    got = nb.read()
-    ref = reference_sums(got["image"], st["position"].astype(np.float64), st["status"] == 1, H_P, C_STRENGTH)
-    yield nb, got, ref
-    nb.release()
-    surf.release()
-    h.release()
+    with settled_surface(ctx, rest_atoms, N, seed=3, steps=30) as surf:
+        nb = Neighbours(surf, resolution=RES, radius=H_P, strength=C_STRENGTH, search="scatter", accumulate="fp32")
+        nb.set_bounds_from_atoms(rest_atoms, margin=4.0)
+        nb.step()
+        st = surf.read(("position",))
+        got = nb.read()
+        ref = reference_sums(got["image"], st["position"].astype(np.float64), st["status"] == 1, H_P, C_STRENGTH)
+        yield nb, got, ref
+        nb.release()
 
 
 def _rel(a, b, sl):
