@@ -285,6 +285,21 @@ def time_interleaved(ctx, fns, repeats=7, warmup=2):
     return out
 
 
+def pipeline_frames_interleaved(pipes, repeats, warmup=2):
+    """Frames of several Pipelines side by side, one of each per round
+    after `warmup` rounds: ({key: the search's stats before the timed
+    rounds}, {key: [frame record, ...]})."""
+    for _ in range(warmup):
+        for p in pipes.values():
+            p.frame()
+    before = {k: p.neighbours.stats() for k, p in pipes.items()}
+    recs = {k: [] for k in pipes}
+    for _ in range(repeats):
+        for k, p in pipes.items():
+            recs[k].append(p.frame()[1])
+    return before, recs
+
+
 def load_line():
     now = "load average (1, 5, 15 min) %.2f %.2f %.2f at the end" % os.getloadavg()
     if "load" in _START:

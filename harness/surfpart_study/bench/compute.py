@@ -135,14 +135,7 @@ def pipeline_rows(ctx, base_scene, counts, reps, steps, sizes, quality, summaris
                 pipes[label] = Pipeline(ctx, base.with_overrides({**sizes, **ov}))
                 pipes[label].settle()
             q = {k: quality(p) for k, p in pipes.items()}
-            for _ in range(2):
-                for p in pipes.values():
-                    p.frame()
-            before = {k: p.neighbours.stats() for k, p in pipes.items()}
-            recs = {k: [] for k in pipes}
-            for _ in range(reps):
-                for k, p in pipes.items():
-                    recs[k].append(p.frame()[1])
+            before, recs = C.pipeline_frames_interleaved(pipes, reps)
             floor1 = None
             for label, ov in paths:
                 pipe = pipes[label]

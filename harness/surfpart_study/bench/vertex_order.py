@@ -107,14 +107,7 @@ def pipeline_rows(ctx, n, reps, settle, reorder_every=None, log=print):
                                                               **({"surface.reorder_every": reorder_every}
                                                                  if reorder_every else {})}))
             pipes[order].settle()
-        for _ in range(2):
-            for p in pipes.values():
-                p.frame()
-        before = {k: p.neighbours.stats() for k, p in pipes.items()}
-        recs = {k: [] for k in pipes}
-        for _ in range(reps):
-            for k, p in pipes.items():
-                recs[k].append(p.frame()[1])
+        before, recs = C.pipeline_frames_interleaved(pipes, reps)
         rows = []
         for order, p in pipes.items():
             s1, s0 = p.neighbours.stats(), before[order]
