@@ -476,6 +476,15 @@ SP_API sp_result sp_field_grid(const double *atoms, const int64_t *base, int cou
                                const int64_t *strides, int per, int kernel, double h, double K, double c,
                                double *F, int64_t voxels);
 
+/* The maximal Poisson-disk subset of the mesh seeds (surfpart.seeding,
+ * csrc/poisson.c): visits points (count x 3 doubles) in `order` (a
+ * permutation of [0, count)) and sets keep[i] = 1 when no point kept before
+ * lies within rho (squared distance <= rho^2), else 0: the greedy maximal
+ * independent set, which is the answer of Luby's rounds with priorities in
+ * that order. */
+SP_API sp_result sp_poisson_greedy(const double *points, int count, const int64_t *order, double rho,
+                                   uint8_t *keep);
+
 
 /* ---------------------------------------------------------------- surface particles (3.3-3.5) */
 

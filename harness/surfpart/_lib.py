@@ -431,6 +431,9 @@ _SIGNATURES = {
     "sp_field_grid": (_R, [C.POINTER(C.c_double), C.POINTER(C.c_int64), C.c_int, C.POINTER(C.c_double), C.c_double, C.POINTER(C.c_double), C.POINTER(C.c_double), C.POINTER(C.c_int64),
                            C.c_int, C.POINTER(C.c_int64), C.c_int, C.c_int, C.c_double, C.c_double, C.c_double,
                            C.POINTER(C.c_double), C.c_int64]),
+    # the mesh seeds' Poisson-disk subset (surfpart.seeding.poisson_subset)
+    "sp_poisson_greedy": (_R, [C.POINTER(C.c_double), C.c_int, C.POINTER(C.c_int64), C.c_double,
+                               C.POINTER(C.c_uint8)]),
     # surface
     "sp_surface_desc_defaults": (None, [C.POINTER(SurfaceDesc)]),
     "sp_surface_create": (_R, [_P, C.POINTER(SurfaceDesc), C.POINTER(_P)]),

@@ -15,9 +15,9 @@ mesh and spreads them there, all on the CPU in vectorised NumPy:
 2. a maximal Poisson-disk subset of radius RHO_PER_D d (Luby's parallel
    maximal independent set on the candidates' pairs within that radius: a
    candidate joins when its random priority beats every undecided
-   neighbour's; a few vectorised rounds): a blue-noise set whose nearest
-   neighbour distances vary far less than random seeds' (cv 0.12-0.16
-   against 0.52);
+   neighbour's; computed as the greedy set it equals, in C): a blue-noise
+   set whose nearest neighbour distances vary far less than random seeds'
+   (cv 0.12-0.16 against 0.52);
 3. exactly n: random ones of the set dropped (a set short of n is drawn
    again at a smaller radius; leftover candidates fill what is still short).
 
@@ -25,10 +25,12 @@ The mesh lies on F = T within the grid's interpolation error (spacing
 h / 8), so a few constraint steps (Newton steps of Eq 33 at phi dt = 1)
 take the particles the rest of the way, and a few repulsion steps even them.
 """
+import ctypes
 import math
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from . import _lib
 
 __all__ = ["mesh_seeds", "poisson_subset", "CANDIDATES_PER_SEED", "RHO_PER_D"]
 
@@ -40,12 +42,12 @@ CANDIDATES_PER_SEED = 3
 # candidates even to 0.133 at twice the time), so step 3 drops rather than
 # adds (a short set is redone at a smaller radius)
 RHO_PER_D = 0.57
-MAX_ROUNDS = 64
 
 
 def _points_on_triangles(verts, faces, m, rng):
     """m points uniform over the mesh's area."""
-    a, b, c = (verts[faces[:, k]] for k in range(3))
+    # (np.take: the same rows as fancy indexing, 3 x faster on (m, 3) arrays)
+    a, b, c = (np.take(verts, faces[:, k], axis=0) for k in range(3))
     ab, ac = b - a, c - a
     area = 0.5 * np.linalg.norm(np.cross(ab, ac), axis=1)
     cdf = np.cumsum(area)
@@ -57,40 +59,31 @@ def _points_on_triangles(verts, faces, m, rng):
     u, v = rng.random(m), rng.random(m)
     flip = u + v > 1.0
     u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
-    return a[t] + u[:, None] * ab[t] + v[:, None] * ac[t]
+    p = np.take(a, t, axis=0)
+    p += u[:, None] * np.take(ab, t, axis=0)
+    p += v[:, None] * np.take(ac, t, axis=0)
+    return p
 
 
 def poisson_subset(points, rho, rng):
-    """Indices of a maximal subset of `points` with no two closer than rho
-    (Luby's maximal independent set on the pairs within rho, random
-    priorities; vectorised rounds)."""
-    n = len(points)
-    # (an unbalanced tree builds in half the time; the pairs are the same set)
-    pairs = cKDTree(points, balanced_tree=False, compact_nodes=False).query_pairs(rho, output_type="ndarray")
-    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
-    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    """Indices (ascending) of a maximal subset of `points` with no two within
+    rho: Luby's maximal independent set on the pairs within rho with random
+    priorities, whose one answer is the greedy set in decreasing priority (a
+    point is in exactly when no neighbour of higher priority is in). That
+    greedy set is csrc/poisson.c (sweeps over the points sorted by grid
+    cell); the same set as the vectorised rounds on SciPy's k-d tree pairs
+    (surfpart_study.reference.poisson.poisson_subset_luby, np.array_equal in
+    tests/study/test_poisson.py), 3-4 x faster on hilbert2's candidates."""
+    pts = np.ascontiguousarray(points, np.float64).reshape(-1, 3)
+    n = len(pts)
     prio = rng.random(n)
-    state = np.zeros(n, np.int8)          # 0 undecided, 1 in, -1 out
-    # a pair with a decided end takes no further part: only the pairs
-    # with both ends undecided are kept from round to round, and of each
-    # such pair only the direction (i, j) with prio[j] > prio[i] beats i
-    higher = prio[j] > prio[i]
-    for _ in range(MAX_ROUNDS):
-        und = state == 0
-        if not und.any():
-            break
-        # i joins when no undecided neighbour j has a higher priority
-        beaten = np.zeros(n, bool)
-        beaten[i[higher]] = True
-        join = und & ~beaten
-        state[join] = 1
-        out = np.zeros(n, bool)
-        out[j[join[i]]] = True
-        state[out & (state == 0)] = -1
-        live = (state[i] == 0) & (state[j] == 0)
-        i, j, higher = i[live], j[live], higher[live]
-    state[state == 0] = 1                 # (only after MAX_ROUNDS: never in practice)
-    return np.flatnonzero(state == 1)
+    order = np.ascontiguousarray(np.argsort(-prio, kind="stable"), np.int64)
+    keep = np.zeros(n, np.uint8)
+    if n:
+        _lib.call("sp_poisson_greedy", pts.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), n,
+                  order.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), float(rho),
+                  keep.ctypes.data_as(ctypes.POINTER(ctypes.c_uint8)))
+    return np.flatnonzero(keep)
 
 
 def mesh_seeds(verts, faces, count, spacing, seed=1):

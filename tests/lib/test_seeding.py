@@ -48,6 +48,21 @@ def test_poisson_subset_is_maximal_and_separated():
     assert (tree.query(x)[0] < rho).all()                               # maximal: every point is near one
 
 
+def test_poisson_subset_is_the_greedy_set_in_priority_order():
+    # brute force: visit the points in decreasing priority (the rng's first
+    # draw), keep one when no kept point lies within rho
+    rng = np.random.default_rng(3)
+    x = rng.random((600, 3)) * [1, 1, 0.1]
+    rho = 0.06
+    prio = np.random.default_rng(9).random(len(x))
+    kept = []
+    for i in np.argsort(-prio):
+        if all(((x[i] - x[j]) ** 2).sum() > rho * rho for j in kept):
+            kept.append(i)
+    assert np.array_equal(seeding.poisson_subset(x, rho, np.random.default_rng(9)), np.sort(kept))
+    assert len(seeding.poisson_subset(np.zeros((0, 3)), rho, rng)) == 0
+
+
 def test_surface_mesh_of_a_lone_atom_is_its_sphere():
     """F = (1 - r^2 / h^2)^3 = T on the sphere of radius h sqrt(1 - T^(1/3))."""
     h, T = 3.0, 0.3
