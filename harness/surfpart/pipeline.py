@@ -101,6 +101,10 @@ class Pipeline(_lib.Releasable):
         # atoms that do not move by SPH steps or a script: the droplet rule's copies (N-DROPLET)
         self._droplets = self.atoms is None and not self.scripted
         self.droplet_copies = 0
+        # a sequence's frame whose atoms (positions and velocities) are those
+        # its field was last made of keeps that field: no droplet rule again,
+        # no hash build (_next_file_frame)
+        self._field_source = (self.atom_positions, self.atom_velocities) if self.sequence else None
         if self._droplets:
             self.atom_positions, _, self.droplet_copies = sequence.field_atoms(scene, self.atom_positions)
             self.atom_velocities = np.zeros_like(self.atom_positions)
@@ -408,19 +412,29 @@ class Pipeline(_lib.Releasable):
         files carry ids). The atoms rest during a frame and jump between
         frames (DEVIATIONS N-SEQ-VELOCITY), so frame 0, which no jump led
         into, carries zero velocities unless its file gives them. Returns
-        the fraction of atoms whose velocity came from a file or a match."""
+        (the fraction of atoms whose velocity came from a file or a match,
+        whether the atoms changed): a frame whose positions and velocities
+        equal, bit for bit, those the field was last made of (frame 0 after
+        the constructor's upload, a resting or repeated frame) keeps the
+        atoms with their droplet copies and the hash as they are, which is
+        what building them again would give."""
         sc, k = self.scene, self.frame_index
         a = sc.atoms
         cur = self._file_frame if k == 0 else atom_frame_data(sc, k)
         vel, matched = sequence.frame_velocities(None if k == 0 else self._file_frame, cur, a["velocities_from"],
                                                a["frame_time"], sc.seconds_per_frame)
         self._file_frame = cur
-        self.atom_positions = np.ascontiguousarray(cur["positions"], np.float32)
-        self.atom_velocities = np.ascontiguousarray(vel, np.float32)
+        pos = np.ascontiguousarray(cur["positions"], np.float32)
+        vel = np.ascontiguousarray(vel, np.float32)
+        last = self._field_source
+        if last is not None and np.array_equal(pos, last[0]) and np.array_equal(vel, last[1]):
+            return matched, False
+        self._field_source = (pos, vel)
+        self.atom_positions, self.atom_velocities = pos, vel
         if self._droplets:
             self.atom_positions, self.atom_velocities, self.droplet_copies = sequence.field_atoms(
                 sc, self.atom_positions, self.atom_velocities)
-        return matched
+        return matched, True
 
 
     # ------------------------------------------------------------------ GPU
@@ -500,12 +514,12 @@ class Pipeline(_lib.Releasable):
         if self.sequence:
             # one file per frame: the count may change; velocities
             # from the files or from differences, matched by id (surfpart.sequence)
-            matched = self._next_file_frame()
-            moved = True
+            matched, moved = self._next_file_frame()
         t1 = _now()
         uploaded = self._upload_atoms() if moved else False
         t_sizes = _now()
-        resized = self._update_sizes() if moved else False
+        # (a sequence's sizes keep their own clock, whether its atoms changed or not)
+        resized = self._update_sizes() if moved or self.sequence else False
         t2 = _now()
         passes = (["hash_upload"] if uploaded else []) + (["resize"] if resized else []) + \
             self.step_particles(self.scene.steps_per_frame, self.scene.distribution_steps_per_frame)

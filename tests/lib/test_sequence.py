@@ -152,6 +152,34 @@ def test_played_sequence_follows_a_moving_blob_with_shuffled_ids(ctx, tmp_path):
                for r in recs)
 
 
+def test_unchanged_frames_keep_the_field_and_give_what_a_rebuild_gives(ctx, tmp_path):
+    """A frame whose atoms and velocities are those the field was made of
+    (frame 0 after the constructor, a repeated file) builds no hash and runs
+    no droplet rule again; the particles are the same, bit for bit, as when
+    every frame rebuilds (the field's source forgotten before each frame)."""
+    x = np.concatenate([_blob(5), np.float32([[0.0, 0.0, 12 * R]])])      # a lone atom: droplet copies
+    shift = np.float32([0.3 * R, 0, 0])
+    _write_seq(tmp_path, [x, x, x + shift, x + shift, x])
+    sc = sequence_scene(tmp_path, R, overrides={"surface.particle_count": 1024, "scene.quality_every": 0})
+    runs = []
+    for forget in (False, True):
+        with Pipeline(ctx, sc) as p:
+            p.settle()
+            recs = []
+            for _ in range(5):
+                if forget:
+                    p._field_source = None
+                recs.append(p.frame(render=False)[1])
+            runs.append((p.surface.positions().copy(), recs))
+    (kept, recs), (rebuilt, recs_rebuilt) = runs
+    assert all(r["atoms"]["droplet_copies"] > 0 for r in recs)
+    assert [r["atoms"]["droplet_copies"] for r in recs] == [r["atoms"]["droplet_copies"] for r in recs_rebuilt]
+    # frames 0 and 1: as built; 2 moved; 3: the same place, but velocity 0 now; 4 moved
+    assert ["hash_upload" in r["passes"] for r in recs] == [False, False, True, True, True]
+    assert all("hash_upload" in r["passes"] for r in recs_rebuilt)
+    assert np.array_equal(kept, rebuilt)
+
+
 def test_played_sequence_with_a_changing_atom_count(ctx, tmp_path):
     """An emitter: each frame adds a layer of atoms on top (new ids); the
     run goes on, counts follow the files, the particles stay on the surface

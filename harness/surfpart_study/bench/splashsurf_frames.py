@@ -32,7 +32,7 @@ import numpy as np
 
 from surfpart import droplets, seeding, sizing, sph_scale
 from surfpart.sequence import sequence_scene, surface_counts
-from surfpart.io import read_points
+from surfpart.io import read_points, write_points
 from surfpart.pipeline import Pipeline
 from surfpart_study.mesh_measures import area_within, point_mesh_distances
 
@@ -55,14 +55,25 @@ def first_frame(ctx, path, r, overrides=None):
         return ms, pipe.summary()["first_frame"], st["position"][st["status"] != 1], pipe.surface.count
 
 
+# the copies' drift per frame (units of r): every played frame's atoms differ
+# from the last, as a simulation's do, so each frame pays for the droplet
+# rule and the hash (a pipeline keeps both for a frame whose atoms did not change)
+PLAYED_DRIFT = 1e-3
+
+
 def played_frame(ctx, path, r, overrides=None):
-    """Median ms of frames 1..PLAYED of the file played as a sequence of copies."""
+    """Median ms of frames 1..PLAYED of the file played as a sequence of
+    copies, copy f moved by f PLAYED_DRIFT r along x (the file's format,
+    velocities and ids)."""
     sizing.clear_mesh_cache()
     tmp = tempfile.mkdtemp(prefix="surfpart-played-")
     try:
         ext = os.path.splitext(path)[1]
+        pts = read_points(path)
+        x = np.asarray(pts["positions"], np.float64)
         for f in range(PLAYED + 1):
-            shutil.copyfile(path, os.path.join(tmp, f"frame_{f:04d}{ext}"))
+            moved = (x + [f * PLAYED_DRIFT * float(r), 0.0, 0.0]).astype(np.float32)
+            write_points(os.path.join(tmp, f"frame_{f:04d}{ext}"), moved, pts["velocities"], pts["ids"])
         sc = sequence_scene(tmp, r, overrides={"scene.quality_every": 0, **(overrides or {})})
         with Pipeline(ctx, sc) as pipe:
             pipe.settle()
