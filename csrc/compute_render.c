@@ -5,8 +5,9 @@
  * per-tile bins (a slot by atomicAdd) and resolves each tile in one work
  * group, a column of pixels an invocation, keeping the front-most disc
  * (24-bit depth, then the lowest index) in registers; sprite.frag's colour,
- * one a disc, computed once per particle. Every pixel is written (the
- * background where no disc covers it): no clear. Programs are built on first
+ * one a disc, computed once per particle. The target is cleared to the
+ * background (glClearTexImage) and a tile with an empty bin returns at once;
+ * every other tile writes all its pixels. Programs are built on first
  * use, the resolve once per target format; the buffers grow with the target
  * (docs/COMPUTE.md). */
 #include "compute.h"
@@ -229,6 +230,9 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
     if (groups > 0) cs->gl.DispatchCompute(groups, 1, 1);
     sp__barrier_and_time(rc, GL_SHADER_STORAGE_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT, timing, &tstage, &ms[0]);
     cs->gl.BindImageTexture(1, 0, 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_RGBA32UI);
+    /* the background first (timed with the resolve): a tile with no disc
+     * (two thirds of them in the Table-1 view) then writes nothing */
+    cs->gl.ClearTexImage(target->id, 0, GL_RGBA, GL_FLOAT, bg);
     gl->UseProgram(all[1]);                        /* resolve each tile */
     cs->gl.DispatchCompute((GLuint)tiles_x, (GLuint)tiles_y, 1);
     /* texture reads, draws and read-backs see the image */

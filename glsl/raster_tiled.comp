@@ -20,9 +20,11 @@
 //               registers the front-most covering disc of each pixel (least
 //               depth, GL_LESS; the lowest index among equal depths, as the
 //               point draw in index order keeps the first), then writes its
-//               colour, or the background, once. A tile whose count ran past
-//               its bin walks every particle instead (same image, slower).
-// The counts are zeroed before stage 0 (glClearBufferData).
+//               colour, or the background, once; a tile with an empty bin
+//               writes nothing. A tile whose count ran past its bin walks
+//               every particle instead (same image, slower).
+// The counts are zeroed before stage 0 (glClearBufferData), the target
+// cleared to the background before stage 1 (glClearTexImage).
 #if SP_STAGE == 1
 layout(local_size_x = SP_TILE_W) in;     // a column of the tile an invocation: one SIMD row on llvmpipe
 #else
@@ -180,6 +182,7 @@ void main()
 {
     int tile = int(gl_WorkGroupID.y) * u_tiles_x + int(gl_WorkGroupID.x);
     uint filled = count[tile];
+    if (filled == 0u) return;     // no disc: the background of the clear before
     int b = tile * int(u_bin_capacity);
     ivec2 px0 = ivec2(gl_WorkGroupID.xy) * TILE + ivec2(gl_LocalInvocationID.x, 0);
     vec2 centre0 = vec2(px0) + 0.5;
