@@ -132,12 +132,15 @@ void main()
     pixel_box(w, half_size, lo, hi);
     if (any(greaterThan(lo, hi))) return;
     ivec2 tlo = lo / TILE, thi = hi / TILE;
-    for (int ty = tlo.y; ty <= thi.y; ++ty)
-        for (int tx = tlo.x; tx <= thi.x; ++tx) {
-            uint tile = uint(ty * u_tiles_x + tx);
-            uint slot = atomicAdd(count[tile], 1u);
-            if (slot < u_bin_capacity) imageStore(u_bins_out, int(tile * u_bin_capacity + slot), entry);
-        }
+    // one loop over the box's tiles, not a loop of rows of them: a SIMD
+    // row of invocations runs the most tiles of its lanes, not the most rows
+    // times the most columns (measured: about 1-3 ms less at 65536)
+    int nx = thi.x - tlo.x + 1, nt = nx * (thi.y - tlo.y + 1);
+    for (int k = 0; k < nt; ++k) {
+        uint tile = uint((tlo.y + k / nx) * u_tiles_x + tlo.x + k % nx);
+        uint slot = atomicAdd(count[tile], 1u);
+        if (slot < u_bin_capacity) imageStore(u_bins_out, int(tile * u_bin_capacity + slot), entry);
+    }
 }
 
 #else
