@@ -6,8 +6,8 @@
  * group, a column of pixels an invocation, keeping the front-most disc
  * (24-bit depth, then the lowest index) in registers; sprite.frag's colour,
  * one a disc, computed once per particle. The target is cleared to the
- * background (glClearTexImage) and a tile with an empty bin returns at once;
- * every other tile writes all its pixels. Programs are built on first
+ * background (glClearTexImage): a tile with an empty bin returns at once,
+ * the others write their covered pixels. Programs are built on first
  * use, the resolve once per target format; the buffers grow with the target
  * (docs/COMPUTE.md). */
 #include "compute.h"

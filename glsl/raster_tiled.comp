@@ -20,8 +20,8 @@
 //               registers the front-most covering disc of each pixel (least
 //               depth, GL_LESS; the lowest index among equal depths, as the
 //               point draw in index order keeps the first), then writes its
-//               colour, or the background, once; a tile with an empty bin
-//               writes nothing. A tile whose count ran past its bin walks
+//               colour once (a pixel no disc covers keeps the clear's
+//               background); a tile with an empty bin writes nothing. A tile whose count ran past its bin walks
 //               every particle instead (same image, slower).
 // The counts are zeroed before stage 0 (glClearBufferData), the target
 // cleared to the background before stage 1 (glClearTexImage).
@@ -177,8 +177,8 @@ layout(SP_TARGET_FORMAT, binding = 0) uniform writeonly image2D u_target;
 #define SP_STORE(r)                                                                                 \
     {                                                                                               \
         ivec2 px = px0 + ivec2(0, r);                                                               \
-        vec4 c = best##r >= 0 ? texelFetch(u_colours, best##r) : u_background;                      \
-        if (all(lessThan(px, u_target_size))) imageStore(u_target, px, c);                          \
+        if (best##r >= 0 && all(lessThan(px, u_target_size)))                                      \
+            imageStore(u_target, px, texelFetch(u_colours, best##r));                               \
     }
 
 void main()
