@@ -20,9 +20,11 @@
 //               registers the front-most covering disc of each pixel (least
 //               depth, GL_LESS; the lowest index among equal depths, as the
 //               point draw in index order keeps the first), then writes its
-//               colour, or the background, once. A tile whose count ran past
-//               its bin walks every particle instead (same image, slower).
-// The counts are zeroed before stage 0 (glClearBufferData).
+//               colour once (a pixel no disc covers keeps the clear's
+//               background); a tile with an empty bin writes nothing. A tile whose count ran past its bin walks
+//               every particle instead (same image, slower).
+// The counts are zeroed before stage 0 (glClearBufferData), the target
+// cleared to the background before stage 1 (glClearTexImage).
 #if SP_STAGE == 1
 layout(local_size_x = SP_TILE_W) in;     // a column of the tile an invocation: one SIMD row on llvmpipe
 #else
@@ -130,12 +132,15 @@ void main()
     pixel_box(w, half_size, lo, hi);
     if (any(greaterThan(lo, hi))) return;
     ivec2 tlo = lo / TILE, thi = hi / TILE;
-    for (int ty = tlo.y; ty <= thi.y; ++ty)
-        for (int tx = tlo.x; tx <= thi.x; ++tx) {
-            uint tile = uint(ty * u_tiles_x + tx);
-            uint slot = atomicAdd(count[tile], 1u);
-            if (slot < u_bin_capacity) imageStore(u_bins_out, int(tile * u_bin_capacity + slot), entry);
-        }
+    // one loop over the box's tiles, not a loop of rows of them: a SIMD
+    // row of invocations runs the most tiles of its lanes, not the most rows
+    // times the most columns (measured: about 1-3 ms less at 65536)
+    int nx = thi.x - tlo.x + 1, nt = nx * (thi.y - tlo.y + 1);
+    for (int k = 0; k < nt; ++k) {
+        uint tile = uint((tlo.y + k / nx) * u_tiles_x + tlo.x + k % nx);
+        uint slot = atomicAdd(count[tile], 1u);
+        if (slot < u_bin_capacity) imageStore(u_bins_out, int(tile * u_bin_capacity + slot), entry);
+    }
 }
 
 #else
@@ -172,14 +177,15 @@ layout(SP_TARGET_FORMAT, binding = 0) uniform writeonly image2D u_target;
 #define SP_STORE(r)                                                                                 \
     {                                                                                               \
         ivec2 px = px0 + ivec2(0, r);                                                               \
-        vec4 c = best##r >= 0 ? texelFetch(u_colours, best##r) : u_background;                      \
-        if (all(lessThan(px, u_target_size))) imageStore(u_target, px, c);                          \
+        if (best##r >= 0 && all(lessThan(px, u_target_size)))                                      \
+            imageStore(u_target, px, texelFetch(u_colours, best##r));                               \
     }
 
 void main()
 {
     int tile = int(gl_WorkGroupID.y) * u_tiles_x + int(gl_WorkGroupID.x);
     uint filled = count[tile];
+    if (filled == 0u) return;     // no disc: the background of the clear before
     int b = tile * int(u_bin_capacity);
     ivec2 px0 = ivec2(gl_WorkGroupID.xy) * TILE + ivec2(gl_LocalInvocationID.x, 0);
     vec2 centre0 = vec2(px0) + 0.5;
