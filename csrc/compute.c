@@ -156,15 +156,20 @@ sp_result sp__cs_run(sp__cs *cs, int count, sp_texture *target, int timing)
             t0 = t1;
         }
     }
+    sp__cs_unbind(cs, format, 2, 4, 4);
+    return sp__gl_check(cs->ctx, "compute rasteriser");
+}
+
+void sp__cs_unbind(sp__cs *cs, GLenum format, int buffers, int units, int first_buffer_unit)
+{
+    sp_gl *gl = &cs->ctx->gl;
     cs->gl.BindImageTexture(0, 0, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
-    cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, 0);
-    cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, 0);
-    for (int u = 0; u < 4; ++u) {
-        gl->ActiveTexture(GL_TEXTURE0 + u);
-        gl->BindTexture(GL_TEXTURE_2D, 0);
+    for (int k = 0; k < buffers; ++k) cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, (GLuint)k, 0);
+    for (int u = 0; u < units; ++u) {
+        gl->ActiveTexture(GL_TEXTURE0 + (GLenum)u);
+        gl->BindTexture(u < first_buffer_unit ? GL_TEXTURE_2D : GL_TEXTURE_BUFFER, 0);
     }
     gl->ActiveTexture(GL_TEXTURE0);
-    return sp__gl_check(cs->ctx, "compute rasteriser");
 }
 
 void sp__cs_set_int2(sp__cs *cs, GLuint p, const char *name, int x, int y)

@@ -71,6 +71,10 @@ void sp__cs_set_mat4(sp__cs *cs, GLuint p, const char *name, const float *m);
 void sp__cs_set_texture(sp__cs *cs, GLuint p, const char *name, int unit, const sp_texture *t);
 /* The GL internal format of an sp_format. */
 GLenum sp__cs_format(int format);
+/* After a run: image unit 0 (`format`), storage buffers 0..buffers-1 and
+ * texture units 0..units-1 unbound (units from `first_buffer_unit` on are
+ * buffer textures), unit 0 active again: later draws see none of them. */
+void sp__cs_unbind(sp__cs *cs, GLenum format, int buffers, int units, int first_buffer_unit);
 
 /* compute_pass1.c: the option sp_neighbours_desc.pass1 = SP_PASS1_COMPUTE. */
 struct sp_neighbours;

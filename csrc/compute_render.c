@@ -240,13 +240,7 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
                                  GL_SHADER_IMAGE_ACCESS_BARRIER_BIT | GL_SHADER_STORAGE_BARRIER_BIT,
                          timing, &tstage, &ms[1]);
 
-    cs->gl.BindImageTexture(0, 0, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
-    for (int k = 0; k < 3; ++k) cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, k, 0);
-    for (int u = 0; u < 7; ++u) {
-        gl->ActiveTexture(GL_TEXTURE0 + u);
-        gl->BindTexture(u < 4 ? GL_TEXTURE_2D : GL_TEXTURE_BUFFER, 0);
-    }
-    gl->ActiveTexture(GL_TEXTURE0);
+    sp__cs_unbind(cs, format, 3, 7, 4);
     s->stats.passes++;
     if (timing) {
         gl->Finish();

@@ -145,14 +145,7 @@ sp_result sp_pass2_bench_run(sp_pass2_bench *b, sp_texture *target, sp_pass2_ben
             if ((int)cnt[i] > most) most = (int)cnt[i];
         free(cnt);
     }
-    cs->gl.BindImageTexture(0, 0, 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_RGBA32F);
-    cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, 0);
-    cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, 0);
-    for (int u = 0; u < 2; ++u) {
-        gl->ActiveTexture(GL_TEXTURE0 + u);
-        gl->BindTexture(GL_TEXTURE_2D, 0);
-    }
-    gl->ActiveTexture(GL_TEXTURE0);
+    sp__cs_unbind(cs, GL_RGBA32F, 2, 2, 2);
     if (info) {
         memset(info, 0, sizeof *info);
         info->float_atomics_available = b->float_available;
