@@ -942,6 +942,14 @@ SP_API sp_result sp_surface_get_vertex_order(sp_surface *s, sp_vertex_order_desc
  * NULL): particle_count entries, the old index of the particle now at each
  * index. */
 SP_API sp_result sp_surface_reorder(sp_surface *s, int32_t *permutation);
+/* The same order for n points of one's own (xyz: n x 3 floats), no surface
+ * needed: permutation[i] is the point to store at index i (order, batch,
+ * bounds and seed from desc, reorder_every unused; shuffled: the batches as
+ * a surface's first re-sort with that seed shuffles them). The mesh seeds
+ * of a simulation's frame are stored in this order (docs/DEVIATIONS.md
+ * N-SEED-MESH). */
+SP_API sp_result sp_morton_permutation(const sp_vertex_order_desc *desc, const float *xyz, int n,
+                                       int32_t *permutation);
 /* The seeded index of the particle at each index (particle_count entries):
  * the composition of the re-sorts since the last sp_surface_seed (the
  * identity in seeded order). */

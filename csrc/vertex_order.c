@@ -177,9 +177,10 @@ static sp_result sp__vo_buffers(struct sp__vertex_order *v, int n, size_t floats
     return SP_OK;
 }
 
-/* The Morton codes of the n positions (stride 4) in the box: the desc's,
- * or the particles' own (a flat axis maps to 0). */
-static void sp__morton(const sp_vertex_order_desc *d, const float *pos, int n, uint32_t *codes)
+/* The Morton codes of the n positions (`stride` floats apart: 4 in a state
+ * texture) in the box: the desc's, or the particles' own (a flat axis maps
+ * to 0). */
+static void sp__morton(const sp_vertex_order_desc *d, const float *pos, int n, int stride, uint32_t *codes)
 {
     double lo[3], hi[3];
     if (sp__bounds_set(d)) {
@@ -194,7 +195,7 @@ static void sp__morton(const sp_vertex_order_desc *d, const float *pos, int n, u
         }
         for (int i = 0; i < n; ++i)
             for (int k = 0; k < 3; ++k) {
-                double x = pos[4 * (size_t)i + k];
+                double x = pos[(size_t)stride * i + k];
                 if (x < lo[k]) lo[k] = x;
                 if (x > hi[k]) hi[k] = x;
             }
@@ -205,7 +206,7 @@ static void sp__morton(const sp_vertex_order_desc *d, const float *pos, int n, u
     for (int i = 0; i < n; ++i) {
         uint32_t code = 0;
         for (int k = 0; k < 3; ++k) {
-            double q = floor((pos[4 * (size_t)i + k] - lo[k]) * scale[k]);
+            double q = floor((pos[(size_t)stride * i + k] - lo[k]) * scale[k]);
             if (!(q >= 0.0)) q = 0.0;   /* NaN too */
             if (q > cells - 1.0) q = cells - 1.0;
             code |= sp__spread10((uint32_t)q) << k;
@@ -243,13 +244,13 @@ static void sp__radix(struct sp__vertex_order *v, int n)
 
 /* Batches of `batch` consecutive sorted particles, the batches' order
  * shuffled (Fisher-Yates, xorshift32 of seed and re-sort number). */
-static void sp__shuffle_batches(struct sp__vertex_order *v, int n, uint32_t seed)
+static void sp__shuffle_batches(struct sp__vertex_order *v, int n, uint32_t seed, int64_t round)
 {
     int b = v->desc.batch;
     int nb = (n + b - 1) / b;
     int32_t *order = v->tmp_codes ? (int32_t *)v->tmp_codes : NULL; /* nb <= n entries of scratch */
     for (int i = 0; i < nb; ++i) order[i] = i;
-    uint32_t st = seed ^ (0x9E3779B9u * (uint32_t)(v->stats.reorders + 1));
+    uint32_t st = seed ^ (0x9E3779B9u * (uint32_t)(round + 1));
     if (!st) st = 0x9E3779B9u;
     for (int k = 0; k < 8; ++k) sp__xorshift32(&st);
     for (int i = nb - 1; i > 0; --i) {
@@ -287,9 +288,9 @@ sp_result sp_surface_reorder(sp_surface *s, int32_t *permutation)
     sp_texture *tex[SP_VO_TEXTURES] = {s->position[s->cur], s->velocity, s->normal, s->repulsion};
     for (int t = 0; t < SP_VO_TEXTURES; ++t) SP_TRY(sp_texture_read(tex[t], v->state + t * floats, floats));
     s->stats.bytes_read_back += (int64_t)(SP_VO_TEXTURES * floats * sizeof(float));
-    sp__morton(&v->desc, v->state, n, v->codes);
+    sp__morton(&v->desc, v->state, n, 4, v->codes);
     sp__radix(v, n);
-    if (v->desc.order == SP_VERTEX_ORDER_MORTON_SHUFFLED) sp__shuffle_batches(v, n, v->desc.seed ? v->desc.seed : s->desc.seed);
+    if (v->desc.order == SP_VERTEX_ORDER_MORTON_SHUFFLED) sp__shuffle_batches(v, n, v->desc.seed ? v->desc.seed : s->desc.seed, v->stats.reorders);
     SP_TRY(sp__surface_staging(s, floats));
     int64_t moved = 0;
     for (int i = 0; i < n; ++i) moved += v->perm[i] != i;
@@ -327,4 +328,41 @@ sp_result sp__vertex_order_after_step(sp_surface *s, double *ms)
     if (r != SP_OK) return sp__fail(r, "vertex order re-sort: %s", sp_last_error());
     *ms = v->stats.reorder_ms - before;
     return SP_OK;
+}
+
+sp_result sp_morton_permutation(const sp_vertex_order_desc *desc, const float *xyz, int n, int32_t *permutation)
+{
+    SP_CHECK_PTR(desc);
+    if (n < 0) return sp__fail(SP_ERR_OUT_OF_RANGE, "morton_permutation: n = %d: must be >= 0", n);
+    if (n > 0) {
+        SP_CHECK_PTR(xyz);
+        SP_CHECK_PTR(permutation);
+    }
+    sp_vertex_order_desc d = *desc;
+    sp_vertex_order_desc_defaults(&d);
+    SP_TRY(sp__validate(&d));
+    if (n == 0) return SP_OK;
+    if (d.order == SP_VERTEX_ORDER_SEEDED) {
+        for (int i = 0; i < n; ++i) permutation[i] = i;
+        return SP_OK;
+    }
+    struct sp__vertex_order v = {.desc = d};
+    v.codes = malloc((size_t)n * sizeof *v.codes);
+    v.tmp_codes = malloc((size_t)n * sizeof *v.tmp_codes);
+    v.perm = malloc((size_t)n * sizeof *v.perm);
+    v.tmp_perm = malloc((size_t)n * sizeof *v.tmp_perm);
+    sp_result r = SP_OK;
+    if (!v.codes || !v.tmp_codes || !v.perm || !v.tmp_perm) {
+        r = sp__fail(SP_ERR_OUT_OF_MEMORY, "morton_permutation: buffers for %d points", n);
+    } else {
+        sp__morton(&d, xyz, n, 3, v.codes);
+        sp__radix(&v, n);
+        if (d.order == SP_VERTEX_ORDER_MORTON_SHUFFLED) sp__shuffle_batches(&v, n, d.seed, 0);
+        memcpy(permutation, v.perm, (size_t)n * sizeof *permutation);
+    }
+    free(v.codes);
+    free(v.tmp_codes);
+    free(v.perm);
+    free(v.tmp_perm);
+    return r;
 }

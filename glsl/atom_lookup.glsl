@@ -53,10 +53,17 @@ vec4 g_lookups;
 // atoms, ...): each pool entry's velocity texel, then, unless `only_key` is on
 // and the entry belongs to another grid cell than `key`, its position texel.
 // `only_key` is a constant at every call, so the test folds away.
+// A bucket's entries are consecutive, so the walk steps the texel (col, row)
+// by one: the same texel centres as sp_texel_uv(entry.x + k) (float
+// integers below 2^24 are exact), without its division per entry.
 void sp_visit_entry_atoms(vec3 p, float key, vec4 entry, bool only_key)
 {
+    vec2 inv = 1.0 / u_pool_size;
+    vec2 tc = sp_texel_coord(entry.x, u_pool_size.x);
     for (float k = 0.0; k < entry.y; k += 1.0) {
-        vec2 uv = sp_texel_uv(entry.x + k, u_pool_size.x, 1.0 / u_pool_size);
+        vec2 uv = (tc + vec2(0.5)) * inv;
+        tc.x += 1.0;
+        if (tc.x >= u_pool_size.x) { tc.x = 0.0; tc.y += 1.0; }
         vec4 av = texture(u_atom_vel, uv);
 #if SP_COUNT_LOOKUPS
         g_lookups.y += 1.0;

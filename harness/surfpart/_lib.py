@@ -468,6 +468,7 @@ _SIGNATURES = {
     "sp_surface_set_vertex_order": (_R, [_P, C.POINTER(VertexOrderDesc)]),
     "sp_surface_get_vertex_order": (_R, [_P, C.POINTER(VertexOrderDesc), C.POINTER(VertexOrderStats)]),
     "sp_surface_reorder": (_R, [_P, c_int32_p]),
+    "sp_morton_permutation": (_R, [C.POINTER(VertexOrderDesc), C.POINTER(C.c_float), C.c_int, c_int32_p]),
     "sp_surface_particle_ids": (_R, [_P, c_int32_p]),
     # neighbours and dispersion
     "sp_neighbours_desc_defaults": (None, [C.POINTER(NeighboursDesc)]),

@@ -211,6 +211,8 @@ class Pipeline(_lib.Releasable):
             m = min(self.size_count(), n)
             near = seeding.mesh_seeds(verts, faces, m, sizing.even_spacing(area, m), seed=self.seed)
             if near is not None:
+                # stored in Morton order: neighbouring texels, neighbouring particles (N-SEED-MESH)
+                near = near[vertex_order.morton_permutation(near, seeding.SEED_ORDER)]
                 self.surface.write(positions=np.resize(near, (n, 3)))
                 return "mesh"
         near = sequence.surface_seeds(self.atom_positions, p["radius"], n, r, seed=self.seed)

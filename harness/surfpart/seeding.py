@@ -21,6 +21,13 @@ mesh and spreads them there, all on the CPU in vectorised NumPy:
 3. exactly n: random ones of the set dropped (a set short of n is drawn
    again at a smaller radius; leftover candidates fill what is still short).
 
+The pipeline stores the seeds in SEED_ORDER (Morton order of their
+positions, surfpart.vertex_order.morton_permutation), not in the candidates'
+random order: particles of neighbouring texels then lie side by side, so the
+fragments a SIMD row of the constraint pass shades read the same buckets of
+the hash and loop alike, and consecutive points of the point passes fall on
+neighbouring pixels (measured in docs/SPH_SPEED.md, "Seeds in Morton order").
+
 The mesh lies on F = T within the grid's interpolation error (spacing
 h / 8), so a few constraint steps (Newton steps of Eq 33 at phi dt = 1)
 take the particles the rest of the way, and a few repulsion steps even them.
@@ -32,9 +39,13 @@ import numpy as np
 
 from . import _lib
 
-__all__ = ["mesh_seeds", "poisson_subset", "CANDIDATES_PER_SEED", "RHO_PER_D"]
+__all__ = ["mesh_seeds", "poisson_subset", "CANDIDATES_PER_SEED", "RHO_PER_D", "SEED_ORDER"]
 
 CANDIDATES_PER_SEED = 3
+# the storage order of the mesh seeds (a surfpart.vertex_order.ORDERS name):
+# plain Morton order measured faster than shuffled batches for the constraint
+# steps and the gather search (docs/SPH_SPEED.md, "Seeds in Morton order")
+SEED_ORDER = "morton"
 # a maximal disk set of radius rho on 3 n candidates holds about 0.38 A / rho^2
 # points, the hexagonal packing of spacing d 1.155 A / d^2: rho = 0.57 d gives
 # a few more than n (measured on the splashsurf frames: n = 18786 on the sailors

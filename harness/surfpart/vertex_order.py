@@ -20,16 +20,12 @@ from . import _lib
 from .errors import InvalidArgumentError
 
 __all__ = ["ORDERS", "set_vertex_order", "get_vertex_order", "reorder", "particle_ids", "scene_bounds",
-           "for_scene", "report"]
+           "for_scene", "report", "morton_permutation"]
 
 ORDERS = ("seeded", "morton", "morton_shuffled")
 
 
-def set_vertex_order(surface, order="morton", reorder_every=0, batch=0, bounds=None, seed=0):
-    """order: one of ORDERS; reorder_every 0 and batch 0: the library's
-    defaults (surfpart.params: sp_vertex_order_desc); bounds: (min xyz,
-    max xyz) of the Morton grid, None: the particles' own box at each
-    re-sort; seed 0: the surface's."""
+def _desc(order, reorder_every, batch, bounds, seed):
     if order not in ORDERS:
         raise InvalidArgumentError(f"vertex_order = {order!r}: must be one of {', '.join(ORDERS)}")
     d = _lib.VertexOrderDesc()
@@ -41,7 +37,27 @@ def set_vertex_order(surface, order="morton", reorder_every=0, batch=0, bounds=N
         d.bounds_min[:] = [float(x) for x in lo]
         d.bounds_max[:] = [float(x) for x in hi]
     d.seed = int(seed) & 0xFFFFFFFF
-    _lib.call("sp_surface_set_vertex_order", surface.handle, C.byref(d))
+    return d
+
+
+def set_vertex_order(surface, order="morton", reorder_every=0, batch=0, bounds=None, seed=0):
+    """order: one of ORDERS; reorder_every 0 and batch 0: the library's
+    defaults (surfpart.params: sp_vertex_order_desc); bounds: (min xyz,
+    max xyz) of the Morton grid, None: the particles' own box at each
+    re-sort; seed 0: the surface's."""
+    _lib.call("sp_surface_set_vertex_order", surface.handle, C.byref(_desc(order, reorder_every, batch, bounds, seed)))
+
+
+def morton_permutation(points, order="morton_shuffled", batch=0, bounds=None, seed=0):
+    """The order of `order` for points (M, 3) of one's own, as a surface's
+    re-sort would store them (sp_morton_permutation): points[perm] is that
+    order. bounds None: the points' own box; shuffled: the batches as a
+    first re-sort with `seed` shuffles them."""
+    p = np.ascontiguousarray(np.asarray(points, np.float32).reshape(-1, 3))
+    perm = np.empty(len(p), np.int32)
+    _lib.call("sp_morton_permutation", C.byref(_desc(order, 0, batch, bounds, seed)),
+              p.ctypes.data_as(C.POINTER(C.c_float)), len(p), perm.ctypes.data_as(_lib.c_int32_p))
+    return perm
 
 
 def get_vertex_order(surface):

@@ -170,3 +170,54 @@ def test_new_bounds_keep_the_schedule(ctx):
     finally:
         s.release()
         h.release()
+
+
+def test_morton_permutation_of_points_equals_the_surface_re_sort(ctx):
+    """sp_morton_permutation (points of one's own, no surface): the stable
+    argsort of the float64 codes, and for shuffled batches the permutation
+    a surface's first re-sort with the same seed makes."""
+    s, h, _ = _surface(ctx, seed=6)
+    try:
+        p = s.read(("position",))["position"]
+        assert np.array_equal(vo.morton_permutation(p, "morton"),
+                              np.argsort(morton_reference(p), kind="stable"))
+        lo, hi = p.min(axis=0) - 1.0, p.max(axis=0) + 2.0
+        assert np.array_equal(vo.morton_permutation(p, "morton", bounds=(lo, hi)),
+                              np.argsort(morton_reference(p, lo, hi), kind="stable"))
+        assert np.array_equal(vo.morton_permutation(p, "seeded"), np.arange(N))
+        mine = vo.morton_permutation(p, "morton_shuffled", batch=64, seed=11)
+        vo.set_vertex_order(s, "morton_shuffled", batch=64, seed=11)
+        assert np.array_equal(mine, vo.reorder(s))
+    finally:
+        s.release()
+        h.release()
+    assert len(vo.morton_permutation(np.zeros((0, 3)), "morton")) == 0
+    with pytest.raises(errors.InvalidArgumentError, match="vertex_order"):
+        vo.morton_permutation(p, "hilbert")
+    with pytest.raises(errors.SurfpartError, match="bounds_min"):
+        vo.morton_permutation(p, "morton", bounds=((0, 0, 0), (1, -1, 1)))
+
+
+def test_mesh_seeds_are_stored_in_morton_order(ctx, tmp_path):
+    """A simulation frame's particles start in Morton order of their seeds
+    (N-SEED-MESH): the surface's positions before any step, read back, are
+    sorted by their float64 codes."""
+    from surfpart.io import write_points
+    from surfpart.sequence import sequence_scene
+    from surfpart import seeding
+    g = np.stack(np.meshgrid(*[np.arange(8) * 0.05] * 3, indexing="ij"), -1).reshape(-1, 3)
+    path = tmp_path / "block.vtk"
+    write_points(str(path), g.astype(np.float32))
+    sc = sequence_scene(str(path), 0.025, overrides={"scene.frames": 1, "surface.particle_count": 600})
+    seen = {}
+    keep = seeding.mesh_seeds
+    try:
+        seeding.mesh_seeds = lambda *a, **k: seen.setdefault("p", keep(*a, **k))
+        with Pipeline(ctx, sc) as pipe:
+            got = pipe.surface.read(("position",))["position"]
+    finally:
+        seeding.mesh_seeds = keep
+    assert pipe.seed_method == "mesh"
+    codes = morton_reference(got)
+    assert np.all(np.diff(codes) >= 0)                       # sorted
+    assert np.array_equal(got, seen["p"][np.argsort(morton_reference(seen["p"]), kind="stable")])
