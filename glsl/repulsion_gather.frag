@@ -44,14 +44,23 @@ uniform float u_window;          // most pixels in a row or column of the disc: 
 
 out vec4 o_repulsion;
 
+// The kernels' constants, computed once a fragment (the same values as
+// sp_spiky and sp_spiky_grad compute, so the sums are theirs bit for bit).
+float g_c15;   // 15 / (pi h'^6) of W_spiky
+float g_c45;   // -45 / (pi h'^6) of grad W_spiky
+
 // Eq 45-46: the terms of the particle q stored at a pixel on particle i at
-// p (none where the pixel is empty, holds i itself, or q lies beyond h')
+// p (none where the pixel is empty, holds i itself, or q lies beyond h'):
+// sp_spiky and sp_spiky_grad (kernels.glsl) written out with one length
 void sp_gather_term(vec4 q, vec3 p, float index, inout vec3 f, inout float rho)
 {
     vec3 d = p - q.xyz;                                  // p_i - p_j
     if (q.w < 0.0 || q.w == index || dot(d, d) >= u_radius * u_radius) return;
-    f -= u_strength * sp_spiky_grad(d, u_radius);        // Eq 46 on i
-    rho += u_strength * sp_spiky(d, u_radius);           // Eq 45
+    float r = length(d);
+    if (r >= u_radius) return;
+    float t = u_radius - r;
+    if (r > 0.0) f -= u_strength * ((g_c45 * t * t / r) * d);   // Eq 46 on i
+    rho += u_strength * (g_c15 * t * t * t);                    // Eq 45
 }
 
 void main()
@@ -73,6 +82,9 @@ void main()
         float y0 = max(floor(w.y - R), 0.0);
         float y1 = min(floor(w.y + R), u_image_size.y - 1.0);
         float rho = 0.0;
+        g_c15 = 15.0 / (SP_PI * sp_pow6(u_radius));
+        g_c45 = -45.0 / (SP_PI * sp_pow6(u_radius));
+        vec2 inv_size = 1.0 / u_image_size;
         for (float k = 0.0; k < u_window; k += 1.0) {
             float y = y0 + k;
             if (y > y1) break;
@@ -84,7 +96,7 @@ void main()
             for (float i = 0.0; i < u_window; i += 1.0) {
                 float x = x0 + i;
                 if (x > x1) break;
-                vec2 tuv = (vec2(x, y) + 0.5) / u_image_size;
+                vec2 tuv = (vec2(x, y) + 0.5) * inv_size;   // the texel's centre
                 sp_gather_term(textureLod(u_image, tuv, 0.0), p.xyz, index, f, rho);
 #if SP_LAYERS > 1
                 sp_gather_term(textureLod(u_image1, tuv, 0.0), p.xyz, index, f, rho);

@@ -23,6 +23,7 @@ import dataclasses
 
 import numpy as np
 
+from surfpart import vertex_order
 from surfpart.image import to_uint8
 from surfpart.neighbours import Neighbours
 from surfpart.pipeline import Pipeline
@@ -50,6 +51,10 @@ PATHS = (
     ("gather + compute pass 1 + compute render", {"effects.repulsion.search": "gather",
                                                   "effects.repulsion.pass1": "compute",
                                                   "camera.rasteriser": "compute"}),
+    ("gather + compute pass 1 + compute render, Morton order", {"effects.repulsion.search": "gather",
+                                                                "effects.repulsion.pass1": "compute",
+                                                                "camera.rasteriser": "compute",
+                                                                "surface.vertex_order": "morton"}),
     ("scatter + compute pass 1 + compute render", {"effects.repulsion.search": "scatter",
                                                    "effects.repulsion.pass1": "compute",
                                                    "camera.rasteriser": "compute"}),
@@ -203,33 +208,65 @@ def pipeline_section(ctx, out, base_scene, counts, reps, steps, sizes, quality, 
 
 # ---------------------------------------------------------------- bench constraint
 
-def constraint_fns(surf, cam, target8):
+def constraint_fns(surf, cam, target8, morton=None):
     """The compute render's entries for bench constraint's round-robin
-    (into the RGBA8 display target, as render_rgba8 and both_rgba8)."""
+    (into the RGBA8 display target, as render_rgba8 and both_rgba8); with
+    `morton` (the same settled state stored in Morton order, the vertex
+    order option) the constraint pass and both renders on it too."""
     camc = dataclasses.replace(cam, rasteriser="compute")
     fns = {"render_compute_rgba8": lambda: surf.render_into(camc, target8),
            "both_compute_rgba8": lambda: (surf.step(1), surf.render_into(camc, target8))}
     labels = {"render_compute_rgba8": "render into RGBA8 by compute (N-COMPUTE-RENDER)",
               "both_compute_rgba8": "constraint + render into RGBA8 by compute"}
+    if morton is not None:
+        fns.update({"constraint_morton": lambda: morton.step(1),
+                    "render_rgba8_morton": lambda: morton.render_into(cam, target8),
+                    "render_compute_rgba8_morton": lambda: morton.render_into(camc, target8),
+                    "both_compute_rgba8_morton": lambda: (morton.step(1), morton.render_into(camc, target8))})
+        labels.update({"constraint_morton": "constraint pass, Morton order",
+                       "render_rgba8_morton": "render into RGBA8 by sprites, Morton order",
+                       "render_compute_rgba8_morton": "render into RGBA8 by compute, Morton order",
+                       "both_compute_rgba8_morton": "constraint + render into RGBA8 by compute, Morton order"})
     return fns, labels
 
 
-def constraint_report(surf, cam, target8, t):
+def morton_copy(surface):
+    """Stores a settled surface in Morton order of its positions, once (the
+    vertex order option, re-sorted now and not again while it is timed)."""
+    vertex_order.set_vertex_order(surface, "morton", reorder_every=10 ** 6)
+    vertex_order.reorder(surface)
+    return surface
+
+
+def constraint_report(surf, cam, target8, t, morton=None):
     """The lines of bench constraint's report on the compute render: its time
-    against the sprites', the targets, and the image against the sprites'."""
+    against the sprites', the targets, and the image against the sprites'
+    (and the same in Morton order, where `morton` is the copy timed)."""
     sprites = surf.render_into(cam, target8).read()
     compute = surf.render_into(dataclasses.replace(cam, rasteriser="compute"), target8).read()
     off, ssim = image_agreement(sprites, compute)
     r = t["render_compute_rgba8"] / t["render_rgba8"]
     fps = 1e3 / t["both_compute_rgba8"]
-    return ["## The render by compute (GL 4.3, outside the Shader Model 3.0 profile)", "",
-            f"- render into RGBA8: sprites {t['render_rgba8']:.2f} ms, compute {t['render_compute_rgba8']:.2f} ms "
-            f"(x{r:.2f}; target <= x{RENDER_TARGET:.2f}: {'met' if r <= RENDER_TARGET else 'missed'})",
-            f"- constraint + render into RGBA8 by compute: {t['both_compute_rgba8']:.2f} ms = {fps:.2f} fps "
-            f"(target {TABLE1_TARGET_FPS} fps: {'met' if fps >= TABLE1_TARGET_FPS else 'missed'}); by sprites "
-            f"{1e3 / t['both_rgba8']:.2f} fps",
-            f"- the image against the sprites': {100 * off:.3f} % of the pixels off by more than {OFF}/255 in a "
-            f"channel, SSIM {ssim:.4f} (the test's tolerance: <= 0.2 %, >= 0.99)", ""]
+    L = ["## The render by compute (GL 4.3, outside the Shader Model 3.0 profile)", "",
+         f"- render into RGBA8: sprites {t['render_rgba8']:.2f} ms, compute {t['render_compute_rgba8']:.2f} ms "
+         f"(x{r:.2f}; target <= x{RENDER_TARGET:.2f}: {'met' if r <= RENDER_TARGET else 'missed'})",
+         f"- constraint + render into RGBA8 by compute: {t['both_compute_rgba8']:.2f} ms = {fps:.2f} fps "
+         f"(target {TABLE1_TARGET_FPS} fps: {'met' if fps >= TABLE1_TARGET_FPS else 'missed'}); by sprites "
+         f"{1e3 / t['both_rgba8']:.2f} fps",
+         f"- the image against the sprites': {100 * off:.3f} % of the pixels off by more than {OFF}/255 in a "
+         f"channel, SSIM {ssim:.4f} (the test's tolerance: <= 0.2 %, >= 0.99)"]
+    if morton is not None and "both_compute_rgba8_morton" in t:
+        fm = 1e3 / t["both_compute_rgba8_morton"]
+        om, sm = image_agreement(sprites, morton.render_into(dataclasses.replace(cam, rasteriser="compute"),
+                                                             target8).read())
+        L += [f"- the same particles stored in Morton order (the vertex order option, re-sorted once): "
+              f"constraint pass {t['constraint_morton']:.2f} ms (seeded order {t['constraint']:.2f}), render by "
+              f"sprites {t['render_rgba8_morton']:.2f} ms, by compute {t['render_compute_rgba8_morton']:.2f} ms "
+              f"(x{t['render_compute_rgba8_morton'] / t['render_rgba8']:.2f} the seeded sprites); constraint + "
+              f"compute render {t['both_compute_rgba8_morton']:.2f} ms = {fm:.2f} fps (target "
+              f"{TABLE1_TARGET_FPS} fps: {'met' if fm >= TABLE1_TARGET_FPS else 'missed'}); its image against "
+              f"the seeded sprites': {100 * om:.3f} % off, SSIM {sm:.4f}"]
+    return L + [""]
 
 
 def run(out, backend=None, quick=False, repeats=None, counts=None, steps=None, log=print):

@@ -54,8 +54,12 @@ def run(out, backend=None, quick=False, repeats=None):
                   "render_rgba16f": "render into RGBA16F",
                   "render_rgba8": "render into RGBA8",
                   "both_rgba8": "constraint + render into RGBA8"}
+        morton = None
         if ctx.info()["compute"]:       # the render by compute (bench/compute.py; N-COMPUTE-RENDER)
-            cfns, clabels = compute.constraint_fns(surf, cam, targets["rgba8"])
+            # the same settled state stored in Morton order (the vertex order option)
+            morton, morton_hash = settled(ctx, x, count=n, steps=40 if quick else SETTLE)
+            compute.morton_copy(morton)
+            cfns, clabels = compute.constraint_fns(surf, cam, targets["rgba8"], morton)
             fns.update(cfns)
             labels.update(clabels)
         rows = time_interleaved(ctx, fns, reps)
@@ -71,8 +75,8 @@ def run(out, backend=None, quick=False, repeats=None):
         ref8 = to_uint8(render(cam).read())
         image_diff = {f: int(np.abs(to_uint8(surf.render_into(cam, t).read()).astype(int) - ref8).max())
                       for f, t in targets.items()}
-        compute_lines = compute.constraint_report(surf, cam, targets["rgba8"], {k: v.median for k, v in rows.items()}) \
-            if "render_compute_rgba8" in rows else []
+        compute_lines = compute.constraint_report(surf, cam, targets["rgba8"], {k: v.median for k, v in rows.items()},
+                                                  morton) if "render_compute_rgba8" in rows else []
 
     t = {k: v.median for k, v in rows.items()}
     csv_rows = []

@@ -25,8 +25,9 @@ from surfpart import paths
 TARGET_FPS = 24.0
 RECALL_TARGET, RECALL_COST = 0.95, 1.5   # recall >= 0.95 at <= 1.5 x today's search
 THESIS_FPS = 12.0       # Figure 33: 65536 particles, repulsion on
+# vertex_order: the option's re-sorts (0 in seeded order), counted in the frame they run in
 STAGES = ("constraint", "repulsion_search", "repulsion_integrate", "dispersion", "render",
-          "hash_build_and_upload", "atoms_cpu", "frame_total")
+          "hash_build_and_upload", "atoms_cpu", "vertex_order", "frame_total")
 
 
 def default_scene(**overrides):

@@ -54,7 +54,8 @@ CUBES = (0.5, 0.75)             # splashsurf cube sizes, in r
 STEPS = (4, 6, 8, 12)           # steps per frame tried
 DISTRIBUTION_STEPS = 2          # of them, the first two also run the repulsion passes
 RESIDUAL_TARGET = 1e-3          # mean |F - T| / T
-TARGET_RATIO = 1.0 / 3.0        # ours <= 1/3 of splashsurf's ms at 0.5 r (the moonshot; 1 x the target)
+PLAYED_TARGET = 1.0             # a played frame <= 1 x splashsurf's ms at 0.5 r
+TARGET_RATIO = 1.0 / 3.0        # the moonshot: <= 1/3 of it
 FIRST_TARGET = 3.0              # a first frame <= 3 x splashsurf's frame at 0.5 r
 TARGET_MEDIAN, TARGET_P95, TARGET_AREA = 0.5, 1.5, 0.95
 QUICK = {"atoms.extent": [0.4, 0.3, 0.3], "atoms.center": [0.2, 0.15, 0.15],
@@ -113,8 +114,12 @@ def lone_atoms(x, r, T, alpha=0.0):
 
 
 def _scene(folder, r, steps, frames, count, camera=None):
-    ov = {"scene.steps_per_frame": steps, "scene.frames": frames,
-          "scene.distribution_steps_per_frame": DISTRIBUTION_STEPS, "scene.quality_every": 0}
+    """The sequence scene of the frames in `folder`; steps None: its own
+    steps per frame (sequence.sequence_scene's default)."""
+    ov = {"scene.frames": frames, "scene.distribution_steps_per_frame": DISTRIBUTION_STEPS,
+          "scene.quality_every": 0}
+    if steps is not None:
+        ov["scene.steps_per_frame"] = steps
     if count is not None:          # else the count rule's (N-COUNT-AREA)
         ov["surface.particle_count"] = count
     for k in ("eye", "target", "auto_frame", "width", "height"):
@@ -168,8 +173,10 @@ def run(out, backend=None, quick=False, repeats=None, frames=None, r=0.025):
             print(f"steps {s}: worst frame mean residual {worst:.2e}", flush=True)
             if worst < RESIDUAL_TARGET:
                 break
-        steps = sweep[-1]["steps"]
-        held = sweep[-1]["worst_mean_residual"] < RESIDUAL_TARGET
+        held_at = sweep[-1]["steps"] if sweep[-1]["worst_mean_residual"] < RESIDUAL_TARGET else None
+        # the timed run plays the sequence scene's own steps per frame, as `surfpart run` would:
+        # the sweep above is what more steps buy in residual, and at what time
+        steps = _scene(folder, r, None, 1, count).steps_per_frame
 
         # -- the run: ours and splashsurf interleaved frame by frame
         images = {}
@@ -213,7 +220,7 @@ def run(out, backend=None, quick=False, repeats=None, frames=None, r=0.025):
         write_png(out / f"frame_{f:04d}.png", side_by_side(ours, theirs))
     write_csv(out / "frames.csv", rows)
     write_csv(out / "steps.csv", sweep)
-    _report(out, header, rows, sweep, steps, held, first, r, shown, file_rows)
+    _report(out, header, rows, sweep, steps, held_at, first, r, shown, file_rows)
     if file_rows:
         (out / "files.json").write_text(json.dumps(file_rows, indent=1, default=str))
     return 0
@@ -224,7 +231,7 @@ def _med(rows, k):
     return float(np.median(v)) if v else float("nan")
 
 
-def _report(out, header, rows, sweep, steps, held, first, r, shown, file_rows=()):
+def _report(out, header, rows, sweep, steps, held_at, first, r, shown, file_rows=()):
     later = rows[1:] or rows
     ours = _med(later, "ours_ms")
     ss = {c: _med(later, f"splashsurf_{c}_ms") for c in CUBES}
@@ -241,13 +248,15 @@ def _report(out, header, rows, sweep, steps, held, first, r, shown, file_rows=()
 
     L = header + [
         "## Targets", "",
-        f"- Time: surface particles {ours:.0f} ms per frame (median over frames 1-{len(rows) - 1}), splashsurf "
+        f"- Time: surface particles {ours:.0f} ms per frame (median over frames 1-{len(rows) - 1}; {steps} steps a "
+        f"frame, the sequence scene's own), splashsurf "
         f"{ss[0.5]:.0f} ms at cube 0.5 r and {ss[0.75]:.0f} ms at 0.75 r: ours is {ratio:.2f} x splashsurf's "
-        f"0.5 r time; the target (<= {TARGET_RATIO:.2f} x) is **{met(ratio <= TARGET_RATIO)}**"
+        f"0.5 r time; the target (<= {PLAYED_TARGET:g} x) is **{met(ratio <= PLAYED_TARGET)}**, the moonshot "
+        f"(<= {TARGET_RATIO:.2f} x) **{met(ratio <= TARGET_RATIO)}**"
         + ("" if ratio <= TARGET_RATIO else f" by a factor {ratio / TARGET_RATIO:.1f}") + ".",
-        f"- Residual: {steps} steps per frame "
-        + (f"hold the mean |F - T| / T below {RESIDUAL_TARGET:g} over the sweep's frames"
-           if held else f"(the most tried) do not hold the mean |F - T| / T below {RESIDUAL_TARGET:g}")
+        f"- Residual: {steps} steps per frame; the sweep's fewest steps that hold the mean |F - T| / T below "
+        f"{RESIDUAL_TARGET:g} over its frames: "
+        + (f"{held_at}" if held_at is not None else f"none of {', '.join(str(x['steps']) for x in sweep)}")
         + f"; over the whole run its worst frame is {worst_res['residual']:.2e} (frame {worst_res['frame']}), "
         f"{sum(x['residual'] >= RESIDUAL_TARGET for x in later)} of {len(later)} frames at or above it; the median "
         f"particle's residual is {_med(later, 'residual_median'):.1e} and {100 * _med(later, 'within_1e-3'):.0f} % "
@@ -283,7 +292,7 @@ def _report(out, header, rows, sweep, steps, held, first, r, shown, file_rows=()
            "First frame: from the scene to the end of frame 0; played frame: the file played as a sequence of "
            "copies (hash rebuilt and uploaded each frame); splashsurf's 0.5 r reconstruction is the ratio's "
            "denominator; agreement after frame 0 (surfpart_study.bench.splashsurf_frames).", ""]
-          + splashsurf_frames.report_lines(file_rows, CUBES, (FIRST_TARGET, 1.0, TARGET_MEDIAN, TARGET_P95,
+          + splashsurf_frames.report_lines(file_rows, CUBES, (FIRST_TARGET, PLAYED_TARGET, TARGET_MEDIAN, TARGET_P95,
                                                               TARGET_AREA)) + [""] if file_rows else []),
         "## Per frame", "",
         markdown_table(rows, ["frame", "atoms", "droplet_copies", "lone_atoms", "ours_ms", "splashsurf_0.5_ms",
