@@ -99,3 +99,54 @@ def area_within(vertices, triangles, points, radius):
         d, _ = tree.query(s, k=1, distance_upper_bound=radius)
         hit += np.isfinite(d) & (d <= radius)
     return float((area * hit / 4).sum() / area.sum())
+
+
+# a ray direction no axis-aligned grid mesh is parallel to (the parity test below)
+_RAY = np.array([0.5773, 0.5774, 0.5775]) / np.linalg.norm([0.5773, 0.5774, 0.5775])
+
+
+def _ray_crossed(origin, a, b, c):
+    """Which of the triangles (a, b, c) the ray origin + s _RAY (s > 0)
+    crosses (Moeller-Trumbore, float64): a boolean mask."""
+    e1, e2 = b - a, c - a
+    p = np.cross(_RAY, e2)
+    det = (e1 * p).sum(axis=1)
+    ok = np.abs(det) > 1e-18
+    inv = np.zeros_like(det)
+    inv[ok] = 1.0 / det[ok]
+    s = origin - a
+    u = (s * p).sum(axis=1) * inv
+    q = np.cross(s, e1)
+    v = (q @ _RAY) * inv
+    t = (e2 * q).sum(axis=1) * inv
+    return ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+
+
+def outer_triangles(vertices, triangles):
+    """The triangles of the mesh's outer surface: a connected component
+    (shared vertices) is dropped where one of its vertices lies inside
+    another component (an odd number of that component's triangles
+    crossed by a ray from it): the closed surfaces of voids inside the
+    fluid, which a reconstruction of the particles' density draws and no
+    view of the fluid shows. Returns a boolean mask over the triangles."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    v = np.asarray(vertices, np.float64)
+    t = np.asarray(triangles, np.int64)
+    if len(t) == 0:
+        return np.zeros(0, bool)
+    e = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    k, label = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(len(v), len(v))),
+                                    directed=False)
+    tl = label[t[:, 0]]
+    keep = np.ones(len(t), bool)
+    if k == 1:
+        return keep
+    a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+    comps, at = np.unique(tl, return_index=True)
+    for comp, vert in zip(comps, t[at, 0]):
+        crossings = np.bincount(tl[_ray_crossed(v[vert], a, b, c)], minlength=k)
+        crossings[comp] = 0
+        if np.any(crossings % 2 == 1):
+            keep[tl == comp] = False
+    return keep

@@ -285,6 +285,9 @@ def test_splashsurf_report(ctx, tmp_path, monkeypatch):
         if r["dist_median_r"]:
             # the particles lie on splashsurf's surface to within a particle radius
             assert 0 <= _num(r["dist_median_r"]) < 1.0 and 0 < _num(r["area_within_r"]) <= 1.0
+            # the outer surface is the mesh less its voids: its covered fraction is the rest's
+            v = _num(r["void_fraction"])
+            assert 0 <= v < 1 and _num(r["area_within_r_outer"]) * (1 - v) <= _num(r["area_within_r"]) + 1e-9
         assert _num(r["residual"]) < 0.05
 
 

@@ -132,3 +132,23 @@ def test_point_triangle_distance_on_degenerate_triangles():
     for tri in ((A, A, B), (A, B, B), (A, B, A)):
         np.testing.assert_allclose(point_triangle_distances(p, *tri), seg, atol=1e-12)
     np.testing.assert_allclose(point_triangle_distances(p, A, A, A), np.linalg.norm(p, axis=1), atol=1e-12)
+
+
+def test_outer_triangles_drop_closed_voids_and_keep_droplets():
+    """mesh_measures.outer_triangles against meshes whose parts are known:
+    a ball with a void inside (the void's sphere is dropped, exactly the
+    triangles of the inner component), and two balls side by side (both
+    kept)."""
+    from skimage.measure import marching_cubes
+    from surfpart_study.mesh_measures import outer_triangles
+    g = np.stack(np.meshgrid(*[np.linspace(-2, 2, 41)] * 3, indexing="ij"), -1)
+    r = np.linalg.norm(g, axis=-1)
+    v, f, _, _ = marching_cubes(np.maximum(r - 1.5, 0.6 - r), 0.0)
+    keep = outer_triangles(v, f)
+    c = v[f].mean(axis=1) * (4.0 / 40) - 2.0          # triangle centres in the grid's units
+    outer = np.linalg.norm(c, axis=1) > 1.0
+    assert np.array_equal(keep, outer) and 0 < (~keep).sum() < keep.sum()
+    two = np.minimum(np.linalg.norm(g - [1, 0, 0], axis=-1), np.linalg.norm(g + [1, 0, 0], axis=-1)) - 0.7
+    v, f, _, _ = marching_cubes(two, 0.0)
+    assert outer_triangles(v, f).all()
+    assert outer_triangles(np.zeros((0, 3)), np.zeros((0, 3), int)).shape == (0,)

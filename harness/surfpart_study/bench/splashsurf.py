@@ -48,7 +48,7 @@ from surfpart.mesh import Mesh
 from surfpart.pipeline import Pipeline
 from surfpart.scene import load_scene
 from surfpart_study.compare import side_by_side
-from surfpart_study.mesh_measures import area_within, mesh_area, point_mesh_distances
+from surfpart_study.mesh_measures import area_within, mesh_area, outer_triangles, point_mesh_distances
 
 CUBES = (0.5, 0.75)             # splashsurf cube sizes, in r
 STEPS = (4, 6, 8, 12)           # steps per frame tried
@@ -201,6 +201,10 @@ def run(out, backend=None, quick=False, repeats=None, frames=None, r=0.025):
                 row["dist_p95_r"] = float(np.percentile(d, 95))
                 row["area_within_r"] = area_within(*mesh, p, r)
                 row["mesh_area_m2"] = mesh_area(*mesh)
+                # without the closed surfaces of voids inside the fluid (no view shows them)
+                outer = outer_triangles(*mesh)
+                row["void_fraction"] = 1.0 - mesh_area(mesh[0], mesh[1][outer]) / row["mesh_area_m2"]
+                row["area_within_r_outer"] = area_within(mesh[0], mesh[1][outer], p, r)
             if f in shown:
                 cam = pipe.camera()
                 c = pipe.scene.camera
@@ -239,6 +243,8 @@ def _report(out, header, rows, sweep, steps, held_at, first, r, shown, file_rows
     agree = [x for x in rows if "dist_median_r" in x]
     dmed, dp95 = _med(agree, "dist_median_r"), _med(agree, "dist_p95_r")
     area = _med(agree, "area_within_r")
+    area_outer = _med(agree, "area_within_r_outer")
+    voids = max(agree, key=lambda x: x["void_fraction"])
     worst_area = min(agree, key=lambda x: x["area_within_r"])
     worst_res = max(later, key=lambda x: x["residual"])
     lone = max(rows, key=lambda x: x["lone_atoms"])
@@ -267,7 +273,10 @@ def _report(out, header, rows, sweep, steps, held_at, first, r, shown, file_rows
         f"- Agreement (median over the {len(agree)} measured frames): median distance of a particle to "
         f"splashsurf's 0.5 r mesh {dmed:.3f} r (target <= {TARGET_MEDIAN} r: **{met(dmed <= TARGET_MEDIAN)}**), "
         f"95th percentile {dp95:.3f} r (<= {TARGET_P95} r: **{met(dp95 <= TARGET_P95)}**), mesh area with a "
-        f"particle within r {100 * area:.1f} % (>= {100 * TARGET_AREA:.0f} %: **{met(area >= TARGET_AREA)}**).",
+        f"particle within r {100 * area:.1f} % (>= {100 * TARGET_AREA:.0f} %: **{met(area >= TARGET_AREA)}**). "
+        f"Without the closed surfaces of voids inside the fluid (splashsurf's mesh components inside another: "
+        f"up to {100 * voids['void_fraction']:.1f} % of its area, frame {voids['frame']}), the outer surface's "
+        f"area within r is {100 * area_outer:.1f} % ({met(area_outer >= TARGET_AREA)} against the same bound).",
         "", "## Where splashsurf wins", "",
         f"- Per frame, on this machine: splashsurf at 0.5 r takes {ss[0.5]:.0f} ms, {ratio:.1f} x less than our "
         f"{ours:.0f} ms; at 0.75 r {ss[0.75]:.0f} ms. Our frame is spent in the hash build and upload "
@@ -298,6 +307,6 @@ def _report(out, header, rows, sweep, steps, held_at, first, r, shown, file_rows
         markdown_table(rows, ["frame", "atoms", "droplet_copies", "lone_atoms", "ours_ms", "splashsurf_0.5_ms",
                               "splashsurf_0.75_ms",
                               "residual", "residual_median", "residual_p95", "dist_median_r", "dist_p95_r",
-                              "area_within_r"]), "",
+                              "area_within_r", "void_fraction", "area_within_r_outer"]), "",
         f"Images: frame_{shown[0]:04d}.png ... (ours left, splashsurf's 0.5 r mesh right, one camera).", ""]
     (out / "report.md").write_text("\n".join(L))
