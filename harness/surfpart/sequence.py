@@ -129,11 +129,10 @@ def sequence_scene(path, particle_radius=None, overrides=None, base_dir=None):
         counts = surface_counts(sc)
         extra["surface.particle_count"] = counts["budget"]
         if counts["budget"] > counts["count"]:     # the area changes: the adaptive count follows it
+            # (with the scene's gather search: its densities sum the front-most neighbours only,
+            # N-NEIGH-GATHER, so the count runs higher than the scatter's; on the dam break that
+            # covered more of splashsurf's mesh in less time, docs/SPH_SPEED.md "The played dam break")
             text += ADAPT_SCENE.replace("@COUNT@", str(counts["count"]))
-            if "effects.repulsion.search" not in ov:
-                # fission and death read the density, which the gather pass sums over front-most
-                # neighbours only (N-NEIGH-GATHER): the scatter pass's complete sums
-                extra["effects.repulsion.search"] = "scatter"
     if not extra:
         return sc
     return parse_scene(text, path=path, overrides={**ov, **extra}, base_dir=base)

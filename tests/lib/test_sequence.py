@@ -289,4 +289,4 @@ def test_count_rule_follows_the_surface_area(tmp_path):
     assert pr["adapt"] and pr["initial_count"] == pytest.approx(n, rel=0.01)
     assert sc.surface["particle_count"] == pytest.approx(3 * n * BUDGET_MARGIN, rel=0.02)
     assert sc.hash["method"] == "A_culled" and sc.quality_every == 25
-    assert sc.effects["repulsion"]["search"] == "scatter"       # the adaptive count's densities
+    assert sc.effects["repulsion"]["search"] == "gather"        # the sequence scene's search, adaptive too
