@@ -26,7 +26,7 @@ positions, surfpart.vertex_order.morton_permutation), not in the candidates'
 random order: particles of neighbouring texels then lie side by side, so the
 fragments a SIMD row of the constraint pass shades read the same buckets of
 the hash and loop alike, and consecutive points of the point passes fall on
-neighbouring pixels (measured in docs/SPH_SPEED.md, "Seeds in Morton order").
+neighbouring pixels (measured in docs/SPH_SPEED.md, section Seeds in Morton order and the bucket walk).
 
 The mesh lies on F = T within the grid's interpolation error (spacing
 h / 8), so a few constraint steps (Newton steps of Eq 33 at phi dt = 1)
@@ -44,7 +44,7 @@ __all__ = ["mesh_seeds", "poisson_subset", "CANDIDATES_PER_SEED", "RHO_PER_D", "
 CANDIDATES_PER_SEED = 3
 # the storage order of the mesh seeds (a surfpart.vertex_order.ORDERS name):
 # plain Morton order measured faster than shuffled batches for the constraint
-# steps and the gather search (docs/SPH_SPEED.md, "Seeds in Morton order")
+# steps and the gather search (docs/SPH_SPEED.md, section Seeds in Morton order and the bucket walk)
 SEED_ORDER = "morton"
 # a maximal disk set of radius rho on 3 n candidates holds about 0.38 A / rho^2
 # points, the hexagonal packing of spacing d 1.155 A / d^2: rho = 0.57 d gives

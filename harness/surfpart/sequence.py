@@ -131,7 +131,7 @@ def sequence_scene(path, particle_radius=None, overrides=None, base_dir=None):
         if counts["budget"] > counts["count"]:     # the area changes: the adaptive count follows it
             # (with the scene's gather search: its densities sum the front-most neighbours only,
             # N-NEIGH-GATHER, so the count runs higher than the scatter's; on the dam break that
-            # covered more of splashsurf's mesh in less time, docs/SPH_SPEED.md "The played dam break")
+            # covered more of splashsurf's mesh in less time, docs/SPH_SPEED.md, section The played dam break)
             text += ADAPT_SCENE.replace("@COUNT@", str(counts["count"]))
     if not extra:
         return sc
