@@ -176,7 +176,8 @@ def run(out, backend=None, quick=False, repeats=None, frames=None, r=0.025):
         held_at = sweep[-1]["steps"] if sweep[-1]["worst_mean_residual"] < RESIDUAL_TARGET else None
         # the timed run plays the sequence scene's own steps per frame, as `surfpart run` would:
         # the sweep above is what more steps buy in residual, and at what time
-        steps = _scene(folder, r, None, 1, count).steps_per_frame
+        sc = _scene(folder, r, None, n_frames, count, None if quick else dam.camera)
+        steps = sc.steps_per_frame
 
         # -- the run: ours and splashsurf interleaved frame by frame
         images = {}
@@ -211,7 +212,6 @@ def run(out, backend=None, quick=False, repeats=None, frames=None, r=0.025):
                 with Mesh(ctx, *mesh) as mm:
                     images[f] = (pipe.render(), mm.render(cam, c["width"], c["height"]))
 
-        sc = _scene(folder, r, steps, n_frames, count, None if quick else dam.camera)
         rows, first = _play(ctx, sc, n_frames, on_frame)
         # the SPH files of --frames, side by side in the same process
         file_rows = splashsurf_frames.frame_rows(ctx, frames, r, splashsurf_mesh, CUBES) if frames else []
