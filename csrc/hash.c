@@ -170,8 +170,9 @@ struct sp_hash {
     sp__elem *elems;                /* per added element, insertion order (scratch) */
     sp__elem *sorted;               /* the same, pool (bucket) order (scratch) */
     float *sorted_cells;            /* 3 per element, pool order: the cell records' input (method B only) */
-    float *axis;                    /* per-axis scratch of the insertion (see add_atoms) */
+    float *axis[SP__MAX_THREADS];   /* per-axis scratch of the insertion, one per thread (see add_atom) */
     size_t axis_cap;
+    int threads;                    /* of sp_hash_build (sp__cpu_threads of desc.threads) */
     int *pool_atom;                 /* atom index of each pool element */
     int *start;                     /* hash_size + 1 */
     sp__cells cells;                /* per-cell records (csrc/approx.c), off by default */
@@ -240,6 +241,7 @@ sp_result sp_hash_create(const sp_hash_desc *desc, sp_hash **out)
     sp_hash *hs = calloc(1, sizeof *hs);
     if (!hs) return sp__fail(SP_ERR_OUT_OF_MEMORY, "sp_hash_create");
     hs->d = d;
+    hs->threads = sp__cpu_threads(d.threads);
     hs->start = malloc(((size_t)d.hash_size + 1) * sizeof(int));
     int tw = d.texture_width, th = (d.hash_size + tw - 1) / tw;
     hs->table = calloc((size_t)tw * th * 4, sizeof(float));
@@ -263,7 +265,7 @@ void sp_hash_destroy(sp_hash *hs)
     free(hs->elems);
     free(hs->sorted);
     free(hs->sorted_cells);
-    free(hs->axis);
+    for (int t = 0; t < SP__MAX_THREADS; ++t) free(hs->axis[t]);
     free(hs->pool_atom);
     free(hs->start);
     sp__cells_free(&hs->cells);
@@ -301,9 +303,10 @@ static void cell_range(const sp_hash_desc *d, const float *a, float lo[3], float
  * double, as cell_touches_sphere adds them: x, then y, then z), so that a
  * cell of the box costs two float adds, the mod of Eq 53 and the culling
  * compare. Bit for bit the elements, buckets and keys of the cell-by-cell
- * form (the culling test above, sp__hash_cell_fn). hs->axis holds, per axis,
- * axis_cap floors, products (floats) and distances (doubles). */
-static int64_t add_atom(sp_hash *hs, int i, const float *a, int64_t e, int store)
+ * form (the culling test above, sp__hash_cell_fn). `scratch` (one of
+ * hs->axis) holds, per axis, axis_cap floors, products (floats) and
+ * distances (doubles). */
+static int64_t add_atom(sp_hash *hs, float *scratch, int i, const float *a, int64_t e, int store)
 {
     const sp_hash_desc *d = &hs->d;
     float lo[3], hi[3];
@@ -313,7 +316,7 @@ static int64_t add_atom(sp_hash *hs, int i, const float *a, int64_t e, int store
     cell_range(d, a, lo, hi);
     int n[3];
     size_t span = hs->axis_cap;
-    float *bv = hs->axis, *pv = bv + 3 * span;       /* floors, products: 3 axes x span */
+    float *bv = scratch, *pv = bv + 3 * span;       /* floors, products: 3 axes x span */
     double *ev = (double *)(pv + 3 * span);          /* squared distances: 3 axes x span */
     double rr2 = 0.0;
     if (culled) {
@@ -451,6 +454,109 @@ static sp_result check_elements(const sp_hash_desc *d, double total)
  * holds at most this many cells; beyond it, a counting pass first. */
 #define SP_HASH_ONE_PASS_LIMIT 4194304.0 /* 2^22 */
 
+/* The shares of sp_hash_build's parallel phases (csrc/parallel.c). Share t
+ * makes the elements of atoms [atom_lo[t], atom_lo[t + 1]) from element
+ * elem_lo[t] on; sorts, and writes the table texels and statistics of,
+ * buckets [bucket_lo[t], bucket_lo[t + 1]); and writes the pool texels of
+ * the t-th of T equal element ranges. Each writes only its own part, so
+ * the hash is the same bit for bit at any number of threads. */
+typedef struct {
+    sp_hash *hs;
+    const float *positions, *velocities;
+    int T;
+    int atom_lo[SP__MAX_THREADS + 1];
+    int64_t elem_lo[SP__MAX_THREADS];
+    int64_t made[SP__MAX_THREADS];
+    int bucket_lo[SP__MAX_THREADS + 1];
+    size_t n_e;
+    int want_cells;
+    int64_t nonempty[SP__MAX_THREADS], unique[SP__MAX_THREADS], largest[SP__MAX_THREADS];
+} sp__build;
+
+/* Below this many atoms a build runs on the calling thread alone. */
+#define SP_HASH_THREAD_MIN_ATOMS 2048
+
+static void build_elements(void *arg, int t, int T)
+{
+    sp__build *b = arg;
+    (void)T;
+    int64_t e = b->elem_lo[t];
+    for (int i = b->atom_lo[t]; i < b->atom_lo[t + 1]; ++i)
+        e += add_atom(b->hs, b->hs->axis[t], i, b->positions + 3 * (size_t)i, e, 1);
+    b->made[t] = e - b->elem_lo[t];
+}
+
+/* The counting sort's scatter for the share's buckets, in element order
+ * (stable); start[k] of those buckets ends at start[k + 1]. */
+static void build_scatter(void *arg, int t, int T)
+{
+    sp__build *b = arg;
+    sp_hash *hs = b->hs;
+    (void)T;
+    const int lo = b->bucket_lo[t], hi = b->bucket_lo[t + 1];
+    int *start = hs->start;
+    for (size_t k = 0; k < b->n_e; ++k) {
+        int bk = hs->bucket_of[k];
+        if (bk >= lo && bk < hi) hs->sorted[start[bk]++] = hs->elems[k];
+    }
+}
+
+static void build_pools(void *arg, int t, int T)
+{
+    sp__build *b = arg;
+    sp_hash *hs = b->hs;
+    size_t s0 = b->n_e * (size_t)t / (size_t)T, s1 = b->n_e * (size_t)(t + 1) / (size_t)T;
+    for (size_t s = s0; s < s1; ++s) {
+        const sp__elem *el = hs->sorted + s;
+        int i = el->atom;
+        const float *a = b->positions + 3 * (size_t)i;
+        float *pp = hs->ppool + 4 * s, *vp = hs->vpool + 4 * s;
+        pp[0] = a[0];
+        pp[1] = a[1];
+        pp[2] = a[2];
+        pp[3] = (float)i;
+        if (b->velocities) {
+            const float *v = b->velocities + 3 * (size_t)i;
+            vp[0] = v[0];
+            vp[1] = v[1];
+            vp[2] = v[2];
+        } else {
+            vp[0] = vp[1] = vp[2] = 0.0f;
+        }
+        vp[3] = sp__cell_key(el->b[0], el->b[1], el->b[2]); /* N-HASH-3: the cell it was added for */
+        hs->pool_atom[s] = i;
+        if (b->want_cells) memcpy(hs->sorted_cells + 3 * s, el->b, 3 * sizeof(float));
+    }
+}
+
+/* The table texels (offset, count, 0, 0) of the share's buckets and their
+ * part of Tables 1-4's statistics; distinct_cells' qsort scratch is the
+ * element list (free by now: 16 bytes per element, 12 needed), each bucket
+ * at its own offset. */
+static void build_table(void *arg, int t, int T)
+{
+    sp__build *b = arg;
+    sp_hash *hs = b->hs;
+    (void)T;
+    const int *start = hs->start;
+    float *scratch = (float *)hs->elems;
+    int64_t nonempty = 0, unique = 0, largest = 0;
+    for (int k = b->bucket_lo[t]; k < b->bucket_lo[t + 1]; ++k) {
+        int off = start[k], cnt = start[k + 1] - start[k];
+        float *tx = hs->table + 4 * (size_t)k;
+        tx[0] = (float)off;
+        tx[1] = (float)cnt;
+        tx[2] = tx[3] = 0.0f;
+        if (cnt == 0) continue;
+        ++nonempty;
+        if (cnt > largest) largest = cnt;
+        unique += distinct_cells(hs->sorted + off, cnt, scratch + 3 * (size_t)off);
+    }
+    b->nonempty[t] = nonempty;
+    b->unique[t] = unique;
+    b->largest[t] = largest;
+}
+
 sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *velocities, int count)
 {
     SP_CHECK_PTR(hs);
@@ -462,10 +568,18 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
     const sp_hash_desc *d = &hs->d;
     hs->built = 0;
 
+    /* the shares of the parallel phases: atoms in equal ranges */
+    sp__build B = {.hs = hs, .positions = positions, .velocities = velocities};
+    int T = count < SP_HASH_THREAD_MIN_ATOMS ? 1 : hs->threads;
+    B.T = T;
+    for (int t = 0; t <= T; ++t) B.atom_lo[t] = (int)((int64_t)count * t / T);
+    double chunk[SP__MAX_THREADS] = {0};    /* cells scanned (later: elements) per atom share */
+
     /* validate and count the elements (pass 1) */
     double total = 0.0, scanned = 0.0;
     double span = 1.0;
-    for (int i = 0; i < count; ++i) {
+    for (int i = 0, t = 0; i < count; ++i) {
+        while (i >= B.atom_lo[t + 1]) ++t;
         const float *a = positions + 3 * (size_t)i;
         if (!sp__all_finite(a, 3))
             return sp__fail(SP_ERR_INVALID_ARGUMENT, "positions[%d] = (%g, %g, %g): must be finite", i, a[0],
@@ -486,30 +600,47 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
             if (w > span) span = w;
         }
         scanned += cells;
+        chunk[t] += cells;
     }
     if (d->method == SP_HASH_A_CULLED && scanned > SP_HASH_SCAN_LIMIT)
         return sp__fail(SP_ERR_LIMIT, "culled insertion would scan %.0f cells: must be <= %.0f "
                         "(raise cell_size)", scanned, SP_HASH_SCAN_LIMIT);
-    /* the per-axis scratch of add_atom: floors and products (floats), squared distances (doubles) */
+    /* the per-axis scratch of add_atom, one per thread: floors and products (floats), squared distances (doubles) */
     if (span > hs->axis_cap) {
         size_t cap = (size_t)span;
-        SP_TRY(grow((void **)&hs->axis, 3 * cap * (2 * sizeof(float) + sizeof(double)), 1, "axis scratch"));
+        for (int t = 0; t < hs->threads; ++t)
+            SP_TRY(grow((void **)&hs->axis[t], 3 * cap * (2 * sizeof(float) + sizeof(double)), 1, "axis scratch"));
         hs->axis_cap = cap;
     }
     int one_pass = d->method != SP_HASH_A_CULLED || scanned <= SP_HASH_ONE_PASS_LIMIT;
-    if (!one_pass)
-        for (int i = 0; i < count; ++i) total += (double)add_atom(hs, i, positions + 3 * (size_t)i, 0, 0);
-    else
+    if (!one_pass) {
+        for (int t = 0; t < T; ++t) {
+            chunk[t] = 0.0;
+            for (int i = B.atom_lo[t]; i < B.atom_lo[t + 1]; ++i)
+                chunk[t] += (double)add_atom(hs, hs->axis[0], i, positions + 3 * (size_t)i, 0, 0);
+            total += chunk[t];
+        }
+    } else {
         total = scanned;            /* A, B: exact; A_CULLED: an upper bound until the elements are made */
+    }
     /* an exact count (A, B, or A_CULLED counted first) is checked before anything is allocated */
     if (d->method != SP_HASH_A_CULLED || !one_pass) SP_TRY(check_elements(d, total));
     size_t cap = (size_t)total;
 
-    /* the elements (pass 2) */
+    /* the elements (pass 2): each atom share from the sum of the shares'
+     * counts (or bounds) before it, then moved together in atom order */
     SP_TRY(grow((void **)&hs->bucket_of, cap, sizeof(int), "bucket list"));
     SP_TRY(grow((void **)&hs->elems, cap, sizeof(sp__elem), "element list"));
-    int64_t e = 0;
-    for (int i = 0; i < count; ++i) e += add_atom(hs, i, positions + 3 * (size_t)i, e, 1);
+    for (int t = 0; t < T; ++t) B.elem_lo[t] = t == 0 ? 0 : B.elem_lo[t - 1] + (int64_t)chunk[t - 1];
+    sp__parallel(T, build_elements, &B);
+    int64_t e = B.made[0];
+    for (int t = 1; t < T; ++t) {
+        if (B.elem_lo[t] != e) {
+            memmove(hs->bucket_of + e, hs->bucket_of + B.elem_lo[t], (size_t)B.made[t] * sizeof(int));
+            memmove(hs->elems + e, hs->elems + B.elem_lo[t], (size_t)B.made[t] * sizeof(sp__elem));
+        }
+        e += B.made[t];
+    }
     total = (double)e;
 
     SP_TRY(check_elements(d, total));
@@ -523,40 +654,34 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
     SP_TRY(grow((void **)&hs->ppool, 4 * pool_texels, sizeof(float), "position pool"));
     SP_TRY(grow((void **)&hs->vpool, 4 * pool_texels, sizeof(float), "velocity pool"));
     if (want_cells) SP_TRY(grow((void **)&hs->sorted_cells, 3 * n_e, sizeof(float), "cell list"));
+    B.n_e = n_e;
+    B.want_cells = want_cells;
 
     /* counting sort by bucket (3.6.3), stable: the table offsets, the
-     * elements scattered into bucket order (16 bytes each), then the pools
-     * written in order from them (the atoms' own arrays are the only
-     * scattered reads) */
+     * elements scattered into bucket order (16 bytes each; each share the
+     * buckets of about n_e / T elements), then the pools written in order
+     * from them (the atoms' own arrays are the only scattered reads) */
     int nb = d->hash_size;
     int *start = hs->start;
     memset(start, 0, ((size_t)nb + 1) * sizeof(int));
     for (size_t k = 0; k < n_e; ++k) start[hs->bucket_of[k] + 1]++;
     for (int b = 0; b < nb; ++b) start[b + 1] += start[b];
-    for (size_t k = 0; k < n_e; ++k) hs->sorted[start[hs->bucket_of[k]]++] = hs->elems[k];
+    B.bucket_lo[0] = 0;
+    for (int t = 1; t < T; ++t) {   /* the first bucket whose offset reaches t n_e / T */
+        int64_t want = (int64_t)n_e * t / T;
+        int lo = B.bucket_lo[t - 1], hi = nb;
+        while (lo < hi) {
+            int mid = lo + (hi - lo) / 2;
+            if (start[mid] < want) lo = mid + 1;
+            else hi = mid;
+        }
+        B.bucket_lo[t] = lo;
+    }
+    B.bucket_lo[T] = nb;
+    sp__parallel(T, build_scatter, &B);
     memmove(start + 1, start, (size_t)nb * sizeof(int));
     start[0] = 0;
-    for (size_t s = 0; s < n_e; ++s) {
-        const sp__elem *el = hs->sorted + s;
-        int i = el->atom;
-        const float *a = positions + 3 * (size_t)i;
-        float *pp = hs->ppool + 4 * s, *vp = hs->vpool + 4 * s;
-        pp[0] = a[0];
-        pp[1] = a[1];
-        pp[2] = a[2];
-        pp[3] = (float)i;
-        if (velocities) {
-            const float *v = velocities + 3 * (size_t)i;
-            vp[0] = v[0];
-            vp[1] = v[1];
-            vp[2] = v[2];
-        } else {
-            vp[0] = vp[1] = vp[2] = 0.0f;
-        }
-        vp[3] = sp__cell_key(el->b[0], el->b[1], el->b[2]); /* N-HASH-3: the cell it was added for */
-        hs->pool_atom[s] = i;
-        if (want_cells) memcpy(hs->sorted_cells + 3 * s, el->b, 3 * sizeof(float));
-    }
+    sp__parallel(T, build_pools, &B);
     /* unused texels are 0 */
     memset(hs->ppool + 4 * n_e, 0, 4 * (pool_texels - n_e) * sizeof(float));
     memset(hs->vpool + 4 * n_e, 0, 4 * (pool_texels - n_e) * sizeof(float));
@@ -567,20 +692,15 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
         SP_TRY(sp__cells_build(&hs->cells, d, hs->stats.table_width, hs->stats.table_height, start, hs->ppool,
                                hs->vpool, hs->sorted_cells));
 
-    /* the table, and the statistics of Tables 1-4 (the qsort scratch of
-     * distinct_cells reuses the element list, free by now) */
+    /* the table, and the statistics of Tables 1-4 */
     int tw = hs->stats.table_width, th = hs->stats.table_height;
-    memset(hs->table, 0, (size_t)tw * th * 4 * sizeof(float));
+    memset(hs->table + 4 * (size_t)nb, 0, ((size_t)tw * th - (size_t)nb) * 4 * sizeof(float));
+    sp__parallel(T, build_table, &B);
     int64_t nonempty = 0, unique = 0, largest = 0;
-    float *scratch = (float *)hs->elems;    /* 16 bytes per element, 12 needed */
-    for (int b = 0; b < nb; ++b) {
-        int off = start[b], cnt = start[b + 1] - start[b];
-        hs->table[4 * (size_t)b] = (float)off;
-        hs->table[4 * (size_t)b + 1] = (float)cnt;
-        if (cnt == 0) continue;
-        ++nonempty;
-        if (cnt > largest) largest = cnt;
-        unique += distinct_cells(hs->sorted + off, cnt, scratch);
+    for (int t = 0; t < T; ++t) {
+        nonempty += B.nonempty[t];
+        unique += B.unique[t];
+        if (B.largest[t] > largest) largest = B.largest[t];
     }
     sp_hash_stats *st = &hs->stats;
     st->added_elements = (int64_t)n_e;

@@ -21,6 +21,13 @@ sp_result sp__fail(sp_result code, const char *fmt, ...) SP_PRINTF(2, 3);
 /* Monotonic clock in milliseconds. */
 double sp__now_ms(void);
 
+/* parallel.c: fn(arg, t, T) for t = 0 .. T - 1, share 0 on the calling
+ * thread, the others on their own threads; returns when all are done. */
+#define SP__MAX_THREADS 8
+void sp__parallel(int T, void (*fn)(void *arg, int t, int T), void *arg);
+/* `requested` (> 0), or the machine's online cores; at most SP__MAX_THREADS. */
+int sp__cpu_threads(int requested);
+
 /* 1 if every one of n floats is finite. */
 int sp__all_finite(const float *v, size_t n);
 

@@ -64,6 +64,8 @@ static sp__param sp__table[] = {
     P(sp_hash_desc, "", texture_width, SP_PARAM_INT, 1, INT32_MAX, 0, 0, 1, 0,
       "width of the table and pool textures; <= max_texture_size"),
     P(sp_hash_desc, "", max_texture_size, SP_PARAM_INT, 1, INT32_MAX, 0, 0, 0, 0, "the limit the pool must fit"),
+    P(sp_hash_desc, "", threads, SP_PARAM_INT, 0, 64, 0, 0, 0, 0,
+      "CPU threads of sp_hash_build; 0: the machine's online cores (at most 8 run)"),
 
     /* sp_surface_desc: surface particles, Eq 36-43 (csrc/surface.c) */
     P(sp_surface_desc, "", particle_count, SP_PARAM_INT, 1, SP_FLOAT_EXACT_INT - 1, 0, 0, 0, 0,

@@ -414,6 +414,9 @@ typedef struct sp_hash_desc {
                               (4096 when 0 and no context is known) */
     int max_texture_size;  /* the limit the pool must fit, default 16384 */
     int hash_function;     /* sp_hash_function of Eq 53, default 0 (FLOAT) */
+    int threads;           /* CPU threads of sp_hash_build, [0, 64]; 0 (default):
+                              the machine's online cores. At most 8 run; the
+                              hash is the same bit for bit at any number */
 } sp_hash_desc;
 
 typedef struct sp_hash_stats {

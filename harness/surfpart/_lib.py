@@ -119,6 +119,7 @@ class HashDesc(C.Structure):
         ("texture_width", C.c_int),
         ("max_texture_size", C.c_int),
         ("hash_function", C.c_int),
+        ("threads", C.c_int),
     ]
 
 

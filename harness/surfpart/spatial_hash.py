@@ -121,18 +121,19 @@ class SpatialHash(_lib.Owned):
     """sp_hash: build the cell table and attribute pools, read them back,
     query them. Arguments left None take the library's defaults
     (surfpart.params: hash size 6067, cell 1.5 or 2 radius for B, radius 3,
-    width 4096); a 0 that would select a default is refused by name."""
+    width 4096, threads 0 = the machine's cores: the same hash bit for bit
+    at any number); a 0 that would select a default is refused by name."""
 
     DESTROY = "sp_hash_destroy"
 
     def __init__(self, method="A", hash_size=None, cell_size=None, offset=None, radius=None,
-                 texture_width=None, max_texture_size=None, hash_function="float"):
+                 texture_width=None, max_texture_size=None, hash_function="float", threads=None):
         self._handle = None
         d = _lib.HashDesc()
         d.method = _method(method)
         for name, v in (("hash_size", hash_size), ("cell_size", cell_size), ("offset", offset),
                         ("radius", radius), ("texture_width", texture_width),
-                        ("max_texture_size", max_texture_size)):
+                        ("max_texture_size", max_texture_size), ("threads", threads)):
             if v is not None:
                 set_field(d, "sp_hash_desc", name, v)
         d.hash_function = hash_function_code(hash_function)

@@ -419,3 +419,41 @@ def test_glsl_files_define_the_contract():
     c_ops = ops(c, "static inline float sp__hash_cell(") + ops(c, "static inline float sp__cell_key(")
     assert [o.strip() for o in glsl_ops if o.strip() not in ("-",)] == \
         [o.strip() for o in c_ops if o.strip() not in ("-",)]
+
+
+@pytest.mark.parametrize("method,s,r", [("A", 1.5, 3.0), ("A_culled", 2.25, 3.0), ("B", 6.0, 3.0),
+                                        # past 2^22 scanned cells: A_culled counts before it stores
+                                        ("A_culled", 0.2, 1.0)])
+def test_threads_build_the_same_hash(method, s, r):
+    """sp_hash_build splits its phases over threads (csrc/parallel.c): the
+    table, both pools and the statistics are the same bit for bit at 1, 2,
+    3 and 8 threads (the single-threaded build is the one
+    test_tables_and_stats_match_reference holds to the independent
+    insertion), on enough atoms that the threads run."""
+    rng = np.random.default_rng(11)
+    x = (rng.uniform(-12.0, 12.0, size=(4000, 3))).astype(np.float32)
+    v = rng.normal(size=x.shape).astype(np.float32)
+    want = None
+    for threads in (1, 2, 3, 8):
+        with SpatialHash(method=method, hash_size=6067, cell_size=s, radius=r, threads=threads) as sh:
+            assert sh.desc["threads"] == threads
+            st = sh.build(x, v)
+            got = (st, sh.textures())
+        if want is None:
+            want = got
+            assert st["added_elements"] >= 4000
+            if s == 0.2:     # the unculled boxes' cells
+                span = np.floor((x + r) / np.float32(s)) - np.floor((x - r) / np.float32(s)) + 1
+                assert np.prod(span.astype(np.float64), axis=1).sum() > 1 << 22
+            continue
+        st0, tex0 = want
+        assert {k: v for k, v in st.items() if k != "build_ms"} == {k: v for k, v in st0.items() if k != "build_ms"}
+        for k in tex0:
+            assert np.array_equal(got[1][k], tex0[k]), (threads, k)
+
+
+def test_threads_bound():
+    with pytest.raises(errors.OutOfRangeError, match="threads"):
+        SpatialHash(threads=65)
+    with pytest.raises(errors.OutOfRangeError, match="threads"):
+        SpatialHash(threads=-1)
