@@ -231,14 +231,32 @@ sp_result sp_atoms_create(const sp_atoms_desc *desc, const float *positions, con
 /* Eq 14 for every atom: rho_i = sum over all j within h, self included, of
  * m W_poly6(x_i - x_j). Works in the grid's sorted order (slot k); rho_s and
  * the result rho are by slot and by atom. */
-static void evaluate_density(sp_atoms *a)
+/* Below this many atoms the sums run on the calling thread alone. */
+#define SP_ATOMS_THREAD_MIN 2048
+
+/* The shares of the per-atom sums (csrc/parallel.c): share t of T takes the
+ * t-th of T equal ranges of the grid's sorted order and writes only its own
+ * atoms, so the sums are the same bit for bit at any number of threads. */
+typedef struct {
+    sp_atoms *a;
+    int64_t tested[SP__MAX_THREADS], within[SP__MAX_THREADS];
+} sp__atoms_share;
+
+static int atoms_threads(const sp_atoms *a)
 {
+    return a->n < SP_ATOMS_THREAD_MIN ? 1 : sp__cpu_threads(a->d.threads);
+}
+
+static void density_share(void *arg, int t, int T)
+{
+    sp__atoms_share *sh = arg;
+    sp_atoms *a = sh->a;
     const sp__grid *g = &a->grid;
-    sp__grid_build(&a->grid, a->x, a->d.kernel_radius);
     int r[54];
     int64_t tested = 0, within = 0;
     double hh = (double)a->d.kernel_radius * a->d.kernel_radius;
-    for (int k = 0; k < a->n; ++k) {
+    int k0 = (int)((int64_t)a->n * t / T), k1 = (int)((int64_t)a->n * (t + 1) / T);
+    for (int k = k0; k < k1; ++k) {
         const double *xk = g->pos + 3 * (size_t)k;
         double sum = 0.0;
         int nr = sp__grid_ranges(g, k, r);
@@ -258,24 +276,32 @@ static void evaluate_density(sp_atoms *a)
         a->rho[g->order[k]] = rho < FLT_MAX ? (float)rho : FLT_MAX; /* stays finite */
         a->p[g->order[k]] = (float)a->p_s[k];
     }
-    a->stats.density_evaluations++;
-    a->stats.pairs_tested += tested;
-    a->stats.pairs_within_h += within;
+    sh->tested[t] = tested;
+    sh->within[t] = within;
 }
 
-/* Steps (0) and (1) of Figure 10: densities, pressures and the SPH force
- * density f_i = f_pressure + f_viscosity of every atom (into a->f). */
-static void evaluate_sph(sp_atoms *a)
+static void evaluate_density(sp_atoms *a)
 {
-    evaluate_density(a);
+    sp__grid_build(&a->grid, a->x, a->d.kernel_radius);
+    sp__atoms_share sh = {.a = a};
+    int T = atoms_threads(a);
+    sp__parallel(T, density_share, &sh);
+    a->stats.density_evaluations++;
+    for (int t = 0; t < T; ++t) {
+        a->stats.pairs_tested += sh.tested[t];
+        a->stats.pairs_within_h += sh.within[t];
+    }
+}
+
+static void force_share(void *arg, int t, int T)
+{
+    sp__atoms_share *sh = arg;
+    sp_atoms *a = sh->a;
     const sp__grid *g = &a->grid;
     const double m = a->d.mass, mu = a->d.viscosity;
-    for (int k = 0; k < a->n; ++k) {
-        const float *v = a->v + 3 * (size_t)g->order[k];
-        for (int c = 0; c < 3; ++c) a->v_s[3 * (size_t)k + c] = v[c];
-    }
+    int k0 = (int)((int64_t)a->n * t / T), k1 = (int)((int64_t)a->n * (t + 1) / T);
     int r[54];
-    for (int k = 0; k < a->n; ++k) {
+    for (int k = k0; k < k1; ++k) {
         const double *xk = g->pos + 3 * (size_t)k, *vk = a->v_s + 3 * (size_t)k;
         double pk = a->p_s[k], f[3] = {0, 0, 0};
         int nr = sp__grid_ranges(g, k, r);
@@ -297,6 +323,20 @@ static void evaluate_sph(sp_atoms *a)
         float *out = a->f + 3 * (size_t)g->order[k];
         for (int c = 0; c < 3; ++c) out[c] = (float)f[c];
     }
+}
+
+/* Steps (0) and (1) of Figure 10: densities, pressures and the SPH force
+ * density f_i = f_pressure + f_viscosity of every atom (into a->f). */
+static void evaluate_sph(sp_atoms *a)
+{
+    evaluate_density(a);
+    const sp__grid *g = &a->grid;
+    for (int k = 0; k < a->n; ++k) {
+        const float *v = a->v + 3 * (size_t)g->order[k];
+        for (int c = 0; c < 3; ++c) a->v_s[3 * (size_t)k + c] = v[c];
+    }
+    sp__atoms_share sh = {.a = a};
+    sp__parallel(atoms_threads(a), force_share, &sh);
 }
 
 /* ---------------------------------------------------------------- step */

@@ -98,6 +98,11 @@ sp_result sp__program_link(sp_context *ctx, GLuint p, const char *what);
 
 /* Makes ctx current if it is not (one context may be current per thread). */
 sp_result sp__bind(sp_context *ctx);
+/* Rows [0, rows) of an RGBA32F texture from `rgba` (width x rows x 4 floats),
+ * without sp_texture_upload's finiteness scan: for arrays the library made
+ * finite itself (the hash's table and pools, whose inputs sp_hash_build
+ * checked). */
+sp_result sp__texture_upload_rows(sp_texture *t, int rows, const float *rgba);
 /* glGetError plus the KHR_debug record; SP_ERR_GL naming `where`. */
 sp_result sp__gl_check(sp_context *ctx, const char *where);
 

@@ -53,6 +53,8 @@ static sp__param sp__table[] = {
     P(sp_atoms_desc, "desc.", bullet_velocity, SP_PARAM_FLOAT3, -INF, INF, 1, 1, 0, 0, "bullet velocity"),
     P(sp_atoms_desc, "desc.", bullet_radius, SP_PARAM_FLOAT, 0, INF, 1, 1, 0, 0, "bullet sphere radius"),
     P(sp_atoms_desc, "desc.", max_speed, SP_PARAM_FLOAT, 0, INF, 1, 1, 0, 0, "atom speeds are clamped to this"),
+    P(sp_atoms_desc, "desc.", threads, SP_PARAM_INT, 0, 64, 0, 0, 0, 0,
+      "CPU threads of Eq 14-17's sums; 0: the machine's online cores (at most 8 run)"),
 
     /* sp_hash_desc: the spatial hash of 3.6.2-3.6.3 (csrc/hash.c) */
     P(sp_hash_desc, "", hash_size, SP_PARAM_INT, 1, SP_FLOAT_EXACT_INT - 1, 0, 0, 0, 0,

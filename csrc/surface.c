@@ -213,6 +213,29 @@ static sp_result sp__upload_sized(sp_surface *s, sp_texture **tex, int w, int h,
     return SP_OK;
 }
 
+/* The hash's table and pools (finite by sp_hash_build's checks) into
+ * textures that only grow: a sequence's pools change height with every
+ * frame's element count, so a texture is made 1/8 taller than asked for
+ * and only the rows in use are uploaded. The lookups address texels
+ * through the texture's own size (u_pool_size) and read only within the
+ * table's (offset, count), so rows past the pool's are never read. */
+static sp_result sp__upload_hash_array(sp_surface *s, sp_texture **tex, int w, int h, const float *data)
+{
+    if (*tex && ((*tex)->width != w || (*tex)->height < h)) {
+        sp_texture_destroy(*tex);
+        *tex = NULL;
+    }
+    if (!*tex) {
+        int limit = s->ctx->info.max_texture_size > 0 ? s->ctx->info.max_texture_size : h;
+        int grown = h + h / 8;
+        SP_TRY(sp_texture_create(s->ctx, w, grown < limit ? grown : (h > limit ? h : limit), SP_FORMAT_RGBA32F,
+                                 tex));
+    }
+    SP_TRY(sp__texture_upload_rows(*tex, h, data));
+    s->stats.bytes_uploaded += (int64_t)w * h * 4 * (int64_t)sizeof(float);
+    return SP_OK;
+}
+
 /* HARD_CASES BUG-LOOP-LIMIT: a renderer with a loop budget (gallivm: 65535
  * iterations per invocation, all loops together, silently cut) would sum
  * a long bucket in part. A particle walks at most 8 buckets (method B's
@@ -302,9 +325,9 @@ sp_result sp_surface_set_hash(sp_surface *s, sp_hash *hash)
         }
         table = t;
     }
-    SP_TRY(sp__upload_sized(s, &s->table, st.table_width, st.table_height, table));
-    SP_TRY(sp__upload_sized(s, &s->pool_pos, st.pool_width, st.pool_height, ppos));
-    SP_TRY(sp__upload_sized(s, &s->pool_vel, st.pool_width, st.pool_height, pvel));
+    SP_TRY(sp__upload_hash_array(s, &s->table, st.table_width, st.table_height, table));
+    SP_TRY(sp__upload_hash_array(s, &s->pool_pos, st.pool_width, st.pool_height, ppos));
+    SP_TRY(sp__upload_hash_array(s, &s->pool_vel, st.pool_width, st.pool_height, pvel));
     s->cells_uploaded = 0;
     if (cells) {
         const sp_hash_cells_stats *cs = &cells->stats;

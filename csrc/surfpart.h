@@ -341,6 +341,9 @@ typedef struct sp_atoms_desc {
     float bullet_velocity[3];
     float bullet_radius;      /* default 2 */
     float max_speed;          /* atom speeds are clamped to this, default 100 */
+    int threads;              /* CPU threads of the density and force sums, [0, 64];
+                                 0 (default): the machine's online cores. At most 8
+                                 run; the results are the same bit for bit */
 } sp_atoms_desc;
 
 typedef struct sp_atoms sp_atoms;

@@ -101,6 +101,19 @@ sp_result sp_texture_upload(sp_texture *t, const float *rgba, size_t count)
     return sp__gl_check(t->ctx, "sp_texture_upload");
 }
 
+sp_result sp__texture_upload_rows(sp_texture *t, int rows, const float *rgba)
+{
+    if (rows < 0 || rows > t->height)
+        return sp__fail(SP_ERR_INVALID_ARGUMENT, "texture upload: rows = %d: must be in [0, %d]", rows, t->height);
+    SP_TRY(sp__bind(t->ctx));
+    sp_gl *gl = &t->ctx->gl;
+    gl->PixelStorei(GL_UNPACK_ALIGNMENT, 4);
+    gl->BindTexture(GL_TEXTURE_2D, t->id);
+    gl->TexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, t->width, rows, GL_RGBA, GL_FLOAT, rgba);
+    gl->BindTexture(GL_TEXTURE_2D, 0);
+    return sp__gl_check(t->ctx, "texture upload");
+}
+
 sp_result sp_texture_read(sp_texture *t, float *rgba, size_t count)
 {
     SP_CHECK_PTR(t);

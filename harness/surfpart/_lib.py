@@ -101,6 +101,7 @@ class AtomsDesc(C.Structure):
         ("bullet_velocity", C.c_float * 3),
         ("bullet_radius", C.c_float),
         ("max_speed", C.c_float),
+        ("threads", C.c_int),
     ]
 
 

@@ -147,6 +147,24 @@ def test_density_and_forces_match_brute_force(seed, offset):
     assert np.abs(f - f_ref).max() <= 1e-4 * np.abs(f_ref).max()
 
 
+def test_threads_give_the_same_sums():
+    """Eq 14-17's sums split over threads (csrc/parallel.c): densities,
+    forces and 20 SPH steps are the same bit for bit at 1, 2, 3 and 8
+    threads, on enough atoms that the threads run (one thread is the sum
+    test_density_and_forces_match_brute_force holds to the brute force)."""
+    x = random_atoms(5000, 4, m=SOME_MASS)
+    v = np.random.default_rng(5).normal(size=x.shape).astype(np.float32)
+    want = None
+    for threads in (1, 2, 3, 8):
+        with Atoms(x, v, mass=SOME_MASS, threads=threads) as a:
+            got = [a.densities, a.sph_forces(), a.step(20).positions, a.velocities, a.stats()["pairs_tested"]]
+        if want is None:
+            want = got
+            continue
+        for g, w in zip(got, want):
+            assert np.array_equal(g, w), threads
+
+
 def test_sparse_atoms_use_hashed_grid():
     """Atoms far apart (bounding box far larger than the atom count: the
     hashed-grid path of atoms_grid.c) still find exactly their neighbours:

@@ -74,6 +74,37 @@ def test_one_step_matches_float64_reference(ctx, method, cell, size, hash_functi
     assert np.all((perr <= 1e-4 * prm.dt * scale + 1e-5 * np.abs(p_new).max()) | near_clip)
 
 
+def test_a_shorter_hash_after_a_longer_one(ctx):
+    """The hash's pool textures only grow (a played sequence's pools change
+    height every frame, csrc/surface.c): after a hash of 20 times the
+    atoms, the texels past the shorter hash's pool keep the longer one's
+    elements. A step on the shorter hash equals, bit for bit, the same step
+    on a fresh surface, and its F the float64 reference's."""
+    atoms, vel, p, prep = random_scene(seed=3)
+    rng = np.random.default_rng(4)
+    many = (atoms[rng.integers(0, len(atoms), 20 * len(atoms))] + rng.normal(0, 1.0, (20 * len(atoms), 3))
+            ).astype(np.float32)
+    out = []
+    for first in (many, None):
+        surf = Surface(ctx, particle_count=len(p), hash_method="A")
+        if first is not None:
+            with make_hash("A", 1.5, 6067, first) as big:
+                tall = big.stats["pool_height"]
+                surf.set_hash(big)
+        with make_hash("A", 1.5, 6067, atoms, vel) as h:
+            assert first is None or h.stats["pool_height"] < tall
+            surf.set_hash(h)
+            surf.write(p, prep)
+            surf.step(1)
+            out.append(assert_finite_state(surf))
+            prm = params_of(surf)
+        surf.release()
+    for k in out[1]:
+        assert np.array_equal(out[0][k], out[1][k]), k
+    _, _, _, t = ref.constraint_step(p, prep, atoms, vel, prm, return_terms=True)
+    assert np.allclose(out[0]["F"], t["F"], rtol=1e-4, atol=1e-6 * prm.T)
+
+
 def settle(ctx, atoms, n, steps, method="A", cell=1.5, size=6067, seed=1, **kw):
     h = make_hash(method, cell, size, atoms)
     surf = Surface(ctx, particle_count=n, hash_method=method, **kw)
