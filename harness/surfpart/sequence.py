@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import droplets, io, params, sizing, sph_scale
+from . import droplets, io, params, sizing, spatial_hash, sph_scale
 from .atoms import Atoms
 from .scene import SPH_EFFECTS, SceneError, atom_frame, initial_atoms, parse_scene
 
@@ -290,21 +290,47 @@ def surface_seeds(positions, radius, count, r, seed=1):
     return (x[idx][k] + out[k] * z + side).astype(np.float32)
 
 
+# The hash size rule (DEVIATIONS N-SCALE-1, docs/SPH_SPEED.md): at least
+# this many buckets per grid cell the atoms' spheres touch, and of the next
+# HASH_CANDIDATES primes from there the one whose Eq 53 puts those cells in
+# the most distinct buckets (its collisions depend on h: 0-38 % among
+# neighbouring primes on the dam break's cells)
+BUCKETS_PER_CELL = 4
+HASH_CANDIDATES = 16
+
+
 def hash_size_for(position_sets, cell, reach):
-    """Buckets for the spatial hash of these atoms: the next prime above
-    twice the most grid cells that any of the given frames' atoms touch
-    with their spheres of radius `reach` (method A stores an atom in each),
-    so that buckets hold about half a cell each."""
+    """Buckets for the spatial hash of these atoms: a prime of at least
+    BUCKETS_PER_CELL times the most grid cells that any of the given frames'
+    atoms touch with their spheres of radius `reach` (method A stores an
+    atom in each); of the first HASH_CANDIDATES such primes the one with the
+    fewest collisions of those cells (Eq 52-53 in the library's float
+    arithmetic at the cells' centres, summed over the frames; the smallest
+    prime on a tie)."""
     k = int(math.ceil(reach / cell))
-    most = 1
+    sets = []
     for x in position_sets:
         c = np.floor(np.asarray(x, np.float64) / cell).astype(np.int64)
         if not len(c):
             continue
-        c = c - c.min(axis=0) + k                        # non-negative, one int64 key per cell
+        lo = c.min(axis=0)
+        c = c - lo + k                                   # non-negative, one int64 key per cell
         dims = c.max(axis=0) + k + 1
-        most = max(most, _touched_cells(c, dims, k))
-    return min(_next_prime(2 * most), int(params.param("sp_hash_desc", "hash_size").max))
+        sets.append(_touched_cells(c, dims, k) + (lo - k))
+    most = max([1] + [len(t) for t in sets])
+    top = int(params.param("sp_hash_desc", "hash_size").max)
+    centres = [((t + 0.5) * cell).astype(np.float32) for t in sets]
+    best, h = None, _next_prime(BUCKETS_PER_CELL * most)
+    for _ in range(HASH_CANDIDATES):
+        if h > top:
+            break
+        collided = sum(len(q) - len(np.unique(spatial_hash.hash_indices(q, cell, 0.0, h))) for q in centres)
+        if best is None or collided < best[0]:
+            best = (collided, h)
+        if collided == 0:
+            break
+        h = _next_prime(h + 1)
+    return best[1] if best else top
 
 
 DENSE_CELLS = 1 << 26       # _touched_cells: a boolean grid up to this many cells, else sorted keys
@@ -312,8 +338,9 @@ DENSE_CELLS = 1 << 26       # _touched_cells: a boolean grid up to this many cel
 
 def _touched_cells(c, dims, k):
     """The cells within k cells (per axis) of the cells c (int64 (N, 3),
-    inside [k, dims - k)): on a boolean grid, the cube's dilation axis by
-    axis; past DENSE_CELLS cells, the unique keys of every cell plus offset."""
+    inside [k, dims - k)), as int64 (M, 3) in the same coordinates: on a
+    boolean grid, the cube's dilation axis by axis; past DENSE_CELLS cells,
+    the unique keys of every cell plus offset."""
     if int(np.prod(dims)) <= DENSE_CELLS:
         g = np.zeros(tuple(int(d) for d in dims), bool)
         g[c[:, 0], c[:, 1], c[:, 2]] = True
@@ -325,13 +352,15 @@ def _touched_cells(c, dims, k):
                 lo[ax], hi[ax] = slice(sh, None), slice(None, -sh)
                 g[tuple(lo)] |= src[tuple(hi)]
                 g[tuple(hi)] |= src[tuple(lo)]
-        return int(np.count_nonzero(g))
+        return np.argwhere(g).astype(np.int64)
     off = np.stack(np.meshgrid(*[np.arange(-k, k + 1)] * 3, indexing="ij"), -1).reshape(-1, 3)
     key = np.unique((c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2])
     cz, rest = key % dims[2], key // dims[2]
     c = np.stack([rest // dims[1], rest % dims[1], cz], 1)
     ok = (c[:, None, :] + off[None, :, :]).reshape(-1, 3)
-    return len(np.unique((ok[:, 0] * dims[1] + ok[:, 1]) * dims[2] + ok[:, 2]))
+    key = np.unique((ok[:, 0] * dims[1] + ok[:, 1]) * dims[2] + ok[:, 2])
+    cz, rest = key % dims[2], key // dims[2]
+    return np.stack([rest // dims[1], rest % dims[1], cz], 1).astype(np.int64)
 
 
 def _next_prime(n):

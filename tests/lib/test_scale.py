@@ -132,18 +132,53 @@ def test_scene_particle_radius_derives_what_is_not_set():
     assert sc.surface["threshold"] == pytest.approx(sph_scale.slab_threshold(3.0))
 
 
+def _collisions(cells, h):
+    """Cells minus distinct buckets, by Python integers: Eq 53's exact
+    residue (the float hash's within its contract, N-HASH-1)."""
+    return len(cells) - len({(a * 11113 + b * 12979 + c * 13513) % h for a, b, c in cells})
+
+
+def _is_prime(n):
+    return n > 1 and all(n % p for p in range(2, int(math.isqrt(n)) + 1))
+
+
 def test_hash_size_follows_the_atoms():
-    """One atom, reach 2 cells: its 5^3 cells, so the next prime above 250."""
-    assert hash_size_for([np.zeros((1, 3)) + 0.5], 1.0, 2.0) == 251
+    """One atom, reach 2 cells: its 5^3 = 125 cells, so a prime of at least
+    4 x 125 buckets; more frames that touch more cells, more buckets."""
+    h = hash_size_for([np.zeros((1, 3)) + 0.5], 1.0, 2.0)
+    assert h >= 500 and _is_prime(h)
     x = np.random.default_rng(0).random((500, 3)) * 10
     small, big = hash_size_for([x], 1.0, 1.0), hash_size_for([x, x * 3], 1.0, 1.0)
     assert big > small
-    assert all(small % p for p in range(2, int(math.isqrt(small)) + 1))
+    assert _is_prime(small)
+
+
+def test_hash_size_takes_the_prime_with_the_fewest_collisions():
+    """Of the HASH_CANDIDATES primes from BUCKETS_PER_CELL x the touched
+    cells on, the rule takes the first with the fewest collisions of those
+    cells (checked against Eq 53 in Python integers over every candidate)."""
+    rng = np.random.default_rng(7)
+    g = np.stack(np.meshgrid(np.arange(24), np.arange(10), np.arange(12), indexing="ij"), -1).reshape(-1, 3)
+    x = (g * 0.05 + rng.normal(0, 0.004, g.shape)).astype(np.float32)     # a block at spacing 2 r
+    cell, reach = 0.075, 0.1
+    k = math.ceil(reach / cell)
+    c = np.floor(x.astype(np.float64) / cell).astype(int)
+    cells = {(a + i, b + j, d + m) for a, b, d in c.tolist() for i in range(-k, k + 1)
+             for j in range(-k, k + 1) for m in range(-k, k + 1)}
+    cands, h = [], sequence.BUCKETS_PER_CELL * len(cells)
+    while len(cands) < sequence.HASH_CANDIDATES:
+        h += 1
+        if _is_prime(h):
+            cands.append(h)
+    coll = [_collisions(cells, h) for h in cands]
+    want = cands[coll.index(min(coll))]
+    assert hash_size_for([x], cell, reach) == want
+    assert max(coll) > min(coll)     # the choice matters on this block
 
 
 @pytest.mark.parametrize("dense", [True, False])
 def test_touched_cells_match_a_set_of_cells(dense, monkeypatch):
-    """The cells hash_size_for counts, on the boolean grid and on the
+    """The cells hash_size_for hashes, on the boolean grid and on the
     sorted keys, against a Python set of every atom cell plus every offset
     of the (2 k + 1)^3 cube."""
     monkeypatch.setattr(sequence, "DENSE_CELLS", 1 << 26 if dense else 0)
@@ -154,8 +189,10 @@ def test_touched_cells_match_a_set_of_cells(dense, monkeypatch):
         c = np.floor(x / cell).astype(int)
         ref = {(a + i, b + j, d + m) for a, b, d in c.tolist() for i in range(-k, k + 1)
                for j in range(-k, k + 1) for m in range(-k, k + 1)}
-        c = c - c.min(axis=0) + k
-        assert sequence._touched_cells(c, c.max(axis=0) + k + 1, k) == len(ref)
+        lo = c.min(axis=0)
+        c = c - lo + k
+        got = sequence._touched_cells(c, c.max(axis=0) + k + 1, k) + (lo - k)
+        assert len(got) == len(ref) and set(map(tuple, got.tolist())) == ref
 
 
 def test_known_thresholds_are_what_the_bisection_finds():
