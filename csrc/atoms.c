@@ -228,9 +228,6 @@ sp_result sp_atoms_create(const sp_atoms_desc *desc, const float *positions, con
 
 /* ---------------------------------------------------------------- SPH */
 
-/* Eq 14 for every atom: rho_i = sum over all j within h, self included, of
- * m W_poly6(x_i - x_j). Works in the grid's sorted order (slot k); rho_s and
- * the result rho are by slot and by atom. */
 /* Below this many atoms the sums run on the calling thread alone. */
 #define SP_ATOMS_THREAD_MIN 2048
 
@@ -280,6 +277,9 @@ static void density_share(void *arg, int t, int T)
     sh->within[t] = within;
 }
 
+/* Eq 14 for every atom: rho_i = sum over all j within h, self included, of
+ * m W_poly6(x_i - x_j). Works in the grid's sorted order (slot k); rho_s and
+ * the result rho are by slot and by atom. */
 static void evaluate_density(sp_atoms *a)
 {
     sp__grid_build(&a->grid, a->x, a->d.kernel_radius);

@@ -463,7 +463,6 @@ static sp_result check_elements(const sp_hash_desc *d, double total)
 typedef struct {
     sp_hash *hs;
     const float *positions, *velocities;
-    int T;
     int atom_lo[SP__MAX_THREADS + 1];
     int64_t elem_lo[SP__MAX_THREADS];
     int64_t made[SP__MAX_THREADS];
@@ -571,7 +570,6 @@ sp_result sp_hash_build(sp_hash *hs, const float *positions, const float *veloci
     /* the shares of the parallel phases: atoms in equal ranges */
     sp__build B = {.hs = hs, .positions = positions, .velocities = velocities};
     int T = count < SP_HASH_THREAD_MIN_ATOMS ? 1 : hs->threads;
-    B.T = T;
     for (int t = 0; t <= T; ++t) B.atom_lo[t] = (int)((int64_t)count * t / T);
     double chunk[SP__MAX_THREADS] = {0};    /* cells scanned (later: elements) per atom share */
 
