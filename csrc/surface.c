@@ -226,10 +226,10 @@ static sp_result sp__upload_hash_array(sp_surface *s, sp_texture **tex, int w, i
         *tex = NULL;
     }
     if (!*tex) {
+        /* the slack stops at the GL limit; a pool past the limit itself fails in sp_texture_create */
         int limit = s->ctx->info.max_texture_size > 0 ? s->ctx->info.max_texture_size : h;
-        int grown = h + h / 8;
-        SP_TRY(sp_texture_create(s->ctx, w, grown < limit ? grown : (h > limit ? h : limit), SP_FORMAT_RGBA32F,
-                                 tex));
+        int rows = h + h / 8 < limit ? h + h / 8 : limit;
+        SP_TRY(sp_texture_create(s->ctx, w, rows > h ? rows : h, SP_FORMAT_RGBA32F, tex));
     }
     SP_TRY(sp__texture_upload_rows(*tex, h, data));
     s->stats.bytes_uploaded += (int64_t)w * h * 4 * (int64_t)sizeof(float);

@@ -353,14 +353,14 @@ def _touched_cells(c, dims, k):
                 g[tuple(lo)] |= src[tuple(hi)]
                 g[tuple(hi)] |= src[tuple(lo)]
         return np.argwhere(g).astype(np.int64)
+    def unique_cells(cells):     # one int64 key per cell, back to cells
+        key = np.unique((cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2])
+        cz, rest = key % dims[2], key // dims[2]
+        return np.stack([rest // dims[1], rest % dims[1], cz], 1).astype(np.int64)
+
     off = np.stack(np.meshgrid(*[np.arange(-k, k + 1)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    key = np.unique((c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2])
-    cz, rest = key % dims[2], key // dims[2]
-    c = np.stack([rest // dims[1], rest % dims[1], cz], 1)
-    ok = (c[:, None, :] + off[None, :, :]).reshape(-1, 3)
-    key = np.unique((ok[:, 0] * dims[1] + ok[:, 1]) * dims[2] + ok[:, 2])
-    cz, rest = key % dims[2], key // dims[2]
-    return np.stack([rest // dims[1], rest % dims[1], cz], 1).astype(np.int64)
+    c = unique_cells(c)
+    return unique_cells((c[:, None, :] + off[None, :, :]).reshape(-1, 3))
 
 
 def _next_prime(n):
