@@ -249,6 +249,18 @@ void main()
 
     bool trapped = g_inside > 0.0 && stuck >= u_trap_steps;
     if (g_inside == 0.0 || (trapped && u_reseed > 0.5)) {   // F = 0: out of reach of every atom
+#if SP_PROBE
+        if (u_adapt > 0.0 && u_reseed > 0.5) {
+            // with the adaptive count a lost or trapped particle dies and the
+            // births (fission, probes) re-seed it where the surface lacks
+            // particles; a random atom's sphere lies mostly inside the fluid,
+            // in the pockets it was trapped by (N-ADAPT-1)
+            o_position = vec4(p, 1.0 + 4.0 * SP_DEAD);
+            o_velocity = vec4(0.0);
+            o_normal = vec4(0.0);
+            return;
+        }
+#endif
         if (u_reseed > 0.5 && u_pool_count > 0.0) {
             // a random pool entry (an atom, weighted by its cells in method A)
             // and a random point in its sphere; deterministic per renderer

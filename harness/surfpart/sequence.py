@@ -203,8 +203,8 @@ def surface_counts(scene):
 SEQUENCE_SCENE = """
 [scene]
 description = "an atom-file sequence played with temporal coherence"
-steps_per_frame = 4               # constraint steps a frame: the agreement of 6 (splashsurf_frames.steps_sweep, docs/SPH_SPEED.md)
-distribution_steps_per_frame = 2  # the first two also spread the particles (repulsion)
+steps_per_frame = 3               # constraint steps a frame, each also spreading the particles (repulsion):
+distribution_steps_per_frame = 3  # the played dam break's coverage of splashsurf's mesh (N-SEQ-DIST, docs/SPH_SPEED.md)
 settle_steps = 0                  # the seeds start on F = T's mesh, spread (N-SEED-MESH): frame 0's steps project them
 atom_steps_per_frame = 0
 quality_every = 0                 # set by sequence_scene: QUALITY_EVERY for a sequence, 0 for one file

@@ -298,6 +298,41 @@ def _adaptive(ctx, atoms, seeds, budget, n0, area, steps, **kw):
         return st["position"][st["status"] != 1], counts, sz.spacing
 
 
+@pytest.mark.parametrize("adapt", [False, True])
+def test_a_lost_particle_dies_under_the_adaptive_count(ctx, adapt):
+    """reseed_lost with the adaptive count (N-ADAPT-1): a particle out of
+    every atom's reach dies (the count's births re-seed its texel where the
+    surface lacks particles) instead of landing at a random point of a random
+    atom's sphere, mostly inside the fluid, as it does without the count."""
+    rng = np.random.default_rng(1)
+    atoms = (rng.normal(size=(40, 3)) * 2.0).astype(np.float32)
+    sz = sizing.auto_sizes(rc.label_surfaces(atoms, REF).areas.sum(), 256, 16.0)
+    h = SpatialHash(method="A", hash_size=6067, cell_size=1.5)
+    h.build(atoms, np.zeros_like(atoms))
+    s = Surface(ctx, particle_count=256, hash_method="A", reseed_lost=True)
+    s.set_hash(h)
+    s.seed(atoms, seed=1)
+    with h, s, Neighbours(s, resolution=sz.resolution, radius=sz.repulsion_radius, strength=sz.strength) as nb:
+        nb.set_bounds((0.0, 0.0, 0.0), 16.0)
+        if adapt:
+            even = probes.even_density(sz.spacing, sz.repulsion_radius, sz.strength)
+            probes.set_probe(s, probes_per_step=16, cell_size=probes.CELL_PER_D * sz.spacing, adapt_rate=0.2,
+                             death_sigma=1.5 * even, fission_sigma=0.8 * even)
+        p = s.read(("position",))["position"]
+        p[7] = [100.0, 100.0, 100.0]
+        s.write(p)
+        nb.step()
+        s.step(1)
+        st = s.read(("position",))
+    assert st["status"][7] == 1
+    if adapt:
+        assert st["stuck"][7] == 4097                      # dead: the count's births own the texel
+        assert np.array_equal(st["position"][7], np.float32([100.0, 100.0, 100.0]))
+    else:
+        assert st["stuck"][7] == 1                         # re-seeded in a random atom's sphere, one step counted
+        assert np.linalg.norm(atoms - st["position"][7], axis=1).min() < 0.9 * REF.h + 1e-4
+
+
 def test_even_density_of_the_hexagonal_lattice():
     """The self term W(0) and the 12 neighbours within h' = 1.8 d (6 at d,
     6 at sqrt(3) d) of Eq 45's spiky kernel."""

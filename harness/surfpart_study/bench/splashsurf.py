@@ -11,12 +11,13 @@ a 288-atom block, 8 frames). Both tools read the same files:
   documentation recommends: smoothing length 2 r, iso value 0.6, cube size
   0.5 r and 0.75 r; its parameters in multiples of r) reconstructs every
   frame from scratch.
-* surface particles play the frames as one run (surfpart.sequence
-  .sequence_scene: 65,536 particles, constraint and repulsion, the sizes
-  from r), with the fewest steps per frame of STEPS that hold the mean
-  residual |F - T| / T below 1e-3 over the first frames; the first two
-  steps of each frame also run the repulsion passes (a tangential push on
-  a curved surface leaves a residual floor of about 3e-3 T that more
+* surface particles play the frames as one run with the sequence scene's
+  own settings (surfpart.sequence.sequence_scene: the count rule's
+  particles, constraint and repulsion in each of its steps, the sizes from
+  r). Beside it, a sweep over STEPS steps per frame, the first
+  DISTRIBUTION_STEPS of them spreading, finds the fewest that hold the mean
+  residual |F - T| / T below 1e-3 over the first frames (a tangential push
+  on a curved surface leaves a residual floor of about 3e-3 T that more
   constraint steps do not lower while it acts).
 
 The frames are interleaved (ours, splashsurf 0.5 r, splashsurf 0.75 r, then
@@ -115,11 +116,11 @@ def lone_atoms(x, r, T, alpha=0.0):
 
 def _scene(folder, r, steps, frames, count, camera=None):
     """The sequence scene of the frames in `folder`; steps None: its own
-    steps per frame (sequence.sequence_scene's default)."""
-    ov = {"scene.frames": frames, "scene.distribution_steps_per_frame": DISTRIBUTION_STEPS,
-          "scene.quality_every": 0}
-    if steps is not None:
+    steps per frame and distributing steps (sequence.sequence_scene's)."""
+    ov = {"scene.frames": frames, "scene.quality_every": 0}
+    if steps is not None:          # the residual sweep: the first DISTRIBUTION_STEPS also spread
         ov["scene.steps_per_frame"] = steps
+        ov["scene.distribution_steps_per_frame"] = DISTRIBUTION_STEPS
     if count is not None:          # else the count rule's (N-COUNT-AREA)
         ov["surface.particle_count"] = count
     for k in ("eye", "target", "auto_frame", "width", "height"):
@@ -224,7 +225,7 @@ def run(out, backend=None, quick=False, repeats=None, frames=None, r=0.025):
         write_png(out / f"frame_{f:04d}.png", side_by_side(ours, theirs))
     write_csv(out / "frames.csv", rows)
     write_csv(out / "steps.csv", sweep)
-    _report(out, header, rows, sweep, steps, held_at, first, r, shown, file_rows)
+    _report(out, header, rows, sweep, steps, held_at, first, r, shown, file_rows, sc.distribution_steps_per_frame)
     if file_rows:
         (out / "files.json").write_text(json.dumps(file_rows, indent=1, default=str))
     return 0
@@ -235,7 +236,7 @@ def _med(rows, k):
     return float(np.median(v)) if v else float("nan")
 
 
-def _report(out, header, rows, sweep, steps, held_at, first, r, shown, file_rows=()):
+def _report(out, header, rows, sweep, steps, held_at, first, r, shown, file_rows=(), distributing=None):
     later = rows[1:] or rows
     ours = _med(later, "ours_ms")
     ss = {c: _med(later, f"splashsurf_{c}_ms") for c in CUBES}
@@ -255,7 +256,7 @@ def _report(out, header, rows, sweep, steps, held_at, first, r, shown, file_rows
     L = header + [
         "## Targets", "",
         f"- Time: surface particles {ours:.0f} ms per frame (median over frames 1-{len(rows) - 1}; {steps} steps a "
-        f"frame, the sequence scene's own), splashsurf "
+        f"frame, {distributing} of them spreading, the sequence scene's own), splashsurf "
         f"{ss[0.5]:.0f} ms at cube 0.5 r and {ss[0.75]:.0f} ms at 0.75 r: ours is {ratio:.2f} x splashsurf's "
         f"0.5 r time; the target (<= {PLAYED_TARGET:g} x) is **{met(ratio <= PLAYED_TARGET)}**, the moonshot "
         f"(<= {TARGET_RATIO:.2f} x) **{met(ratio <= TARGET_RATIO)}**"
