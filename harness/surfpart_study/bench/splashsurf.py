@@ -279,8 +279,10 @@ def _report(out, header, rows, sweep, steps, held_at, first, r, shown, file_rows
         f"up to {100 * voids['void_fraction']:.1f} % of its area, frame {voids['frame']}), the outer surface's "
         f"area within r is {100 * area_outer:.1f} % ({met(area_outer >= TARGET_AREA)} against the same bound).",
         "", "## Where splashsurf wins", "",
-        f"- Per frame, on this machine: splashsurf at 0.5 r takes {ss[0.5]:.0f} ms, {ratio:.1f} x less than our "
-        f"{ours:.0f} ms; at 0.75 r {ss[0.75]:.0f} ms. Our frame is spent in the hash build and upload "
+        f"- Per frame, on this machine: splashsurf at 0.5 r takes {ss[0.5]:.0f} ms, "
+        + (f"{ratio:.1f} x less than our {ours:.0f} ms" if ratio > 1 else
+           f"more than our {ours:.0f} ms ({1 / ratio:.2f} x ours)")
+        + f"; at 0.75 r {ss[0.75]:.0f} ms. Our frame is spent in the hash build and upload "
         f"({_med(later, 'hash_ms'):.0f} ms: the atoms move every frame), the constraint steps "
         f"({_med(later, 'constraint_ms'):.0f} ms) and the repulsion ({_med(later, 'repulsion_ms'):.0f} ms) "
         f"on a software rasteriser; splashsurf runs native code on the same two cores.",
