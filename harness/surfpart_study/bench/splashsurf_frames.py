@@ -37,7 +37,7 @@ from surfpart.pipeline import Pipeline
 from surfpart_study.mesh_measures import area_within, point_mesh_distances
 
 PLAYED = 3
-REPEATS = 3               # first and played frame, splashsurf beside: the median of 3 (one file's ratio moved by 50 % between single runs)
+REPEATS = 3     # the median of 3 (a small file's first-frame ratio varies by half between single runs)
 
 
 def first_frame(ctx, path, r, overrides=None):
