@@ -44,23 +44,26 @@ uniform float u_window;          // most pixels in a row or column of the disc: 
 
 out vec4 o_repulsion;
 
-// The kernels' constants, computed once a fragment (the same values as
-// sp_spiky and sp_spiky_grad compute, so the sums are theirs bit for bit).
-float g_c15;   // 15 / (pi h'^6) of W_spiky
-float g_c45;   // -45 / (pi h'^6) of grad W_spiky
+// The kernels' constants with c of Eq 45-46, computed once a fragment.
+float g_c15;   // c 15 / (pi h'^6) of W_spiky
+float g_c45;   // -c 45 / (pi h'^6) of grad W_spiky
 
 // Eq 45-46: the terms of the particle q stored at a pixel on particle i at
 // p (none where the pixel is empty, holds i itself, or q lies beyond h'):
-// sp_spiky and sp_spiky_grad (kernels.glsl) written out with one length
+// sp_spiky and sp_spiky_grad (kernels.glsl) written out without branches,
+// with one inverse square root for r and 1 / r. A software rasteriser runs
+// both sides of a branch across its SIMD lanes anyway; this form cut the
+// pass by 12-15 % on llvmpipe (docs/COMPUTE.md, the gather's arithmetic).
 void sp_gather_term(vec4 q, vec3 p, float index, inout vec3 f, inout float rho)
 {
     vec3 d = p - q.xyz;                                  // p_i - p_j
-    if (q.w < 0.0 || q.w == index || dot(d, d) >= u_radius * u_radius) return;
-    float r = length(d);
-    if (r >= u_radius) return;
-    float t = u_radius - r;
-    if (r > 0.0) f -= u_strength * ((g_c45 * t * t / r) * d);   // Eq 46 on i
-    rho += u_strength * (g_c15 * t * t * t);                    // Eq 45
+    float r2 = dot(d, d);
+    float on = (q.w < 0.0 || q.w == index || r2 >= u_radius * u_radius) ? 0.0 : 1.0;
+    float inv_r = inversesqrt(max(r2, 1e-30));
+    float t = max(u_radius - r2 * inv_r, 0.0);           // h' - r
+    float tt = on * t * t;
+    f -= ((r2 > 0.0 ? g_c45 * inv_r : 0.0) * tt) * d;    // Eq 46 on i (none at r = 0, 2.3.1)
+    rho += g_c15 * tt * t;                               // Eq 45
 }
 
 void main()
@@ -82,8 +85,8 @@ void main()
         float y0 = max(floor(w.y - R), 0.0);
         float y1 = min(floor(w.y + R), u_image_size.y - 1.0);
         float rho = 0.0;
-        g_c15 = 15.0 / (SP_PI * sp_pow6(u_radius));
-        g_c45 = -45.0 / (SP_PI * sp_pow6(u_radius));
+        g_c15 = u_strength * (15.0 / (SP_PI * sp_pow6(u_radius)));
+        g_c45 = u_strength * (-45.0 / (SP_PI * sp_pow6(u_radius)));
         vec2 inv_size = 1.0 / u_image_size;
         for (float k = 0.0; k < u_window; k += 1.0) {
             float y = y0 + k;
