@@ -53,7 +53,7 @@ from surfpart_study.mesh_measures import area_within, mesh_area, outer_triangles
 
 CUBES = (0.5, 0.75)             # splashsurf cube sizes, in r
 STEPS = (4, 6, 8, 12)           # steps per frame tried
-DISTRIBUTION_STEPS = 2          # of them, the first two also run the repulsion passes
+DISTRIBUTION_STEPS = 2          # the residual sweep: the first two of its steps also run the repulsion passes
 RESIDUAL_TARGET = 1e-3          # mean |F - T| / T
 PLAYED_TARGET = 1.0             # a played frame <= 1 x splashsurf's ms at 0.5 r
 TARGET_RATIO = 1.0 / 3.0        # the moonshot: <= 1/3 of it
