@@ -298,18 +298,17 @@ def _adaptive(ctx, atoms, seeds, budget, n0, area, steps, **kw):
         return st["position"][st["status"] != 1], counts, sz.spacing
 
 
-@pytest.mark.parametrize("adapt", [False, True])
-def test_a_lost_particle_dies_under_the_adaptive_count(ctx, adapt):
-    """reseed_lost with the adaptive count (N-ADAPT-1): a particle out of
-    every atom's reach dies (the count's births re-seed its texel where the
-    surface lacks particles) instead of landing at a random point of a random
-    atom's sphere, mostly inside the fluid, as it does without the count."""
+def _reseeding_blob(ctx, adapt, steps, move=None, **surface_kw):
+    """A blob of 40 atoms, 256 particles seeded on it with reseed_lost, the
+    repulsion at the rule's sizes and, with `adapt`, the adaptive count;
+    move(positions) may change the positions before the `steps` steps.
+    Returns the state read after them."""
     rng = np.random.default_rng(1)
     atoms = (rng.normal(size=(40, 3)) * 2.0).astype(np.float32)
     sz = sizing.auto_sizes(rc.label_surfaces(atoms, REF).areas.sum(), 256, 16.0)
     h = SpatialHash(method="A", hash_size=6067, cell_size=1.5)
     h.build(atoms, np.zeros_like(atoms))
-    s = Surface(ctx, particle_count=256, hash_method="A", reseed_lost=True)
+    s = Surface(ctx, particle_count=256, hash_method="A", reseed_lost=True, **surface_kw)
     s.set_hash(h)
     s.seed(atoms, seed=1)
     with h, s, Neighbours(s, resolution=sz.resolution, radius=sz.repulsion_radius, strength=sz.strength) as nb:
@@ -318,12 +317,25 @@ def test_a_lost_particle_dies_under_the_adaptive_count(ctx, adapt):
             even = probes.even_density(sz.spacing, sz.repulsion_radius, sz.strength)
             probes.set_probe(s, probes_per_step=16, cell_size=probes.CELL_PER_D * sz.spacing, adapt_rate=0.2,
                              death_sigma=1.5 * even, fission_sigma=0.8 * even)
-        p = s.read(("position",))["position"]
+        if move is not None:
+            p = s.read(("position",))["position"]
+            move(p)
+            s.write(p)
+        for _ in range(steps):
+            nb.step()
+            s.step(1)
+        return atoms, s.read(("position",))
+
+
+@pytest.mark.parametrize("adapt", [False, True])
+def test_a_lost_particle_dies_under_the_adaptive_count(ctx, adapt):
+    """reseed_lost with the adaptive count (N-ADAPT-1): a particle out of
+    every atom's reach dies (the count's births re-seed its texel where the
+    surface lacks particles) instead of landing at a random point of a random
+    atom's sphere, mostly inside the fluid, as it does without the count."""
+    def far(p):
         p[7] = [100.0, 100.0, 100.0]
-        s.write(p)
-        nb.step()
-        s.step(1)
-        st = s.read(("position",))
+    atoms, st = _reseeding_blob(ctx, adapt, 1, far)
     assert st["status"][7] == 1
     if adapt:
         assert st["stuck"][7] == 4097                      # dead: the count's births own the texel
@@ -331,6 +343,21 @@ def test_a_lost_particle_dies_under_the_adaptive_count(ctx, adapt):
     else:
         assert st["stuck"][7] == 1                         # re-seeded in a random atom's sphere, one step counted
         assert np.linalg.norm(atoms - st["position"][7], axis=1).min() < 0.9 * REF.h + 1e-4
+
+
+@pytest.mark.parametrize("adapt", [False, True])
+def test_a_trapped_particle_dies_under_the_adaptive_count(ctx, adapt):
+    """The same for a particle trapped off the surface (N-SURF-TRAP): with
+    trap_steps 1 and trap_residual 1e-6 nearly every particle of a fresh
+    seeding counts as trapped after its first step; at the second, under the
+    adaptive count they die, without it they are re-seeded."""
+    _, st = _reseeding_blob(ctx, adapt, 2, trap_steps=1, trap_residual=1e-6)
+    dead = st["stuck"] == 4097
+    if adapt:
+        assert dead.mean() > 0.5, dead.mean()
+    else:
+        assert not dead.any()
+        assert (st["status"] == 1).mean() > 0.5          # re-seeded this step
 
 
 def test_even_density_of_the_hexagonal_lattice():
