@@ -1,5 +1,6 @@
 /* parallel.c - the CPU threads of the library's per-frame CPU work (the hash
- * build of 3.6.3, csrc/hash.c): a fork and join over a few POSIX threads.
+ * build of 3.6.3, csrc/hash.c; Eq 14-17's sums, csrc/atoms.c): a fork and
+ * join over a few POSIX threads.
  * Each share writes only its own part of the output, so the result does not
  * depend on the number of threads, bit for bit. */
 #include "internal.h"

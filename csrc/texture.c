@@ -92,13 +92,7 @@ sp_result sp_texture_upload(sp_texture *t, const float *rgba, size_t count)
             return sp__fail(SP_ERR_INVALID_ARGUMENT,
                             "sp_texture_upload: value %zu (texel %zu, channel %zu) is not finite", i,
                             i / 4, i % 4);
-    SP_TRY(sp__bind(t->ctx));
-    sp_gl *gl = &t->ctx->gl;
-    gl->PixelStorei(GL_UNPACK_ALIGNMENT, 4);
-    gl->BindTexture(GL_TEXTURE_2D, t->id);
-    gl->TexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, t->width, t->height, GL_RGBA, GL_FLOAT, rgba);
-    gl->BindTexture(GL_TEXTURE_2D, 0);
-    return sp__gl_check(t->ctx, "sp_texture_upload");
+    return sp__texture_upload_rows(t, t->height, rgba);
 }
 
 sp_result sp__texture_upload_rows(sp_texture *t, int rows, const float *rgba)
