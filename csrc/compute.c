@@ -55,6 +55,8 @@ sp_result sp__cs_load(sp_context *ctx, sp__cs_gl *gl, const char *file)
     SP__CS_LOAD(ClearTexImage)
     SP__CS_LOAD(TexBuffer)
     SP__CS_LOAD(ClearBufferData)
+    SP__CS_LOAD(DispatchComputeIndirect)
+    SP__CS_LOAD(BufferSubData)
 #undef SP__CS_LOAD
     return SP_OK;
 }
@@ -129,35 +131,6 @@ sp_result sp__cs_prepare(sp__cs *cs, sp_texture *target, const float clear[4])
      * texture unwritten on llvmpipe (Mesa 22.3), even with glFinish between */
     cs->gl.ClearTexImage(target->id, 0, GL_RGBA, GL_FLOAT, clear);
     return sp__gl_check(cs->ctx, "compute target clear");
-}
-
-sp_result sp__cs_run(sp__cs *cs, int count, sp_texture *target, int timing)
-{
-    sp_gl *gl = &cs->ctx->gl;
-    double t0 = cs->t_prepare;
-    GLenum format = sp__cs_format(target->format);
-    cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, 0, cs->buffers[0]);
-    cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, 1, cs->buffers[1]);
-    cs->gl.BindImageTexture(0, target->id, 0, GL_FALSE, 0, GL_WRITE_ONLY, format);
-    const GLuint groups = (GLuint)(count + SP_CS_GROUP_1D - 1) / SP_CS_GROUP_1D;
-    for (int k = 0; k < 3; ++k) {
-        gl->UseProgram(cs->stage[k]);
-        if (groups > 0) cs->gl.DispatchCompute(groups, 1, 1);
-        /* the next stage reads the keys; after stage 2, texture reads,
-         * draws and read-backs see the image */
-        cs->gl.MemoryBarrier(k < 2 ? GL_SHADER_STORAGE_BARRIER_BIT
-                                   : GL_TEXTURE_FETCH_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT |
-                                         GL_TEXTURE_UPDATE_BARRIER_BIT | GL_SHADER_IMAGE_ACCESS_BARRIER_BIT |
-                                         GL_SHADER_STORAGE_BARRIER_BIT);
-        if (timing) {
-            gl->Finish();
-            double t1 = sp__now_ms();
-            cs->dispatch_ms[k] += t1 - t0;
-            t0 = t1;
-        }
-    }
-    sp__cs_unbind(cs, format, 2, 4, 4);
-    return sp__gl_check(cs->ctx, "compute rasteriser");
 }
 
 void sp__cs_unbind(sp__cs *cs, GLenum format, int buffers, int units, int first_buffer_unit)

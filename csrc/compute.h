@@ -2,7 +2,8 @@
  * (outside the Shader Model 3.0 profile, docs/SM3_PROFILE.md): pass 1 of
  * 3.6.4 (compute_pass1.c: closest-point compute rasterisation after
  * Schuetz, Kerbl and Wimmer 2021: an atomicMin of a 24-bit depth per pixel,
- * an atomicMin of the index at equal depth, then a resolve pass) and the
+ * then an atomicMin of the index at equal depth whose first comer writes
+ * the pixel, ties mended by an indirect dispatch) and the
  * display render (compute_render.c: a tiled gather rasteriser). Shared
  * pieces here (compute.c). Not installed. */
 #ifndef SURFPART_COMPUTE_H
@@ -26,10 +27,12 @@ typedef struct sp__cs_gl {
     void(APIENTRYP TexBuffer)(GLenum target, GLenum internalformat, GLuint buffer);
     void(APIENTRYP ClearBufferData)(GLenum target, GLenum internalformat, GLenum format, GLenum type,
                                     const void *data);
+    void(APIENTRYP DispatchComputeIndirect)(GLintptr offset);
+    void(APIENTRYP BufferSubData)(GLenum target, GLintptr offset, GLsizeiptr size, const void *data);
 } sp__cs_gl;
 
-/* Two per-pixel key buffers (depth, index) and the three programs of one
- * closest-point compute rasteriser (stages 0, 1, 2 of pass1.comp). */
+/* Two per-pixel key buffers (depth, index; pass2_bench.c: the sums and
+ * counts) and up to three programs, the stages of one file. */
 typedef struct sp__cs {
     sp_context *ctx;
     sp__cs_gl gl;
@@ -57,11 +60,6 @@ sp_result sp__cs_keys(sp__cs *cs, int pixels);
 /* First: grows the keys to the target's pixels and clears `target` to
  * `clear` (it binds textures: call it before setting the programs' units). */
 sp_result sp__cs_prepare(sp__cs *cs, sp_texture *target, const float clear[4]);
-/* Then, the uniforms set on all three programs: runs the three stages over
- * `count` particles, stage 2 writing the pixels each particle won into
- * `target` (RGBA32F, RGBA16F or RGBA8). `timing`: glFinish after each stage
- * (the prepare counted in stage 0). */
-sp_result sp__cs_run(sp__cs *cs, int count, sp_texture *target, int timing);
 /* Uniform helpers on one program (the location is looked up each call: a
  * handful per frame). */
 void sp__cs_set_int2(sp__cs *cs, GLuint p, const char *name, int x, int y);
@@ -78,6 +76,7 @@ void sp__cs_unbind(sp__cs *cs, GLenum format, int buffers, int units, int first_
 
 /* compute_pass1.c: the option sp_neighbours_desc.pass1 = SP_PASS1_COMPUTE. */
 struct sp_neighbours;
+struct sp__pass1;
 sp_result sp__pass1_compute_create(struct sp_neighbours *n);
 sp_result sp__pass1_compute_run(struct sp_neighbours *n, sp_texture *pos);
 void sp__pass1_compute_destroy(struct sp_neighbours *n);

@@ -22,7 +22,7 @@ struct sp_neighbours {
     float pixels_per_unit;
     uint32_t rng;
     sp_neighbours_stats stats;
-    struct sp__cs *pass1_cs;  /* pass1 = SP_PASS1_COMPUTE (csrc/compute_pass1.c); else NULL */
+    struct sp__pass1 *pass1_cs; /* pass1 = SP_PASS1_COMPUTE (csrc/compute_pass1.c); else NULL */
 };
 
 #endif

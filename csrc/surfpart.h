@@ -707,7 +707,7 @@ typedef struct sp_neighbours_stats {
     double pass1_ms;         /* pass 1 alone */
     double pass2_ms;         /* pass 2 alone: the scatter sprites, or the gather pass (Eq 47 included) */
     int window;              /* gather: the most pixels one row or column of the window can hold */
-    double pass1_stage_ms[3];/* pass1 = compute, with timing: the depth, index and resolve dispatches */
+    double pass1_stage_ms[3];/* pass1 = compute, with timing: the depth, index (the first comer writes) and tie dispatches */
 } sp_neighbours_stats;
 
 typedef struct sp_neighbours sp_neighbours;

@@ -3,17 +3,23 @@
 // storage buffers; docs/SM3_PROFILE.md, DEVIATIONS N-COMPUTE-PASS1): the same
 // pixel-to-particle map as the point pass (glsl/positions.*), without
 // GL_POINTS (after Schuetz, Kerbl and Wimmer 2021's closest-point compute
-// rasterisation).
+// rasterisation). Both keys are cleared to empty and the image to w = -1
+// before stage 0 (csrc/compute_pass1.c).
 //   SP_STAGE 0: each particle projects as positions.vert does and keeps the
 //               front-most depth per pixel by atomicMin on its 24-bit depth
 //               (the depth buffer's unorm24, GL_LESS);
 //   SP_STAGE 1: a particle at its pixel's minimum depth offers its index by
 //               atomicMin: at equal depth the lowest index wins, as the point
-//               pass drawn in index order under GL_LESS keeps the first;
-//   SP_STAGE 2: the particle that won its pixel writes its position and
-//               index into the RGBA32F image (cleared to w = -1 before
-//               stage 0) and sets both keys of the pixel back to empty for
-//               the next step: work per particle, none per empty pixel.
+//               pass drawn in index order under GL_LESS keeps the first. The
+//               first to offer (the key was empty) writes its position and
+//               index into the RGBA32F image at once; a later one at the
+//               same depth (a tie: rare) appends the pixel to the tie list
+//               and counts the tie dispatch's work groups;
+//   SP_STAGE 2: one invocation per tie (an indirect dispatch of the groups
+//               stage 1 counted): the pixel gets the particle whose index
+//               won it. Stage 1 writes and stage 2 mends, where the point
+//               pass needs a whole third pass over the particles (measured:
+//               pass 1 2 ms shorter at 65536, docs/COMPUTE.md).
 layout(local_size_x = SP_LOCAL_X, local_size_y = SP_LOCAL_Y) in;
 
 uniform sampler2D u_position;
@@ -24,9 +30,23 @@ uniform ivec2 u_image_size;    // resolution of the position image
 
 layout(std430, binding = 0) buffer Depth { uint depth_key[]; };
 layout(std430, binding = 1) buffer Index { uint index_key[]; };
+layout(std430, binding = 2) buffer Ties { uint ties[]; };      // pixels where stage 1 met a tie
+layout(std430, binding = 3) buffer TieArgs { uint tie_args[4]; }; // the tie dispatch's x, y, z; the ties
 layout(rgba32f, binding = 0) uniform writeonly image2D u_image;
 
 const uint EMPTY = 0xffffffffu;
+
+#if SP_STAGE == 2
+void main()
+{
+    uint k = gl_GlobalInvocationID.x;
+    if (k >= tie_args[3]) return;
+    uint at = ties[k];
+    int j = int(index_key[at]);
+    vec4 p = texelFetch(u_position, ivec2(j % u_state_size.x, j / u_state_size.x), 0);
+    imageStore(u_image, ivec2(int(at) % u_image_size.x, int(at) / u_image_size.x), vec4(p.xyz, float(j)));
+}
+#else
 
 void main()
 {
@@ -47,13 +67,17 @@ void main()
     uint at = uint(px.y * u_image_size.x + px.x);
 #if SP_STAGE == 0
     if (key < depth_key[at]) atomicMin(depth_key[at], key);   // an atomic only where it may win
-#elif SP_STAGE == 1
-    if (depth_key[at] == key) atomicMin(index_key[at], uint(i));
 #else
-    if (index_key[at] == uint(i)) {
+    if (depth_key[at] != key) return;
+    if (atomicMin(index_key[at], uint(i)) == EMPTY) {
         imageStore(u_image, px, vec4(p.xyz, float(i)));
-        depth_key[at] = EMPTY;
-        index_key[at] = EMPTY;
+    } else {
+        // a pixel with k particles at one depth is listed k - 1 times:
+        // stage 2 writes the same winner each time
+        uint slot = atomicAdd(tie_args[3], 1u);
+        ties[slot] = at;
+        if (slot % uint(SP_LOCAL_X) == 0u) atomicAdd(tie_args[0], 1u);
     }
 #endif
 }
+#endif

@@ -49,16 +49,11 @@ def _image(surf, atoms, pass1, seed=1):
     return out
 
 
-@pytest.mark.parametrize("seed", [1, 7])
-def test_compute_pass1_keeps_the_front_most_particle_of_each_pixel(settled, rest_atoms, seed):
-    """Against the float64 projection: every pixel no edge particle may reach
-    (within 1/256 px of a pixel edge: the rasteriser's snap) holds the
-    particle of least depth the projection puts there, the lowest index
-    among equal 24-bit depths; and the whole image equals the point pass's
-    (positions.*) exactly."""
-    img = _image(settled, rest_atoms, "compute", seed)
-    ref_img = _image(settled, rest_atoms, "points", seed)
-    p = settled.read(("position",))["position"].astype(np.float64)
+def _check_front_most(img, ref_img, p):
+    """img (the compute pass 1) against the float64 projection of p and
+    against ref_img (the point pass); returns the number of pixels where two
+    or more particles tie at the front-most 24-bit depth."""
+    n = len(p)
     px, clip = project_pixels(p, img["matrix"], RES)
     w = (clip[:, :2] * 0.5 + 0.5) * RES
     snap = 1.0 / 256.0
@@ -67,10 +62,12 @@ def test_compute_pass1_keeps_the_front_most_particle_of_each_pixel(settled, rest
     depth24 = np.round((clip[:, 2] * 0.5 + 0.5) * 16777215.0)
     reach = {int(np.floor(y) * RES + np.floor(x)) for i in np.nonzero(~safe)[0]
              for x in (w[i, 0] - snap, w[i, 0] + snap) for y in (w[i, 1] - snap, w[i, 1] + snap)}
-    order = np.lexsort((np.arange(N), depth24, key))
-    ks = key[order]
+    order = np.lexsort((np.arange(n), depth24, key))
+    ks, ds = key[order], depth24[order]
     first = np.r_[True, ks[1:] != ks[:-1]]
     winner = dict(zip(ks[first].tolist(), order[first].tolist()))
+    # a tie: the next particle of the pixel's sorted run has the winner's depth
+    ties = int(np.sum(first[:-1] & ~first[1:] & (ds[1:] == ds[:-1])))
     idx = img["image"][..., 3].reshape(-1)
     clean = [k for k in winner if k not in reach and all(safe[j] for j in np.nonzero(key == k)[0])]
     assert len(clean) > 0.9 * len(winner)
@@ -90,6 +87,49 @@ def test_compute_pass1_keeps_the_front_most_particle_of_each_pixel(settled, rest
         who = [int(v) for v in (a[k, 3], b[k, 3]) if v >= 0]
         assert any(edge[j] for j in who), (k, who)
     assert len(differ) <= 1e-3 * max(1, (a[:, 3] >= 0).sum())
+    return ties
+
+
+@pytest.mark.parametrize("seed", [1, 7])
+def test_compute_pass1_keeps_the_front_most_particle_of_each_pixel(settled, rest_atoms, seed):
+    """Against the float64 projection: every pixel no edge particle may reach
+    (within 1/256 px of a pixel edge: the rasteriser's snap) holds the
+    particle of least depth the projection puts there, the lowest index
+    among equal 24-bit depths; and the whole image equals the point pass's
+    (positions.*) exactly."""
+    img = _image(settled, rest_atoms, "compute", seed)
+    ref_img = _image(settled, rest_atoms, "points", seed)
+    _check_front_most(img, ref_img, settled.read(("position",))["position"].astype(np.float64))
+
+
+def test_compute_pass1_gives_a_tie_to_the_lowest_index(ctx, rest_atoms):
+    """Particles at one position tie at one depth in one pixel: the lowest
+    index wins, as in the point pass, whichever of them the index stage met
+    first (the first comer writes the pixel, the tie pass mends it). Copies
+    one particle onto another 1, 64 (the next work group, run beside it on
+    the other thread: either may come first) or 4096 indices away, in both
+    directions, and onto two others at once; the float64 projection counts
+    the ties. Without the mending the test fails in most runs (4 of 5)."""
+    if not ctx.info()["compute"]:
+        pytest.skip("the context has no GL 4.3 compute")
+    with settled_surface(ctx, rest_atoms, N, seed=5, steps=10) as surf:
+        p = surf.read(("position",))["position"].copy()
+        rng = np.random.default_rng(3)
+        picks = rng.permutation(N - 4096)[:2000]
+        for k, i in enumerate(picks):
+            gap = (1, 64, 64, 64, 4096)[k % 5]
+            if k % 2:
+                p[i + gap] = p[i]          # the lower index keeps its place
+            else:
+                p[i] = p[i + gap]          # the higher one's position copied down
+        for i in picks[:50]:               # three at one position
+            p[i + 2] = p[i + 3] = p[i]
+        surf.write(positions=p)
+        img = _image(surf, rest_atoms, "compute")
+        ref_img = _image(surf, rest_atoms, "points")
+        ties = _check_front_most(img, ref_img, surf.read(("position",))["position"].astype(np.float64))
+        assert ties > 100
+        assert np.array_equal(_image(surf, rest_atoms, "compute")["image"], img["image"])   # the same again
 
 
 def test_compute_pass1_feeds_the_same_forces(settled, rest_atoms):

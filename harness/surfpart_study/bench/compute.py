@@ -108,13 +108,13 @@ def pass1_rows(ctx, make_surface, atoms, counts, reps, resolution=512, log=print
                        "pass1_ms": (s1["pass1_ms"] - s0["pass1_ms"]) / m}
                 row["ns_per_particle"] = 1e6 * row["pass1_ms"] / n
                 if k == "compute":
-                    for i, name in enumerate(("depth", "index", "resolve")):
+                    for i, name in enumerate(("depth", "index", "ties")):
                         row[f"{name}_ms"] = (s1["pass1_stage_ms"][i] - s0["pass1_stage_ms"][i]) / m
                 rows.append(row)
             pts, cs = rows[-2], rows[-1]
             log(f"{n} particles: pass 1 points {pts['pass1_ms']:.2f} ms, compute {cs['pass1_ms']:.2f} ms "
                 f"(x{cs['pass1_ms'] / pts['pass1_ms']:.2f}; depth {cs['depth_ms']:.2f}, index "
-                f"{cs['index_ms']:.2f}, resolve {cs['resolve_ms']:.2f})", flush=True)
+                f"{cs['index_ms']:.2f}, ties {cs['ties_ms']:.2f})", flush=True)
         finally:
             for nb in nbs.values():
                 nb.release()
@@ -287,7 +287,7 @@ def run(out, backend=None, quick=False, repeats=None, counts=None, steps=None, l
         write_csv(out / "compute_pass1.csv", rows)
         L += ["## Pass 1 alone: points against compute", "",
               markdown_table(rows, ["particles", "pass1", "resolution", "pass1_ms", "ns_per_particle", "depth_ms",
-                                    "index_ms", "resolve_ms"]), ""]
+                                    "index_ms", "ties_ms"]), ""]
         L += ["The vertex order of the point passes is `surfpart bench vertex_order`'s.", ""]
         render = []
         for n in counts:
