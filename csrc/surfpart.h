@@ -689,8 +689,9 @@ typedef struct sp_neighbours_desc {
 typedef enum sp_pass1 {
     SP_PASS1_POINTS = 0,     /* GL_POINTS with the depth test (glsl/positions.*): 3.6.4, inside the profile */
     SP_PASS1_COMPUTE = 1     /* compute: atomicMin of the 24-bit depth per pixel, then of the index at
-                                equal depth, then a resolve pass into the same RGBA32F image
-                                (glsl/pass1.comp): the same map, ties to the lowest index as the point
+                                equal depth (its first comer writes the same RGBA32F image; a
+                                dispatch over the ties alone mends theirs) (glsl/pass1.comp): the
+                                same map, ties to the lowest index as the point
                                 pass; needs GL 4.3 (sp_context_info.compute), else sp_neighbours_create
                                 fails with SP_ERR_LIMIT naming pass1 */
 } sp_pass1;
