@@ -94,8 +94,10 @@ static sp_result sp__pass1_dispatch(struct sp__pass1 *p, int count, sp_texture *
         gl->UseProgram(cs->stage[k]);
         if (k < 2) {
             if (groups > 0) cs->gl.DispatchCompute(groups, 1, 1);
-            /* the next stage reads the keys; stage 2's dispatch reads the tie count */
-            cs->gl.MemoryBarrier(GL_SHADER_STORAGE_BARRIER_BIT | GL_COMMAND_BARRIER_BIT);
+            /* the next stage reads the keys, stage 2's dispatch the tie count, and
+             * stage 2's image stores come after stage 1's */
+            cs->gl.MemoryBarrier(GL_SHADER_STORAGE_BARRIER_BIT | GL_COMMAND_BARRIER_BIT |
+                                 GL_SHADER_IMAGE_ACCESS_BARRIER_BIT);
         } else {
             gl->BindBuffer(GL_DISPATCH_INDIRECT_BUFFER, p->tie_args);
             cs->gl.DispatchComputeIndirect(0);
