@@ -8,8 +8,9 @@
  * one a disc, computed once per particle. The target is cleared to the
  * background (glClearTexImage): a tile with an empty bin returns at once,
  * the others write their covered pixels. Programs are built on first
- * use, the resolve once per target format; the buffers grow with the target
- * (docs/COMPUTE.md). */
+ * use: the set-up once per camera mode (llvmpipe runs every branch of a
+ * uniform `if`: one mode's colour alone is 7 % less time), the resolve once
+ * per target format; the buffers grow with the target (docs/COMPUTE.md). */
 #include "compute.h"
 #include "surface_internal.h"
 
@@ -32,7 +33,7 @@
 enum { SP__B_COUNT, SP__B_BINS, SP__B_DISC, SP__B_COLOUR, SP__NBUF };
 
 struct sp__render_cs {
-    sp__cs cs;                /* ctx, entry points; stage[0]: set-up and binning */
+    sp__cs cs;                /* ctx, entry points; stage[m]: set-up and binning for camera.mode m */
     GLuint resolve[3];        /* stage 1 by sp_format of the target; 0: not built */
     GLuint buffers[SP__NBUF];
     GLuint views[3];          /* buffer textures over the bins, discs, colours */
@@ -112,15 +113,16 @@ static sp_result sp__render_buffers(struct sp__render_cs *rc, int particles, int
     return sp__gl_check(ctx, "compute render buffers");
 }
 
-static char *sp__defines(char *out, size_t n, int format)
+static char *sp__defines(char *out, size_t n, int format, int mode)
 {
     static const char *fmt[3] = {"rgba32f", "rgba16f", "rgba8"};
-    snprintf(out, n, "#define SP_TILE_W %d\n#define SP_TILE_H %d\n#define SP_TARGET_FORMAT %s\n", SP__TILE_W,
-             SP__TILE_H, fmt[format]);
+    snprintf(out, n, "#define SP_TILE_W %d\n#define SP_TILE_H %d\n#define SP_TARGET_FORMAT %s\n#define SP_MODE %d\n",
+             SP__TILE_W, SP__TILE_H, fmt[format], mode);
     return out;
 }
 
-static sp_result sp__render_programs(sp_surface *s, int format)
+/* mode: camera.mode, 0..2 (sp__check_camera) */
+static sp_result sp__render_programs(sp_surface *s, int format, int mode)
 {
     sp_context *ctx = s->ctx;
     if (!s->render_cs) {
@@ -129,15 +131,16 @@ static sp_result sp__render_programs(sp_surface *s, int format)
         rc->cs.ctx = ctx;
         s->render_cs = rc;
         SP_TRY(sp__cs_load(ctx, &rc->cs.gl, sp__file));
-        char d[160];
-        SP_TRY(sp__cs_program(ctx, sp__file, 0, sp__defines(d, sizeof d, 0), &rc->cs.stage[0]));
-        s->stats.program_builds++;
     }
     struct sp__render_cs *rc = s->render_cs;
-    if (!rc->cs.stage[0]) return sp__fail(SP_ERR_SHADER, "%s: an earlier build failed", sp__file);
+    if (!rc->cs.gl.DispatchCompute) return sp__fail(SP_ERR_LIMIT, "%s: entry points missing (an earlier load failed)", sp__file);
+    char d[200];
+    if (!rc->cs.stage[mode]) {
+        SP_TRY(sp__cs_program(ctx, sp__file, 0, sp__defines(d, sizeof d, 0, mode), &rc->cs.stage[mode]));
+        s->stats.program_builds++;
+    }
     if (!rc->resolve[format]) {
-        char d[160];
-        SP_TRY(sp__cs_program(ctx, sp__file, 1, sp__defines(d, sizeof d, format), &rc->resolve[format]));
+        SP_TRY(sp__cs_program(ctx, sp__file, 1, sp__defines(d, sizeof d, format, 0), &rc->resolve[format]));
         s->stats.program_builds++;
     }
     return sp__gl_check(ctx, sp__file);
@@ -159,7 +162,7 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
     SP_TRY(sp__compute_require(ctx, "camera.rasteriser = 1 (compute)"));
     if (target->format < 0 || target->format > 2)
         return sp__fail(SP_ERR_INVALID_ARGUMENT, "target format %d: not an sp_format", target->format);
-    SP_TRY(sp__render_programs(s, target->format));
+    SP_TRY(sp__render_programs(s, target->format, c->mode));
     struct sp__render_cs *rc = s->render_cs;
     sp__cs *cs = &rc->cs;
     sp_gl *gl = &ctx->gl;
@@ -176,10 +179,9 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
     double l[3] = {c->light_dir[0], c->light_dir[1], c->light_dir[2]};
     sp__normalize(l);
     float lf[3] = {(float)l[0], (float)l[1], (float)l[2]};
-    float mode = (float)c->mode;
     float bg[4] = {c->background[0], c->background[1], c->background[2], 0.0f};
     float maxps = ctx->info.max_point_size;
-    GLuint all[2] = {cs->stage[0], rc->resolve[target->format]};
+    GLuint all[2] = {cs->stage[c->mode], rc->resolve[target->format]};
     for (int k = 0; k < 2; ++k) {
         GLuint p = all[k];
         sp__cs_set_int2(cs, p, "u_target_size", target->width, target->height);
@@ -188,7 +190,7 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
         GLint loc = gl->GetUniformLocation(p, "u_bin_capacity");
         if (loc >= 0) cs->gl.Uniform1ui(loc, rc->capacity);
     }
-    GLuint p = cs->stage[0];
+    GLuint p = all[0];
     sp__cs_set_int2(cs, p, "u_state_size", s->width, s->height);
     sp__cs_set_mat4(cs, p, "u_view", view);
     sp__cs_set_mat4(cs, p, "u_projection", proj);
@@ -197,7 +199,6 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
     sp__cs_set_float(cs, p, "u_eye", 3, c->eye);
     sp__cs_set_float(cs, p, "u_light_dir", 3, lf);
     sp__cs_set_float(cs, p, "u_colour", 3, c->colour);
-    sp__cs_set_float(cs, p, "u_mode", 1, &mode);
     sp__cs_set_float(cs, p, "u_threshold", 1, &s->desc.threshold);
     sp__cs_set_float(cs, p, "u_density_ref", 1, &c->density_ref);
     sp__cs_set_texture(cs, p, "u_position", 0, s->position[s->cur]);
@@ -226,7 +227,7 @@ sp_result sp__render_compute(sp_surface *s, const sp_camera *c, sp_texture *targ
     double *ms = s->stats.render_stage_ms;
     const GLuint groups = (GLuint)(count + SP_CS_GROUP_1D - 1) / SP_CS_GROUP_1D;
     cs->gl.BindImageTexture(1, rc->views[0], 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_RGBA32UI);   /* the bins */
-    gl->UseProgram(cs->stage[0]);                  /* set-up, colour, binning */
+    gl->UseProgram(all[0]);                        /* set-up, colour, binning */
     if (groups > 0) cs->gl.DispatchCompute(groups, 1, 1);
     sp__barrier_and_time(rc, GL_SHADER_STORAGE_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT, timing, &tstage, &ms[0]);
     cs->gl.BindImageTexture(1, 0, 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_RGBA32UI);

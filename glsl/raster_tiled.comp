@@ -8,7 +8,8 @@
 //               back-facing, the point clipped), the disc (centre snapped to
 //               1/256 px, the diameter gl_PointSize clamped to the point
 //               size range), the 24-bit window depth and the disc's colour
-//               (sprite.frag's arithmetic, one colour a disc) into a
+//               (sprite.frag's arithmetic, one colour a disc, for the
+//               camera mode SP_MODE the program is built for) into a
 //               per-particle record; a packed entry (centre, half size,
 //               depth, index) into the bin of each tile its pixel box
 //               touches (a slot by atomicAdd on the tile's count; order
@@ -66,7 +67,6 @@ uniform float u_max_point_size;  // GL_POINT_SIZE_RANGE's upper end (the sprite 
 uniform vec3 u_eye;
 uniform vec3 u_light_dir;
 uniform vec3 u_colour;
-uniform float u_mode;
 uniform float u_threshold;
 uniform float u_density_ref;
 
@@ -76,24 +76,25 @@ vec3 residual_colour(float r)
     return mix(vec3(0.1, 0.2, 0.9), vec3(0.95, 0.1, 0.1), t);
 }
 
-// sprite.frag's colour of particle i's disc
+// sprite.frag's colour of particle i's disc, for the camera mode the
+// program was built for (SP_MODE: llvmpipe would run every mode's branch)
 vec4 shade(ivec2 t, vec3 v_normal, vec3 v_to_eye)
 {
-    if (u_mode > 1.5) {
-        float F = texelFetch(u_repulsion, t, 0).w;
-        return F < 0.0 ? vec4(0.6, 0.6, 0.6, 1.0)
-                       : vec4(mix(vec3(0.1, 0.2, 0.9), vec3(0.95, 0.1, 0.1), clamp(F / u_density_ref, 0.0, 1.0)), 1.0);
-    }
-    if (u_mode > 0.5) {
-        float F = texelFetch(u_velocity, t, 0).w;
-        return vec4(residual_colour(abs(F - u_threshold) / u_threshold), 1.0);
-    }
+#if SP_MODE == 2
+    float F = texelFetch(u_repulsion, t, 0).w;
+    return F < 0.0 ? vec4(0.6, 0.6, 0.6, 1.0)
+                   : vec4(mix(vec3(0.1, 0.2, 0.9), vec3(0.95, 0.1, 0.1), clamp(F / u_density_ref, 0.0, 1.0)), 1.0);
+#elif SP_MODE == 1
+    float F = texelFetch(u_velocity, t, 0).w;
+    return vec4(residual_colour(abs(F - u_threshold) / u_threshold), 1.0);
+#else
     vec3 n = dot(v_normal, v_normal) > 0.0 ? normalize(v_normal) : v_to_eye;
     if (dot(n, v_to_eye) < 0.0) n = -n;
     float diff = max(dot(n, u_light_dir), 0.0);
     vec3 hv = normalize(u_light_dir + v_to_eye);
     float spec = pow(max(dot(n, hv), 0.0), 32.0);
     return vec4(u_colour * (0.25 + 0.75 * diff) + vec3(0.35 * spec), 1.0);
+#endif
 }
 
 void main()
