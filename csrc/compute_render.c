@@ -9,7 +9,7 @@
  * background (glClearTexImage): a tile with an empty bin returns at once,
  * the others write their covered pixels. Programs are built on first
  * use: the set-up once per camera mode (llvmpipe runs every branch of a
- * uniform `if`: one mode's colour alone is 7 % less time), the resolve once
+ * uniform `if`: one mode's colour alone took 3-9 % less time), the resolve once
  * per target format; the buffers grow with the target (docs/COMPUTE.md). */
 #include "compute.h"
 #include "surface_internal.h"
@@ -133,7 +133,8 @@ static sp_result sp__render_programs(sp_surface *s, int format, int mode)
         SP_TRY(sp__cs_load(ctx, &rc->cs.gl, sp__file));
     }
     struct sp__render_cs *rc = s->render_cs;
-    if (!rc->cs.gl.DispatchCompute) return sp__fail(SP_ERR_LIMIT, "%s: entry points missing (an earlier load failed)", sp__file);
+    if (!rc->cs.gl.DispatchCompute)
+        return sp__fail(SP_ERR_LIMIT, "%s: entry points missing (an earlier load failed)", sp__file);
     char d[200];
     if (!rc->cs.stage[mode]) {
         SP_TRY(sp__cs_program(ctx, sp__file, 0, sp__defines(d, sizeof d, 0, mode), &rc->cs.stage[mode]));
