@@ -56,7 +56,7 @@ sp_result sp__cs_load(sp_context *ctx, sp__cs_gl *gl, const char *file)
     SP__CS_LOAD(TexBuffer)
     SP__CS_LOAD(ClearBufferData)
     SP__CS_LOAD(DispatchComputeIndirect)
-    SP__CS_LOAD(BufferSubData)
+    SP__CS_LOAD(ClearBufferSubData)
 #undef SP__CS_LOAD
     return SP_OK;
 }

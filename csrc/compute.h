@@ -28,7 +28,8 @@ typedef struct sp__cs_gl {
     void(APIENTRYP ClearBufferData)(GLenum target, GLenum internalformat, GLenum format, GLenum type,
                                     const void *data);
     void(APIENTRYP DispatchComputeIndirect)(GLintptr offset);
-    void(APIENTRYP BufferSubData)(GLenum target, GLintptr offset, GLsizeiptr size, const void *data);
+    void(APIENTRYP ClearBufferSubData)(GLenum target, GLenum internalformat, GLintptr offset, GLsizeiptr size,
+                                       GLenum format, GLenum type, const void *data);
 } sp__cs_gl;
 
 /* Two per-pixel key buffers (depth, index; pass2_bench.c: the sums and

@@ -53,7 +53,8 @@ sp_result sp__pass1_compute_create(sp_neighbours *n)
         gl->BufferData(GL_SHADER_STORAGE_BUFFER, (GLsizeiptr)n->surface->width * n->surface->height * 4, NULL,
                        GL_DYNAMIC_COPY);
         gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, p->tie_args);
-        gl->BufferData(GL_SHADER_STORAGE_BUFFER, 16, NULL, GL_DYNAMIC_COPY);
+        static const GLuint args[4] = {0u, 1u, 1u, 0u};   /* 0 x 1 x 1 groups, no ties */
+        gl->BufferData(GL_SHADER_STORAGE_BUFFER, sizeof args, args, GL_DYNAMIC_COPY);
         gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, 0);
         r = sp__gl_check(ctx, "pass1 compute tie buffers");
     }
@@ -75,15 +76,16 @@ static sp_result sp__pass1_dispatch(struct sp__pass1 *p, int count, sp_texture *
     sp_gl *gl = &cs->ctx->gl;
     double t0 = cs->t_prepare;
     /* both keys empty for stage 0 (a fill: cheaper than the winners'
-     * resets), no ties yet, the tie dispatch 0 x 1 x 1 groups */
-    static const GLuint empty = 0xffffffffu;
-    static const GLuint args[4] = {0u, 1u, 1u, 0u};
+     * resets); no ties yet: the tie dispatch's x and the tie count to 0
+     * (fills on the GPU, no upload; y and z stay 1 from the creation) */
+    static const GLuint empty = 0xffffffffu, zero = 0u;
     for (int k = 0; k < 2; ++k) {
         gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, cs->buffers[k]);
         cs->gl.ClearBufferData(GL_SHADER_STORAGE_BUFFER, GL_R32UI, GL_RED_INTEGER, GL_UNSIGNED_INT, &empty);
     }
     gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, p->tie_args);
-    cs->gl.BufferSubData(GL_SHADER_STORAGE_BUFFER, 0, sizeof args, args);
+    for (int at = 0; at < 16; at += 12)
+        cs->gl.ClearBufferSubData(GL_SHADER_STORAGE_BUFFER, GL_R32UI, at, 4, GL_RED_INTEGER, GL_UNSIGNED_INT, &zero);
     gl->BindBuffer(GL_SHADER_STORAGE_BUFFER, 0);
     const GLuint ssbo[4] = {cs->buffers[0], cs->buffers[1], p->ties, p->tie_args};
     for (int k = 0; k < 4; ++k) cs->gl.BindBufferBase(GL_SHADER_STORAGE_BUFFER, (GLuint)k, ssbo[k]);

@@ -17,9 +17,9 @@
 //               and counts the tie dispatch's work groups;
 //   SP_STAGE 2: one invocation per tie (an indirect dispatch of the groups
 //               stage 1 counted): the pixel gets the particle whose index
-//               won it. Stage 1 writes and stage 2 mends, where the point
-//               pass needs a whole third pass over the particles (measured:
-//               pass 1 2 ms shorter at 65536, docs/COMPUTE.md).
+//               won it. Stage 1 writes and stage 2 mends the rare ties, in
+//               place of a third pass over every particle (measured: pass 1
+//               2 ms shorter at 65536, docs/COMPUTE.md).
 layout(local_size_x = SP_LOCAL_X, local_size_y = SP_LOCAL_Y) in;
 
 uniform sampler2D u_position;
